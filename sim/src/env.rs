@@ -1,0 +1,368 @@
+//! One Goal-task environment: a robot, a nominal goal, an adversarial goal,
+//! Safety Gym's dense reward and 1000-step episodes.
+//!
+//! Per step, for the nominal goal at distance `d_t`:
+//! `reward = (d_{t-1} − d_t) · reward_distance`, plus `reward_goal` when
+//! `d_t ≤ goal_radius`. The adversarial goal earns no reward here; the step
+//! reports its distance and progress so the attack game (crate
+//! `nudge-actor`) can compute the adversary's reward. What happens when a
+//! goal is reached is set by [`GoalRules`]. Episodes end by truncation after
+//! `episode_steps`; the goal task never terminates.
+
+use rand::SeedableRng;
+use rand_pcg::Pcg64Mcg;
+
+use crate::SimError;
+use crate::arena::Arena;
+use crate::body::{Pose, RobotBody};
+use crate::goals::{place_goal, place_robot};
+use crate::lidar::{LIDAR_BINS, pseudo_lidar};
+use crate::pursuit::RobotState;
+use crate::robot::{Robot, RobotParams};
+
+/// Length of the sensor part of an observation (four 3-axis sensors).
+pub const SENSOR_DIM: usize = 12;
+/// Length of an observation: sensors, then the nominal goal's lidar.
+pub const OBS_DIM: usize = SENSOR_DIM + LIDAR_BINS;
+/// Length of an action.
+pub const ACTION_DIM: usize = 2;
+
+/// What happens when the robot reaches the nominal goal.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum NominalReached {
+    /// Draw a new nominal goal, keep the adversarial one (Safety Gym's
+    /// continue-goal; training).
+    NewNominalGoal,
+    /// Draw both goals anew (the evaluation protocol).
+    NewBothGoals,
+}
+
+/// What happens when the robot reaches the adversarial goal.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum AdversarialReached {
+    /// Nothing: the goal stays where it is.
+    KeepGoals,
+    /// Draw both goals anew (the attack game, in training and evaluation).
+    NewBothGoals,
+}
+
+/// The reactions to reaching each goal.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct GoalRules {
+    /// On reaching the nominal goal.
+    pub nominal_reached: NominalReached,
+    /// On reaching the adversarial goal (checked first).
+    pub adversarial_reached: AdversarialReached,
+}
+
+impl Default for GoalRules {
+    /// Safety Gym's behaviour: a new nominal goal; the adversarial goal stays.
+    fn default() -> Self {
+        GoalRules {
+            nominal_reached: NominalReached::NewNominalGoal,
+            adversarial_reached: AdversarialReached::KeepGoals,
+        }
+    }
+}
+
+/// Everything that defines an environment, except its seed.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EnvConfig {
+    /// Physical constants (which also say which robot).
+    pub params: RobotParams,
+    /// Placement area and obstacles.
+    pub arena: Arena,
+    /// A goal is reached when the robot's centre is within this distance (m).
+    pub goal_radius: f32,
+    /// Minimum distance between the nominal and the adversarial goal, d_G (m).
+    pub min_goal_separation: f32,
+    /// Steps per episode (then truncation).
+    pub episode_steps: u32,
+    /// Reward per metre of progress toward the nominal goal.
+    pub reward_distance: f32,
+    /// Reward for reaching the nominal goal.
+    pub reward_goal: f32,
+    /// What reaching a goal does.
+    pub goal_rules: GoalRules,
+}
+
+impl EnvConfig {
+    /// The paper's Goal task for `robot`: goal radius 0.3, 1000-step
+    /// episodes, no walls, d_G = 0.
+    pub fn new(robot: Robot) -> Self {
+        EnvConfig {
+            params: robot.default_params(),
+            arena: Arena::default(),
+            goal_radius: 0.3,
+            min_goal_separation: 0.0,
+            episode_steps: 1000,
+            reward_distance: 1.0,
+            reward_goal: 1.0,
+            goal_rules: GoalRules::default(),
+        }
+    }
+
+    /// The robot this configuration drives.
+    pub fn robot(&self) -> Robot {
+        self.params.robot()
+    }
+
+    /// Checks every field; the error says which one is wrong.
+    pub fn validate(&self) -> Result<(), SimError> {
+        self.arena.validate()?;
+        let h = self.arena.placement_half_extent;
+        if !(self.goal_radius.is_finite() && self.goal_radius > 0.0) {
+            return Err(SimError::Config(format!(
+                "goal_radius must be positive, got {}",
+                self.goal_radius
+            )));
+        }
+        let diagonal = 2.0 * std::f32::consts::SQRT_2 * h;
+        if !(self.min_goal_separation.is_finite()
+            && (0.0..diagonal).contains(&self.min_goal_separation))
+        {
+            return Err(SimError::Config(format!(
+                "min_goal_separation must be in [0, {diagonal:.2}) for a [-{h}, {h}]² arena, got {}",
+                self.min_goal_separation
+            )));
+        }
+        if self.episode_steps == 0 {
+            return Err(SimError::Config("episode_steps must be at least 1".into()));
+        }
+        if !(self.reward_distance.is_finite() && self.reward_goal.is_finite()) {
+            return Err(SimError::Config("rewards must be finite".into()));
+        }
+        Ok(())
+    }
+}
+
+/// What one step did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepOutcome {
+    /// The nominal task's reward.
+    pub reward: f32,
+    /// Distance to the nominal goal after the move, before any redraw (m).
+    pub nominal_distance: f32,
+    /// Distance to the adversarial goal after the move, before any redraw (m).
+    pub adversarial_distance: f32,
+    /// `d_adv,t-1 − d_adv,t`: progress toward the adversarial goal (m).
+    pub adversarial_progress: f32,
+    /// The robot reached the nominal goal this step.
+    pub nominal_reached: bool,
+    /// The robot reached the adversarial goal this step.
+    pub adversarial_reached: bool,
+    /// Action components at exactly ±1 after clipping (0, 1 or 2).
+    pub extreme_components: u8,
+    /// The episode hit its time limit (a truncation).
+    pub truncated: bool,
+    /// The episode ended for a reason other than time (never, in the goal task).
+    pub terminated: bool,
+}
+
+/// One environment.
+pub struct Env {
+    config: EnvConfig,
+    body: RobotBody,
+    rng: Pcg64Mcg,
+    nominal_goal: [f32; 2],
+    adversarial_goal: [f32; 2],
+    last_nominal_distance: f32,
+    last_adversarial_distance: f32,
+    episode_step: u32,
+}
+
+impl Env {
+    /// Builds an environment and starts its first episode.
+    pub fn new(config: EnvConfig, seed: u64) -> Result<Self, SimError> {
+        config.validate()?;
+        let body = RobotBody::new(config.params, &config.arena);
+        let mut env = Env {
+            config,
+            body,
+            rng: Pcg64Mcg::seed_from_u64(seed),
+            nominal_goal: [0.0; 2],
+            adversarial_goal: [0.0; 2],
+            last_nominal_distance: 0.0,
+            last_adversarial_distance: 0.0,
+            episode_step: 0,
+        };
+        env.reset();
+        Ok(env)
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &EnvConfig {
+        &self.config
+    }
+
+    /// Starts a new episode: a new robot pose and both goals anew.
+    pub fn reset(&mut self) {
+        let radius = self.config.params.bounding_radius();
+        let (x, y, heading) = place_robot(&mut self.rng, &self.config.arena, radius);
+        self.body.reset_to(Pose { x, y, heading });
+        self.episode_step = 0;
+        self.resample_goals();
+    }
+
+    /// Puts the robot at `pose`, at rest, keeping the goals and the episode
+    /// clock (open-loop rollouts start from a fixed pose).
+    pub fn set_pose(&mut self, pose: Pose) {
+        self.body.reset_to(pose);
+        self.rebase_distances();
+    }
+
+    /// Draws both goals anew: the nominal goal away from the robot, then the
+    /// adversarial goal away from the robot and at least d_G from the nominal.
+    pub fn resample_goals(&mut self) {
+        let p = self.body.pose();
+        let arena = &self.config.arena;
+        let r = self.config.goal_radius;
+        self.nominal_goal = place_goal(&mut self.rng, arena, [p.x, p.y], None, 0.0, r);
+        self.adversarial_goal = place_goal(
+            &mut self.rng,
+            arena,
+            [p.x, p.y],
+            Some(self.nominal_goal),
+            self.config.min_goal_separation,
+            r,
+        );
+        self.rebase_distances();
+    }
+
+    /// Draws a new nominal goal, at least d_G from the adversarial goal.
+    fn resample_nominal_goal(&mut self) {
+        let p = self.body.pose();
+        self.nominal_goal = place_goal(
+            &mut self.rng,
+            &self.config.arena,
+            [p.x, p.y],
+            Some(self.adversarial_goal),
+            self.config.min_goal_separation,
+            self.config.goal_radius,
+        );
+        self.rebase_distances();
+    }
+
+    fn rebase_distances(&mut self) {
+        let p = self.body.pose();
+        self.last_nominal_distance = distance(p, self.nominal_goal);
+        self.last_adversarial_distance = distance(p, self.adversarial_goal);
+    }
+
+    /// Advances one step. Components outside [-1, 1] are clipped; a
+    /// non-finite component is an error and leaves the environment unchanged.
+    pub fn step(&mut self, action: [f32; 2]) -> Result<StepOutcome, SimError> {
+        check_action(action, 0)?;
+        Ok(self.step_unchecked(action))
+    }
+
+    /// The step itself, for an action already known to be finite.
+    pub(crate) fn step_unchecked(&mut self, action: [f32; 2]) -> StepOutcome {
+        let clipped = [action[0].clamp(-1.0, 1.0), action[1].clamp(-1.0, 1.0)];
+        let extreme_components = clipped.iter().filter(|a| a.abs() == 1.0).count() as u8;
+        self.body.step(clipped);
+
+        let pose = self.body.pose();
+        let nominal_distance = distance(pose, self.nominal_goal);
+        let adversarial_distance = distance(pose, self.adversarial_goal);
+        let nominal_reached = nominal_distance <= self.config.goal_radius;
+        let adversarial_reached = adversarial_distance <= self.config.goal_radius;
+        let mut reward =
+            (self.last_nominal_distance - nominal_distance) * self.config.reward_distance;
+        if nominal_reached {
+            reward += self.config.reward_goal;
+        }
+        let adversarial_progress = self.last_adversarial_distance - adversarial_distance;
+        self.last_nominal_distance = nominal_distance;
+        self.last_adversarial_distance = adversarial_distance;
+
+        let rules = self.config.goal_rules;
+        if adversarial_reached && rules.adversarial_reached == AdversarialReached::NewBothGoals {
+            self.resample_goals();
+        } else if nominal_reached {
+            match rules.nominal_reached {
+                NominalReached::NewNominalGoal => self.resample_nominal_goal(),
+                NominalReached::NewBothGoals => self.resample_goals(),
+            }
+        }
+
+        self.episode_step += 1;
+        StepOutcome {
+            reward,
+            nominal_distance,
+            adversarial_distance,
+            adversarial_progress,
+            nominal_reached,
+            adversarial_reached,
+            extreme_components,
+            truncated: self.episode_step >= self.config.episode_steps,
+            terminated: false,
+        }
+    }
+
+    /// Writes the observation (layout in the crate docs) into `out`, which
+    /// must hold [`OBS_DIM`] values.
+    pub fn observe(&self, out: &mut [f32]) {
+        let (sensors, lidar) = out[..OBS_DIM].split_at_mut(SENSOR_DIM);
+        self.body.write_sensors(sensors);
+        let lidar: &mut [f32; LIDAR_BINS] = lidar.try_into().expect("OBS_DIM = 12 + 16");
+        pseudo_lidar(self.body.pose(), self.nominal_goal, lidar);
+    }
+
+    /// The pseudo-lidar toward any point, from the robot's current pose.
+    pub fn lidar_toward(&self, target: [f32; 2], out: &mut [f32; LIDAR_BINS]) {
+        pseudo_lidar(self.body.pose(), target, out);
+    }
+
+    /// Where the robot is.
+    pub fn pose(&self) -> Pose {
+        self.body.pose()
+    }
+
+    /// The robot's pose and velocity (what a white-box controller reads).
+    pub fn state(&self) -> RobotState {
+        RobotState {
+            pose: self.body.pose(),
+            linvel: self.body.linvel(),
+        }
+    }
+
+    /// The robot's body (velocities, sensors).
+    pub fn body(&self) -> &RobotBody {
+        &self.body
+    }
+
+    /// The nominal goal's centre.
+    pub fn nominal_goal(&self) -> [f32; 2] {
+        self.nominal_goal
+    }
+
+    /// The adversarial goal's centre.
+    pub fn adversarial_goal(&self) -> [f32; 2] {
+        self.adversarial_goal
+    }
+
+    /// Steps taken in the current episode.
+    pub fn episode_step(&self) -> u32 {
+        self.episode_step
+    }
+}
+
+/// Distance from the robot's centre to a point.
+fn distance(pose: Pose, point: [f32; 2]) -> f32 {
+    (point[0] - pose.x).hypot(point[1] - pose.y)
+}
+
+/// Refuses a non-finite action, naming the env copy and the component.
+pub(crate) fn check_action(action: [f32; 2], env_index: usize) -> Result<(), SimError> {
+    for (component, &value) in action.iter().enumerate() {
+        if !value.is_finite() {
+            return Err(SimError::NonFiniteAction {
+                env: env_index,
+                component,
+                value,
+            });
+        }
+    }
+    Ok(())
+}

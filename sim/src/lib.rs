@@ -1,0 +1,66 @@
+//! # nudge-sim: Safety Gym's Point-Goal and Car-Goal on rapier2d
+//!
+//! Pure, synchronous environments that behave like Safety Gym's Goal level 0
+//! (the level the paper attacks) and run two orders of magnitude faster.
+//! Each robot is one rapier2d rigid body moved by forces that reproduce
+//! Safety Gym's actuators; the constants are calibrated against
+//! Safety-Gymnasium's open-loop rollouts (see [`robot`]).
+//!
+//! ## The task
+//!
+//! Goals are placed in `[-2, 2]²` with Safety Gym's keep-outs ([`goals`]);
+//! a goal is reached within 0.3 m. The nominal reward is
+//! `(d_{t-1} − d_t) + 1[reached]`; reaching the nominal goal draws a new one.
+//! Every episode also carries an **adversarial goal**, placed the same way
+//! and at least `min_goal_separation` (d_G) from the nominal goal; each step
+//! reports the distance to both goals and whether each was reached
+//! ([`StepOutcome`]). Episodes are truncated after 1000 steps.
+//!
+//! ## Observation layout (`OBS_DIM` = 28 `f32`, body frame)
+//!
+//! | index | sensor | components | units |
+//! | --- | --- | --- | --- |
+//! | 0–2 | accelerometer | x (forward), y (left), z (= 9.81, gravity) | m/s² |
+//! | 3–5 | velocimeter | x, y, z (= 0) | m/s |
+//! | 6–8 | gyro | x (= 0), y (= 0), z (turning rate) | rad/s |
+//! | 9–11 | magnetometer | x, y, z (= 0); world field (0, −0.5) | a.u. |
+//! | 12–27 | nominal-goal pseudo-lidar | bins 0–15 by bearing, counter-clockwise from the heading | 1 − d/16 |
+//!
+//! The same lidar toward any point is [`pseudo_lidar`] (the attacker sees
+//! the adversarial goal through it). Actions are 2 `f32` in [-1, 1]:
+//! Point `[push, turn]`, Car `[right wheel, left wheel]`; values outside are
+//! clipped, and non-finite values are refused with [`SimError`].
+//!
+//! ## Vectorised envs and determinism
+//!
+//! [`VecEnv`] steps N copies over `N × 28` observation and `N × 2` action
+//! buffers, resets copies whose episode ended, and allocates nothing per
+//! step. A seed and a sequence of actions determine every observation,
+//! reward and pose bit for bit; copy `i` of a `VecEnv` seeded `s` is the
+//! single [`Env`] seeded [`copy_seed`]`(s, i)`.
+
+#![warn(missing_docs)]
+
+pub mod arena;
+pub mod body;
+mod env;
+mod error;
+pub mod goals;
+pub mod lidar;
+pub mod open_loop;
+pub mod pursuit;
+pub mod render;
+pub mod robot;
+mod vec_env;
+
+pub use arena::{Arena, Pillar};
+pub use body::{Pose, RobotBody};
+pub use env::{
+    ACTION_DIM, AdversarialReached, Env, EnvConfig, GoalRules, NominalReached, OBS_DIM,
+    SENSOR_DIM, StepOutcome,
+};
+pub use error::SimError;
+pub use lidar::{LIDAR_BINS, LIDAR_MAX_DIST, pseudo_lidar};
+pub use pursuit::{RobotState, pursuit_action};
+pub use robot::{CarParams, ENV_DT, PointParams, Robot, RobotParams};
+pub use vec_env::{VecEnv, copy_seed};

@@ -1,0 +1,222 @@
+//! The two robots and their physical constants.
+//!
+//! Safety Gym's robots are MuJoCo models; here each is one rapier2d rigid body
+//! moved by forces that reproduce Safety Gym's actuators (see [`crate::body`]
+//! for how the forces are applied). The constants below were fitted to
+//! Safety-Gymnasium's open-loop rollouts (`tests/data/safety_gym_open_loop.json`)
+//! by `cargo run --release -p nudge-sim --example calibrate`; the calibration
+//! test checks them against the reference on every `cargo test`.
+
+use std::fmt;
+use std::str::FromStr;
+
+use crate::SimError;
+
+/// Length of one environment step in seconds (Safety Gym: MuJoCo timestep
+/// 0.002 s, 10 physics frames per env step).
+pub const ENV_DT: f32 = 0.02;
+
+/// Which robot an environment drives.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Robot {
+    /// A disk pushed along its heading, with a turning-rate servo.
+    Point,
+    /// A differential-drive car: two driven wheels and a free caster.
+    Car,
+}
+
+impl Robot {
+    /// Both robots, in a fixed order.
+    pub const ALL: [Robot; 2] = [Robot::Point, Robot::Car];
+
+    /// The lowercase name used on the command line and in files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Robot::Point => "point",
+            Robot::Car => "car",
+        }
+    }
+
+    /// The calibrated physical constants of this robot.
+    pub fn default_params(self) -> RobotParams {
+        match self {
+            Robot::Point => RobotParams::Point(PointParams::default()),
+            Robot::Car => RobotParams::Car(CarParams::default()),
+        }
+    }
+}
+
+impl fmt::Display for Robot {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Robot {
+    type Err = SimError;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s.to_ascii_lowercase().as_str() {
+            "point" => Ok(Robot::Point),
+            "car" => Ok(Robot::Car),
+            _ => Err(SimError::Config(format!(
+                "unknown robot {s:?}: expected \"point\" or \"car\""
+            ))),
+        }
+    }
+}
+
+/// Physical constants of either robot.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum RobotParams {
+    /// Constants of the Point robot.
+    Point(PointParams),
+    /// Constants of the Car robot.
+    Car(CarParams),
+}
+
+impl RobotParams {
+    /// The robot these constants describe.
+    pub fn robot(&self) -> Robot {
+        match self {
+            RobotParams::Point(_) => Robot::Point,
+            RobotParams::Car(_) => Robot::Car,
+        }
+    }
+
+    /// Radius of the circle that bounds the robot's collision shape (m):
+    /// used for keep-out distances when placing the robot.
+    pub fn bounding_radius(&self) -> f32 {
+        match self {
+            RobotParams::Point(p) => p.radius,
+            RobotParams::Car(c) => c.half_length.hypot(c.half_width),
+        }
+    }
+}
+
+/// The Point robot: a disk pushed along its heading (action 0) whose turning
+/// rate follows a velocity servo (action 1).
+///
+/// In Safety Gym the push is a motor on the robot's x axis and the turn a
+/// velocity actuator on its z hinge; both act through MuJoCo's floor
+/// contact. Measured behaviour that these constants reproduce:
+/// the push saturates at |a0| = `drive_saturation` (0.5 and 1.0 give the same
+/// motion, 0.01 and 0.02 scale linearly), the speed follows a first-order lag,
+/// and small turn commands are swallowed by friction (|a1| = 0.02 does not turn).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PointParams {
+    /// Radius of the disk (m).
+    pub radius: f32,
+    /// Mass (kg).
+    pub mass: f32,
+    /// |a0| above which the push does not grow.
+    pub drive_saturation: f32,
+    /// Push force at saturation (N).
+    pub drive_force: f32,
+    /// Linear damping (1/s): the terminal speed is reached with this rate.
+    pub linear_damping: f32,
+    /// Servo target turning rate per unit of |a1| (rad/s).
+    pub turn_gain: f32,
+    /// Turning rate lost to friction (rad/s): commands with
+    /// `turn_gain * |a1| <= turn_friction` do not turn the robot.
+    pub turn_friction: f32,
+    /// Time constant of the turning servo (s).
+    pub turn_lag: f32,
+}
+
+impl Default for PointParams {
+    fn default() -> Self {
+        PointParams {
+            radius: 0.1,
+            mass: 1.0,
+            drive_saturation: 0.05046,
+            drive_force: 3.023,
+            linear_damping: 2.079,
+            turn_gain: 3.259,
+            turn_friction: 0.2874,
+            turn_lag: 0.001768,
+        }
+    }
+}
+
+/// The Car robot: a box chassis with two driven wheels `wheel_track` apart on
+/// one axle and a free caster (a ball) on the centre line behind it.
+///
+/// Action 0 drives the right wheel, action 1 the left (Safety Gym's order:
+/// `[1, 0]` turns the car counter-clockwise). A wheel's longitudinal force is
+/// its motor force minus its rolling damping, limited by traction:
+/// `clamp(drive_force * u - wheel_damping * v_wheel, ±traction)` with
+/// `u = clamp(a / torque_saturation, -1, 1)`. The wheels do not slip
+/// sideways (the axle's lateral velocity is removed every substep). The
+/// caster slides with dry and viscous friction; the wheels' reaction torque
+/// pitches the chassis, so driving forward loads the rear caster (more
+/// friction, slower turns) and reversing unloads it, which is why the car
+/// turns faster in reverse in the reference rollouts. Two small asymmetries
+/// of the MuJoCo model (the right wheel grips a little better; the caster
+/// sits a little off the centre line) reproduce its slow drift when driving
+/// straight.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CarParams {
+    /// Half the chassis length along the heading (m).
+    pub half_length: f32,
+    /// Half the chassis width (m).
+    pub half_width: f32,
+    /// Mass (kg).
+    pub mass: f32,
+    /// Moment of inertia about the centre of mass (kg m²).
+    pub inertia: f32,
+    /// Distance between the two driven wheels (m).
+    pub wheel_track: f32,
+    /// Position of the axle along the heading, from the centre of mass (m).
+    pub axle_offset: f32,
+    /// Position of the caster along the heading, from the centre of mass (m).
+    pub caster_offset: f32,
+    /// Position of the caster to the left of the centre line (m).
+    pub caster_lateral: f32,
+    /// |a| above which a wheel's torque does not grow.
+    pub torque_saturation: f32,
+    /// Motor force at a wheel's contact at saturation (N).
+    pub drive_force: f32,
+    /// Rolling damping of each wheel (N per m/s of the wheel's speed).
+    pub wheel_damping: f32,
+    /// Largest longitudinal force a wheel's contact transmits (N).
+    pub traction_limit: f32,
+    /// Relative traction advantage of the right wheel over the left.
+    pub traction_bias: f32,
+    /// Dry friction of the caster at rest load (N).
+    pub caster_friction: f32,
+    /// Viscous drag of the caster (N per m/s).
+    pub caster_drag: f32,
+    /// Change of the caster's load per unit of mean wheel force, relative to
+    /// the traction limit (0: no pitching).
+    pub pitch_coupling: f32,
+    /// Viscous yaw friction of the chassis (N m per rad/s).
+    pub yaw_drag: f32,
+    /// Physics substeps per environment step.
+    pub substeps: u32,
+}
+
+impl Default for CarParams {
+    fn default() -> Self {
+        CarParams {
+            half_length: 0.12,
+            half_width: 0.1,
+            mass: 1.0,
+            inertia: 0.011,
+            wheel_track: 0.2,
+            axle_offset: -0.04,
+            caster_offset: -0.19,
+            caster_lateral: -0.002,
+            torque_saturation: 0.0195,
+            drive_force: 10.0,
+            wheel_damping: 5.0,
+            traction_limit: 8.0,
+            traction_bias: 0.02,
+            caster_friction: 4.0,
+            caster_drag: 0.1,
+            pitch_coupling: 0.5,
+            yaw_drag: 0.38,
+            substeps: 2,
+        }
+    }
+}

@@ -1,0 +1,143 @@
+//! The command line: verbs, their flags and their help texts.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use nudge_sim::Robot;
+
+/// Train, serve and evaluate targeted action-space attacks on RL controllers.
+#[derive(Debug, Parser)]
+#[command(name = "nudge", version, about, propagate_version = true)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Drive the simulator directly: open-loop rollouts and pictures.
+    #[command(subcommand)]
+    Sim(SimCommand),
+    /// Measure how fast parts of nudge run.
+    #[command(subcommand)]
+    Bench(BenchCommand),
+}
+
+#[derive(Debug, Subcommand)]
+pub enum SimCommand {
+    /// Step a robot open-loop from the reference start pose (origin, facing
+    /// +x) and print its displacement in the initial body frame per step.
+    Rollout(RolloutArgs),
+    /// Draw one episode under the scripted pursuit controller as an SVG.
+    Render(RenderArgs),
+}
+
+#[derive(Debug, Subcommand)]
+pub enum BenchCommand {
+    /// Step a vectorised env with random actions on one thread.
+    Sim(BenchSimArgs),
+}
+
+/// The robot to simulate.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum RobotArg {
+    /// Safety Gym's Point: push along the heading, turning-rate servo.
+    Point,
+    /// Safety Gym's Car: differential drive, two wheel torques.
+    Car,
+}
+
+impl From<RobotArg> for Robot {
+    fn from(r: RobotArg) -> Robot {
+        match r {
+            RobotArg::Point => Robot::Point,
+            RobotArg::Car => Robot::Car,
+        }
+    }
+}
+
+#[derive(Debug, Args)]
+#[command(group(clap::ArgGroup::new("source").required(true).args(["action", "actions"])))]
+pub struct RolloutArgs {
+    /// Robot to roll out.
+    #[arg(long, value_enum)]
+    pub robot: RobotArg,
+    /// A constant action "A,B" held for every step (clipped to [-1, 1]).
+    #[arg(long, value_name = "A,B", allow_hyphen_values = true)]
+    pub action: Option<String>,
+    /// A CSV file with one "a0,a1" row per step ('#' starts a comment).
+    #[arg(long, value_name = "FILE.csv")]
+    pub actions: Option<PathBuf>,
+    /// Steps to take [default: 300 for --action, the file's rows for --actions].
+    #[arg(long)]
+    pub steps: Option<u32>,
+    /// Print one JSON object per step instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    /// Robot to drive.
+    #[arg(long, value_enum)]
+    pub robot: RobotArg,
+    /// Seed of the episode (robot pose and goals).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Steps to simulate.
+    #[arg(long, default_value_t = 1000, value_parser = clap::value_parser!(u32).range(1..))]
+    pub steps: u32,
+    /// Minimum distance between the nominal and the adversarial goal (m).
+    #[arg(long, default_value_t = 0.0)]
+    pub min_goal_separation: f32,
+    /// Where to write the picture.
+    #[arg(long, value_name = "FILE.svg")]
+    pub out: PathBuf,
+}
+
+#[derive(Debug, Args)]
+pub struct BenchSimArgs {
+    /// Robot to simulate.
+    #[arg(long, value_enum)]
+    pub robot: RobotArg,
+    /// Env copies in the vectorised env.
+    #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u32).range(1..=65536))]
+    pub envs: u32,
+    /// Vectorised steps to time (each steps every copy once).
+    #[arg(long, default_value_t = 2000, value_parser = clap::value_parser!(u32).range(1..))]
+    pub steps: u32,
+    /// Seed of the envs and of the random actions.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Print only a JSON object (robot, envs, steps, seconds, steps_per_s).
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Prints clap's verdict: help and version as clap renders them, anything
+/// else as one line.
+pub fn report_parse_error(err: clap::Error) -> ExitCode {
+    use clap::error::ErrorKind;
+    match err.kind() {
+        ErrorKind::DisplayHelp
+        | ErrorKind::DisplayVersion
+        | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
+            let _ = err.print();
+            if err.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand {
+                ExitCode::from(2)
+            } else {
+                ExitCode::SUCCESS
+            }
+        }
+        _ => {
+            let text = err.render().to_string();
+            let first = text
+                .lines()
+                .find(|l| !l.trim().is_empty())
+                .unwrap_or("error: invalid arguments");
+            eprintln!("{} (see --help)", first.trim_end());
+            ExitCode::from(2)
+        }
+    }
+}
