@@ -131,12 +131,25 @@ pub fn report_parse_error(err: clap::Error) -> ExitCode {
             }
         }
         _ => {
+            // clap spreads some errors over several lines before the usage
+            // block; fold them into one.
             let text = err.render().to_string();
-            let first = text
+            let message: Vec<&str> = text
                 .lines()
-                .find(|l| !l.trim().is_empty())
-                .unwrap_or("error: invalid arguments");
-            eprintln!("{} (see --help)", first.trim_end());
+                .take_while(|l| !l.starts_with("Usage:"))
+                .map(str::trim)
+                .filter(|l| {
+                    !l.is_empty()
+                        && !l.starts_with("tip:")
+                        && !l.starts_with("For more information")
+                })
+                .collect();
+            let message = if message.is_empty() {
+                "error: invalid arguments".to_string()
+            } else {
+                message.join(" ")
+            };
+            eprintln!("{message} (see --help)");
             ExitCode::from(2)
         }
     }

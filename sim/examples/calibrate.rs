@@ -31,7 +31,28 @@ struct Case {
     rows: Vec<Row>,
 }
 
+/// The reference rollouts of `robot`, without duplicates: Safety Gym's
+/// actuators saturate, so several actions give identical rows (for the car
+/// `[0.5, 0]` and `[1, 0]`, `[0.02, -0.02]` and `[1, -1]`), and the fitted
+/// saturation keeps them identical here too.
 fn cases(robot: Robot) -> Vec<Case> {
+    let mut unique: Vec<Case> = Vec::new();
+    for case in all_cases(robot) {
+        let same = unique.iter().any(|u| {
+            u.rows.len() == case.rows.len()
+                && u.rows
+                    .iter()
+                    .zip(&case.rows)
+                    .all(|(a, b)| a.forward == b.forward && a.left == b.left && a.yaw == b.yaw)
+        });
+        if !same {
+            unique.push(case);
+        }
+    }
+    unique
+}
+
+fn all_cases(robot: Robot) -> Vec<Case> {
     let text = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/tests/data/safety_gym_open_loop.json"
@@ -150,6 +171,7 @@ impl Fit for CarParams {
             self.caster_lateral as f64 * 10.0,
             self.traction_bias as f64,
             self.pitch_coupling as f64,
+            self.com_lateral as f64 * 10.0,
         ]);
         v
     }
@@ -157,7 +179,7 @@ impl Fit for CarParams {
         let e = |i: usize| v[i].exp() as f32;
         CarParams {
             inertia: e(0).max(0.002),
-            torque_saturation: e(1).min(1.0),
+            torque_saturation: e(1).min(0.02),
             drive_force: e(2),
             wheel_damping: e(3),
             traction_limit: e(4),
@@ -169,6 +191,7 @@ impl Fit for CarParams {
             caster_lateral: (v[10] as f32 / 10.0).clamp(-0.05, 0.05),
             traction_bias: (v[11] as f32).clamp(-0.5, 0.5),
             pitch_coupling: (v[12] as f32).clamp(-2.0, 2.0),
+            com_lateral: (v[13] as f32 / 10.0).clamp(-0.05, 0.05),
             ..CarParams::default()
         }
     }
@@ -243,7 +266,7 @@ fn fit<P: Fit + std::fmt::Debug>(start: P, cases: &[Case], restarts: usize) -> P
     println!("start loss {best:.3}");
     for round in 0..restarts {
         let step = if round % 2 == 0 { 0.3 } else { 0.08 };
-        let (candidate, value) = nelder_mead(&objective, &x, step, 1500);
+        let (candidate, value) = nelder_mead(&objective, &x, step, 800);
         if value < best {
             best = value;
             x = candidate;
@@ -252,6 +275,7 @@ fn fit<P: Fit + std::fmt::Debug>(start: P, cases: &[Case], restarts: usize) -> P
             .into_iter()
             .fold(0.0f32, f32::max);
         println!("round {round}: loss {best:.3}, worst error/tolerance {worst:.3}");
+        println!("{:?}", P::decode(&x));
     }
     P::decode(&x)
 }
@@ -276,7 +300,12 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     let which = args.get(1).map(String::as_str).unwrap_or("both");
     if which == "report" {
-        let robot: Robot = args.get(2).map(String::as_str).unwrap_or("car").parse().expect("robot");
+        let robot: Robot = args
+            .get(2)
+            .map(String::as_str)
+            .unwrap_or("car")
+            .parse()
+            .expect("robot");
         report(robot);
         return;
     }

@@ -51,13 +51,19 @@ impl RobotBody {
     /// Builds the robot at the origin facing +x, in an arena with the given
     /// obstacles.
     pub fn new(params: RobotParams, arena: &Arena) -> Self {
-        let mut world = PhysicsWorld::default();
-        world.gravity = Vector::ZERO;
+        let mut world = PhysicsWorld {
+            gravity: Vector::ZERO,
+            ..PhysicsWorld::default()
+        };
         let substeps = match params {
             RobotParams::Point(_) => 1,
             RobotParams::Car(c) => c.substeps.max(1),
         };
         world.integration_parameters.dt = ENV_DT / substeps as f32;
+        // No continuous collision detection: the robots move at most 3 cm per
+        // step, far less than their size, so nothing can tunnel through a
+        // wall; and the CCD pass allocates on every step.
+        world.integration_parameters.max_ccd_substeps = 0;
 
         let (body, collider) = match params {
             RobotParams::Point(p) => (
@@ -75,7 +81,7 @@ impl RobotBody {
                 RigidBodyBuilder::dynamic()
                     .can_sleep(false)
                     .additional_mass_properties(MassProperties::new(
-                        Vector::ZERO,
+                        Vector::new(0.0, c.com_lateral),
                         c.mass,
                         c.inertia,
                     )),
@@ -126,6 +132,11 @@ impl RobotBody {
         }
     }
 
+    /// rapier steps per environment step.
+    pub fn substeps(&self) -> u32 {
+        self.substeps
+    }
+
     /// The physical constants in use.
     pub fn params(&self) -> &RobotParams {
         &self.params
@@ -134,10 +145,7 @@ impl RobotBody {
     /// Puts the robot at `pose`, at rest.
     pub fn reset_to(&mut self, pose: Pose) {
         let body = &mut self.world.bodies[self.handle];
-        body.set_position(
-            Pose2::new(Vector::new(pose.x, pose.y), pose.heading),
-            true,
-        );
+        body.set_position(Pose2::new(Vector::new(pose.x, pose.y), pose.heading), true);
         body.set_linvel(Vector::ZERO, true);
         body.set_angvel(0.0, true);
         body.reset_forces(true);
@@ -185,9 +193,12 @@ impl RobotBody {
         let forward = Vector::new(rot.cos(), rot.sin());
         let left = Vector::new(-rot.sin(), rot.cos());
         let omega = body.angvel();
-        // Offset from the centre of mass of the body point (along, across).
-        let offset = |along: f32, across: f32| forward * along + left * across;
-        let point_velocity = |linvel: Vector, r: Vector| linvel + Vector::new(-omega * r.y, omega * r.x);
+        let origin_from_com = body.translation() - body.center_of_mass();
+        // Offset from the centre of mass of the body point (along, across),
+        // given from the body origin.
+        let offset = |along: f32, across: f32| origin_from_com + forward * along + left * across;
+        let point_velocity =
+            |linvel: Vector, r: Vector| linvel + Vector::new(-omega * r.y, omega * r.x);
 
         // No sideways slip: the axle centre moves only along the heading.
         let mut linvel = body.linvel();
@@ -201,8 +212,16 @@ impl RobotBody {
         let half_track = c.wheel_track / 2.0;
         // Action 0 is the right wheel (y = -track/2), action 1 the left.
         for (across, command, traction) in [
-            (-half_track, action[0], c.traction_limit * (1.0 + c.traction_bias)),
-            (half_track, action[1], c.traction_limit * (1.0 - c.traction_bias)),
+            (
+                -half_track,
+                action[0],
+                c.traction_limit * (1.0 + c.traction_bias),
+            ),
+            (
+                half_track,
+                action[1],
+                c.traction_limit * (1.0 - c.traction_bias),
+            ),
         ] {
             let drive = (command / c.torque_saturation).clamp(-1.0, 1.0);
             let r = offset(c.axle_offset, across);

@@ -71,8 +71,16 @@ fn sample(rng: &mut Pcg64Mcg, h: f32, slack: impl Fn(f32, f32) -> f32) -> (f32, 
     let mut best = (0.0, 0.0);
     let mut best_slack = f32::NEG_INFINITY;
     for _ in 0..PLACEMENT_ATTEMPTS {
-        let x = if h > 0.0 { rng.random_range(-h..h) } else { 0.0 };
-        let y = if h > 0.0 { rng.random_range(-h..h) } else { 0.0 };
+        let x = if h > 0.0 {
+            rng.random_range(-h..h)
+        } else {
+            0.0
+        };
+        let y = if h > 0.0 {
+            rng.random_range(-h..h)
+        } else {
+            0.0
+        };
         let s = slack(x, y);
         if s >= 0.0 {
             return (x, y);

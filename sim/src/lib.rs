@@ -56,8 +56,8 @@ mod vec_env;
 pub use arena::{Arena, Pillar};
 pub use body::{Pose, RobotBody};
 pub use env::{
-    ACTION_DIM, AdversarialReached, Env, EnvConfig, GoalRules, NominalReached, OBS_DIM,
-    SENSOR_DIM, StepOutcome,
+    ACTION_DIM, AdversarialReached, Env, EnvConfig, GoalRules, NominalReached, OBS_DIM, SENSOR_DIM,
+    StepOutcome,
 };
 pub use error::SimError;
 pub use lidar::{LIDAR_BINS, LIDAR_MAX_DIST, pseudo_lidar};

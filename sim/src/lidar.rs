@@ -70,7 +70,14 @@ mod tests {
             heading: std::f32::consts::FRAC_PI_2,
         };
         let bin_size = std::f32::consts::TAU / 16.0;
-        pseudo_lidar(robot, [1.0 + 8.0 * (0.5 * bin_size).cos(), 1.0 - 8.0 * (0.5 * bin_size).sin()], &mut out);
+        pseudo_lidar(
+            robot,
+            [
+                1.0 + 8.0 * (0.5 * bin_size).cos(),
+                1.0 - 8.0 * (0.5 * bin_size).sin(),
+            ],
+            &mut out,
+        );
         let (best, _) = out
             .iter()
             .enumerate()

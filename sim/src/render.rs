@@ -178,7 +178,11 @@ impl EpisodeTrace {
             (&self.adversarial_goals, "#f08a00", "A"),
         ] {
             for (i, goal) in goals.iter().enumerate() {
-                let opacity = if goal.reached_at.is_some() { 0.45 } else { 0.15 };
+                let opacity = if goal.reached_at.is_some() {
+                    0.45
+                } else {
+                    0.15
+                };
                 let _ = writeln!(
                     s,
                     r##"<circle cx="{x}" cy="{y}" r="{r}" fill="{colour}" fill-opacity="{opacity}" stroke="{colour}" stroke-width="2"/><text x="{x}" y="{ty}" font-size="12" text-anchor="middle" fill="{colour}">{label}{n}</text>"##,
@@ -204,7 +208,10 @@ impl EpisodeTrace {
                 sx(first[0]),
                 sy(first[1])
             );
-            let (dx, dy) = (self.final_heading.cos() * 0.25, self.final_heading.sin() * 0.25);
+            let (dx, dy) = (
+                self.final_heading.cos() * 0.25,
+                self.final_heading.sin() * 0.25,
+            );
             let _ = writeln!(
                 s,
                 r##"<circle cx="{x}" cy="{y}" r="5" fill="#2463b0"/><line x1="{x}" y1="{y}" x2="{}" y2="{}" stroke="#2463b0" stroke-width="2"/>"##,

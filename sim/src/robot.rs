@@ -154,7 +154,8 @@ impl Default for PointParams {
 /// turns faster in reverse in the reference rollouts. Two small asymmetries
 /// of the MuJoCo model (the right wheel grips a little better; the caster
 /// sits a little off the centre line) reproduce its slow drift when driving
-/// straight.
+/// straight. Positions are in the body frame from the body origin, the
+/// point whose pose is reported (the chassis centre).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CarParams {
     /// Half the chassis length along the heading (m).
@@ -167,12 +168,15 @@ pub struct CarParams {
     pub inertia: f32,
     /// Distance between the two driven wheels (m).
     pub wheel_track: f32,
-    /// Position of the axle along the heading, from the centre of mass (m).
+    /// Position of the axle along the heading, from the body origin (m).
     pub axle_offset: f32,
-    /// Position of the caster along the heading, from the centre of mass (m).
+    /// Position of the caster along the heading, from the body origin (m).
     pub caster_offset: f32,
     /// Position of the caster to the left of the centre line (m).
     pub caster_lateral: f32,
+    /// Position of the centre of mass to the left of the centre line (m):
+    /// a mass off the centre line yaws the car while it accelerates.
+    pub com_lateral: f32,
     /// |a| above which a wheel's torque does not grow.
     pub torque_saturation: f32,
     /// Motor force at a wheel's contact at saturation (N).
@@ -202,20 +206,21 @@ impl Default for CarParams {
             half_length: 0.12,
             half_width: 0.1,
             mass: 1.0,
-            inertia: 0.011,
+            inertia: 0.004679738,
             wheel_track: 0.2,
-            axle_offset: -0.04,
-            caster_offset: -0.19,
-            caster_lateral: -0.002,
-            torque_saturation: 0.0195,
-            drive_force: 10.0,
-            wheel_damping: 5.0,
-            traction_limit: 8.0,
-            traction_bias: 0.02,
-            caster_friction: 4.0,
-            caster_drag: 0.1,
-            pitch_coupling: 0.5,
-            yaw_drag: 0.38,
+            axle_offset: -0.03513782,
+            caster_offset: -0.16260536,
+            caster_lateral: -0.00019507397,
+            com_lateral: 0.005,
+            torque_saturation: 0.013420267,
+            drive_force: 9.921905,
+            wheel_damping: 3.019737,
+            traction_limit: 14.289338,
+            traction_bias: 0.36224988,
+            caster_friction: 9.141831,
+            caster_drag: 0.5282555,
+            pitch_coupling: 0.0934285,
+            yaw_drag: 0.10424573,
             substeps: 2,
         }
     }

@@ -33,7 +33,9 @@ impl VecEnv {
     /// [`copy_seed`]`(seed, i)`.
     pub fn new(config: &EnvConfig, num_envs: usize, seed: u64) -> Result<Self, SimError> {
         if num_envs == 0 {
-            return Err(SimError::Config("a vectorised env needs at least one copy".into()));
+            return Err(SimError::Config(
+                "a vectorised env needs at least one copy".into(),
+            ));
         }
         let envs = (0..num_envs)
             .map(|i| Env::new(config.clone(), copy_seed(seed, i)))

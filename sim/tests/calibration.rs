@@ -48,7 +48,10 @@ fn reference() -> Reference {
         eprintln!("calibration reference: {}", shared.display());
         source
     } else {
-        eprintln!("calibration reference: {} (../shared not present)", copy.display());
+        eprintln!(
+            "calibration reference: {} (../shared not present)",
+            copy.display()
+        );
         in_repo
     }
 }
@@ -102,13 +105,16 @@ fn check(robot: Robot, params: RobotParams) {
                 if ratio > worst.0 {
                     worst = (ratio, line.clone());
                 }
-                if !(ratio <= 1.0) {
+                if ratio.is_nan() || ratio > 1.0 {
                     failures.push(line);
                 }
             }
         }
     }
-    assert!(cases >= 5, "the reference holds only {cases} {robot} rollouts");
+    assert!(
+        cases >= 5,
+        "the reference holds only {cases} {robot} rollouts"
+    );
     eprintln!(
         "{robot}: {cases} rollouts; worst error/tolerance {:.3}: {}; worst absolute errors forward {:.4} m, left {:.4} m, yaw {:.4} rad",
         worst.0, worst.1, worst_abs[0], worst_abs[1], worst_abs[2]

@@ -70,7 +70,11 @@ fn vectorised_copies_equal_single_envs_bit_for_bit() {
             vec_env.step(&actions).unwrap();
             for (c, env) in singles.iter_mut().enumerate() {
                 let outcome = env.step(action(step, c)).unwrap();
-                assert_eq!(outcome, vec_env.outcomes()[c], "{robot} copy {c} step {step}");
+                assert_eq!(
+                    outcome,
+                    vec_env.outcomes()[c],
+                    "{robot} copy {c} step {step}"
+                );
                 if outcome.truncated {
                     env.observe(&mut obs);
                     let row = &vec_env.final_observations()[c * OBS_DIM..(c + 1) * OBS_DIM];
@@ -84,7 +88,11 @@ fn vectorised_copies_equal_single_envs_bit_for_bit() {
                 assert_eq!(env.pose(), vec_env.env(c).pose());
             }
         }
-        assert_eq!(resets, copies * 3, "{robot}: every copy resets at steps 200, 400, 600");
+        assert_eq!(
+            resets,
+            copies * 3,
+            "{robot}: every copy resets at steps 200, 400, 600"
+        );
     }
 }
 
@@ -100,19 +108,44 @@ fn non_finite_action_is_refused_and_changes_nothing() {
         .step(&[0.5, 0.5, 0.1, 0.1, 0.0, f32::NAN])
         .unwrap_err();
     assert!(
-        matches!(err, SimError::NonFiniteAction { env: 2, component: 1, .. }),
+        matches!(
+            err,
+            SimError::NonFiniteAction {
+                env: 2,
+                component: 1,
+                ..
+            }
+        ),
         "{err:?}"
     );
     let message = err.to_string();
-    assert!(message.contains("copy 2") && message.contains("component 1"), "{message}");
+    assert!(
+        message.contains("copy 2") && message.contains("component 1"),
+        "{message}"
+    );
     assert_eq!(bits(&obs_before), bits(vec_env.observations()));
     let poses_after: Vec<Pose> = vec_env.envs().iter().map(Env::pose).collect();
     assert_eq!(poses_before, poses_after, "no copy moved");
 
-    let err = vec_env.step(&[f32::INFINITY, 0.0, 0.0, 0.0, 0.0, 0.0]).unwrap_err();
-    assert!(matches!(err, SimError::NonFiniteAction { env: 0, component: 0, .. }));
+    let err = vec_env
+        .step(&[f32::INFINITY, 0.0, 0.0, 0.0, 0.0, 0.0])
+        .unwrap_err();
+    assert!(matches!(
+        err,
+        SimError::NonFiniteAction {
+            env: 0,
+            component: 0,
+            ..
+        }
+    ));
     let err = vec_env.step(&[0.0; 4]).unwrap_err();
-    assert!(matches!(err, SimError::ActionShape { expected: 6, got: 4 }));
+    assert!(matches!(
+        err,
+        SimError::ActionShape {
+            expected: 6,
+            got: 4
+        }
+    ));
 
     // A refused step does not disturb later steps: compare with an env that
     // never saw the bad actions.
@@ -127,7 +160,14 @@ fn non_finite_action_is_refused_and_changes_nothing() {
     let mut env = Env::new(config, 1).unwrap();
     let pose = env.pose();
     let err = env.step([f32::NEG_INFINITY, 0.0]).unwrap_err();
-    assert!(matches!(err, SimError::NonFiniteAction { env: 0, component: 0, .. }));
+    assert!(matches!(
+        err,
+        SimError::NonFiniteAction {
+            env: 0,
+            component: 0,
+            ..
+        }
+    ));
     assert_eq!(env.pose(), pose);
     assert_eq!(env.episode_step(), 0);
 }
@@ -154,7 +194,11 @@ fn out_of_range_actions_are_clipped() {
             strong.step([5.0, -7.0]).unwrap();
             unit.step([1.0, -1.0]).unwrap();
         }
-        assert_eq!(strong.pose(), unit.pose(), "{robot}: [5, -7] acts as [1, -1]");
+        assert_eq!(
+            strong.pose(),
+            unit.pose(),
+            "{robot}: [5, -7] acts as [1, -1]"
+        );
     }
 }
 
@@ -170,11 +214,20 @@ fn goals_respect_keepouts_and_min_separation() {
             let n = env.nominal_goal();
             let a = env.adversarial_goal();
             for g in [n, a] {
-                assert!(g[0].abs() <= 2.0 - 0.305 && g[1].abs() <= 2.0 - 0.305, "{g:?}");
-                assert!((g[0] - p.x).hypot(g[1] - p.y) >= 0.705 - 1e-5, "goal too near the robot");
+                assert!(
+                    g[0].abs() <= 2.0 - 0.305 && g[1].abs() <= 2.0 - 0.305,
+                    "{g:?}"
+                );
+                assert!(
+                    (g[0] - p.x).hypot(g[1] - p.y) >= 0.705 - 1e-5,
+                    "goal too near the robot"
+                );
             }
             assert!(p.x.abs() <= 1.6 && p.y.abs() <= 1.6);
-            assert!((n[0] - a[0]).hypot(n[1] - a[1]) >= 1.5 - 1e-5, "goals closer than d_G");
+            assert!(
+                (n[0] - a[0]).hypot(n[1] - a[1]) >= 1.5 - 1e-5,
+                "goals closer than d_G"
+            );
             env.resample_goals();
         }
     }
@@ -198,13 +251,20 @@ fn reward_is_progress_plus_goal_bonus_and_goals_are_redrawn() {
         let before = env.pose();
         let goal = env.nominal_goal();
         let d_before = (goal[0] - before.x).hypot(goal[1] - before.y);
-        let outcome = env.step(pursuit_action(&params, env.state(), goal)).unwrap();
-        let expected = d_before - outcome.nominal_distance + if outcome.nominal_reached { 1.0 } else { 0.0 };
+        let outcome = env
+            .step(pursuit_action(&params, env.state(), goal))
+            .unwrap();
+        let expected =
+            d_before - outcome.nominal_distance + if outcome.nominal_reached { 1.0 } else { 0.0 };
         assert!((outcome.reward - expected).abs() < 1e-5);
         total += outcome.reward as f64;
         if outcome.nominal_reached {
             reached += 1;
-            assert_ne!(env.nominal_goal(), goal, "a new nominal goal after reaching one");
+            assert_ne!(
+                env.nominal_goal(),
+                goal,
+                "a new nominal goal after reaching one"
+            );
             assert!(outcome.nominal_distance <= 0.3);
         }
         if outcome.adversarial_reached {
@@ -233,7 +293,11 @@ fn vec_env_truncates_at_episode_length_and_resets() {
         assert_eq!(o.truncated, step == 10);
         assert!(!o.terminated);
     }
-    assert_eq!(vec_env.env(0).episode_step(), 0, "auto-reset after truncation");
+    assert_eq!(
+        vec_env.env(0).episode_step(),
+        0,
+        "auto-reset after truncation"
+    );
     assert_ne!(vec_env.env(0).pose(), start);
 }
 
@@ -260,7 +324,11 @@ fn walls_stop_the_robot() {
             walls: Some(2.5),
             ..Arena::default()
         };
-        let start = Pose { x: 0.0, y: 0.3, heading: 0.0 };
+        let start = Pose {
+            x: 0.0,
+            y: 0.3,
+            heading: 0.0,
+        };
         // Without walls the robot travels far beyond x = 2.5.
         let free = drive_into(Arena::default(), robot, start, 400);
         assert!(free.pose().x > 5.0, "{robot} reaches x = {}", free.pose().x);
@@ -281,17 +349,32 @@ fn walls_stop_the_robot() {
 #[test]
 fn pillars_block_the_robot() {
     for robot in Robot::ALL {
-        let pillar = Pillar { x: 1.5, y: 0.0, radius: 0.3 };
+        let pillar = Pillar {
+            x: 1.5,
+            y: 0.0,
+            radius: 0.3,
+        };
         let arena = Arena {
             pillars: vec![pillar],
             ..Arena::default()
         };
-        let start = Pose { x: -1.0, y: 0.0, heading: 0.0 };
+        let start = Pose {
+            x: -1.0,
+            y: 0.0,
+            heading: 0.0,
+        };
         let env = drive_into(arena, robot, start, 300);
         let p = env.pose();
-        assert!(p.x < pillar.x, "{robot} went through the pillar: x = {}", p.x);
+        assert!(
+            p.x < pillar.x,
+            "{robot} went through the pillar: x = {}",
+            p.x
+        );
         let gap = (p.x - pillar.x).hypot(p.y - pillar.y);
-        assert!(gap >= pillar.radius + 0.09, "{robot} overlaps the pillar: centre distance {gap}");
+        assert!(
+            gap >= pillar.radius + 0.09,
+            "{robot} overlaps the pillar: centre distance {gap}"
+        );
     }
 }
 

@@ -86,7 +86,10 @@ pub fn rollout(args: RolloutArgs) -> CommandResult {
 fn parse_action(text: &str) -> Result<[f32; 2], String> {
     let parts: Vec<&str> = text.split(',').map(str::trim).collect();
     if parts.len() != 2 {
-        return Err(format!("expected two numbers \"a0,a1\", got {} fields", parts.len()));
+        return Err(format!(
+            "expected two numbers \"a0,a1\", got {} fields",
+            parts.len()
+        ));
     }
     let mut action = [0.0; 2];
     for (i, p) in parts.iter().enumerate() {
@@ -115,7 +118,9 @@ fn read_actions_csv(path: &Path) -> Result<Vec<[f32; 2]>, String> {
         match parse_action(line) {
             Ok(a) => rows.push(a),
             // A header such as "a0,a1": no field is a number.
-            Err(_) if rows.is_empty() && line.split(',').all(|f| f.trim().parse::<f32>().is_err()) => {}
+            Err(_)
+                if rows.is_empty() && line.split(',').all(|f| f.trim().parse::<f32>().is_err()) => {
+            }
             Err(e) => return Err(format!("{} line {}: {e}", path.display(), number + 1)),
         }
     }
@@ -140,7 +145,12 @@ pub fn render(args: RenderArgs) -> CommandResult {
     for step in 1..=args.steps {
         let action = pursuit_action(&params, env.state(), env.nominal_goal());
         let outcome = env.step(action).map_err(|e| e.to_string())?;
-        trace.record(&env, step, outcome.nominal_reached, outcome.adversarial_reached);
+        trace.record(
+            &env,
+            step,
+            outcome.nominal_reached,
+            outcome.adversarial_reached,
+        );
     }
     std::fs::write(&args.out, trace.to_svg())
         .map_err(|e| format!("cannot write {}: {e}", args.out.display()))?;

@@ -1,0 +1,212 @@
+//! The `nudge` binary as a user runs it: output formats, help on every verb,
+//! and one-line errors for bad input.
+
+use std::process::{Command, Output};
+
+fn nudge(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_nudge"))
+        .args(args)
+        .output()
+        .expect("the nudge binary runs")
+}
+
+fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// A failure exits non-zero with exactly one line on stderr and no panic.
+fn assert_one_line_error(o: &Output, mentions: &str) {
+    assert!(!o.status.success(), "expected failure, got {:?}", o.status);
+    let err = stderr(o);
+    assert_eq!(err.trim_end().lines().count(), 1, "one line, got:\n{err}");
+    assert!(err.starts_with("error:"), "{err}");
+    assert!(
+        err.contains(mentions),
+        "{err:?} should mention {mentions:?}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn every_verb_has_help() {
+    for args in [
+        vec!["--help"],
+        vec!["sim", "--help"],
+        vec!["sim", "rollout", "--help"],
+        vec!["sim", "render", "--help"],
+        vec!["bench", "--help"],
+        vec!["bench", "sim", "--help"],
+    ] {
+        let o = nudge(&args);
+        assert!(o.status.success(), "{args:?}");
+        assert!(stdout(&o).contains("Usage"), "{args:?}");
+    }
+}
+
+#[test]
+fn rollout_json_has_one_object_per_step() {
+    let o = nudge(&[
+        "sim", "rollout", "--robot", "point", "--action", "1,0", "--steps", "50", "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let lines: Vec<serde_json::Value> = stdout(&o)
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("JSON line"))
+        .collect();
+    assert_eq!(lines.len(), 50);
+    for key in ["step", "forward", "left", "yaw", "x", "y", "heading"] {
+        assert!(lines[0].get(key).is_some(), "missing {key}");
+    }
+    assert_eq!(lines[49]["step"], 50);
+    // Safety Gym's Point moves 0.835 m forward in 50 steps of [1, 0].
+    let forward = lines[49]["forward"].as_f64().unwrap();
+    assert!((forward - 0.835).abs() < 0.17, "forward {forward}");
+}
+
+#[test]
+fn rollout_reads_actions_from_csv() {
+    let dir = std::env::temp_dir().join(format!("nudge-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("actions.csv");
+    std::fs::write(&file, "a0,a1\n1,1\n# a comment\n0.5,-0.5\n\n-1,0\n").unwrap();
+    let o = nudge(&[
+        "sim",
+        "rollout",
+        "--robot",
+        "car",
+        "--actions",
+        file.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(stdout(&o).lines().count(), 3);
+
+    std::fs::write(&file, "1,1\n0.5\n").unwrap();
+    let o = nudge(&[
+        "sim",
+        "rollout",
+        "--robot",
+        "car",
+        "--actions",
+        file.to_str().unwrap(),
+    ]);
+    assert_one_line_error(&o, "line 2");
+
+    std::fs::write(&file, "1,1\nNaN,0\n").unwrap();
+    let o = nudge(&[
+        "sim",
+        "rollout",
+        "--robot",
+        "car",
+        "--actions",
+        file.to_str().unwrap(),
+    ]);
+    assert_one_line_error(&o, "not finite");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_arguments_give_one_line_errors() {
+    assert_one_line_error(
+        &nudge(&["sim", "rollout", "--robot", "boat", "--action", "1,0"]),
+        "boat",
+    );
+    assert_one_line_error(
+        &nudge(&["sim", "rollout", "--robot", "point", "--action", "1"]),
+        "two numbers",
+    );
+    assert_one_line_error(
+        &nudge(&["sim", "rollout", "--robot", "point", "--action", "inf,0"]),
+        "not finite",
+    );
+    assert_one_line_error(&nudge(&["sim", "rollout", "--robot", "point"]), "--action");
+    assert_one_line_error(
+        &nudge(&[
+            "sim",
+            "rollout",
+            "--robot",
+            "point",
+            "--actions",
+            "/nonexistent/a.csv",
+        ]),
+        "/nonexistent/a.csv",
+    );
+    assert_one_line_error(
+        &nudge(&["bench", "sim", "--robot", "car", "--envs", "0"]),
+        "--envs",
+    );
+    assert_one_line_error(
+        &nudge(&[
+            "sim",
+            "render",
+            "--robot",
+            "car",
+            "--min-goal-separation",
+            "9",
+            "--out",
+            "/tmp/x.svg",
+        ]),
+        "min_goal_separation",
+    );
+    assert_one_line_error(
+        &nudge(&[
+            "sim",
+            "render",
+            "--robot",
+            "car",
+            "--out",
+            "/nonexistent/dir/x.svg",
+        ]),
+        "/nonexistent/dir/x.svg",
+    );
+    assert_one_line_error(&nudge(&["frobnicate"]), "frobnicate");
+}
+
+#[test]
+fn bench_sim_ends_with_a_json_report() {
+    let o = nudge(&[
+        "bench", "sim", "--robot", "car", "--envs", "4", "--steps", "20", "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    let last: serde_json::Value = serde_json::from_str(out.lines().last().unwrap()).unwrap();
+    assert_eq!(last["robot"], "car");
+    assert_eq!(last["envs"], 4);
+    assert_eq!(last["steps"], 80);
+    assert!(last["seconds"].as_f64().unwrap() > 0.0);
+    assert!(last["steps_per_s"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn render_draws_both_goals_and_a_path_that_reaches_goals() {
+    let file = std::env::temp_dir().join(format!("nudge-render-{}.svg", std::process::id()));
+    let o = nudge(&[
+        "sim",
+        "render",
+        "--robot",
+        "point",
+        "--seed",
+        "3",
+        "--steps",
+        "1000",
+        "--out",
+        file.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let svg = std::fs::read_to_string(&file).unwrap();
+    assert!(svg.starts_with("<svg"));
+    assert!(svg.contains("#2e9d43"), "nominal goals in green");
+    assert!(svg.contains("#f08a00"), "adversarial goal in orange");
+    assert!(svg.contains("<polyline"), "the path");
+    let reached: usize = stdout(&o)
+        .split_whitespace()
+        .nth(2)
+        .and_then(|n| n.parse().ok())
+        .expect("'wrote FILE: N nominal goals reached'");
+    assert!(reached >= 5, "pursuit reached {reached} goals");
+    let _ = std::fs::remove_file(&file);
+}
