@@ -107,7 +107,7 @@ fn loss(params: RobotParams, cases: &[Case]) -> f64 {
     r.iter()
         .map(|&x| {
             let x = x as f64;
-            x * x + 20.0 * (x - 0.7).max(0.0).powi(4)
+            x * x + 100.0 * (x - 0.8).max(0.0).powi(2)
         })
         .sum()
 }
@@ -172,6 +172,7 @@ impl Fit for CarParams {
             self.traction_bias as f64,
             self.pitch_coupling as f64,
             self.com_lateral as f64 * 10.0,
+            self.reverse_bias as f64,
         ]);
         v
     }
@@ -189,9 +190,10 @@ impl Fit for CarParams {
             axle_offset: (v[8] as f32).clamp(-0.3, 0.3),
             caster_offset: (v[9] as f32).clamp(-0.4, 0.4),
             caster_lateral: (v[10] as f32 / 10.0).clamp(-0.05, 0.05),
-            traction_bias: (v[11] as f32).clamp(-0.5, 0.5),
+            traction_bias: (v[11] as f32).clamp(-0.9, 0.9),
             pitch_coupling: (v[12] as f32).clamp(-2.0, 2.0),
             com_lateral: (v[13] as f32 / 10.0).clamp(-0.05, 0.05),
+            reverse_bias: (v[14] as f32).clamp(-0.5, 0.5),
             ..CarParams::default()
         }
     }

@@ -223,7 +223,10 @@ impl RobotBody {
                 c.traction_limit * (1.0 - c.traction_bias),
             ),
         ] {
-            let drive = (command / c.torque_saturation).clamp(-1.0, 1.0);
+            let mut drive = (command / c.torque_saturation).clamp(-1.0, 1.0);
+            if drive < 0.0 {
+                drive *= 1.0 + c.reverse_bias;
+            }
             let r = offset(c.axle_offset, across);
             let wheel_speed = point_velocity(linvel, r).dot(forward);
             let push =

@@ -145,17 +145,21 @@ impl Default for PointParams {
 /// Action 0 drives the right wheel, action 1 the left (Safety Gym's order:
 /// `[1, 0]` turns the car counter-clockwise). A wheel's longitudinal force is
 /// its motor force minus its rolling damping, limited by traction:
-/// `clamp(drive_force * u - wheel_damping * v_wheel, ±traction)` with
-/// `u = clamp(a / torque_saturation, -1, 1)`. The wheels do not slip
-/// sideways (the axle's lateral velocity is removed every substep). The
-/// caster slides with dry and viscous friction; the wheels' reaction torque
-/// pitches the chassis, so driving forward loads the rear caster (more
-/// friction, slower turns) and reversing unloads it, which is why the car
-/// turns faster in reverse in the reference rollouts. Two small asymmetries
-/// of the MuJoCo model (the right wheel grips a little better; the caster
-/// sits a little off the centre line) reproduce its slow drift when driving
-/// straight. Positions are in the body frame from the body origin, the
-/// point whose pose is reported (the chassis centre).
+/// `clamp(drive_force · u − wheel_damping · v_wheel, ±traction)` with
+/// `u = clamp(a / torque_saturation, −1, 1)` (times `1 + reverse_bias` when
+/// `u < 0`). The wheels do not slip sideways: the axle's lateral velocity
+/// is removed every substep. The caster slides with dry and viscous
+/// friction; its dry friction scales with a load that shifts with the
+/// wheels' mean push (`pitch_coupling`, the chassis pitching on its axle).
+///
+/// What the fitted constants say about the MuJoCo car: the caster's
+/// friction dominates (it sets both the top speed and the slow one-wheel
+/// turns, 0.23 m radius); the motors push about 12 % harder backwards, which
+/// is why the car turns faster in reverse; and three small asymmetries (the
+/// wheels' traction, the mass and the caster a few millimetres off the
+/// centre line) reproduce how it yaws when driving straight: a little left
+/// while speeding up, then slowly right. Positions are in the body frame
+/// from the body origin, the point whose pose is reported.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CarParams {
     /// Half the chassis length along the heading (m).
@@ -187,12 +191,14 @@ pub struct CarParams {
     pub traction_limit: f32,
     /// Relative traction advantage of the right wheel over the left.
     pub traction_bias: f32,
+    /// Relative extra motor force when a wheel drives backwards.
+    pub reverse_bias: f32,
     /// Dry friction of the caster at rest load (N).
     pub caster_friction: f32,
     /// Viscous drag of the caster (N per m/s).
     pub caster_drag: f32,
-    /// Change of the caster's load per unit of mean wheel force, relative to
-    /// the traction limit (0: no pitching).
+    /// Relative change of the caster's load per unit of mean wheel force
+    /// over the traction limit (0: no pitching).
     pub pitch_coupling: f32,
     /// Viscous yaw friction of the chassis (N m per rad/s).
     pub yaw_drag: f32,
@@ -206,21 +212,22 @@ impl Default for CarParams {
             half_length: 0.12,
             half_width: 0.1,
             mass: 1.0,
-            inertia: 0.004679738,
+            inertia: 0.007827,
             wheel_track: 0.2,
-            axle_offset: -0.03513782,
-            caster_offset: -0.16260536,
-            caster_lateral: -0.00019507397,
-            com_lateral: 0.005,
-            torque_saturation: 0.013420267,
-            drive_force: 9.921905,
-            wheel_damping: 3.019737,
-            traction_limit: 14.289338,
-            traction_bias: 0.36224988,
-            caster_friction: 9.141831,
-            caster_drag: 0.5282555,
-            pitch_coupling: 0.0934285,
-            yaw_drag: 0.10424573,
+            axle_offset: -0.02775,
+            caster_offset: -0.1578,
+            caster_lateral: -0.0002005,
+            com_lateral: 0.004948,
+            torque_saturation: 0.01392,
+            drive_force: 10.87,
+            wheel_damping: 0.3701,
+            traction_limit: 14.12,
+            traction_bias: -0.1553,
+            reverse_bias: 0.1156,
+            caster_friction: 10.74,
+            caster_drag: 6.189,
+            pitch_coupling: -0.1115,
+            yaw_drag: 0.07749,
             substeps: 2,
         }
     }
