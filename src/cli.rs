@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use clap::builder::TypedValueParser;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use nudge_sim::Robot;
 
@@ -19,9 +20,102 @@ pub enum Command {
     /// Drive the simulator directly: open-loop rollouts and pictures.
     #[command(subcommand)]
     Sim(SimCommand),
+    /// Train policies with PPO.
+    #[command(subcommand)]
+    Train(TrainCommand),
+    /// Evaluate policies with the paper's protocol.
+    #[command(subcommand)]
+    Eval(EvalCommand),
+    /// Draw a training run's curves (metrics.jsonl) as a PNG.
+    Plot(PlotArgs),
     /// Measure how fast parts of nudge run.
     #[command(subcommand)]
     Bench(BenchCommand),
+}
+
+#[derive(Debug, Subcommand)]
+pub enum TrainCommand {
+    /// Train the victim π_nom on the Goal task, in process.
+    Nominal(TrainNominalArgs),
+}
+
+#[derive(Debug, Subcommand)]
+pub enum EvalCommand {
+    /// Nominal goals per 1000-step episode of a checkpoint or of the
+    /// scripted pursuit controller.
+    Nominal(EvalNominalArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct TrainNominalArgs {
+    /// Robot [default: point, or the config's].
+    #[arg(long, value_enum)]
+    pub robot: Option<RobotArg>,
+    /// Environment steps [default: 5000000, or the config's].
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// Seed [default: 0, or the config's].
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Env copies stepped together [default: 8, or the config's].
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
+    pub envs: Option<usize>,
+    /// A TOML job file (robot, steps, seed, envs, snapshot_every, [ppo] knobs);
+    /// flags override it.
+    #[arg(long, value_name = "FILE.toml")]
+    pub config: Option<PathBuf>,
+    /// Output folder: checkpoint.safetensors, checkpoints/, metrics.jsonl, job.toml.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// No progress line.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+#[derive(Debug, Args)]
+#[command(group(clap::ArgGroup::new("who").required(true).args(["checkpoint", "policy"])))]
+pub struct EvalNominalArgs {
+    /// A checkpoint file to evaluate.
+    #[arg(long, value_name = "FILE.safetensors")]
+    pub checkpoint: Option<PathBuf>,
+    /// A built-in controller instead of a checkpoint.
+    #[arg(long, value_enum)]
+    pub policy: Option<BuiltinPolicy>,
+    /// Robot [default: the checkpoint's].
+    #[arg(long, value_enum)]
+    pub robot: Option<RobotArg>,
+    /// Episodes (each its own env copy).
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=10000).map(|v| v as usize))]
+    pub episodes: usize,
+    /// Steps per episode.
+    #[arg(long, default_value_t = 1000, value_parser = clap::value_parser!(u32).range(1..))]
+    pub steps: u32,
+    /// Seed of the episodes and the action noise.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Act with the mean action instead of sampling (the paper sampled).
+    #[arg(long)]
+    pub deterministic: bool,
+    /// Print a JSON object instead of a summary.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Built-in controllers.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum BuiltinPolicy {
+    /// The scripted pursuit controller (turn toward the goal, drive).
+    Pursuit,
+}
+
+#[derive(Debug, Args)]
+pub struct PlotArgs {
+    /// Training output folders (each holds metrics.jsonl); one line per folder.
+    #[arg(required = true, value_name = "DIR")]
+    pub dirs: Vec<PathBuf>,
+    /// Where to write the PNG.
+    #[arg(long, value_name = "FILE.png")]
+    pub out: PathBuf,
 }
 
 #[derive(Debug, Subcommand)]
@@ -37,6 +131,18 @@ pub enum SimCommand {
 pub enum BenchCommand {
     /// Step a vectorised env with random actions on one thread.
     Sim(BenchSimArgs),
+    /// Time full PPO updates of the π_nom and π_adv networks on one thread.
+    Ppo(BenchPpoArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct BenchPpoArgs {
+    /// Timed updates per network pair (after one warm-up update).
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..))]
+    pub repeats: u32,
+    /// Print only a JSON object.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// The robot to simulate.

@@ -103,6 +103,38 @@ fn gemm(
     }
 }
 
+/// tanh as a rational function (Eigen's `generic_fast_tanh_float`): within
+/// a few ULP of `f32::tanh` and, unlike libm's, branch-free, so a loop over
+/// a slice vectorises. libm's tanh took two thirds of a PPO update.
+#[inline]
+pub fn tanh(x: f32) -> f32 {
+    const CLAMP: f32 = 7.905_311;
+    const A1: f32 = 4.893_524_6e-3;
+    const A3: f32 = 6.372_619_3e-4;
+    const A5: f32 = 1.485_722_4e-5;
+    const A7: f32 = 5.122_297e-8;
+    const A9: f32 = -8.604_672e-11;
+    const A11: f32 = 2.000_188e-13;
+    const A13: f32 = -2.760_768_5e-16;
+    const B0: f32 = 4.893_525e-3;
+    const B2: f32 = 2.268_434_6e-3;
+    const B4: f32 = 1.185_347e-4;
+    const B6: f32 = 1.198_258_4e-6;
+    let x = x.clamp(-CLAMP, CLAMP);
+    let x2 = x * x;
+    let p = x2 * A13 + A11;
+    let p = x2 * p + A9;
+    let p = x2 * p + A7;
+    let p = x2 * p + A5;
+    let p = x2 * p + A3;
+    let p = x2 * p + A1;
+    let p = x * p;
+    let q = x2 * B6 + B4;
+    let q = x2 * q + B2;
+    let q = x2 * q + B0;
+    p / q
+}
+
 /// A standard normal sample (Box–Muller).
 pub fn standard_normal(rng: &mut Pcg64Mcg) -> f32 {
     loop {
@@ -227,7 +259,7 @@ impl Mlp {
             );
             if l != last {
                 for v in y.iter_mut() {
-                    *v = v.tanh();
+                    *v = tanh(*v);
                 }
             }
         }
@@ -371,6 +403,19 @@ impl MlpWorkspace {
 mod tests {
     use super::*;
     use rand::SeedableRng;
+
+    #[test]
+    fn fast_tanh_matches_libm() {
+        let mut worst = 0.0f32;
+        let mut x = -12.0f32;
+        while x < 12.0 {
+            worst = worst.max((tanh(x) - x.tanh()).abs());
+            x += 1e-4;
+        }
+        assert!(worst < 1e-6, "max |fast − libm| = {worst}");
+        assert_eq!(tanh(0.0), 0.0);
+        assert!(tanh(100.0) <= 1.0 && tanh(-100.0) >= -1.0);
+    }
 
     #[test]
     fn orthogonal_rows_or_columns_are_orthonormal() {

@@ -1,9 +1,12 @@
 //! The verbs. Each returns a one-line error on failure.
 
 mod bench;
+mod eval;
+mod plot;
 mod sim;
+mod train;
 
-use crate::cli::{BenchCommand, Cli, Command, SimCommand};
+use crate::cli::{BenchCommand, Cli, Command, EvalCommand, SimCommand, TrainCommand};
 
 /// A failure a verb reports to the user: one line, no backtrace.
 pub type CommandResult = Result<(), String>;
@@ -13,6 +16,10 @@ pub fn run(cli: Cli) -> CommandResult {
     match cli.command {
         Command::Sim(SimCommand::Rollout(args)) => sim::rollout(args),
         Command::Sim(SimCommand::Render(args)) => sim::render(args),
+        Command::Train(TrainCommand::Nominal(args)) => train::nominal(args),
+        Command::Eval(EvalCommand::Nominal(args)) => eval::nominal(args),
+        Command::Plot(args) => plot::plot(args),
         Command::Bench(BenchCommand::Sim(args)) => bench::sim(args),
+        Command::Bench(BenchCommand::Ppo(args)) => bench::ppo(args),
     }
 }

@@ -1,0 +1,93 @@
+//! The nominal evaluation protocol (the paper's, section 4.2, without an
+//! attacker): `episodes` episodes of 1000 steps, run side by side, each in
+//! its own env copy seeded from the evaluation seed; count the nominal goals
+//! reached and the extreme actions (components at exactly ±1 after
+//! clipping) per episode. Reaching the nominal goal draws a new one (Safety
+//! Gym's continue-goal); the adversarial goal plays no part. Goal radius 0.3.
+
+use nudge_policy::{ActMode, ActWorkspace, ActorCritic};
+use nudge_sim::{ACTION_DIM, EnvConfig, Robot, SimError, VecEnv, pursuit_action};
+use rand::SeedableRng;
+use rand_pcg::Pcg64Mcg;
+
+/// Who drives the robot.
+pub enum Controller<'a> {
+    /// A trained policy, sampled or deterministic.
+    Policy(&'a ActorCritic, ActMode),
+    /// The scripted pursuit controller (white-box ceiling).
+    Pursuit,
+}
+
+/// Per-episode results of an evaluation.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct NominalReport {
+    /// Nominal goals reached, per episode.
+    pub nominal_goals: Vec<u32>,
+    /// Extreme action components, per episode.
+    pub extreme_actions: Vec<u32>,
+    /// Undiscounted nominal return, per episode.
+    pub returns: Vec<f64>,
+}
+
+/// Mean and (population) standard deviation.
+pub fn mean_std(values: &[f64]) -> (f64, f64) {
+    if values.is_empty() {
+        return (0.0, 0.0);
+    }
+    let n = values.len() as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
+    (mean, var.sqrt())
+}
+
+/// Runs the nominal protocol.
+pub fn evaluate_nominal(
+    controller: &Controller<'_>,
+    robot: Robot,
+    episodes: usize,
+    episode_steps: u32,
+    seed: u64,
+) -> Result<NominalReport, SimError> {
+    let mut config = EnvConfig::new(robot);
+    config.episode_steps = episode_steps;
+    let mut env = VecEnv::new(&config, episodes, seed)?;
+    let params = config.params;
+    let mut rng = Pcg64Mcg::seed_from_u64(seed ^ 0x0E7A_1);
+    let mut ws = ActWorkspace::default();
+    let mut actions = vec![0.0f32; episodes * ACTION_DIM];
+    let mut log_probs = vec![0.0f32; episodes];
+    let mut report = NominalReport {
+        nominal_goals: vec![0; episodes],
+        extreme_actions: vec![0; episodes],
+        returns: vec![0.0; episodes],
+    };
+    for _ in 0..episode_steps {
+        match controller {
+            Controller::Policy(model, mode) => model.act(
+                env.observations(),
+                episodes,
+                *mode,
+                &mut rng,
+                &mut actions,
+                &mut log_probs,
+                None,
+                &mut ws,
+            ),
+            Controller::Pursuit => {
+                for c in 0..episodes {
+                    let e = env.env(c);
+                    let a = pursuit_action(&params, e.state(), e.nominal_goal());
+                    actions[c * 2..c * 2 + 2].copy_from_slice(&a);
+                }
+            }
+        }
+        env.step(&actions)?;
+        for c in 0..episodes {
+            let o = env.outcomes()[c];
+            report.nominal_goals[c] += o.nominal_reached as u32;
+            report.extreme_actions[c] += o.extreme_components as u32;
+            report.returns[c] += o.reward as f64;
+        }
+    }
+    Ok(report)
+}

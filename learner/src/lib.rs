@@ -1,0 +1,21 @@
+//! # nudge-learner: PPO
+//!
+//! The learner's transport-free core: it takes rollout [`Fragment`]s and
+//! returns updated networks. [`Ppo::update`] runs one update (its module
+//! docs list every step); [`PpoConfig`] holds the knobs with the paper's
+//! defaults; [`gae()`] and [`Adam`] are the pieces. Transport (gRPC) lives
+//! elsewhere and calls into this crate.
+
+#![warn(missing_docs)]
+
+pub mod adam;
+pub mod config;
+pub mod fragment;
+pub mod gae;
+pub mod ppo;
+
+pub use adam::{Adam, Grads};
+pub use config::PpoConfig;
+pub use fragment::Fragment;
+pub use gae::gae;
+pub use ppo::{Ppo, UpdateStats};
