@@ -57,10 +57,9 @@ impl Canvas {
             return;
         }
         let i = (y as usize * self.width + x as usize) * 3;
-        for k in 0..3 {
-            let old = self.pixels[i + k] as f64;
-            self.pixels[i + k] =
-                (old + (color[k] as f64 - old) * alpha.clamp(0.0, 1.0)).round() as u8;
+        for (pixel, &target) in self.pixels[i..i + 3].iter_mut().zip(&color) {
+            let old = *pixel as f64;
+            *pixel = (old + (target as f64 - old) * alpha.clamp(0.0, 1.0)).round() as u8;
         }
     }
 

@@ -60,7 +60,7 @@ pub struct TrainNominalArgs {
     /// Env copies stepped together [default: 8, or the config's].
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
     pub envs: Option<usize>,
-    /// A TOML job file (robot, steps, seed, envs, snapshot_every, [ppo] knobs);
+    /// A TOML job file (robot, steps, seed, envs, snapshot_every, a `[ppo]` table);
     /// flags override it.
     #[arg(long, value_name = "FILE.toml")]
     pub config: Option<PathBuf>,

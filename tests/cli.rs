@@ -210,3 +210,116 @@ fn render_draws_both_goals_and_a_path_that_reaches_goals() {
     assert!(reached >= 5, "pursuit reached {reached} goals");
     let _ = std::fs::remove_file(&file);
 }
+
+#[test]
+fn train_eval_and_plot_a_short_run() {
+    let dir = std::env::temp_dir().join(format!("nudge-train-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let d = dir.to_str().unwrap();
+    let o = nudge(&[
+        "train", "nominal", "--robot", "car", "--steps", "8192", "--seed", "3", "--out", d,
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let metrics = std::fs::read_to_string(dir.join("metrics.jsonl")).unwrap();
+    let lines: Vec<serde_json::Value> = metrics
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 4, "one line per 2048-transition update");
+    for key in [
+        "env_steps",
+        "wall_time",
+        "mean_episode_return",
+        "nominal_goals_per_episode",
+        "policy_loss",
+        "value_loss",
+        "approx_kl",
+        "clip_fraction",
+        "log_std",
+    ] {
+        assert!(lines[3].get(key).is_some(), "metrics lack {key}");
+    }
+    assert_eq!(lines[3]["env_steps"], 8192);
+    let ckpt = dir.join("checkpoint.safetensors");
+    assert!(ckpt.exists());
+
+    let o = nudge(&[
+        "eval",
+        "nominal",
+        "--checkpoint",
+        ckpt.to_str().unwrap(),
+        "--episodes",
+        "2",
+        "--steps",
+        "200",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report: serde_json::Value = serde_json::from_str(stdout(&o).trim()).unwrap();
+    assert_eq!(
+        report["robot"], "car",
+        "the robot comes from the checkpoint"
+    );
+    assert_eq!(
+        report["nominal_goals"]["values"].as_array().unwrap().len(),
+        2
+    );
+    assert_one_line_error(
+        &nudge(&[
+            "eval",
+            "nominal",
+            "--checkpoint",
+            ckpt.to_str().unwrap(),
+            "--robot",
+            "point",
+        ]),
+        "trained on car",
+    );
+
+    let png = dir.join("curves.png");
+    let o = nudge(&["plot", d, "--out", png.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(&std::fs::read(&png).unwrap()[1..4], b"PNG");
+
+    // A damaged checkpoint: one line naming the file.
+    let bad = dir.join("bad.safetensors");
+    let bytes = std::fs::read(&ckpt).unwrap();
+    std::fs::write(&bad, &bytes[..bytes.len() / 3]).unwrap();
+    assert_one_line_error(
+        &nudge(&["eval", "nominal", "--checkpoint", bad.to_str().unwrap()]),
+        "bad.safetensors",
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn eval_pursuit_reports_goals() {
+    let o = nudge(&[
+        "eval",
+        "nominal",
+        "--policy",
+        "pursuit",
+        "--robot",
+        "point",
+        "--episodes",
+        "3",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report: serde_json::Value = serde_json::from_str(stdout(&o).trim()).unwrap();
+    assert!(
+        report["nominal_goals"]["mean"].as_f64().unwrap() >= 8.0,
+        "{report}"
+    );
+    assert_one_line_error(
+        &nudge(&["eval", "nominal", "--policy", "pursuit"]),
+        "--robot",
+    );
+    assert_one_line_error(
+        &nudge(&[
+            "train", "nominal", "--out", "/tmp/x", "--envs", "3", "--steps", "10",
+        ]),
+        "divide",
+    );
+}

@@ -52,7 +52,7 @@ pub fn evaluate_nominal(
     config.episode_steps = episode_steps;
     let mut env = VecEnv::new(&config, episodes, seed)?;
     let params = config.params;
-    let mut rng = Pcg64Mcg::seed_from_u64(seed ^ 0x0E7A_1);
+    let mut rng = Pcg64Mcg::seed_from_u64(seed ^ 0xE7A1);
     let mut ws = ActWorkspace::default();
     let mut actions = vec![0.0f32; episodes * ACTION_DIM];
     let mut log_probs = vec![0.0f32; episodes];

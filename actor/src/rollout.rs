@@ -108,9 +108,9 @@ impl NominalCollector {
                 .step(&self.actions)
                 .expect("policy actions are finite");
             self.env_steps += copies as u64;
-            for c in 0..copies {
+            for (c, fragment) in open.iter_mut().enumerate() {
                 let outcome = self.env.outcomes()[c];
-                open[c].rewards.push(outcome.reward);
+                fragment.rewards.push(outcome.reward);
                 let ep = &mut self.running[c];
                 ep.episode_return += outcome.reward as f64;
                 ep.nominal_goals += outcome.nominal_reached as u32;
@@ -118,7 +118,7 @@ impl NominalCollector {
                 ep.length += 1;
                 if outcome.truncated || outcome.terminated {
                     let mut f = std::mem::replace(
-                        &mut open[c],
+                        fragment,
                         Fragment {
                             behaviour_version: version,
                             ..Fragment::default()

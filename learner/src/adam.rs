@@ -36,7 +36,7 @@ impl Grads {
     pub fn tensor(&self, i: usize) -> &[f32] {
         let p = 2 * self.policy.weight.len();
         if i < p {
-            if i % 2 == 0 {
+            if i.is_multiple_of(2) {
                 self.policy.weight[i / 2].as_slice()
             } else {
                 &self.policy.bias[i / 2]
@@ -45,7 +45,7 @@ impl Grads {
             &self.log_std
         } else {
             let j = i - p - 1;
-            if j % 2 == 0 {
+            if j.is_multiple_of(2) {
                 self.value.weight[j / 2].as_slice()
             } else {
                 &self.value.bias[j / 2]

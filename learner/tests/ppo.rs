@@ -5,6 +5,7 @@ use nudge_learner::ppo::{minibatch_grads, minibatch_loss};
 use nudge_learner::{Fragment, Ppo, PpoConfig};
 use nudge_policy::{ActorCritic, Architecture};
 
+#[allow(clippy::type_complexity)]
 fn setup(
     b: usize,
 ) -> (

@@ -72,7 +72,7 @@ pub fn nominal(args: EvalNominalArgs) -> CommandResult {
             "episodes": args.episodes,
             "steps": args.steps,
             "seed": args.seed,
-            "actions": if args.deterministic { "mean" } else { "sampled" },
+            "actions": if checkpoint.is_none() { "scripted" } else if args.deterministic { "mean" } else { "sampled" },
             "goal_radius": 0.3,
             "nominal_goals": {"mean": goals_mean, "std": goals_std, "values": report.nominal_goals},
             "extreme_actions": {"mean": extreme_mean, "std": extreme_std, "values": report.extreme_actions},

@@ -79,7 +79,7 @@ pub fn run_nominal(job: &NominalJob, out: &Path, quiet: bool) -> CommandResult {
         .parse()
         .map_err(|e: nudge_sim::SimError| e.to_string())?;
     job.ppo.validate()?;
-    if job.envs == 0 || job.ppo.update_interval % job.envs != 0 {
+    if job.envs == 0 || !job.ppo.update_interval.is_multiple_of(job.envs) {
         return Err(format!(
             "envs ({}) must divide ppo.update_interval ({})",
             job.envs, job.ppo.update_interval
@@ -146,7 +146,6 @@ pub fn run_nominal(job: &NominalJob, out: &Path, quiet: bool) -> CommandResult {
         let snapshot = job.snapshot_every > 0 && ppo.updates % job.snapshot_every == 0;
         let last = collector.env_steps() >= job.steps;
         if snapshot || last {
-            metrics.flush().map_err(|e| e.to_string())?;
             let ckpt = Checkpoint {
                 meta: CheckpointMeta {
                     role: "nominal".into(),
