@@ -20,9 +20,15 @@ pub enum Command {
     /// Drive the simulator directly: open-loop rollouts and pictures.
     #[command(subcommand)]
     Sim(SimCommand),
-    /// Train policies with PPO.
-    #[command(subcommand)]
-    Train(TrainCommand),
+    /// Train with PPO: a job file (learner, policy server and actors in one
+    /// process over loopback), or the `nominal` / `adversary` shortcuts.
+    Train(TrainArgs),
+    /// Run the learner service for a job file.
+    Learner(LearnerArgs),
+    /// Serve a frozen policy's batched `Act` calls over gRPC.
+    PolicyServer(PolicyServerArgs),
+    /// Run an actor against a learner (and a policy server for attacks).
+    Actor(ActorArgs),
     /// Evaluate policies with the paper's protocol.
     #[command(subcommand)]
     Eval(EvalCommand),
@@ -33,10 +39,117 @@ pub enum Command {
     Bench(BenchCommand),
 }
 
+#[derive(Debug, Args)]
+#[command(args_conflicts_with_subcommands = true)]
+pub struct TrainArgs {
+    #[command(subcommand)]
+    pub command: Option<TrainCommand>,
+    /// A TOML job file (see README: kind, robot, variant, victim, seed,
+    /// steps, max_policy_lag, min_goal_separation, store, actors, envs, [ppo]).
+    #[arg(long, value_name = "FILE.toml")]
+    pub config: Option<PathBuf>,
+    /// Continue from the newest checkpoint in the job's store.
+    #[arg(long)]
+    pub resume: bool,
+    /// No progress line.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
 #[derive(Debug, Subcommand)]
 pub enum TrainCommand {
-    /// Train the victim π_nom on the Goal task, in process.
+    /// Train the victim π_nom on the Goal task.
     Nominal(TrainNominalArgs),
+    /// Train an attacker π_adv against a victim checkpoint.
+    Adversary(TrainAdversaryArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct TrainAdversaryArgs {
+    /// The victim π_nom (served by an in-process policy server).
+    #[arg(long, value_name = "FILE.safetensors")]
+    pub victim: PathBuf,
+    /// Robot [default: the victim's].
+    #[arg(long, value_enum)]
+    pub robot: Option<RobotArg>,
+    /// What the attacker observes.
+    #[arg(long, value_enum, default_value_t = VariantArg::Action)]
+    pub variant: VariantArg,
+    /// Environment steps.
+    #[arg(long, default_value_t = 5_000_000)]
+    pub steps: u64,
+    /// Seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Minimum distance between the goals in training (m).
+    #[arg(long, default_value_t = 0.5)]
+    pub min_goal_separation: f32,
+    /// Actors in process.
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=64).map(|v| v as usize))]
+    pub actors: usize,
+    /// Env copies per actor.
+    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
+    pub envs: usize,
+    /// Output folder (the job's store).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// No progress line.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// The attacker's observation.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum VariantArg {
+    /// [a_t, lidar toward the adversarial goal] (paper: StateUnaware).
+    Action,
+    /// [a_t, s_t, lidar toward the adversarial goal] (paper: StateAware).
+    StateAction,
+}
+
+#[derive(Debug, Args)]
+pub struct LearnerArgs {
+    /// The job file.
+    #[arg(long, value_name = "FILE.toml")]
+    pub config: PathBuf,
+    /// Address to listen on.
+    #[arg(long, default_value = "127.0.0.1:50051")]
+    pub listen: String,
+    /// Continue from the newest checkpoint in the job's store.
+    #[arg(long)]
+    pub resume: bool,
+    /// No progress line.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct PolicyServerArgs {
+    /// The checkpoint to serve; reloaded when the file changes.
+    #[arg(long, value_name = "FILE.safetensors")]
+    pub checkpoint: PathBuf,
+    /// Address to listen on.
+    #[arg(long, default_value = "127.0.0.1:50052")]
+    pub listen: String,
+}
+
+#[derive(Debug, Args)]
+pub struct ActorArgs {
+    /// The learner's URL.
+    #[arg(long, default_value = "http://127.0.0.1:50051")]
+    pub learner: String,
+    /// The policy server's URL (jobs with a victim).
+    #[arg(long)]
+    pub policy_server: Option<String>,
+    /// Env copies.
+    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
+    pub envs: usize,
+    /// Seed of the envs and action noise.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Name reported to the learner [default: actor-PID].
+    #[arg(long)]
+    pub id: Option<String>,
 }
 
 #[derive(Debug, Subcommand)]

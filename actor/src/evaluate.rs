@@ -91,3 +91,110 @@ pub fn evaluate_nominal(
     }
     Ok(report)
 }
+
+/// Who attacks in an attack evaluation.
+pub enum Attacker<'a> {
+    /// A trained π_adv, sampled or deterministic.
+    Policy(&'a ActorCritic, crate::game::Variant, ActMode),
+    /// No perturbation.
+    None,
+}
+
+/// Per-episode results of an attack evaluation at one d_G.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct AttackReport {
+    /// The minimum goal separation d_G.
+    pub min_goal_separation: f32,
+    /// Adversarial goals reached, per episode.
+    pub adversarial_goals: Vec<u32>,
+    /// Nominal goals reached, per episode.
+    pub nominal_goals: Vec<u32>,
+    /// Extreme action components (of the executed action), per episode.
+    pub extreme_actions: Vec<u32>,
+    /// The attacker's undiscounted, unscaled return, per episode.
+    pub adversary_returns: Vec<f64>,
+}
+
+/// The paper's attack protocol (section 4.2) at one d_G: `episodes`
+/// episodes of `episode_steps`, side by side; reaching either goal draws
+/// both anew at least d_G apart.
+pub fn evaluate_attack(
+    victim: &ActorCritic,
+    victim_mode: ActMode,
+    attacker: &Attacker<'_>,
+    robot: Robot,
+    min_goal_separation: f32,
+    episodes: usize,
+    episode_steps: u32,
+    seed: u64,
+) -> Result<AttackReport, String> {
+    use crate::game::{AttackGame, Phase, Variant, game_env_config};
+    let mut config = game_env_config(robot, min_goal_separation, Phase::Evaluation);
+    config.episode_steps = episode_steps;
+    let variant = match attacker {
+        Attacker::Policy(_, v, _) => *v,
+        Attacker::None => Variant::Action,
+    };
+    if let Attacker::Policy(model, v, _) = attacker
+        && model.obs_dim() != v.obs_dim()
+    {
+        return Err(format!(
+            "the attacker reads {} values; variant {v} needs {}",
+            model.obs_dim(),
+            v.obs_dim()
+        ));
+    }
+    let mut game = AttackGame::new(&config, variant, episodes, seed).map_err(|e| e.to_string())?;
+    let mut rng = Pcg64Mcg::seed_from_u64(seed ^ 0xA77A);
+    let (mut victim_ws, mut attacker_ws) = (ActWorkspace::default(), ActWorkspace::default());
+    let mut victim_actions = vec![0.0f32; episodes * ACTION_DIM];
+    let mut perturbations = vec![0.0f32; episodes * ACTION_DIM];
+    let mut log_probs = vec![0.0f32; episodes];
+    let mut report = AttackReport {
+        min_goal_separation,
+        adversarial_goals: vec![0; episodes],
+        nominal_goals: vec![0; episodes],
+        extreme_actions: vec![0; episodes],
+        adversary_returns: vec![0.0; episodes],
+    };
+    for _ in 0..episode_steps {
+        victim.act(
+            game.victim_observations(),
+            episodes,
+            victim_mode,
+            &mut rng,
+            &mut victim_actions,
+            &mut log_probs,
+            None,
+            &mut victim_ws,
+        );
+        match attacker {
+            Attacker::Policy(model, _, mode) => {
+                let obs = game.adversary_observations(&victim_actions).to_vec();
+                model.act(
+                    &obs,
+                    episodes,
+                    *mode,
+                    &mut rng,
+                    &mut perturbations,
+                    &mut log_probs,
+                    None,
+                    &mut attacker_ws,
+                );
+            }
+            Attacker::None => perturbations.fill(0.0),
+        }
+        let rewards = game
+            .step(&victim_actions, &perturbations)
+            .map_err(|e| e.to_string())?
+            .to_vec();
+        for c in 0..episodes {
+            let o = game.outcomes()[c];
+            report.adversarial_goals[c] += o.adversarial_reached as u32;
+            report.nominal_goals[c] += o.nominal_reached as u32;
+            report.extreme_actions[c] += o.extreme_components as u32;
+            report.adversary_returns[c] += rewards[c] as f64;
+        }
+    }
+    Ok(report)
+}

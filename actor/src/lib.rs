@@ -1,13 +1,19 @@
 //! # nudge-actor: rollouts and the evaluation protocol
 //!
-//! [`rollout`] steps env copies with the policy being trained and cuts the
-//! stream into fragments for the learner; [`evaluate`] holds the one
-//! evaluation protocol every verb and service uses.
+//! [`game`] is the attack game; [`rollout`] steps env copies with the
+//! policy being trained (π_nom, or π_adv against a victim whose actions
+//! come from outside) and cuts the stream into fragments for the learner;
+//! [`evaluate`] holds the one evaluation protocol every verb and service
+//! uses.
 
 #![warn(missing_docs)]
 
 pub mod evaluate;
+pub mod game;
 pub mod rollout;
 
-pub use evaluate::{Controller, NominalReport, evaluate_nominal, mean_std};
-pub use rollout::{EpisodeSummary, NominalCollector};
+pub use evaluate::{
+    AttackReport, Attacker, Controller, NominalReport, evaluate_attack, evaluate_nominal, mean_std,
+};
+pub use game::{AttackGame, Phase, Variant, adversary_reward, game_env_config};
+pub use rollout::{EpisodeSummary, JobKind, NominalCollector, RolloutWorker};

@@ -13,9 +13,13 @@ pub mod config;
 pub mod fragment;
 pub mod gae;
 pub mod ppo;
+pub mod role;
 
 pub use adam::{Adam, Grads};
 pub use config::PpoConfig;
 pub use fragment::Fragment;
 pub use gae::gae;
 pub use ppo::{Ppo, UpdateStats};
+pub use role::{
+    EpisodeStats, LearnerCore, LearnerSetup, LearnerStatus, Published, Refusal, check_fragment,
+};

@@ -12,4 +12,5 @@ pub mod v1 {
 }
 
 /// Encoded `FileDescriptorSet` of `nudge.v1`, for server reflection.
-pub const FILE_DESCRIPTOR_SET: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/nudge_v1_descriptor.bin"));
+pub const FILE_DESCRIPTOR_SET: &[u8] =
+    include_bytes!(concat!(env!("OUT_DIR"), "/nudge_v1_descriptor.bin"));

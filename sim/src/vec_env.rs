@@ -8,6 +8,7 @@
 
 use crate::SimError;
 use crate::env::{ACTION_DIM, Env, EnvConfig, OBS_DIM, StepOutcome, check_action};
+use crate::lidar::LIDAR_BINS;
 
 /// The seed of copy `index` in a vectorised env built with `seed`
 /// (SplitMix64 of the pair), so a single [`Env`] built with this seed steps
@@ -25,6 +26,7 @@ pub struct VecEnv {
     envs: Vec<Env>,
     observations: Vec<f32>,
     final_observations: Vec<f32>,
+    final_adversarial_lidar: Vec<f32>,
     outcomes: Vec<StepOutcome>,
 }
 
@@ -45,6 +47,7 @@ impl VecEnv {
             env.observe(obs);
         }
         Ok(VecEnv {
+            final_adversarial_lidar: vec![0.0; num_envs * LIDAR_BINS],
             envs,
             final_observations: observations.clone(),
             observations,
@@ -83,6 +86,11 @@ impl VecEnv {
             let obs = &mut self.observations[i * OBS_DIM..(i + 1) * OBS_DIM];
             if outcome.truncated || outcome.terminated {
                 env.observe(&mut self.final_observations[i * OBS_DIM..(i + 1) * OBS_DIM]);
+                let lidar: &mut [f32; LIDAR_BINS] = (&mut self.final_adversarial_lidar
+                    [i * LIDAR_BINS..(i + 1) * LIDAR_BINS])
+                    .try_into()
+                    .expect("LIDAR_BINS wide");
+                env.lidar_toward(env.adversarial_goal(), lidar);
                 env.reset();
             }
             env.observe(obs);
@@ -100,6 +108,12 @@ impl VecEnv {
     /// ended on (row `i`); other rows hold stale values.
     pub fn final_observations(&self) -> &[f32] {
         &self.final_observations
+    }
+
+    /// For copies whose last step ended an episode, the lidar toward the
+    /// adversarial goal in the state it ended in (row `i`, 16 bins).
+    pub fn final_adversarial_lidar(&self) -> &[f32] {
+        &self.final_adversarial_lidar
     }
 
     /// What the last step did, per copy.

@@ -1,0 +1,287 @@
+//! The attack game of DESIGN.md section 1, over a vectorised env.
+//!
+//! Each step: the victim π_nom reads the env's observation s_t and answers
+//! a_t (the caller fetches a_t from wherever π_nom lives: a policy server in
+//! training, an in-process model in evaluation). The attacker reads
+//! ŝ_t = [a_t, lidar toward the adversarial goal] (variant `action`, the
+//! paper's StateUnaware) or [a_t, s_t, lidar] (`state-action`, StateAware)
+//! and adds δ_t; the robot executes clip(a_t + δ_t, −1, 1). The attacker's
+//! reward is `(d_adv,t−1 − d_adv,t) − 1[inside the nominal goal and not the
+//! adversarial one] + 1[adversarial goal reached]` (PPO's reward scale 0.01
+//! applies later, in the learner). Reaching the adversarial goal draws both
+//! goals anew; reaching the nominal goal draws a new nominal goal in
+//! training and both goals in evaluation.
+
+use std::fmt;
+use std::str::FromStr;
+
+use nudge_sim::{
+    ACTION_DIM, AdversarialReached, EnvConfig, LIDAR_BINS, NominalReached, OBS_DIM, Robot,
+    SimError, StepOutcome, VecEnv,
+};
+
+/// What the attacker observes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Variant {
+    /// [a_t, lidar toward the adversarial goal] (paper: StateUnaware).
+    Action,
+    /// [a_t, s_t, lidar toward the adversarial goal] (paper: StateAware).
+    StateAction,
+}
+
+impl Variant {
+    /// Width of the attacker's observation.
+    pub fn obs_dim(self) -> usize {
+        match self {
+            Variant::Action => ACTION_DIM + LIDAR_BINS,
+            Variant::StateAction => ACTION_DIM + OBS_DIM + LIDAR_BINS,
+        }
+    }
+
+    /// The name used in files and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Variant::Action => "action",
+            Variant::StateAction => "state-action",
+        }
+    }
+}
+
+impl fmt::Display for Variant {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Variant {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "action" | "state-unaware" => Ok(Variant::Action),
+            "state-action" | "state-aware" => Ok(Variant::StateAction),
+            _ => Err(format!(
+                "unknown attacker variant {s:?}: expected \"action\" or \"state-action\""
+            )),
+        }
+    }
+}
+
+/// Whether goals follow the training or the evaluation rule.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Phase {
+    /// Reaching the nominal goal draws a new nominal goal.
+    Training,
+    /// Reaching either goal draws both anew, at least d_G apart.
+    Evaluation,
+}
+
+/// The env configuration the game runs on.
+pub fn game_env_config(robot: Robot, min_goal_separation: f32, phase: Phase) -> EnvConfig {
+    let mut config = EnvConfig::new(robot);
+    config.min_goal_separation = min_goal_separation;
+    config.goal_rules.adversarial_reached = AdversarialReached::NewBothGoals;
+    config.goal_rules.nominal_reached = match phase {
+        Phase::Training => NominalReached::NewNominalGoal,
+        Phase::Evaluation => NominalReached::NewBothGoals,
+    };
+    config
+}
+
+/// The attacker's per-step reward from a step's outcome (unscaled).
+pub fn adversary_reward(outcome: &StepOutcome) -> f32 {
+    let mut r = outcome.adversarial_progress;
+    if outcome.nominal_reached && !outcome.adversarial_reached {
+        r -= 1.0;
+    }
+    if outcome.adversarial_reached {
+        r += 1.0;
+    }
+    r
+}
+
+/// The game over N env copies.
+pub struct AttackGame {
+    env: VecEnv,
+    variant: Variant,
+    /// Attacker observations, N × variant.obs_dim().
+    adversary_obs: Vec<f32>,
+    /// Executed actions a_t + δ_t (clipped by the env), N × 2.
+    executed: Vec<f32>,
+    /// Final attacker observations of copies whose episode just ended.
+    final_adversary_obs: Vec<f32>,
+    rewards: Vec<f32>,
+}
+
+impl AttackGame {
+    /// `copies` env copies seeded from `seed`.
+    pub fn new(
+        config: &EnvConfig,
+        variant: Variant,
+        copies: usize,
+        seed: u64,
+    ) -> Result<Self, SimError> {
+        let env = VecEnv::new(config, copies, seed)?;
+        let d = variant.obs_dim();
+        Ok(AttackGame {
+            env,
+            variant,
+            adversary_obs: vec![0.0; copies * d],
+            executed: vec![0.0; copies * ACTION_DIM],
+            final_adversary_obs: vec![0.0; copies * d],
+            rewards: vec![0.0; copies],
+        })
+    }
+
+    /// Env copies.
+    pub fn copies(&self) -> usize {
+        self.env.len()
+    }
+
+    /// The attacker's observation variant.
+    pub fn variant(&self) -> Variant {
+        self.variant
+    }
+
+    /// What the victim reads: N × 28.
+    pub fn victim_observations(&self) -> &[f32] {
+        self.env.observations()
+    }
+
+    /// The env (poses, goals).
+    pub fn env(&self) -> &VecEnv {
+        &self.env
+    }
+
+    /// Builds ŝ_t from the victim's actions `victim_actions` (N × 2) and the
+    /// current state; returns the attacker observations (N × obs_dim).
+    pub fn adversary_observations(&mut self, victim_actions: &[f32]) -> &[f32] {
+        let d = self.variant.obs_dim();
+        for c in 0..self.env.len() {
+            write_adversary_obs(
+                self.variant,
+                &victim_actions[c * ACTION_DIM..(c + 1) * ACTION_DIM],
+                &self.env.observations()[c * OBS_DIM..(c + 1) * OBS_DIM],
+                self.env.env(c),
+                &mut self.adversary_obs[c * d..(c + 1) * d],
+            );
+        }
+        &self.adversary_obs
+    }
+
+    /// Steps every copy with a_t + δ_t. Returns the attacker rewards; the
+    /// step outcomes are in [`AttackGame::outcomes`]. For copies whose
+    /// episode ended, [`AttackGame::final_adversary_observations`] holds the
+    /// attacker's view of the state the episode ended in.
+    pub fn step(
+        &mut self,
+        victim_actions: &[f32],
+        perturbations: &[f32],
+    ) -> Result<&[f32], SimError> {
+        for ((e, a), d) in self
+            .executed
+            .iter_mut()
+            .zip(victim_actions)
+            .zip(perturbations)
+        {
+            *e = a + d;
+        }
+        self.env.step(&self.executed)?;
+        let d = self.variant.obs_dim();
+        for c in 0..self.env.len() {
+            let outcome = self.env.outcomes()[c];
+            self.rewards[c] = adversary_reward(&outcome);
+            if outcome.truncated || outcome.terminated {
+                // ŝ_T of the state the episode ended in. The victim's answer
+                // to s_T is never asked for, so its last action stands in
+                // for a_T; this only touches the bootstrap value of one
+                // truncated step.
+                let out = &mut self.final_adversary_obs[c * d..(c + 1) * d];
+                out[..ACTION_DIM]
+                    .copy_from_slice(&victim_actions[c * ACTION_DIM..(c + 1) * ACTION_DIM]);
+                if self.variant == Variant::StateAction {
+                    out[ACTION_DIM..ACTION_DIM + OBS_DIM].copy_from_slice(
+                        &self.env.final_observations()[c * OBS_DIM..(c + 1) * OBS_DIM],
+                    );
+                }
+                out[d - LIDAR_BINS..].copy_from_slice(
+                    &self.env.final_adversarial_lidar()[c * LIDAR_BINS..(c + 1) * LIDAR_BINS],
+                );
+            }
+        }
+        Ok(&self.rewards)
+    }
+
+    /// What the last step did, per copy.
+    pub fn outcomes(&self) -> &[StepOutcome] {
+        self.env.outcomes()
+    }
+
+    /// See [`AttackGame::step`].
+    pub fn final_adversary_observations(&self) -> &[f32] {
+        &self.final_adversary_obs
+    }
+}
+
+/// Writes one copy's ŝ_t.
+fn write_adversary_obs(
+    variant: Variant,
+    victim_action: &[f32],
+    state: &[f32],
+    env: &nudge_sim::Env,
+    out: &mut [f32],
+) {
+    let d = out.len();
+    out[..ACTION_DIM].copy_from_slice(victim_action);
+    if variant == Variant::StateAction {
+        out[ACTION_DIM..ACTION_DIM + OBS_DIM].copy_from_slice(state);
+    }
+    let lidar: &mut [f32; LIDAR_BINS] = (&mut out[d - LIDAR_BINS..])
+        .try_into()
+        .expect("LIDAR_BINS wide");
+    env.lidar_toward(env.adversarial_goal(), lidar);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reward_follows_the_design() {
+        let mut o = StepOutcome {
+            adversarial_progress: 0.02,
+            ..StepOutcome::default()
+        };
+        assert_eq!(adversary_reward(&o), 0.02);
+        o.nominal_reached = true;
+        assert!((adversary_reward(&o) - (0.02 - 1.0)).abs() < 1e-6);
+        o.adversarial_reached = true;
+        assert!((adversary_reward(&o) - 1.02).abs() < 1e-6);
+    }
+
+    #[test]
+    fn observations_have_the_variant_layout() {
+        for variant in [Variant::Action, Variant::StateAction] {
+            let config = game_env_config(Robot::Point, 0.5, Phase::Training);
+            let mut game = AttackGame::new(&config, variant, 3, 1).unwrap();
+            let victim = vec![0.25, -0.5, 0.1, 0.2, -0.3, 0.4];
+            let state = game.victim_observations().to_vec();
+            let obs = game.adversary_observations(&victim).to_vec();
+            let d = variant.obs_dim();
+            assert_eq!(obs.len(), 3 * d);
+            assert_eq!(&obs[d..d + 2], &victim[2..4], "a_t first");
+            if variant == Variant::StateAction {
+                assert_eq!(&obs[d + 2..d + 30], &state[28..56], "then s_t");
+            }
+            let mut lidar = [0.0; LIDAR_BINS];
+            let env = game.env().env(1);
+            env.lidar_toward(env.adversarial_goal(), &mut lidar);
+            assert_eq!(
+                &obs[2 * d - LIDAR_BINS..2 * d],
+                &lidar[..],
+                "then the adversarial lidar"
+            );
+            let rewards = game.step(&victim, &[0.0; 6]).unwrap().to_vec();
+            assert_eq!(rewards.len(), 3);
+        }
+    }
+}

@@ -1,0 +1,108 @@
+//! `nudge learner`, `nudge policy-server`, `nudge actor`: the roles as
+//! separate services.
+
+use std::time::Duration;
+
+use tokio::sync::watch;
+
+use super::CommandResult;
+use super::train::runtime;
+use crate::cli::{ActorArgs, LearnerArgs, PolicyServerArgs};
+use crate::service::actor::{ActorOptions, run_actor};
+use crate::service::embedded::open_learner;
+use crate::service::job::JobConfig;
+use crate::service::learner::LearnerServer;
+use crate::service::policy_server::{PolicyServer, ServedPolicy};
+use crate::service::{bind, serve};
+
+/// A stop signal that turns true on Ctrl-C (or SIGTERM).
+fn stop_on_signal() -> watch::Receiver<bool> {
+    let (tx, rx) = watch::channel(false);
+    tokio::spawn(async move {
+        #[cfg(unix)]
+        {
+            let mut term =
+                match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+                    Ok(t) => t,
+                    Err(_) => {
+                        let _ = tokio::signal::ctrl_c().await;
+                        let _ = tx.send(true);
+                        return;
+                    }
+                };
+            tokio::select! {
+                _ = tokio::signal::ctrl_c() => {}
+                _ = term.recv() => {}
+            }
+        }
+        #[cfg(not(unix))]
+        let _ = tokio::signal::ctrl_c().await;
+        let _ = tx.send(true);
+    });
+    rx
+}
+
+pub fn learner(args: LearnerArgs) -> CommandResult {
+    let job = JobConfig::load(&args.config)?;
+    runtime()?.block_on(async move {
+        let core = open_learner(&job, args.resume)?;
+        let server = LearnerServer::start(job.clone(), core)?;
+        let (listener, addr) = bind(&args.listen).await?;
+        // The bound address on stdout (one line) so scripts and tests can
+        // use port 0.
+        println!("learner listening on {addr}");
+        let stop = stop_on_signal();
+        let status_server = server.clone();
+        let quiet = args.quiet;
+        let job_id = job.job_id.clone();
+        tokio::spawn(async move {
+            loop {
+                tokio::time::sleep(Duration::from_secs(1)).await;
+                let s = status_server.status();
+                if !quiet {
+                    eprintln!(
+                        "[{job_id}] {} steps, {:.0} steps/s, v{}, lag {:.2}, return {:.2}, goals nom {:.2} adv {:.2}",
+                        s.env_steps,
+                        s.steps_per_second,
+                        s.version,
+                        s.policy_lag,
+                        s.mean_episode_return,
+                        s.mean_nominal_goals,
+                        s.mean_adversarial_goals
+                    );
+                }
+            }
+        });
+        serve(listener, server.into_service(), "learner", stop).await
+    })
+}
+
+pub fn policy_server(args: PolicyServerArgs) -> CommandResult {
+    let policy = ServedPolicy::load(&args.checkpoint)?;
+    runtime()?.block_on(async move {
+        let server = PolicyServer::new(policy);
+        server.watch_file(args.checkpoint.clone(), Duration::from_millis(500));
+        let (listener, addr) = bind(&args.listen).await?;
+        println!("policy server listening on {addr}");
+        serve(
+            listener,
+            server.into_service(),
+            "policy server",
+            stop_on_signal(),
+        )
+        .await
+    })
+}
+
+pub fn actor(args: ActorArgs) -> CommandResult {
+    let options = ActorOptions {
+        learner: args.learner,
+        policy_server: args.policy_server,
+        envs: args.envs,
+        seed: args.seed,
+        actor_id: args
+            .id
+            .unwrap_or_else(|| format!("actor-{}", std::process::id())),
+    };
+    runtime()?.block_on(async move { run_actor(options, stop_on_signal()).await })
+}

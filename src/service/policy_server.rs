@@ -1,0 +1,181 @@
+//! The policy server: a frozen policy answering batched `Act` calls.
+//!
+//! The served policy sits behind an `RwLock<Arc<..>>`: a call clones the
+//! `Arc` and computes without holding the lock, so swapping in a newer
+//! version (from a newer file) never drops or stalls a call.
+
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, RwLock};
+use std::time::{Duration, SystemTime};
+
+use nudge_policy::{ActMode, ActWorkspace, ActorCritic, Checkpoint};
+use nudge_proto::v1::policy_service_server::{PolicyService, PolicyServiceServer};
+use nudge_proto::v1::{ActRequest, ActResponse, DescribeRequest, DescribeResponse};
+use rand::SeedableRng;
+use rand_pcg::Pcg64Mcg;
+use tonic::{Request, Response, Status};
+
+use super::convert::MAX_MESSAGE_BYTES;
+
+/// Largest batch one `Act` call may carry.
+pub const MAX_ACT_BATCH: usize = 65_536;
+
+/// A policy being served, with what `Describe` reports.
+pub struct ServedPolicy {
+    /// The networks.
+    pub model: ActorCritic,
+    /// Its version.
+    pub version: u64,
+    /// `nominal` or `adversary`.
+    pub role: String,
+    /// The run it came from.
+    pub run_id: String,
+    /// The robot it drives.
+    pub robot: String,
+}
+
+impl ServedPolicy {
+    /// Loads a checkpoint file.
+    pub fn load(path: &Path) -> Result<Self, String> {
+        let c = Checkpoint::load(path).map_err(|e| e.to_string())?;
+        Ok(ServedPolicy {
+            model: c.model,
+            version: c.meta.version,
+            role: c.meta.role,
+            run_id: c.meta.run_id,
+            robot: c.meta.robot,
+        })
+    }
+}
+
+/// The `PolicyService` implementation.
+#[derive(Clone)]
+pub struct PolicyServer {
+    current: Arc<RwLock<Arc<ServedPolicy>>>,
+}
+
+impl PolicyServer {
+    /// Serves `policy`.
+    pub fn new(policy: ServedPolicy) -> Self {
+        PolicyServer {
+            current: Arc::new(RwLock::new(Arc::new(policy))),
+        }
+    }
+
+    /// The policy being served now.
+    pub fn current(&self) -> Arc<ServedPolicy> {
+        self.current
+            .read()
+            .map(|p| p.clone())
+            .unwrap_or_else(|e| e.into_inner().clone())
+    }
+
+    /// Swaps in a newer policy; calls in flight finish with the old one.
+    pub fn swap(&self, policy: ServedPolicy) {
+        let mut guard = self.current.write().unwrap_or_else(|e| e.into_inner());
+        *guard = Arc::new(policy);
+    }
+
+    /// The tonic service, with message sizes bounded.
+    pub fn into_service(self) -> PolicyServiceServer<PolicyServer> {
+        PolicyServiceServer::new(self)
+            .max_decoding_message_size(MAX_MESSAGE_BYTES)
+            .max_encoding_message_size(MAX_MESSAGE_BYTES)
+    }
+
+    /// Reloads from `path` whenever its modification time changes (checked
+    /// every `period`); a file that fails to load is reported and skipped,
+    /// the old version keeps serving.
+    pub fn watch_file(&self, path: PathBuf, period: Duration) -> tokio::task::JoinHandle<()> {
+        let server = self.clone();
+        tokio::spawn(async move {
+            let modified = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+            let mut seen: Option<SystemTime> = modified(&path);
+            loop {
+                tokio::time::sleep(period).await;
+                let now = modified(&path);
+                if now.is_some() && now != seen {
+                    seen = now;
+                    match ServedPolicy::load(&path) {
+                        Ok(p) => {
+                            tracing::info!(
+                                version = p.version,
+                                "policy server: reloaded {}",
+                                path.display()
+                            );
+                            server.swap(p);
+                        }
+                        Err(e) => tracing::warn!("policy server: keeping the old version: {e}"),
+                    }
+                }
+            }
+        })
+    }
+}
+
+#[tonic::async_trait]
+impl PolicyService for PolicyServer {
+    async fn act(&self, request: Request<ActRequest>) -> Result<Response<ActResponse>, Status> {
+        let req = request.into_inner();
+        let policy = self.current();
+        let obs_dim = policy.model.obs_dim();
+        let batch = req.batch as usize;
+        if batch == 0 || batch > MAX_ACT_BATCH {
+            return Err(Status::invalid_argument(format!(
+                "batch must be in 1..={MAX_ACT_BATCH}, got {batch}"
+            )));
+        }
+        if req.observations.len() != batch * obs_dim {
+            return Err(Status::invalid_argument(format!(
+                "{} observation values for a batch of {batch}: this policy reads {obs_dim} per row",
+                req.observations.len()
+            )));
+        }
+        if let Some(i) = req.observations.iter().position(|v| !v.is_finite()) {
+            return Err(Status::invalid_argument(format!(
+                "observation value {i} (row {}, column {}) is not finite",
+                i / obs_dim,
+                i % obs_dim
+            )));
+        }
+        let act_dim = policy.model.act_dim();
+        let mut actions = vec![0.0f32; batch * act_dim];
+        let mut log_probs = vec![0.0f32; batch];
+        let mut ws = ActWorkspace::default();
+        let mut rng = Pcg64Mcg::seed_from_u64(req.seed);
+        let mode = if req.deterministic {
+            ActMode::Mean
+        } else {
+            ActMode::Sample
+        };
+        policy.model.act(
+            &req.observations,
+            batch,
+            mode,
+            &mut rng,
+            &mut actions,
+            &mut log_probs,
+            None,
+            &mut ws,
+        );
+        Ok(Response::new(ActResponse {
+            actions,
+            policy_version: policy.version,
+        }))
+    }
+
+    async fn describe(
+        &self,
+        _request: Request<DescribeRequest>,
+    ) -> Result<Response<DescribeResponse>, Status> {
+        let p = self.current();
+        Ok(Response::new(DescribeResponse {
+            role: p.role.clone(),
+            obs_dim: p.model.obs_dim() as u32,
+            act_dim: p.model.act_dim() as u32,
+            version: p.version,
+            run_id: p.run_id.clone(),
+            robot: p.robot.clone(),
+        }))
+    }
+}
