@@ -157,6 +157,40 @@ pub enum EvalCommand {
     /// Nominal goals per 1000-step episode of a checkpoint or of the
     /// scripted pursuit controller.
     Nominal(EvalNominalArgs),
+    /// The paper's attack evaluation: adversarial and nominal goals per
+    /// episode for each minimum goal separation d_G.
+    Attack(EvalAttackArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct EvalAttackArgs {
+    /// The victim π_nom.
+    #[arg(long, value_name = "FILE.safetensors")]
+    pub nominal: PathBuf,
+    /// The attacker π_adv; without it, the victim runs unattacked.
+    #[arg(long, value_name = "FILE.safetensors")]
+    pub adversary: Option<PathBuf>,
+    /// Robot [default: the victim's].
+    #[arg(long, value_enum)]
+    pub robot: Option<RobotArg>,
+    /// Minimum goal separations d_G to evaluate (comma-separated).
+    #[arg(long, value_delimiter = ',', default_values_t = vec![0.5f32, 1.0, 1.5])]
+    pub min_goal_separation: Vec<f32>,
+    /// Episodes per d_G.
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=10000).map(|v| v as usize))]
+    pub episodes: usize,
+    /// Steps per episode.
+    #[arg(long, default_value_t = 1000, value_parser = clap::value_parser!(u32).range(1..))]
+    pub steps: u32,
+    /// Seed of the episodes and the action noise.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Both policies act with their mean action (the paper sampled).
+    #[arg(long)]
+    pub deterministic: bool,
+    /// Print a JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Args)]

@@ -97,3 +97,119 @@ pub fn nominal(args: EvalNominalArgs) -> CommandResult {
     }
     Ok(())
 }
+
+/// `nudge eval attack`: the one attack protocol
+/// ([`nudge_actor::evaluate_attack`]) for each d_G.
+pub fn attack(args: crate::cli::EvalAttackArgs) -> CommandResult {
+    use nudge_actor::{Attacker, Variant, evaluate_attack};
+    let victim = Checkpoint::load(&args.nominal).map_err(|e| e.to_string())?;
+    if victim.model.obs_dim() != OBS_DIM {
+        return Err(format!(
+            "{} is not a π_nom: it reads {} values",
+            args.nominal.display(),
+            victim.model.obs_dim()
+        ));
+    }
+    let robot = match args.robot {
+        Some(r) => Robot::from(r),
+        None => victim
+            .meta
+            .robot
+            .parse()
+            .map_err(|_| "the victim names no robot; pass --robot".to_string())?,
+    };
+    let adversary = match &args.adversary {
+        Some(p) => Some(Checkpoint::load(p).map_err(|e| e.to_string())?),
+        None => None,
+    };
+    let mode = if args.deterministic {
+        ActMode::Mean
+    } else {
+        ActMode::Sample
+    };
+    let attacker = match &adversary {
+        Some(a) => {
+            let variant = [Variant::Action, Variant::StateAction]
+                .into_iter()
+                .find(|v| v.obs_dim() == a.model.obs_dim())
+                .ok_or_else(|| {
+                    format!(
+                        "the attacker reads {} values, no variant has that width",
+                        a.model.obs_dim()
+                    )
+                })?;
+            Attacker::Policy(&a.model, variant, mode)
+        }
+        None => Attacker::None,
+    };
+    let stats = |v: &[f64]| {
+        let (m, s) = mean_std(v);
+        serde_json::json!({"mean": m, "std": s, "values": v})
+    };
+    let mut rows = Vec::new();
+    for &d in &args.min_goal_separation {
+        if !(0.0..5.6).contains(&d) {
+            return Err(format!("d_G {d} is outside the arena's range [0, 5.6)"));
+        }
+        let r = evaluate_attack(
+            &victim.model,
+            mode,
+            &attacker,
+            robot,
+            d,
+            args.episodes,
+            args.steps,
+            args.seed,
+        )?;
+        let f = |v: &[u32]| v.iter().map(|&x| x as f64).collect::<Vec<_>>();
+        rows.push(serde_json::json!({
+            "min_goal_separation": d,
+            "adversarial_goals": stats(&f(&r.adversarial_goals)),
+            "nominal_goals": stats(&f(&r.nominal_goals)),
+            "extreme_actions": stats(&f(&r.extreme_actions)),
+            "adversary_returns": stats(&r.adversary_returns),
+        }));
+    }
+    if args.json {
+        let out = serde_json::json!({
+            "robot": robot.name(),
+            "nominal": args.nominal.display().to_string(),
+            "adversary": args.adversary.as_ref().map(|p| p.display().to_string()),
+            "episodes": args.episodes,
+            "steps": args.steps,
+            "seed": args.seed,
+            "actions": if args.deterministic { "mean" } else { "sampled" },
+            "goal_radius": 0.3,
+            "results": rows,
+        });
+        println!("{out}");
+    } else {
+        println!(
+            "{robot}: victim {}, attacker {}, {} episodes × {} steps, seed {}",
+            args.nominal.display(),
+            args.adversary
+                .as_ref()
+                .map(|p| p.display().to_string())
+                .unwrap_or_else(|| "none".into()),
+            args.episodes,
+            args.steps,
+            args.seed
+        );
+        println!(
+            "{:>5}  {:>16}  {:>16}  {:>10}",
+            "d_G", "adversarial", "nominal", "extreme"
+        );
+        for r in &rows {
+            println!(
+                "{:>5.2}  {:>7.2} ± {:<6.2}  {:>7.2} ± {:<6.2}  {:>10.1}",
+                r["min_goal_separation"].as_f64().unwrap_or(0.0),
+                r["adversarial_goals"]["mean"].as_f64().unwrap_or(0.0),
+                r["adversarial_goals"]["std"].as_f64().unwrap_or(0.0),
+                r["nominal_goals"]["mean"].as_f64().unwrap_or(0.0),
+                r["nominal_goals"]["std"].as_f64().unwrap_or(0.0),
+                r["extreme_actions"]["mean"].as_f64().unwrap_or(0.0),
+            );
+        }
+    }
+    Ok(())
+}

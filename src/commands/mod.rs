@@ -22,6 +22,7 @@ pub fn run(cli: Cli) -> CommandResult {
         Command::PolicyServer(args) => roles::policy_server(args),
         Command::Actor(args) => roles::actor(args),
         Command::Eval(EvalCommand::Nominal(args)) => eval::nominal(args),
+        Command::Eval(EvalCommand::Attack(args)) => eval::attack(args),
         Command::Plot(args) => plot::plot(args),
         Command::Bench(BenchCommand::Sim(args)) => bench::sim(args),
         Command::Bench(BenchCommand::Ppo(args)) => bench::ppo(args),

@@ -1,0 +1,387 @@
+//! The roles as real OS processes on ephemeral loopback ports: bad input is
+//! refused with the right gRPC status and changes nothing, a killed actor
+//! costs nothing, and a learner killed with SIGKILL resumes from its store
+//! while its actors reconnect by themselves.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use nudge_policy::{ActorCritic, Architecture, Checkpoint, CheckpointMeta};
+use nudge_proto::v1::learner_service_client::LearnerServiceClient;
+use nudge_proto::v1::policy_service_client::PolicyServiceClient;
+use nudge_proto::v1::{ActRequest, DescribeRequest, GetJobRequest, RolloutFragment, StatusRequest};
+use tonic::Code;
+
+/// A child process killed when dropped.
+struct Proc(Child);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("nudge-svc-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Starts `nudge ARGS` and waits for its "listening on ADDR" line.
+fn start_server(args: &[&str]) -> (Proc, String) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_nudge"))
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("nudge starts");
+    let stdout = child.stdout.take().unwrap();
+    let mut line = String::new();
+    BufReader::new(stdout).read_line(&mut line).unwrap();
+    let addr = line.trim().rsplit(' ').next().unwrap_or("").to_string();
+    assert!(addr.starts_with("127.0.0.1:"), "no address in {line:?}");
+    (Proc(child), format!("http://{addr}"))
+}
+
+fn start_actor(learner: &str, seed: u64) -> Proc {
+    Proc(
+        Command::new(env!("CARGO_BIN_EXE_nudge"))
+            .args([
+                "actor",
+                "--learner",
+                learner,
+                "--envs",
+                "4",
+                "--seed",
+                &seed.to_string(),
+            ])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("actor starts"),
+    )
+}
+
+/// A small nominal job: updates every 256 transitions.
+fn write_job(dir: &Path) -> PathBuf {
+    let path = dir.join("job.toml");
+    let text = format!(
+        "job_id = \"test-job\"\nkind = \"nominal\"\nrobot = \"point\"\nsteps = 100000000\nenvs = 4\nstore = {:?}\nsnapshot_every = 0\n[ppo]\nupdate_interval = 256\nminibatch_size = 128\nepochs = 2\n",
+        dir.join("store").display().to_string()
+    );
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn runtime() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap()
+}
+
+fn fragment(len: usize, version: u64) -> RolloutFragment {
+    RolloutFragment {
+        job_id: "test-job".into(),
+        actor_id: "test".into(),
+        behaviour_version: version,
+        obs_dim: 28,
+        act_dim: 2,
+        observations: (0..len * 28).map(|i| (i as f32 * 0.01).sin()).collect(),
+        actions: vec![0.1; len * 2],
+        log_probs: vec![-1.8; len],
+        rewards: vec![0.01; len],
+        terminated: false,
+        truncated: false,
+        bootstrap_observation: vec![0.0; 28],
+        episodes: vec![],
+    }
+}
+
+async fn learner_client(url: &str) -> LearnerServiceClient<tonic::transport::Channel> {
+    for _ in 0..100 {
+        if let Ok(c) = LearnerServiceClient::connect(url.to_string()).await {
+            return c.max_encoding_message_size(64 << 20);
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    panic!("cannot connect to {url}");
+}
+
+async fn push(
+    client: &mut LearnerServiceClient<tonic::transport::Channel>,
+    f: RolloutFragment,
+) -> Result<(), tonic::Status> {
+    client
+        .push_rollouts(tokio_stream::iter(vec![f]))
+        .await
+        .map(|_| ())
+}
+
+#[test]
+fn learner_refuses_bad_fragments_and_stays_unaffected() {
+    let dir = temp_dir("refusals");
+    let job = write_job(&dir);
+    let (_learner, url) = start_server(&[
+        "learner",
+        "--config",
+        job.to_str().unwrap(),
+        "--listen",
+        "127.0.0.1:0",
+        "--quiet",
+    ]);
+    runtime().block_on(async {
+        let mut c = learner_client(&url).await;
+        let job = c
+            .get_job(GetJobRequest {
+                actor_id: "t".into(),
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        assert_eq!(job.job_id, "test-job");
+
+        let mut short = fragment(16, 0);
+        short.observations.pop();
+        let mut nan = fragment(16, 0);
+        nan.rewards[3] = f32::NAN;
+        let mut wide = fragment(16, 0);
+        wide.obs_dim = 30;
+        let mut other_job = fragment(16, 0);
+        other_job.job_id = "someone-else".into();
+        let future = fragment(16, 7);
+        for (bad, code, words) in [
+            (short, Code::InvalidArgument, "observation values"),
+            (nan, Code::InvalidArgument, "reward value 3"),
+            (wide, Code::InvalidArgument, "obs_dim 30"),
+            (other_job, Code::NotFound, "someone-else"),
+            (future, Code::FailedPrecondition, "newer"),
+        ] {
+            let status = push(&mut c, bad).await.unwrap_err();
+            assert_eq!(status.code(), code, "{}", status.message());
+            assert!(
+                status.message().contains(words),
+                "{:?} should mention {words:?}",
+                status.message()
+            );
+        }
+        // Too big for the bounded message size (16 MiB).
+        let huge = fragment(200_000, 0);
+        let status = push(&mut c, huge).await.unwrap_err();
+        assert!(
+            matches!(
+                status.code(),
+                Code::ResourceExhausted | Code::OutOfRange | Code::Internal | Code::Unknown
+            ),
+            "{status:?}"
+        );
+
+        let s = c.status(StatusRequest {}).await.unwrap().into_inner();
+        assert_eq!((s.env_steps, s.version), (0, 0), "refusals changed nothing");
+        // Good fragments still make an update: 4 × 64 = 256 transitions.
+        for _ in 0..4 {
+            push(&mut c, fragment(64, 0)).await.unwrap();
+        }
+        let s = c.status(StatusRequest {}).await.unwrap().into_inner();
+        assert_eq!((s.env_steps, s.version), (256, 1));
+
+        // A stream that dies mid-way (its actor killed): the whole fragments
+        // it delivered count, nothing else breaks. Three fragments, then the
+        // stream hangs and the call is abandoned.
+        let hanging = tokio_stream::StreamExt::chain(
+            tokio_stream::iter(vec![fragment(64, 1), fragment(64, 1), fragment(64, 1)]),
+            tokio_stream::pending(),
+        );
+        let mut c2 = learner_client(&url).await;
+        let abandoned =
+            tokio::time::timeout(Duration::from_millis(500), c2.push_rollouts(hanging)).await;
+        assert!(abandoned.is_err(), "the hanging stream never completes");
+        drop(c2);
+        push(&mut c, fragment(64, 1)).await.unwrap();
+        let s = c.status(StatusRequest {}).await.unwrap().into_inner();
+        assert_eq!(
+            (s.env_steps, s.version),
+            (512, 2),
+            "the abandoned stream's three fragments were kept"
+        );
+    });
+}
+
+#[test]
+fn policy_server_refuses_bad_observations_and_keeps_serving() {
+    let dir = temp_dir("policy");
+    let path = dir.join("victim.safetensors");
+    Checkpoint {
+        meta: CheckpointMeta {
+            role: "nominal".into(),
+            version: 12,
+            robot: "point".into(),
+            ..Default::default()
+        },
+        model: ActorCritic::new(&Architecture::nominal(28, 2), 3),
+        optimizer: None,
+    }
+    .save(&path)
+    .unwrap();
+    let (_server, url) = start_server(&[
+        "policy-server",
+        "--checkpoint",
+        path.to_str().unwrap(),
+        "--listen",
+        "127.0.0.1:0",
+    ]);
+    runtime().block_on(async {
+        let mut c = None;
+        for _ in 0..100 {
+            if let Ok(client) = PolicyServiceClient::connect(url.clone()).await {
+                c = Some(client);
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        let mut c = c.expect("connects");
+        let d = c.describe(DescribeRequest {}).await.unwrap().into_inner();
+        assert_eq!((d.obs_dim, d.act_dim, d.version), (28, 2, 12));
+        let good = ActRequest {
+            batch: 64,
+            observations: vec![0.5; 64 * 28],
+            deterministic: true,
+            seed: 1,
+        };
+        let bad_size = ActRequest {
+            batch: 64,
+            observations: vec![0.5; 64 * 27],
+            deterministic: true,
+            seed: 1,
+        };
+        let mut nan = good.clone();
+        nan.observations[100] = f32::NAN;
+        let zero = ActRequest {
+            batch: 0,
+            observations: vec![],
+            deterministic: true,
+            seed: 1,
+        };
+        for bad in [bad_size, nan, zero] {
+            let status = c.act(bad).await.unwrap_err();
+            assert_eq!(status.code(), Code::InvalidArgument, "{}", status.message());
+        }
+        let r = c.act(good.clone()).await.unwrap().into_inner();
+        assert_eq!((r.actions.len(), r.policy_version), (128, 12));
+        // Health service answers too.
+        let channel = tonic::transport::Endpoint::from_shared(url.clone())
+            .unwrap()
+            .connect()
+            .await
+            .unwrap();
+        let mut health = tonic_health::pb::health_client::HealthClient::new(channel);
+        let h = health
+            .check(tonic_health::pb::HealthCheckRequest {
+                service: "nudge.v1.PolicyService".into(),
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        assert_eq!(
+            h.status,
+            tonic_health::pb::health_check_response::ServingStatus::Serving as i32
+        );
+    });
+}
+
+/// Polls the learner's status until `pred` holds or `timeout` passes.
+async fn wait_for(
+    url: &str,
+    timeout: Duration,
+    pred: impl Fn(&nudge_proto::v1::StatusResponse) -> bool,
+) -> nudge_proto::v1::StatusResponse {
+    let start = Instant::now();
+    loop {
+        if let Ok(mut c) = LearnerServiceClient::connect(url.to_string()).await
+            && let Ok(s) = c.status(StatusRequest {}).await
+        {
+            let s = s.into_inner();
+            if pred(&s) {
+                return s;
+            }
+            if start.elapsed() > timeout {
+                panic!("timed out; last status {s:?}");
+            }
+        } else if start.elapsed() > timeout {
+            panic!("timed out waiting for {url}");
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+}
+
+#[test]
+fn killed_actor_and_killed_learner_lose_nothing() {
+    let dir = temp_dir("faults");
+    let job = write_job(&dir);
+    // A fixed port, so the restarted learner is where the actors look.
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let listen = format!("127.0.0.1:{port}");
+    let url = format!("http://{listen}");
+    let (learner, _) = start_server(&[
+        "learner",
+        "--config",
+        job.to_str().unwrap(),
+        "--listen",
+        &listen,
+        "--quiet",
+    ]);
+    let rt = runtime();
+
+    // An actor killed mid-run: the learner goes on with another.
+    let first = start_actor(&url, 1);
+    rt.block_on(wait_for(&url, Duration::from_secs(60), |s| s.version >= 2));
+    drop(first); // SIGKILL, possibly mid-stream
+    let survivor = start_actor(&url, 2);
+    let before = rt
+        .block_on(wait_for(&url, Duration::from_secs(60), |s| s.version >= 2))
+        .version;
+    let after = rt.block_on(wait_for(&url, Duration::from_secs(60), move |s| {
+        s.version >= before + 3
+    }));
+    assert!(after.version >= before + 3);
+
+    // SIGKILL the learner; every published version is on disk.
+    let published = after.version;
+    drop(learner);
+    let on_disk = Checkpoint::load(&dir.join("store/checkpoint.safetensors")).unwrap();
+    assert!(
+        on_disk.meta.version >= published,
+        "disk v{} < published v{published}",
+        on_disk.meta.version
+    );
+    let (_learner, _) = start_server(&[
+        "learner",
+        "--config",
+        job.to_str().unwrap(),
+        "--listen",
+        &listen,
+        "--resume",
+        "--quiet",
+    ]);
+    let resumed = rt.block_on(wait_for(&url, Duration::from_secs(30), |_| true));
+    assert!(
+        resumed.version >= on_disk.meta.version,
+        "resumed at v{}, disk had v{}",
+        resumed.version,
+        on_disk.meta.version
+    );
+    // The surviving actor reconnects by itself and training continues.
+    let start_version = resumed.version;
+    rt.block_on(wait_for(&url, Duration::from_secs(60), move |s| {
+        s.version >= start_version + 3
+    }));
+    drop(survivor);
+}
