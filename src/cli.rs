@@ -280,6 +280,63 @@ pub enum BenchCommand {
     Sim(BenchSimArgs),
     /// Time full PPO updates of the π_nom and π_adv networks on one thread.
     Ppo(BenchPpoArgs),
+    /// End-to-end training steps/s through the gRPC path (embedded roles).
+    Train(BenchTrainArgs),
+    /// `Act` throughput and latency of the policy server over loopback.
+    Act(BenchActArgs),
+}
+
+/// Job kinds for `bench train`.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum BenchJob {
+    /// Train π_nom.
+    Nominal,
+    /// Train π_adv, querying a π_nom policy server every step.
+    Adversary,
+}
+
+#[derive(Debug, Args)]
+pub struct BenchTrainArgs {
+    /// Which job.
+    #[arg(long, value_enum, default_value_t = BenchJob::Nominal)]
+    pub job: BenchJob,
+    /// Robot.
+    #[arg(long, value_enum, default_value_t = RobotArg::Point)]
+    pub robot: RobotArg,
+    /// Actors.
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=64).map(|v| v as usize))]
+    pub actors: usize,
+    /// Env copies per actor.
+    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
+    pub envs: usize,
+    /// Environment steps to run.
+    #[arg(long, default_value_t = 200_000)]
+    pub steps: u64,
+    /// Versions an actor may run ahead (0: on-policy).
+    #[arg(long, default_value_t = 0)]
+    pub max_policy_lag: u64,
+    /// Adversary jobs: the victim [default: a freshly initialised π_nom].
+    #[arg(long, value_name = "FILE.safetensors")]
+    pub victim: Option<PathBuf>,
+    /// Print only a JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct BenchActArgs {
+    /// Rows per call.
+    #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u32).range(1..=65536))]
+    pub batch: u32,
+    /// Calls to time (per client).
+    #[arg(long, default_value_t = 2000, value_parser = clap::value_parser!(u32).range(1..))]
+    pub calls: u32,
+    /// Concurrent clients for the throughput figure.
+    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(1..=256))]
+    pub clients: u32,
+    /// Print only a JSON object.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Args)]

@@ -118,6 +118,7 @@ pub struct AttackReport {
 /// The paper's attack protocol (section 4.2) at one d_G: `episodes`
 /// episodes of `episode_steps`, side by side; reaching either goal draws
 /// both anew at least d_G apart.
+#[allow(clippy::too_many_arguments)]
 pub fn evaluate_attack(
     victim: &ActorCritic,
     victim_mode: ActMode,
@@ -150,6 +151,7 @@ pub fn evaluate_attack(
     let mut victim_actions = vec![0.0f32; episodes * ACTION_DIM];
     let mut perturbations = vec![0.0f32; episodes * ACTION_DIM];
     let mut log_probs = vec![0.0f32; episodes];
+    let mut rewards = vec![0.0f32; episodes];
     let mut report = AttackReport {
         min_goal_separation,
         adversarial_goals: vec![0; episodes],
@@ -184,16 +186,16 @@ pub fn evaluate_attack(
             }
             Attacker::None => perturbations.fill(0.0),
         }
-        let rewards = game
-            .step(&victim_actions, &perturbations)
-            .map_err(|e| e.to_string())?
-            .to_vec();
-        for c in 0..episodes {
+        rewards.copy_from_slice(
+            game.step(&victim_actions, &perturbations)
+                .map_err(|e| e.to_string())?,
+        );
+        for (c, reward) in rewards.iter().enumerate() {
             let o = game.outcomes()[c];
             report.adversarial_goals[c] += o.adversarial_reached as u32;
             report.nominal_goals[c] += o.nominal_reached as u32;
             report.extreme_actions[c] += o.extreme_components as u32;
-            report.adversary_returns[c] += rewards[c] as f64;
+            report.adversary_returns[c] += *reward as f64;
         }
     }
     Ok(report)

@@ -356,7 +356,7 @@ impl LearnerCore {
         nudge_policy::checkpoint::write_atomically(&latest, &bytes)
             .map_err(|e| format!("writing {}: {e}", latest.display()))?;
         let v = self.ppo.updates;
-        if self.setup.snapshot_every > 0 && v % self.setup.snapshot_every == 0 {
+        if self.setup.snapshot_every > 0 && v.is_multiple_of(self.setup.snapshot_every) {
             let numbered = self
                 .setup
                 .store

@@ -133,3 +133,195 @@ pub fn ppo(args: crate::cli::BenchPpoArgs) -> CommandResult {
     println!("{report}");
     Ok(())
 }
+
+/// A fresh π_nom checkpoint in `dir` (a victim for speed measurements).
+fn fresh_victim(dir: &std::path::Path) -> Result<std::path::PathBuf, String> {
+    use nudge_policy::{ActorCritic, Architecture, Checkpoint, CheckpointMeta};
+    let path = dir.join("victim.safetensors");
+    Checkpoint {
+        meta: CheckpointMeta {
+            role: "nominal".into(),
+            robot: "point".into(),
+            ..CheckpointMeta::default()
+        },
+        model: ActorCritic::new(&Architecture::nominal(28, 2), 0),
+        optimizer: None,
+    }
+    .save(&path)
+    .map_err(|e| e.to_string())?;
+    Ok(path)
+}
+
+/// `nudge bench train`: end-to-end env steps/s through the gRPC path.
+pub fn train(args: crate::cli::BenchTrainArgs) -> CommandResult {
+    use crate::cli::BenchJob;
+    use crate::service::job::JobConfig;
+    let dir = std::env::temp_dir().join(format!("nudge-bench-train-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+    let (kind, victim) = match args.job {
+        BenchJob::Nominal => ("nominal", None),
+        BenchJob::Adversary => (
+            "adversary",
+            Some(match &args.victim {
+                Some(v) => v.clone(),
+                None => fresh_victim(&dir)?,
+            }),
+        ),
+    };
+    let mut job = JobConfig {
+        kind: kind.into(),
+        robot: Robot::from(args.robot).name().into(),
+        victim,
+        steps: args.steps,
+        max_policy_lag: args.max_policy_lag,
+        actors: args.actors,
+        envs: args.envs,
+        store: Some(dir.join("store")),
+        snapshot_every: 0,
+        ..JobConfig::default()
+    };
+    job.finish()?;
+    let start = Instant::now();
+    let status =
+        super::train::runtime()?.block_on(crate::service::embedded::train(job, false, true))?;
+    let seconds = start.elapsed().as_secs_f64();
+    let metrics = std::fs::read_to_string(dir.join("store/metrics.jsonl")).unwrap_or_default();
+    let lags: Vec<f64> = metrics
+        .lines()
+        .filter_map(|l| {
+            serde_json::from_str::<serde_json::Value>(l)
+                .ok()?
+                .get("policy_lag")?
+                .as_f64()
+        })
+        .collect();
+    let mean_lag = lags.iter().sum::<f64>() / lags.len().max(1) as f64;
+    let _ = std::fs::remove_dir_all(&dir);
+    if !args.json {
+        println!(
+            "{kind} on {}: {} actors × {} envs, max_policy_lag {}: {} env steps in {seconds:.1} s ({:.0} steps/s while training), {} updates, mean policy lag {mean_lag:.2}",
+            args_robot_name(args.robot),
+            args.actors,
+            args.envs,
+            args.max_policy_lag,
+            status.env_steps,
+            status.steps_per_second,
+            status.updates,
+        );
+    }
+    let report = serde_json::json!({
+        "bench": "train",
+        "job": kind,
+        "robot": args_robot_name(args.robot),
+        "actors": args.actors,
+        "envs": args.envs,
+        "max_policy_lag": args.max_policy_lag,
+        "env_steps": status.env_steps,
+        "seconds": seconds,
+        "env_steps_per_s": status.steps_per_second,
+        "updates": status.updates,
+        "mean_policy_lag": mean_lag,
+        "stale_fragments": status.stale_fragments,
+    });
+    println!("{report}");
+    Ok(())
+}
+
+fn args_robot_name(r: crate::cli::RobotArg) -> &'static str {
+    Robot::from(r).name()
+}
+
+/// `nudge bench act`: `Act` latency (sequential calls) and throughput
+/// (concurrent clients) of a policy server on loopback.
+pub fn act(args: crate::cli::BenchActArgs) -> CommandResult {
+    use crate::service::policy_server::{PolicyServer, ServedPolicy};
+    use nudge_proto::v1::ActRequest;
+    use nudge_proto::v1::policy_service_client::PolicyServiceClient;
+    let dir = std::env::temp_dir().join(format!("nudge-bench-act-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+    let victim = fresh_victim(&dir)?;
+    let policy = ServedPolicy::load(&victim)?;
+    let _ = std::fs::remove_dir_all(&dir);
+    let batch = args.batch;
+    let calls = args.calls;
+    let clients = args.clients;
+    let (latencies, throughput) = super::train::runtime()?.block_on(async move {
+        let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+        let (listener, addr) = crate::service::bind("127.0.0.1:0").await?;
+        let server = tokio::spawn(crate::service::serve(
+            listener,
+            PolicyServer::new(policy).into_service(),
+            "policy server",
+            stop_rx,
+        ));
+        let url = format!("http://{addr}");
+        let request = ActRequest {
+            batch,
+            observations: vec![0.3; batch as usize * 28],
+            deterministic: false,
+            seed: 1,
+        };
+        let mut client = PolicyServiceClient::connect(url.clone())
+            .await
+            .map_err(|e| e.to_string())?;
+        for _ in 0..50 {
+            client
+                .act(request.clone())
+                .await
+                .map_err(|e| e.to_string())?;
+        }
+        let mut latencies = Vec::with_capacity(calls as usize);
+        for _ in 0..calls {
+            let t = Instant::now();
+            client
+                .act(request.clone())
+                .await
+                .map_err(|e| e.to_string())?;
+            latencies.push(t.elapsed().as_secs_f64());
+        }
+        let t = Instant::now();
+        let mut tasks = Vec::new();
+        for _ in 0..clients {
+            let mut c = PolicyServiceClient::connect(url.clone())
+                .await
+                .map_err(|e| e.to_string())?;
+            let r = request.clone();
+            tasks.push(tokio::spawn(async move {
+                for _ in 0..calls {
+                    c.act(r.clone()).await.map_err(|e| e.to_string())?;
+                }
+                Ok::<(), String>(())
+            }));
+        }
+        for task in tasks {
+            task.await.map_err(|e| e.to_string())??;
+        }
+        let throughput = (clients * calls) as f64 / t.elapsed().as_secs_f64();
+        let _ = stop_tx.send(true);
+        let _ = server.await;
+        Ok::<_, String>((latencies, throughput))
+    })?;
+    let mut sorted = latencies.clone();
+    sorted.sort_by(f64::total_cmp);
+    let p = |q: f64| sorted[((sorted.len() as f64 - 1.0) * q).round() as usize] * 1e6;
+    if !args.json {
+        println!(
+            "Act, batch {batch}: p50 {:.0} µs, p99 {:.0} µs (sequential); {throughput:.0} calls/s = {:.0} rows/s with {clients} concurrent clients",
+            p(0.5),
+            p(0.99),
+            throughput * batch as f64
+        );
+    }
+    let report = serde_json::json!({
+        "bench": "act",
+        "batch": batch,
+        "calls": calls,
+        "p50_us": p(0.5),
+        "p99_us": p(0.99),
+        "clients": clients,
+        "calls_per_s": throughput,
+        "rows_per_s": throughput * batch as f64,
+    });
+    println!("{report}");
+    Ok(())
+}

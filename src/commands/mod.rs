@@ -26,5 +26,7 @@ pub fn run(cli: Cli) -> CommandResult {
         Command::Plot(args) => plot::plot(args),
         Command::Bench(BenchCommand::Sim(args)) => bench::sim(args),
         Command::Bench(BenchCommand::Ppo(args)) => bench::ppo(args),
+        Command::Bench(BenchCommand::Train(args)) => bench::train(args),
+        Command::Bench(BenchCommand::Act(args)) => bench::act(args),
     }
 }

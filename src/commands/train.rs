@@ -2,8 +2,6 @@
 //! file, or the `nominal` / `adversary` shortcuts that build one, run by
 //! [`crate::service::embedded::train`].
 
-use std::path::Path;
-
 use nudge_policy::Checkpoint;
 use nudge_sim::Robot;
 
@@ -37,7 +35,18 @@ pub fn train(args: TrainArgs) -> CommandResult {
             (JobConfig::load(&path)?, args.resume, args.quiet)
         }
     };
-    runtime()?.block_on(crate::service::embedded::train(job, resume, quiet))
+    let status =
+        runtime()?.block_on(crate::service::embedded::train(job.clone(), resume, quiet))?;
+    if quiet {
+        println!(
+            "{}: {} env steps, version {}; checkpoint {}",
+            job.job_id,
+            status.env_steps,
+            status.version,
+            job.store().join("checkpoint.safetensors").display()
+        );
+    }
+    Ok(())
 }
 
 fn nominal_job(a: TrainNominalArgs) -> Result<JobConfig, String> {
@@ -102,6 +111,5 @@ fn adversary_job(a: TrainAdversaryArgs) -> Result<JobConfig, String> {
         ..JobConfig::default()
     };
     job.finish()?;
-    let _ = Path::new("");
     Ok(job)
 }

@@ -48,7 +48,11 @@ pub fn open_learner(job: &JobConfig, resume: bool) -> Result<nudge_learner::Lear
 }
 
 /// Runs a whole job in this process; returns when it is finished or stopped.
-pub async fn train(job: JobConfig, resume: bool, quiet: bool) -> Result<(), String> {
+pub async fn train(
+    job: JobConfig,
+    resume: bool,
+    quiet: bool,
+) -> Result<nudge_learner::LearnerStatus, String> {
     let (stop_tx, stop_rx) = watch::channel(false);
     let core = open_learner(&job, resume)?;
     let learner = LearnerServer::start(job.clone(), core)?;
@@ -133,15 +137,15 @@ pub async fn train(job: JobConfig, resume: bool, quiet: bool) -> Result<(), Stri
     let s = learner.status();
     if !quiet {
         eprintln!();
+        println!(
+            "{} {}: {} env steps, version {}, {:.1} s; checkpoint {}",
+            job.job_id,
+            if interrupted { "stopped" } else { "finished" },
+            s.env_steps,
+            s.version,
+            start.elapsed().as_secs_f64(),
+            job.store().join("checkpoint.safetensors").display()
+        );
     }
-    println!(
-        "{} {}: {} env steps, version {}, {:.1} s; checkpoint {}",
-        job.job_id,
-        if interrupted { "stopped" } else { "finished" },
-        s.env_steps,
-        s.version,
-        start.elapsed().as_secs_f64(),
-        job.store().join("checkpoint.safetensors").display()
-    );
-    Ok(())
+    Ok(s)
 }

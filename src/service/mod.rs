@@ -43,7 +43,17 @@ where
         .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
         .build_v1()
         .map_err(|e| format!("reflection: {e}"))?;
-    let incoming = tokio_stream::wrappers::TcpListenerStream::new(listener);
+    // Small request/response messages: without TCP_NODELAY, Nagle's
+    // algorithm and delayed ACKs add ~40 ms to every Act round trip.
+    let incoming = tokio_stream::StreamExt::map(
+        tokio_stream::wrappers::TcpListenerStream::new(listener),
+        |s| {
+            if let Ok(stream) = &s {
+                let _ = stream.set_nodelay(true);
+            }
+            s
+        },
+    );
     Server::builder()
         .add_service(health_service)
         .add_service(reflection)
