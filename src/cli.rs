@@ -45,7 +45,7 @@ pub struct TrainArgs {
     #[command(subcommand)]
     pub command: Option<TrainCommand>,
     /// A TOML job file (see README: kind, robot, variant, victim, seed,
-    /// steps, max_policy_lag, min_goal_separation, store, actors, envs, [ppo]).
+    /// steps, max_policy_lag, min_goal_separation, store, actors, envs, a `[ppo]` table).
     #[arg(long, value_name = "FILE.toml")]
     pub config: Option<PathBuf>,
     /// Continue from the newest checkpoint in the job's store.

@@ -40,6 +40,19 @@ fn every_verb_has_help() {
         vec!["sim", "render", "--help"],
         vec!["bench", "--help"],
         vec!["bench", "sim", "--help"],
+        vec!["bench", "ppo", "--help"],
+        vec!["bench", "train", "--help"],
+        vec!["bench", "act", "--help"],
+        vec!["train", "--help"],
+        vec!["train", "nominal", "--help"],
+        vec!["train", "adversary", "--help"],
+        vec!["eval", "--help"],
+        vec!["eval", "nominal", "--help"],
+        vec!["eval", "attack", "--help"],
+        vec!["plot", "--help"],
+        vec!["learner", "--help"],
+        vec!["policy-server", "--help"],
+        vec!["actor", "--help"],
     ] {
         let o = nudge(&args);
         assert!(o.status.success(), "{args:?}");
@@ -281,6 +294,63 @@ fn train_eval_and_plot_a_short_run() {
     let o = nudge(&["plot", d, "--out", png.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(&std::fs::read(&png).unwrap()[1..4], b"PNG");
+
+    // An attacker against it, through the policy server, then the attack protocol.
+    let adv = dir.join("adv");
+    let o = nudge(&[
+        "train",
+        "adversary",
+        "--victim",
+        ckpt.to_str().unwrap(),
+        "--variant",
+        "state-action",
+        "--steps",
+        "4096",
+        "--actors",
+        "2",
+        "--envs",
+        "4",
+        "--out",
+        adv.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let adv_ckpt = adv.join("checkpoint.safetensors");
+    let o = nudge(&[
+        "eval",
+        "attack",
+        "--nominal",
+        ckpt.to_str().unwrap(),
+        "--adversary",
+        adv_ckpt.to_str().unwrap(),
+        "--episodes",
+        "2",
+        "--steps",
+        "100",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report: serde_json::Value = serde_json::from_str(stdout(&o).trim()).unwrap();
+    let results = report["results"].as_array().unwrap();
+    assert_eq!(results.len(), 3, "d_G 0.5, 1.0, 1.5");
+    assert_eq!(
+        results[0]["adversarial_goals"]["values"]
+            .as_array()
+            .unwrap()
+            .len(),
+        2
+    );
+    assert_one_line_error(
+        &nudge(&[
+            "eval",
+            "attack",
+            "--nominal",
+            ckpt.to_str().unwrap(),
+            "--min-goal-separation",
+            "7",
+        ]),
+        "d_G 7",
+    );
 
     // A damaged checkpoint: one line naming the file.
     let bad = dir.join("bad.safetensors");

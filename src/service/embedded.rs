@@ -105,8 +105,16 @@ pub async fn train(
         let s = learner.status();
         if !quiet {
             let done = s.env_steps as f64 / job.steps as f64;
+            let goals = if job.kind == "adversary" {
+                format!(
+                    "goals adv {:>5.2} nom {:>5.2}",
+                    s.mean_adversarial_goals, s.mean_nominal_goals
+                )
+            } else {
+                format!("goals {:>5.2}", s.mean_nominal_goals)
+            };
             eprint!(
-                "\r[{}] {:.2}M/{:.2}M steps ({:>3.0}%) {:>6.0} steps/s  v{}  lag {:.2}  return {:>7.2}  goals nom {:>5.2} adv {:>5.2} ",
+                "\r[{}] {:.2}M/{:.2}M steps ({:>3.0}%) {:>6.0} steps/s  v{}  lag {:.2}  return {:>7.2}  {goals} ",
                 job.job_id,
                 s.env_steps as f64 / 1e6,
                 job.steps as f64 / 1e6,
@@ -115,8 +123,6 @@ pub async fn train(
                 s.version,
                 s.policy_lag,
                 s.mean_episode_return,
-                s.mean_nominal_goals,
-                s.mean_adversarial_goals
             );
         }
         if s.finished || actors.iter().all(|a| a.is_finished()) {
