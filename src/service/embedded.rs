@@ -54,6 +54,20 @@ pub async fn train(
     quiet: bool,
 ) -> Result<nudge_learner::LearnerStatus, String> {
     let (stop_tx, stop_rx) = watch::channel(false);
+    // The victim first: a bad one should not leave a store behind.
+    let victim = match &job.victim {
+        Some(path) => {
+            let policy = ServedPolicy::load(path)?;
+            if policy.model.obs_dim() != nudge_sim::OBS_DIM {
+                return Err(format!(
+                    "the victim {} does not read the goal task's observations",
+                    path.display()
+                ));
+            }
+            Some(policy)
+        }
+        None => None,
+    };
     let core = open_learner(&job, resume)?;
     let learner = LearnerServer::start(job.clone(), core)?;
     let (listener, learner_addr) = bind("127.0.0.1:0").await?;
