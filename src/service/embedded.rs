@@ -80,14 +80,7 @@ pub async fn train(
 
     let mut policy_url = None;
     let mut policy_task = None;
-    if let Some(victim) = &job.victim {
-        let policy = ServedPolicy::load(victim)?;
-        if policy.model.obs_dim() != nudge_sim::OBS_DIM {
-            return Err(format!(
-                "the victim {} does not read the goal task's observations",
-                victim.display()
-            ));
-        }
+    if let Some(policy) = victim {
         let (listener, addr) = bind("127.0.0.1:0").await?;
         policy_url = Some(format!("http://{addr}"));
         policy_task = Some(tokio::spawn(serve(
