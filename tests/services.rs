@@ -290,6 +290,35 @@ fn policy_server_refuses_bad_observations_and_keeps_serving() {
             h.status,
             tonic_health::pb::health_check_response::ServingStatus::Serving as i32
         );
+
+        // A newer file is picked up while calls keep flowing; none fails.
+        Checkpoint {
+            meta: CheckpointMeta {
+                role: "nominal".into(),
+                version: 13,
+                robot: "point".into(),
+                ..Default::default()
+            },
+            model: ActorCritic::new(&Architecture::nominal(28, 2), 4),
+            optimizer: None,
+        }
+        .save(&path)
+        .unwrap();
+        let start = Instant::now();
+        let mut seen_new = false;
+        while start.elapsed() < Duration::from_secs(10) {
+            let r = c
+                .act(good.clone())
+                .await
+                .expect("no call fails during the swap")
+                .into_inner();
+            assert_eq!(r.actions.len(), 128);
+            if r.policy_version == 13 {
+                seen_new = true;
+                break;
+            }
+        }
+        assert!(seen_new, "the newer checkpoint was served within 10 s");
     });
 }
 
