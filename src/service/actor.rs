@@ -45,6 +45,7 @@ async fn connect(url: &str, stop: &watch::Receiver<bool>) -> Result<Channel, Str
             Endpoint::from_shared(url.to_string()).map_err(|e| format!("bad URL {url:?}: {e}"))?;
         match endpoint
             .connect_timeout(Duration::from_secs(2))
+            .tcp_nodelay(true)
             .connect()
             .await
         {
