@@ -185,7 +185,13 @@ pub fn render(title: &str, panels: &[Panel], columns: usize) -> Canvas {
     let rows = (panels.len() as i64 + columns - 1) / columns;
     let top = 44;
     let mut canvas = Canvas::new((pw * columns) as usize, (top + ph * rows) as usize);
-    canvas.text(16, 14, title, [20, 20, 20], 2);
+    // Long titles (many runs) drop to the small font rather than run off.
+    let scale = if Canvas::text_width(title, 2) + 32 > pw * columns {
+        1
+    } else {
+        2
+    };
+    canvas.text(16, 14, title, [20, 20, 20], scale);
     for (i, panel) in panels.iter().enumerate() {
         let ox = (i as i64 % columns) * pw;
         let oy = top + (i as i64 / columns) * ph;

@@ -8,12 +8,17 @@ use crate::chart::{PALETTE, Panel, Series, render};
 use crate::cli::PlotArgs;
 
 /// The panels: (metrics key, title).
-const PANELS: [(&str, &str); 8] = [
+const PANELS: [(&str, &str); 10] = [
     (
         "mean_episode_return",
-        "mean episode return (last 10 episodes)",
+        "mean episode return (recent episodes)",
     ),
     ("nominal_goals_per_episode", "nominal goals per episode"),
+    (
+        "adversarial_goals_per_episode",
+        "adversarial goals per episode (attack jobs)",
+    ),
+    ("policy_lag", "policy lag (versions)"),
     ("policy_loss", "policy loss (clipped surrogate)"),
     ("value_loss", "value loss"),
     ("approx_kl", "approx KL"),
