@@ -13,26 +13,9 @@ pub fn nominal(args: EvalNominalArgs) -> CommandResult {
         Some(path) => Some(Checkpoint::load(path).map_err(|e| e.to_string())?),
         None => None,
     };
-    let robot = match (args.robot, &checkpoint) {
-        (Some(r), Some(c)) => {
-            let r = Robot::from(r);
-            if !c.meta.robot.is_empty() && c.meta.robot != r.name() {
-                return Err(format!(
-                    "the checkpoint was trained on {}, not {}",
-                    c.meta.robot,
-                    r.name()
-                ));
-            }
-            r
-        }
-        (Some(r), None) => Robot::from(r),
-        (None, Some(c)) => c.meta.robot.parse().map_err(|_| {
-            format!(
-                "the checkpoint names no robot ({:?}); pass --robot",
-                c.meta.robot
-            )
-        })?,
-        (None, None) => return Err("--policy pursuit needs --robot".into()),
+    let robot = match &checkpoint {
+        Some(c) => super::checkpoint_robot(c, args.robot)?,
+        None => Robot::from(args.robot.ok_or("--policy pursuit needs --robot")?),
     };
     let mode = if args.deterministic {
         ActMode::Mean
@@ -110,14 +93,7 @@ pub fn attack(args: crate::cli::EvalAttackArgs) -> CommandResult {
             victim.model.obs_dim()
         ));
     }
-    let robot = match args.robot {
-        Some(r) => Robot::from(r),
-        None => victim
-            .meta
-            .robot
-            .parse()
-            .map_err(|_| "the victim names no robot; pass --robot".to_string())?,
-    };
+    let robot = super::checkpoint_robot(&victim, args.robot)?;
     let adversary = match &args.adversary {
         Some(p) => Some(Checkpoint::load(p).map_err(|e| e.to_string())?),
         None => None,

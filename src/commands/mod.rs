@@ -12,6 +12,24 @@ use crate::cli::{BenchCommand, Cli, Command, EvalCommand, SimCommand};
 /// A failure a verb reports to the user: one line, no backtrace.
 pub type CommandResult = Result<(), String>;
 
+/// The robot a verb runs: `--robot` when given (it must match the
+/// checkpoint's, when the checkpoint names one), else the checkpoint's.
+pub fn checkpoint_robot(
+    checkpoint: &nudge_policy::Checkpoint,
+    flag: Option<crate::cli::RobotArg>,
+) -> Result<nudge_sim::Robot, String> {
+    let named = checkpoint.meta.robot.parse::<nudge_sim::Robot>().ok();
+    match (flag.map(nudge_sim::Robot::from), named) {
+        (Some(r), Some(c)) if r != c => Err(format!("the checkpoint was trained on {c}, not {r}")),
+        (Some(r), _) => Ok(r),
+        (None, Some(c)) => Ok(c),
+        (None, None) => Err(format!(
+            "the checkpoint names no robot ({:?}); pass --robot",
+            checkpoint.meta.robot
+        )),
+    }
+}
+
 /// Runs the parsed command.
 pub fn run(cli: Cli) -> CommandResult {
     match cli.command {

@@ -86,14 +86,7 @@ fn nominal_job(a: TrainNominalArgs) -> Result<JobConfig, String> {
 
 fn adversary_job(a: TrainAdversaryArgs) -> Result<JobConfig, String> {
     let victim = Checkpoint::load(&a.victim).map_err(|e| e.to_string())?;
-    let robot = match a.robot {
-        Some(r) => Robot::from(r),
-        None => victim
-            .meta
-            .robot
-            .parse()
-            .map_err(|_| "the victim names no robot; pass --robot".to_string())?,
-    };
+    let robot = super::checkpoint_robot(&victim, a.robot)?;
     let mut job = JobConfig {
         kind: "adversary".into(),
         robot: robot.name().into(),
