@@ -32,6 +32,10 @@ pub struct ActorOptions {
     pub actor_id: String,
 }
 
+/// How long an on-policy actor waits for the next version before it
+/// collects another round with the current one.
+const SAME_VERSION_WAIT: Duration = Duration::from_secs(2);
+
 /// The newest weights an actor has: version and networks.
 type Latest = Option<(u64, Arc<ActorCritic>)>;
 
@@ -278,6 +282,19 @@ pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Re
                     } else {
                         s.learner_version + 1
                     };
+                    // On-policy with other actors: our round is in, theirs
+                    // will most likely fill the batch, and another round of
+                    // ours with this version would arrive stale. So wait a
+                    // little for the next version; if it does not come (an
+                    // actor died), go on with this one, which the learner
+                    // still needs.
+                    if max_lag == 0 && s.collecting && s.learner_version == version {
+                        let _ = tokio::time::timeout(
+                            SAME_VERSION_WAIT,
+                            latest_rx.wait_for(|l| l.as_ref().is_some_and(|(v, _)| *v > version)),
+                        )
+                        .await;
+                    }
                 }
                 Err(e) => break format!("PushRollouts: {}", e.message()),
             }
