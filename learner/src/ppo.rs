@@ -254,14 +254,13 @@ impl Ppo {
                 let stats = minibatch_gradients(
                     model,
                     &cfg,
-                    ws_minibatch(
-                        &ws.mb_obs,
-                        &ws.mb_actions,
-                        &ws.mb_old_log_probs,
-                        &ws.mb_advantages,
-                        &ws.mb_returns,
-                        mb,
-                    ),
+                    Minibatch {
+                        obs: &ws.mb_obs,
+                        actions: &ws.mb_actions,
+                        old_log_probs: &ws.mb_old_log_probs,
+                        advantages: &ws.mb_advantages,
+                        returns: &ws.mb_returns,
+                    },
                     &mut ws.grad_mean,
                     &mut ws.grad_value,
                     &mut ws.policy_ws,
@@ -302,31 +301,26 @@ impl Ppo {
     }
 }
 
-/// One minibatch's inputs.
-struct Minibatch<'a> {
-    obs: &'a [f32],
-    actions: &'a [f32],
-    old_log_probs: &'a [f32],
-    advantages: &'a [f32],
-    returns: &'a [f32],
-    size: usize,
+/// One minibatch's inputs (`obs` is `size × obs_dim`, `actions`
+/// `size × act_dim`, the rest `size`; `size` is `old_log_probs.len()`).
+#[derive(Clone, Copy, Debug)]
+pub struct Minibatch<'a> {
+    /// Normalised observations.
+    pub obs: &'a [f32],
+    /// Actions taken.
+    pub actions: &'a [f32],
+    /// Behaviour log-probabilities.
+    pub old_log_probs: &'a [f32],
+    /// Advantages.
+    pub advantages: &'a [f32],
+    /// Value targets.
+    pub returns: &'a [f32],
 }
 
-fn ws_minibatch<'a>(
-    obs: &'a [f32],
-    actions: &'a [f32],
-    old_log_probs: &'a [f32],
-    advantages: &'a [f32],
-    returns: &'a [f32],
-    size: usize,
-) -> Minibatch<'a> {
-    Minibatch {
-        obs,
-        actions,
-        old_log_probs,
-        advantages,
-        returns,
-        size,
+impl Minibatch<'_> {
+    /// Samples in the minibatch.
+    pub fn size(&self) -> usize {
+        self.old_log_probs.len()
     }
 }
 
@@ -344,7 +338,7 @@ fn minibatch_gradients(
     grads: &mut Grads,
 ) -> UpdateStats {
     let act_dim = model.act_dim();
-    let b = batch.size;
+    let b = batch.size();
     let inv_b = 1.0 / b as f32;
     let eps = cfg.clip_epsilon;
     let mean = model.policy.forward(batch.obs, b, policy_ws);
@@ -414,59 +408,43 @@ fn minibatch_gradients(
     }
 }
 
-/// The full PPO loss of a minibatch (for gradient checks):
-/// policy + c_v · value − c_H · entropy.
-pub fn minibatch_loss(
-    model: &ActorCritic,
-    cfg: &PpoConfig,
-    obs: &[f32],
-    actions: &[f32],
-    old_log_probs: &[f32],
-    advantages: &[f32],
-    returns: &[f32],
-) -> f64 {
-    let b = old_log_probs.len();
+/// The full PPO loss of a minibatch, computed independently of the
+/// gradient code (for gradient checks): policy + c_v · value − c_H · entropy.
+pub fn minibatch_loss(model: &ActorCritic, cfg: &PpoConfig, batch: Minibatch<'_>) -> f64 {
+    let b = batch.size();
     let act_dim = model.act_dim();
     let mut ws = MlpWorkspace::default();
-    let mean = model.policy.forward(obs, b, &mut ws).to_vec();
+    let mean = model.policy.forward(batch.obs, b, &mut ws).to_vec();
     let mut loss = 0.0f64;
     let eps = cfg.clip_epsilon;
     for i in 0..b {
         let logp = nudge_policy::gaussian_log_prob(
-            &actions[i * act_dim..(i + 1) * act_dim],
+            &batch.actions[i * act_dim..(i + 1) * act_dim],
             &mean[i * act_dim..(i + 1) * act_dim],
             &model.log_std,
         );
-        let ratio = (logp - old_log_probs[i]).exp();
-        let adv = advantages[i];
+        let ratio = (logp - batch.old_log_probs[i]).exp();
+        let adv = batch.advantages[i];
         loss -= (ratio * adv).min(ratio.clamp(1.0 - eps, 1.0 + eps) * adv) as f64 / b as f64;
     }
-    let values = model.value.forward(obs, b, &mut ws).to_vec();
-    for i in 0..b {
-        let d = (values[i] - returns[i]) as f64;
+    let values = model.value.forward(batch.obs, b, &mut ws).to_vec();
+    for (v, r) in values.iter().zip(batch.returns) {
+        let d = (v - r) as f64;
         loss += cfg.value_loss_coef as f64 * d * d / b as f64;
     }
     loss - cfg.entropy_coef as f64 * nudge_policy::gaussian_entropy(&model.log_std) as f64
 }
 
 /// The gradients [`Ppo::update`] would apply for one minibatch (for tests).
-pub fn minibatch_grads(
-    model: &ActorCritic,
-    cfg: &PpoConfig,
-    obs: &[f32],
-    actions: &[f32],
-    old_log_probs: &[f32],
-    advantages: &[f32],
-    returns: &[f32],
-) -> Grads {
-    let b = old_log_probs.len();
+pub fn minibatch_grads(model: &ActorCritic, cfg: &PpoConfig, batch: Minibatch<'_>) -> Grads {
+    let b = batch.size();
     let mut grads = Grads::zeros(model);
     let mut grad_mean = vec![0.0; b * model.act_dim()];
     let mut grad_value = vec![0.0; b];
     minibatch_gradients(
         model,
         cfg,
-        ws_minibatch(obs, actions, old_log_probs, advantages, returns, b),
+        batch,
         &mut grad_mean,
         &mut grad_value,
         &mut MlpWorkspace::default(),

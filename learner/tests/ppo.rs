@@ -1,7 +1,7 @@
 //! PPO's gradients against finite differences of its loss, resumption, and
 //! refusal of bad fragments.
 
-use nudge_learner::ppo::{minibatch_grads, minibatch_loss};
+use nudge_learner::ppo::{Minibatch, minibatch_grads, minibatch_loss};
 use nudge_learner::{Fragment, Ppo, PpoConfig};
 use nudge_policy::{ActorCritic, Architecture};
 
@@ -60,7 +60,14 @@ fn ppo_loss_gradient_matches_finite_differences() {
         value_loss_coef: 0.7,
         ..PpoConfig::default()
     };
-    let grads = minibatch_grads(&model, &cfg, &obs, &actions, &old, &adv, &ret);
+    let batch = Minibatch {
+        obs: &obs,
+        actions: &actions,
+        old_log_probs: &old,
+        advantages: &adv,
+        returns: &ret,
+    };
+    let grads = minibatch_grads(&model, &cfg, batch);
     let names = model.param_names();
     let eps = 1e-3f32;
     let mut worst = (0.0f64, String::new());
@@ -77,7 +84,7 @@ fn ppo_loss_gradient_matches_finite_differences() {
                     }
                     i += 1;
                 });
-                minibatch_loss(&m, &cfg, &obs, &actions, &old, &adv, &ret)
+                minibatch_loss(&m, &cfg, batch)
             };
             let numeric = (perturbed(eps) - perturbed(-eps)) / (2.0 * eps as f64);
             let analytic = grads.tensor(t)[k] as f64;
