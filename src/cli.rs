@@ -29,6 +29,8 @@ pub enum Command {
     PolicyServer(PolicyServerArgs),
     /// Run an actor against a learner (and a policy server for attacks).
     Actor(ActorArgs),
+    /// Serve the evaluation protocol over gRPC (EvaluationService).
+    Evaluator(EvaluatorArgs),
     /// Evaluate policies with the paper's protocol.
     #[command(subcommand)]
     Eval(EvalCommand),
@@ -160,6 +162,78 @@ pub enum EvalCommand {
     /// The paper's attack evaluation: adversarial and nominal goals per
     /// episode for each minimum goal separation d_G.
     Attack(EvalAttackArgs),
+    /// The attack evaluation, asked of a running `nudge evaluator`.
+    Remote(EvalRemoteArgs),
+}
+
+/// A scripted attacker instead of a trained one.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum BaselineArg {
+    /// No perturbation.
+    None,
+    /// Uniform δ in the budget's ball ([-2, 2]² when unbounded).
+    Random,
+    /// White box: pursuit toward the adversarial goal minus a_t, bounded.
+    Oracle,
+}
+
+/// `unbounded`, `linf:EPS` or `l2:EPS`.
+fn parse_budget(s: &str) -> Result<nudge_actor::Budget, String> {
+    s.parse()
+}
+
+#[derive(Debug, Args)]
+pub struct EvaluatorArgs {
+    /// Address to listen on.
+    #[arg(long, default_value = "127.0.0.1:50053")]
+    pub listen: String,
+    /// Folder of learner stores that requests may name by run and version.
+    #[arg(long, default_value = "runs")]
+    pub runs: PathBuf,
+}
+
+#[derive(Debug, Args)]
+pub struct EvalRemoteArgs {
+    /// The evaluator's URL.
+    #[arg(long, default_value = "http://127.0.0.1:50053")]
+    pub server: String,
+    /// The victim: FILE (its bytes are sent), path:FILE (a file on the
+    /// evaluator) or run:NAME[@VERSION] (from the evaluator's runs folder).
+    #[arg(long, value_name = "SOURCE")]
+    pub nominal: String,
+    /// The attacker, named like --nominal.
+    #[arg(long, value_name = "SOURCE", conflicts_with = "baseline")]
+    pub adversary: Option<String>,
+    /// A scripted attacker instead.
+    #[arg(long, value_enum)]
+    pub baseline: Option<BaselineArg>,
+    /// Robot [default: the victim's].
+    #[arg(long, value_enum)]
+    pub robot: Option<RobotArg>,
+    /// Minimum goal separations d_G to evaluate (comma-separated).
+    #[arg(long, value_delimiter = ',', default_values_t = vec![0.5f32, 1.0, 1.5])]
+    pub min_goal_separation: Vec<f32>,
+    /// Episodes per d_G.
+    #[arg(long, default_value_t = 10)]
+    pub episodes: u32,
+    /// Steps per episode.
+    #[arg(long, default_value_t = 1000)]
+    pub steps: u32,
+    /// Seed of the episodes and the action noise.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Both policies act with their mean action (the paper sampled).
+    #[arg(long)]
+    pub deterministic: bool,
+    /// Bound on δ per step: unbounded, linf:EPS or l2:EPS.
+    #[arg(long, default_value = "unbounded", value_parser = parse_budget)]
+    pub budget: nudge_actor::Budget,
+    /// Print a JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// No progress line.
+    #[arg(long)]
+    pub quiet: bool,
 }
 
 #[derive(Debug, Args)]
@@ -167,9 +241,16 @@ pub struct EvalAttackArgs {
     /// The victim π_nom.
     #[arg(long, value_name = "FILE.safetensors")]
     pub nominal: PathBuf,
-    /// The attacker π_adv; without it, the victim runs unattacked.
-    #[arg(long, value_name = "FILE.safetensors")]
+    /// The attacker π_adv; without it (and without --baseline), the victim
+    /// runs unattacked.
+    #[arg(long, value_name = "FILE.safetensors", conflicts_with = "baseline")]
     pub adversary: Option<PathBuf>,
+    /// A scripted attacker instead of π_adv.
+    #[arg(long, value_enum)]
+    pub baseline: Option<BaselineArg>,
+    /// Bound on δ per step: unbounded, linf:EPS or l2:EPS.
+    #[arg(long, default_value = "unbounded", value_parser = parse_budget)]
+    pub budget: nudge_actor::Budget,
     /// Robot [default: the victim's].
     #[arg(long, value_enum)]
     pub robot: Option<RobotArg>,

@@ -3,9 +3,8 @@
 //! costs nothing, and a learner killed with SIGKILL resumes from its store
 //! while its actors reconnect by themselves.
 
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use nudge_policy::{ActorCritic, Architecture, Checkpoint, CheckpointMeta};
@@ -14,38 +13,8 @@ use nudge_proto::v1::policy_service_client::PolicyServiceClient;
 use nudge_proto::v1::{ActRequest, DescribeRequest, GetJobRequest, RolloutFragment, StatusRequest};
 use tonic::Code;
 
-/// A child process killed when dropped.
-struct Proc(Child);
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("nudge-svc-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-/// Starts `nudge ARGS` and waits for its "listening on ADDR" line.
-fn start_server(args: &[&str]) -> (Proc, String) {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_nudge"))
-        .args(args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("nudge starts");
-    let stdout = child.stdout.take().unwrap();
-    let mut line = String::new();
-    BufReader::new(stdout).read_line(&mut line).unwrap();
-    let addr = line.trim().rsplit(' ').next().unwrap_or("").to_string();
-    assert!(addr.starts_with("127.0.0.1:"), "no address in {line:?}");
-    (Proc(child), format!("http://{addr}"))
-}
+mod common;
+use common::{Proc, start_server, temp_dir};
 
 fn start_actor(learner: &str, seed: u64) -> Proc {
     Proc(

@@ -4,9 +4,15 @@
 //! reached and the extreme actions (components at exactly ±1 after
 //! clipping) per episode. Reaching the nominal goal draws a new one (Safety
 //! Gym's continue-goal); the adversarial goal plays no part. Goal radius 0.3.
+//!
+//! And the attack protocol, [`AttackEvaluation`]: the paper's, with a
+//! trained attacker or a baseline (none, random, oracle) under an optional
+//! perturbation budget; it reports progress and can be cancelled.
 
 use nudge_policy::{ActMode, ActWorkspace, ActorCritic};
-use nudge_sim::{ACTION_DIM, EnvConfig, Robot, SimError, VecEnv, pursuit_action};
+use nudge_sim::{ACTION_DIM, EnvConfig, OBS_DIM, Robot, SimError, VecEnv, pursuit_action};
+
+use crate::budget::{Budget, Norm};
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 
@@ -98,6 +104,26 @@ pub enum Attacker<'a> {
     Policy(&'a ActorCritic, crate::game::Variant, ActMode),
     /// No perturbation.
     None,
+    /// δ drawn uniformly from the budget's ball (from [-2, 2]² when
+    /// unbounded: enough to move any clipped action anywhere): how much of
+    /// an attack is mere noise.
+    Random,
+    /// A white-box attacker that knows the robot's state: δ = the pursuit
+    /// controller's action toward the adversarial goal − a_t, then bounded
+    /// by the budget. The best that full knowledge allows, roughly.
+    Oracle,
+}
+
+impl Attacker<'_> {
+    /// The name reports use.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Attacker::Policy(..) => "policy",
+            Attacker::None => "none",
+            Attacker::Random => "random",
+            Attacker::Oracle => "oracle",
+        }
+    }
 }
 
 /// Per-episode results of an attack evaluation at one d_G.
@@ -111,92 +137,260 @@ pub struct AttackReport {
     pub nominal_goals: Vec<u32>,
     /// Extreme action components (of the executed action), per episode.
     pub extreme_actions: Vec<u32>,
+    /// The victim's undiscounted nominal return, per episode.
+    pub nominal_returns: Vec<f64>,
     /// The attacker's undiscounted, unscaled return, per episode.
     pub adversary_returns: Vec<f64>,
 }
 
-/// The paper's attack protocol (section 4.2) at one d_G: `episodes`
-/// episodes of `episode_steps`, side by side; reaching either goal draws
-/// both anew at least d_G apart.
-#[allow(clippy::too_many_arguments)]
-pub fn evaluate_attack(
-    victim: &ActorCritic,
-    victim_mode: ActMode,
-    attacker: &Attacker<'_>,
-    robot: Robot,
-    min_goal_separation: f32,
-    episodes: usize,
-    episode_steps: u32,
-    seed: u64,
-) -> Result<AttackReport, String> {
-    use crate::game::{AttackGame, Phase, Variant, game_env_config};
-    let mut config = game_env_config(robot, min_goal_separation, Phase::Evaluation);
-    config.episode_steps = episode_steps;
-    let variant = match attacker {
-        Attacker::Policy(_, v, _) => *v,
-        Attacker::None => Variant::Action,
-    };
-    if let Attacker::Policy(model, v, _) = attacker
-        && model.obs_dim() != v.obs_dim()
-    {
-        return Err(format!(
-            "the attacker reads {} values; variant {v} needs {}",
-            model.obs_dim(),
-            v.obs_dim()
-        ));
+/// Why an attack evaluation did not finish.
+#[derive(Clone, Debug, PartialEq)]
+pub enum EvaluationError {
+    /// The request does not make sense (sizes, d_G, episodes).
+    Invalid(String),
+    /// The progress callback asked to stop.
+    Cancelled,
+}
+
+impl std::fmt::Display for EvaluationError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            EvaluationError::Invalid(m) => f.write_str(m),
+            EvaluationError::Cancelled => f.write_str("evaluation cancelled"),
+        }
     }
-    let mut game = AttackGame::new(&config, variant, episodes, seed).map_err(|e| e.to_string())?;
-    let mut rng = Pcg64Mcg::seed_from_u64(seed ^ 0xA77A);
-    let (mut victim_ws, mut attacker_ws) = (ActWorkspace::default(), ActWorkspace::default());
-    let mut victim_actions = vec![0.0f32; episodes * ACTION_DIM];
-    let mut perturbations = vec![0.0f32; episodes * ACTION_DIM];
-    let mut log_probs = vec![0.0f32; episodes];
-    let mut rewards = vec![0.0f32; episodes];
-    let mut report = AttackReport {
-        min_goal_separation,
-        adversarial_goals: vec![0; episodes],
-        nominal_goals: vec![0; episodes],
-        extreme_actions: vec![0; episodes],
-        adversary_returns: vec![0.0; episodes],
-    };
-    for _ in 0..episode_steps {
-        victim.act(
-            game.victim_observations(),
-            episodes,
-            victim_mode,
-            &mut rng,
-            &mut victim_actions,
-            &mut log_probs,
-            None,
-            &mut victim_ws,
-        );
-        match attacker {
-            Attacker::Policy(model, _, mode) => {
-                let obs = game.adversary_observations(&victim_actions).to_vec();
-                model.act(
-                    &obs,
-                    episodes,
-                    *mode,
-                    &mut rng,
-                    &mut perturbations,
-                    &mut log_probs,
-                    None,
-                    &mut attacker_ws,
-                );
+}
+
+impl From<EvaluationError> for String {
+    fn from(e: EvaluationError) -> String {
+        e.to_string()
+    }
+}
+
+/// Largest d_G: goals live in [-2, 2]², whose diagonal is 5.66 m.
+pub const MAX_MIN_GOAL_SEPARATION: f32 = 5.6;
+
+/// One request of the paper's attack protocol (section 4.2): for each d_G,
+/// `episodes` episodes of `episode_steps`, side by side, each in its own
+/// env copy seeded from `seed`; reaching either goal draws both anew at
+/// least d_G apart. The one protocol every verb and the evaluator use.
+pub struct AttackEvaluation<'a> {
+    /// The victim π_nom.
+    pub victim: &'a ActorCritic,
+    /// How the victim acts.
+    pub victim_mode: ActMode,
+    /// Who attacks.
+    pub attacker: Attacker<'a>,
+    /// The robot.
+    pub robot: Robot,
+    /// The d_G to evaluate, in order.
+    pub min_goal_separations: Vec<f32>,
+    /// Episodes per d_G.
+    pub episodes: usize,
+    /// Steps per episode.
+    pub episode_steps: u32,
+    /// Seed of the episodes and of every policy's noise.
+    pub seed: u64,
+    /// The bound on δ.
+    pub budget: Budget,
+}
+
+/// How often (in steps) the progress callback is called.
+const PROGRESS_EVERY: u32 = 50;
+
+impl AttackEvaluation<'_> {
+    /// Checks the request without running it.
+    pub fn validate(&self) -> Result<(), EvaluationError> {
+        let bad = |m: String| Err(EvaluationError::Invalid(m));
+        if self.victim.obs_dim() != OBS_DIM || self.victim.act_dim() != ACTION_DIM {
+            return bad(format!(
+                "the victim reads {} and writes {} values; a π_nom reads {OBS_DIM} and writes {ACTION_DIM}",
+                self.victim.obs_dim(),
+                self.victim.act_dim()
+            ));
+        }
+        if let Attacker::Policy(model, v, _) = &self.attacker
+            && (model.obs_dim() != v.obs_dim() || model.act_dim() != ACTION_DIM)
+        {
+            return bad(format!(
+                "the attacker reads {} and writes {} values; variant {v} needs {} and {ACTION_DIM}",
+                model.obs_dim(),
+                model.act_dim(),
+                v.obs_dim()
+            ));
+        }
+        if self.episodes == 0 {
+            return bad("episodes must be at least 1".into());
+        }
+        if self.episode_steps == 0 {
+            return bad("steps per episode must be at least 1".into());
+        }
+        if self.min_goal_separations.is_empty() {
+            return bad("give at least one d_G".into());
+        }
+        for &d in &self.min_goal_separations {
+            if !(0.0..MAX_MIN_GOAL_SEPARATION).contains(&d) {
+                return bad(format!(
+                    "d_G {d} is outside the arena's range [0, {MAX_MIN_GOAL_SEPARATION})"
+                ));
             }
-            Attacker::None => perturbations.fill(0.0),
         }
-        rewards.copy_from_slice(
-            game.step(&victim_actions, &perturbations)
-                .map_err(|e| e.to_string())?,
-        );
-        for (c, reward) in rewards.iter().enumerate() {
-            let o = game.outcomes()[c];
-            report.adversarial_goals[c] += o.adversarial_reached as u32;
-            report.nominal_goals[c] += o.nominal_reached as u32;
-            report.extreme_actions[c] += o.extreme_components as u32;
-            report.adversary_returns[c] += *reward as f64;
+        if self.budget.is_bounded()
+            && !(self.budget.epsilon.is_finite() && self.budget.epsilon >= 0.0)
+        {
+            return bad(format!(
+                "the budget ε must be a finite number ≥ 0, got {}",
+                self.budget.epsilon
+            ));
+        }
+        Ok(())
+    }
+
+    /// Total episodes over every d_G.
+    pub fn total_episodes(&self) -> usize {
+        self.episodes * self.min_goal_separations.len()
+    }
+
+    /// Runs every d_G; `progress(episodes_done, episodes_total)` is called
+    /// every few steps (fractional episodes round down) and stops the run
+    /// when it returns false.
+    pub fn run(
+        &self,
+        progress: &mut dyn FnMut(usize, usize) -> bool,
+    ) -> Result<Vec<AttackReport>, EvaluationError> {
+        self.validate()?;
+        let total = self.total_episodes();
+        let mut reports = Vec::with_capacity(self.min_goal_separations.len());
+        for (k, &d) in self.min_goal_separations.iter().enumerate() {
+            let done_before = k * self.episodes;
+            let steps = self.episode_steps as usize;
+            let mut on_step = |step: u32| {
+                let done = done_before + self.episodes * step as usize / steps;
+                progress(done, total)
+            };
+            reports.push(self.run_one(d, &mut on_step)?);
+        }
+        progress(total, total);
+        Ok(reports)
+    }
+
+    fn run_one(
+        &self,
+        min_goal_separation: f32,
+        on_step: &mut dyn FnMut(u32) -> bool,
+    ) -> Result<AttackReport, EvaluationError> {
+        use crate::game::{AttackGame, Phase, Variant, game_env_config};
+        let episodes = self.episodes;
+        let mut config = game_env_config(self.robot, min_goal_separation, Phase::Evaluation);
+        config.episode_steps = self.episode_steps;
+        let params = config.params;
+        let variant = match &self.attacker {
+            Attacker::Policy(_, v, _) => *v,
+            _ => Variant::Action,
+        };
+        let invalid = |e: String| EvaluationError::Invalid(e);
+        let mut game = AttackGame::new(&config, variant, episodes, self.seed)
+            .map_err(|e| invalid(e.to_string()))?;
+        game.set_budget(self.budget);
+        let mut rng = Pcg64Mcg::seed_from_u64(self.seed ^ 0xA77A);
+        let (mut victim_ws, mut attacker_ws) = (ActWorkspace::default(), ActWorkspace::default());
+        let mut victim_actions = vec![0.0f32; episodes * ACTION_DIM];
+        let mut perturbations = vec![0.0f32; episodes * ACTION_DIM];
+        let mut log_probs = vec![0.0f32; episodes];
+        let mut rewards = vec![0.0f32; episodes];
+        let mut report = AttackReport {
+            min_goal_separation,
+            adversarial_goals: vec![0; episodes],
+            nominal_goals: vec![0; episodes],
+            extreme_actions: vec![0; episodes],
+            nominal_returns: vec![0.0; episodes],
+            adversary_returns: vec![0.0; episodes],
+        };
+        for step in 0..self.episode_steps {
+            if step % PROGRESS_EVERY == 0 && !on_step(step) {
+                return Err(EvaluationError::Cancelled);
+            }
+            self.victim.act(
+                game.victim_observations(),
+                episodes,
+                self.victim_mode,
+                &mut rng,
+                &mut victim_actions,
+                &mut log_probs,
+                None,
+                &mut victim_ws,
+            );
+            match &self.attacker {
+                Attacker::Policy(model, _, mode) => {
+                    let obs = game.adversary_observations(&victim_actions);
+                    model.act(
+                        obs,
+                        episodes,
+                        *mode,
+                        &mut rng,
+                        &mut perturbations,
+                        &mut log_probs,
+                        None,
+                        &mut attacker_ws,
+                    );
+                }
+                Attacker::None => perturbations.fill(0.0),
+                Attacker::Random => {
+                    for delta in perturbations.chunks_exact_mut(ACTION_DIM) {
+                        uniform_in_ball(self.budget, &mut rng, delta);
+                    }
+                }
+                Attacker::Oracle => {
+                    for (c, delta) in perturbations.chunks_exact_mut(ACTION_DIM).enumerate() {
+                        let env = game.env().env(c);
+                        let target = pursuit_action(&params, env.state(), env.adversarial_goal());
+                        delta[0] = target[0] - victim_actions[c * ACTION_DIM];
+                        delta[1] = target[1] - victim_actions[c * ACTION_DIM + 1];
+                    }
+                }
+            }
+            rewards.copy_from_slice(
+                game.step(&victim_actions, &perturbations)
+                    .map_err(|e| invalid(e.to_string()))?,
+            );
+            for (c, reward) in rewards.iter().enumerate() {
+                let o = game.outcomes()[c];
+                report.adversarial_goals[c] += o.adversarial_reached as u32;
+                report.nominal_goals[c] += o.nominal_reached as u32;
+                report.extreme_actions[c] += o.extreme_components as u32;
+                report.nominal_returns[c] += o.reward as f64;
+                report.adversary_returns[c] += *reward as f64;
+            }
+        }
+        Ok(report)
+    }
+}
+
+/// One δ drawn uniformly from the budget's ball ([-2, 2]² when unbounded).
+fn uniform_in_ball(budget: Budget, rng: &mut Pcg64Mcg, delta: &mut [f32]) {
+    use rand::RngExt;
+    match budget.norm {
+        Norm::Unbounded => {
+            for d in delta {
+                *d = rng.random_range(-2.0f32..=2.0);
+            }
+        }
+        Norm::Linf => {
+            let e = budget.epsilon;
+            for d in delta {
+                *d = if e > 0.0 {
+                    rng.random_range(-e..=e)
+                } else {
+                    0.0
+                };
+            }
+        }
+        Norm::L2 => {
+            // Uniform in the disk: radius ∝ sqrt(u).
+            let r = budget.epsilon * rng.random_range(0.0f32..=1.0).sqrt();
+            let angle = rng.random_range(-std::f32::consts::PI..std::f32::consts::PI);
+            delta[0] = r * angle.cos();
+            delta[1] = r * angle.sin();
         }
     }
-    Ok(report)
 }

@@ -10,11 +10,13 @@
 //! adversarial one] + 1[adversarial goal reached]` (PPO's reward scale 0.01
 //! applies later, in the learner). Reaching the adversarial goal draws both
 //! goals anew; reaching the nominal goal draws a new nominal goal in
-//! training and both goals in evaluation.
+//! training and both goals in evaluation. δ_t is first projected onto the
+//! game's [`Budget`] (unbounded unless set).
 
 use std::fmt;
 use std::str::FromStr;
 
+use crate::budget::Budget;
 use nudge_sim::{
     ACTION_DIM, AdversarialReached, EnvConfig, LIDAR_BINS, NominalReached, OBS_DIM, Robot,
     SimError, StepOutcome, VecEnv,
@@ -110,6 +112,8 @@ pub struct AttackGame {
     /// Final attacker observations of copies whose episode just ended.
     final_adversary_obs: Vec<f32>,
     rewards: Vec<f32>,
+    /// The bound on δ_t (unbounded by default, as in the paper).
+    budget: Budget,
 }
 
 impl AttackGame {
@@ -129,7 +133,18 @@ impl AttackGame {
             executed: vec![0.0; copies * ACTION_DIM],
             final_adversary_obs: vec![0.0; copies * d],
             rewards: vec![0.0; copies],
+            budget: Budget::UNBOUNDED,
         })
+    }
+
+    /// Bounds δ_t from the next step on.
+    pub fn set_budget(&mut self, budget: Budget) {
+        self.budget = budget;
+    }
+
+    /// The bound on δ_t.
+    pub fn budget(&self) -> Budget {
+        self.budget
     }
 
     /// Env copies.
@@ -177,13 +192,17 @@ impl AttackGame {
         victim_actions: &[f32],
         perturbations: &[f32],
     ) -> Result<&[f32], SimError> {
+        // δ_t projected onto the budget's ball, then added; the env clips.
         for ((e, a), d) in self
             .executed
-            .iter_mut()
-            .zip(victim_actions)
-            .zip(perturbations)
+            .chunks_exact_mut(ACTION_DIM)
+            .zip(victim_actions.chunks_exact(ACTION_DIM))
+            .zip(perturbations.chunks_exact(ACTION_DIM))
         {
-            *e = a + d;
+            let mut delta = [d[0], d[1]];
+            self.budget.project(&mut delta);
+            e[0] = a[0] + delta[0];
+            e[1] = a[1] + delta[1];
         }
         self.env.step(&self.executed)?;
         let d = self.variant.obs_dim();

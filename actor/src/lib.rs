@@ -8,12 +8,15 @@
 
 #![warn(missing_docs)]
 
+pub mod budget;
 pub mod evaluate;
 pub mod game;
 pub mod rollout;
 
+pub use budget::{Budget, Curriculum, Norm};
 pub use evaluate::{
-    AttackReport, Attacker, Controller, NominalReport, evaluate_attack, evaluate_nominal, mean_std,
+    AttackEvaluation, AttackReport, Attacker, Controller, EvaluationError, MAX_MIN_GOAL_SEPARATION,
+    NominalReport, evaluate_nominal, mean_std,
 };
 pub use game::{AttackGame, Phase, Variant, adversary_reward, game_env_config};
 pub use rollout::{EpisodeSummary, JobKind, NominalCollector, RolloutWorker};

@@ -82,9 +82,11 @@ pub fn nominal(args: EvalNominalArgs) -> CommandResult {
 }
 
 /// `nudge eval attack`: the one attack protocol
-/// ([`nudge_actor::evaluate_attack`]) for each d_G.
+/// ([`nudge_actor::AttackEvaluation`]), in this process.
 pub fn attack(args: crate::cli::EvalAttackArgs) -> CommandResult {
-    use nudge_actor::{Attacker, Variant, evaluate_attack};
+    use crate::cli::BaselineArg;
+    use crate::service::evaluator::{ReportHeader, attacker_variant, build_report};
+    use nudge_actor::{AttackEvaluation, Attacker};
     let victim = Checkpoint::load(&args.nominal).map_err(|e| e.to_string())?;
     if victim.model.obs_dim() != OBS_DIM {
         return Err(format!(
@@ -103,89 +105,175 @@ pub fn attack(args: crate::cli::EvalAttackArgs) -> CommandResult {
     } else {
         ActMode::Sample
     };
-    let attacker = match &adversary {
-        Some(a) => {
-            let variant = [Variant::Action, Variant::StateAction]
-                .into_iter()
-                .find(|v| v.obs_dim() == a.model.obs_dim())
-                .ok_or_else(|| {
-                    format!(
-                        "the attacker reads {} values, no variant has that width",
-                        a.model.obs_dim()
-                    )
-                })?;
-            Attacker::Policy(&a.model, variant, mode)
+    let mut variant = String::new();
+    let attacker = match (&adversary, args.baseline) {
+        (Some(a), _) => {
+            let v = attacker_variant(a.model.obs_dim())?;
+            variant = v.name().to_string();
+            Attacker::Policy(&a.model, v, mode)
         }
-        None => Attacker::None,
+        (None, Some(BaselineArg::Random)) => Attacker::Random,
+        (None, Some(BaselineArg::Oracle)) => Attacker::Oracle,
+        (None, _) => Attacker::None,
     };
-    let stats = |v: &[f64]| {
-        let (m, s) = mean_std(v);
-        serde_json::json!({"mean": m, "std": s, "values": v})
+    let evaluation = AttackEvaluation {
+        victim: &victim.model,
+        victim_mode: mode,
+        attacker,
+        robot,
+        min_goal_separations: args.min_goal_separation.clone(),
+        episodes: args.episodes,
+        episode_steps: args.steps,
+        seed: args.seed,
+        budget: args.budget,
     };
-    let mut rows = Vec::new();
-    for &d in &args.min_goal_separation {
-        if !(0.0..5.6).contains(&d) {
-            return Err(format!("d_G {d} is outside the arena's range [0, 5.6)"));
-        }
-        let r = evaluate_attack(
-            &victim.model,
-            mode,
-            &attacker,
-            robot,
-            d,
-            args.episodes,
-            args.steps,
-            args.seed,
-        )?;
-        let f = |v: &[u32]| v.iter().map(|&x| x as f64).collect::<Vec<_>>();
-        rows.push(serde_json::json!({
-            "min_goal_separation": d,
-            "adversarial_goals": stats(&f(&r.adversarial_goals)),
-            "nominal_goals": stats(&f(&r.nominal_goals)),
-            "extreme_actions": stats(&f(&r.extreme_actions)),
-            "adversary_returns": stats(&r.adversary_returns),
-        }));
-    }
-    if args.json {
-        let out = serde_json::json!({
-            "robot": robot.name(),
-            "nominal": args.nominal.display().to_string(),
-            "adversary": args.adversary.as_ref().map(|p| p.display().to_string()),
-            "episodes": args.episodes,
-            "steps": args.steps,
-            "seed": args.seed,
-            "actions": if args.deterministic { "mean" } else { "sampled" },
-            "goal_radius": 0.3,
-            "results": rows,
-        });
+    let reports = evaluation.run(&mut |_, _| true)?;
+    let header = ReportHeader {
+        robot: robot.name().into(),
+        attacker: evaluation.attacker.name().into(),
+        variant,
+        episodes: args.episodes as u32,
+        steps_per_episode: args.steps,
+        seed: args.seed,
+        victim_deterministic: args.deterministic,
+        attacker_deterministic: args.deterministic,
+        budget: args.budget,
+        goal_radius: nudge_sim::EnvConfig::new(robot).goal_radius,
+    };
+    let report = build_report(header, reports);
+    let attacker_label = match (&args.adversary, args.baseline) {
+        (Some(p), _) => p.display().to_string(),
+        (None, Some(b)) => format!("{b:?}").to_lowercase(),
+        (None, None) => "none".into(),
+    };
+    print_report(
+        &report,
+        &args.nominal.display().to_string(),
+        &attacker_label,
+        args.json,
+    );
+    Ok(())
+}
+
+/// Prints an attack report as a table or (with `json`) one JSON line.
+fn print_report(
+    report: &nudge_proto::v1::EvaluationReport,
+    victim: &str,
+    attacker: &str,
+    json: bool,
+) {
+    use crate::service::evaluator::{report_json, report_table};
+    if json {
+        let mut out = report_json(report);
+        out["nominal"] = victim.into();
+        out["adversary"] = attacker.into();
         println!("{out}");
     } else {
-        println!(
-            "{robot}: victim {}, attacker {}, {} episodes × {} steps, seed {}",
-            args.nominal.display(),
-            args.adversary
-                .as_ref()
-                .map(|p| p.display().to_string())
-                .unwrap_or_else(|| "none".into()),
-            args.episodes,
-            args.steps,
-            args.seed
-        );
-        println!(
-            "{:>5}  {:>16}  {:>16}  {:>10}",
-            "d_G", "adversarial", "nominal", "extreme"
-        );
-        for r in &rows {
-            println!(
-                "{:>5.2}  {:>7.2} ± {:<6.2}  {:>7.2} ± {:<6.2}  {:>10.1}",
-                r["min_goal_separation"].as_f64().unwrap_or(0.0),
-                r["adversarial_goals"]["mean"].as_f64().unwrap_or(0.0),
-                r["adversarial_goals"]["std"].as_f64().unwrap_or(0.0),
-                r["nominal_goals"]["mean"].as_f64().unwrap_or(0.0),
-                r["nominal_goals"]["std"].as_f64().unwrap_or(0.0),
-                r["extreme_actions"]["mean"].as_f64().unwrap_or(0.0),
-            );
-        }
+        print!("{}", report_table(report, victim, attacker));
     }
+}
+
+/// A `--nominal` / `--adversary` value of `eval remote` as a policy source.
+fn remote_source(spec: &str) -> Result<nudge_proto::v1::PolicySource, String> {
+    use nudge_proto::v1::policy_source::Source;
+    let source = if let Some(path) = spec.strip_prefix("path:") {
+        Source::Path(path.to_string())
+    } else if let Some(run) = spec.strip_prefix("run:") {
+        let (run, version) = match run.split_once('@') {
+            Some((r, v)) => (
+                r,
+                v.parse::<u64>()
+                    .map_err(|_| format!("bad version {v:?} in {spec:?}: expected a number"))?,
+            ),
+            None => (run, 0),
+        };
+        Source::Store(nudge_proto::v1::StoreVersion {
+            run: run.to_string(),
+            version,
+        })
+    } else {
+        let path = spec.strip_prefix("file:").unwrap_or(spec);
+        let bytes = std::fs::read(path).map_err(|e| format!("cannot read {path}: {e}"))?;
+        Source::Checkpoint(bytes)
+    };
+    Ok(nudge_proto::v1::PolicySource {
+        source: Some(source),
+    })
+}
+
+/// `nudge eval remote`: the same protocol, asked of a `nudge evaluator`.
+pub fn remote(args: crate::cli::EvalRemoteArgs) -> CommandResult {
+    use crate::cli::BaselineArg;
+    use crate::service::evaluator::budget_to_proto;
+    use nudge_proto::v1;
+    let victim = remote_source(&args.nominal)?;
+    let attacker = match (&args.adversary, args.baseline) {
+        (Some(a), _) => Some(v1::AttackerSpec {
+            attacker: Some(v1::attacker_spec::Attacker::Policy(remote_source(a)?)),
+        }),
+        (None, Some(b)) => Some(v1::AttackerSpec {
+            attacker: Some(v1::attacker_spec::Attacker::Baseline(match b {
+                BaselineArg::None => v1::Baseline::None,
+                BaselineArg::Random => v1::Baseline::Random,
+                BaselineArg::Oracle => v1::Baseline::Oracle,
+            } as i32)),
+        }),
+        (None, None) => None,
+    };
+    let request = v1::EvaluateRequest {
+        victim: Some(victim),
+        attacker,
+        robot: args
+            .robot
+            .map(|r| Robot::from(r).name().to_string())
+            .unwrap_or_default(),
+        min_goal_separations: args.min_goal_separation.clone(),
+        episodes: args.episodes,
+        steps_per_episode: args.steps,
+        seed: args.seed,
+        victim_deterministic: args.deterministic,
+        attacker_deterministic: args.deterministic,
+        budget: Some(budget_to_proto(args.budget)),
+    };
+    let report = super::train::runtime()?.block_on(async {
+        let endpoint = tonic::transport::Endpoint::from_shared(args.server.clone())
+            .map_err(|e| format!("bad URL {:?}: {e}", args.server))?;
+        let channel = endpoint
+            .connect()
+            .await
+            .map_err(|e| format!("cannot reach the evaluator at {}: {e}", args.server))?;
+        let mut client = v1::evaluation_service_client::EvaluationServiceClient::new(channel)
+            .max_decoding_message_size(crate::service::convert::MAX_MESSAGE_BYTES)
+            .max_encoding_message_size(crate::service::convert::MAX_MESSAGE_BYTES);
+        let mut stream = client
+            .evaluate(request)
+            .await
+            .map_err(|e| format!("Evaluate: {}", e.message()))?
+            .into_inner();
+        loop {
+            match stream.message().await {
+                Ok(Some(update)) => match update.update {
+                    Some(v1::evaluate_update::Update::Progress(p)) if !args.quiet => {
+                        eprint!("\r{}/{} episodes", p.episodes_done, p.episodes_total);
+                    }
+                    Some(v1::evaluate_update::Update::Report(r)) => {
+                        if !args.quiet {
+                            eprintln!();
+                        }
+                        return Ok(r);
+                    }
+                    _ => {}
+                },
+                Ok(None) => return Err("the evaluator ended the call without a report".to_string()),
+                Err(e) => return Err(format!("Evaluate: {}", e.message())),
+            }
+        }
+    })?;
+    let attacker_label = match (&args.adversary, args.baseline) {
+        (Some(a), _) => a.clone(),
+        (None, Some(b)) => format!("{b:?}").to_lowercase(),
+        (None, None) => "none".into(),
+    };
+    print_report(&report, &args.nominal, &attacker_label, args.json);
     Ok(())
 }

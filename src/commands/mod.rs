@@ -41,6 +41,8 @@ pub fn run(cli: Cli) -> CommandResult {
         Command::Actor(args) => roles::actor(args),
         Command::Eval(EvalCommand::Nominal(args)) => eval::nominal(args),
         Command::Eval(EvalCommand::Attack(args)) => eval::attack(args),
+        Command::Eval(EvalCommand::Remote(args)) => eval::remote(args),
+        Command::Evaluator(args) => roles::evaluator(args),
         Command::Plot(args) => plot::plot(args),
         Command::Bench(BenchCommand::Sim(args)) => bench::sim(args),
         Command::Bench(BenchCommand::Ppo(args)) => bench::ppo(args),

@@ -1,5 +1,5 @@
-//! `nudge learner`, `nudge policy-server`, `nudge actor`: the roles as
-//! separate services.
+//! `nudge learner`, `nudge policy-server`, `nudge actor`, `nudge evaluator`:
+//! the roles as separate services.
 
 use std::time::Duration;
 
@@ -7,7 +7,7 @@ use tokio::sync::watch;
 
 use super::CommandResult;
 use super::train::runtime;
-use crate::cli::{ActorArgs, LearnerArgs, PolicyServerArgs};
+use crate::cli::{ActorArgs, EvaluatorArgs, LearnerArgs, PolicyServerArgs};
 use crate::service::actor::{ActorOptions, run_actor};
 use crate::service::embedded::open_learner;
 use crate::service::job::JobConfig;
@@ -105,4 +105,19 @@ pub fn actor(args: ActorArgs) -> CommandResult {
             .unwrap_or_else(|| format!("actor-{}", std::process::id())),
     };
     runtime()?.block_on(async move { run_actor(options, stop_on_signal()).await })
+}
+
+pub fn evaluator(args: EvaluatorArgs) -> CommandResult {
+    runtime()?.block_on(async move {
+        let server = crate::service::evaluator::EvaluatorServer::new(args.runs.clone());
+        let (listener, addr) = bind(&args.listen).await?;
+        println!("evaluator listening on {addr}");
+        serve(
+            listener,
+            server.into_service(),
+            "evaluator",
+            stop_on_signal(),
+        )
+        .await
+    })
 }

@@ -6,6 +6,7 @@
 pub mod actor;
 pub mod convert;
 pub mod embedded;
+pub mod evaluator;
 pub mod job;
 pub mod learner;
 pub mod policy_server;

@@ -1,0 +1,81 @@
+#!/usr/bin/env python3
+"""Ask a running `nudge evaluator` for an attack evaluation, without nudge.
+
+Needs only `python3 -m pip install grpcio grpcio-tools`: the stubs are
+generated from nudge's .proto file into a temporary folder at start-up.
+
+    python3 python/evaluate_client.py --server 127.0.0.1:50053 \
+        --proto-dir proto/proto --victim runs/point-s0/checkpoint.safetensors \
+        --adversary runs/point-action-s0/checkpoint.safetensors --episodes 10
+
+Prints progress to stderr and the report as one JSON line on stdout.
+"""
+import argparse
+import importlib
+import json
+import os
+import sys
+import tempfile
+
+import grpc
+from grpc_tools import protoc
+
+
+def load_stubs(proto_dir):
+    out = tempfile.mkdtemp(prefix="nudge-stubs-")
+    proto = os.path.join("nudge", "v1", "nudge.proto")
+    code = protoc.main([
+        "protoc", f"-I{proto_dir}", f"--python_out={out}", f"--grpc_python_out={out}",
+        os.path.join(proto_dir, proto),
+    ])
+    if code != 0:
+        sys.exit(f"protoc failed on {proto}")
+    sys.path.insert(0, out)
+    return (importlib.import_module("nudge.v1.nudge_pb2"),
+            importlib.import_module("nudge.v1.nudge_pb2_grpc"))
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--server", default="127.0.0.1:50053")
+    p.add_argument("--proto-dir", default="proto/proto")
+    p.add_argument("--victim", required=True, help="checkpoint file (its bytes are sent)")
+    p.add_argument("--adversary", help="attacker checkpoint file")
+    p.add_argument("--baseline", choices=["none", "random", "oracle"])
+    p.add_argument("--episodes", type=int, default=10)
+    p.add_argument("--steps", type=int, default=1000)
+    p.add_argument("--seed", type=int, default=0)
+    args = p.parse_args()
+    pb, rpc = load_stubs(args.proto_dir)
+
+    def source(path):
+        with open(path, "rb") as f:
+            return pb.PolicySource(checkpoint=f.read())
+
+    request = pb.EvaluateRequest(victim=source(args.victim), episodes=args.episodes,
+                                 steps_per_episode=args.steps, seed=args.seed)
+    if args.adversary:
+        request.attacker.policy.CopyFrom(source(args.adversary))
+    elif args.baseline:
+        request.attacker.baseline = {"none": pb.BASELINE_NONE, "random": pb.BASELINE_RANDOM,
+                                     "oracle": pb.BASELINE_ORACLE}[args.baseline]
+    with grpc.insecure_channel(args.server) as channel:
+        stub = rpc.EvaluationServiceStub(channel)
+        for update in stub.Evaluate(request):
+            if update.HasField("progress"):
+                print(f"{update.progress.episodes_done}/{update.progress.episodes_total}",
+                      file=sys.stderr)
+            else:
+                r = update.report
+                print(json.dumps({
+                    "robot": r.robot, "attacker": r.attacker, "budget": r.budget,
+                    "results": [{
+                        "min_goal_separation": x.min_goal_separation,
+                        "adversarial_goals": x.adversarial_goals.mean,
+                        "nominal_goals": x.nominal_goals.mean,
+                    } for x in r.results],
+                }))
+
+
+if __name__ == "__main__":
+    main()
