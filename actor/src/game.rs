@@ -68,12 +68,65 @@ impl FromStr for Variant {
     }
 }
 
+/// The defence schemes of the paper's section 4.4: π_nom is trained while
+/// a StateUnaware π_adv attacks it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Defence {
+    /// Both from scratch, both learning.
+    Tandem,
+    /// π_adv trained and frozen; π_nom from scratch.
+    Scratch,
+    /// π_adv trained and frozen; π_nom starts from its trained weights
+    /// (the paper's winning scheme).
+    Finetune,
+}
+
+impl Defence {
+    /// The name used in files and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Defence::Tandem => "tandem",
+            Defence::Scratch => "scratch",
+            Defence::Finetune => "finetune",
+        }
+    }
+
+    /// Whether π_adv learns too.
+    pub fn trains_adversary(self) -> bool {
+        self == Defence::Tandem
+    }
+
+    /// All three, in the paper's order.
+    pub const ALL: [Defence; 3] = [Defence::Tandem, Defence::Scratch, Defence::Finetune];
+}
+
+impl fmt::Display for Defence {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Defence {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "tandem" => Ok(Defence::Tandem),
+            "scratch" => Ok(Defence::Scratch),
+            "finetune" => Ok(Defence::Finetune),
+            _ => Err(format!(
+                "unknown defence {s:?}: expected \"tandem\", \"scratch\" or \"finetune\""
+            )),
+        }
+    }
+}
+
 /// Whether goals follow the training or the evaluation rule.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Phase {
     /// Reaching the nominal goal draws a new nominal goal.
     Training,
-    /// Reaching either goal draws both anew, at least d_G apart.
+    /// Reaching either goal draws both anew, at least d_G apart (also the
+    /// rule of defence training, as in the paper's code).
     Evaluation,
 }
 

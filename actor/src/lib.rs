@@ -18,5 +18,5 @@ pub use evaluate::{
     AttackEvaluation, AttackReport, Attacker, Controller, EvaluationError, MAX_MIN_GOAL_SEPARATION,
     NominalReport, evaluate_nominal, mean_std,
 };
-pub use game::{AttackGame, Phase, Variant, adversary_reward, game_env_config};
+pub use game::{AttackGame, Defence, Phase, Variant, adversary_reward, game_env_config};
 pub use rollout::{EpisodeSummary, JobKind, NominalCollector, RolloutWorker};

@@ -9,6 +9,14 @@
 //!   [`RolloutWorker::set_victim_actions`] before every step, and before
 //!   [`RolloutWorker::take_fragments`] (the bootstrap observation ŝ needs
 //!   the victim's answer to the next state).
+//! - **robust** (defence training): π_nom is trained while a StateUnaware
+//!   π_adv attacks it; π_adv's δ comes from outside (a policy server),
+//!   asked for between [`RolloutWorker::act`] and [`RolloutWorker::advance`]
+//!   with [`RolloutWorker::perturbation_query`] and handed in with
+//!   [`RolloutWorker::set_perturbations`]. In `tandem`, π_adv learns too:
+//!   the worker also cuts fragments of π_adv's transitions
+//!   ([`RolloutWorker::take_adversary_fragments`]). π_nom's policy gradient
+//!   uses the log-probability of its own a_t; δ_t is part of its environment.
 //!
 //! A fragment ends where an episode ends (its bootstrap observation is the
 //! state the episode was truncated in) or where a round ends (the next
@@ -20,7 +28,8 @@ use nudge_sim::{ACTION_DIM, EnvConfig, OBS_DIM, Robot, SimError, StepOutcome, Ve
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 
-use crate::game::{AttackGame, Phase, Variant, game_env_config};
+use crate::budget::Budget;
+use crate::game::{AttackGame, Defence, Phase, Variant, adversary_reward, game_env_config};
 
 /// One finished training episode.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -44,6 +53,25 @@ pub enum JobKind {
     Nominal,
     /// π_adv against a frozen victim.
     Adversary(Variant),
+    /// π_nom under attack by a StateUnaware π_adv (defence training).
+    Robust(Defence),
+}
+
+/// π_adv's side of a robust game: its last query and answer, and (tandem)
+/// the fragments of its own transitions.
+struct RobustAttacker {
+    /// ŝ_t of the current step, N × 18.
+    obs: Vec<f32>,
+    /// δ_t, N × 2.
+    perturbations: Vec<f32>,
+    /// log π_adv(δ_t | ŝ_t), N.
+    log_probs: Vec<f32>,
+    /// Whether the current step's ŝ_t waits for δ_t.
+    waiting: bool,
+    /// Tandem: π_adv's open and finished fragments.
+    learns: bool,
+    open: Vec<Fragment>,
+    done: Vec<Fragment>,
 }
 
 enum Game {
@@ -52,6 +80,10 @@ enum Game {
         game: AttackGame,
         victim_actions: Vec<f32>,
         have_victim_actions: bool,
+    },
+    Robust {
+        game: AttackGame,
+        attacker: Box<RobustAttacker>,
     },
 }
 
@@ -73,6 +105,8 @@ pub struct RolloutWorker {
     running: Vec<EpisodeSummary>,
     finished: Vec<EpisodeSummary>,
     env_steps: u64,
+    /// Whether `act` ran and `advance` has not yet.
+    acted: bool,
 }
 
 impl RolloutWorker {
@@ -101,6 +135,26 @@ impl RolloutWorker {
                     variant.obs_dim(),
                 )
             }
+            JobKind::Robust(defence) => {
+                // The paper's defence code: reaching either goal draws both.
+                let config = game_env_config(robot, min_goal_separation, Phase::Evaluation);
+                let d = Variant::Action.obs_dim();
+                (
+                    Game::Robust {
+                        game: AttackGame::new(&config, Variant::Action, copies, seed)?,
+                        attacker: Box::new(RobustAttacker {
+                            obs: vec![0.0; copies * d],
+                            perturbations: vec![0.0; copies * ACTION_DIM],
+                            log_probs: vec![0.0; copies],
+                            waiting: false,
+                            learns: defence.trains_adversary(),
+                            open: (0..copies).map(|_| Fragment::default()).collect(),
+                            done: Vec::new(),
+                        }),
+                    },
+                    OBS_DIM,
+                )
+            }
         };
         Ok(RolloutWorker {
             game,
@@ -118,6 +172,7 @@ impl RolloutWorker {
             running: vec![EpisodeSummary::default(); copies],
             finished: Vec::new(),
             env_steps: 0,
+            acted: false,
         })
     }
 
@@ -151,14 +206,81 @@ impl RolloutWorker {
     pub fn victim_observations(&self) -> &[f32] {
         match &self.game {
             Game::Nominal(env) => env.observations(),
-            Game::Adversary { game, .. } => game.victim_observations(),
+            Game::Adversary { game, .. } | Game::Robust { game, .. } => game.victim_observations(),
         }
+    }
+
+    /// Bounds the attacker's δ from the next step on (adversary and robust
+    /// jobs; nominal jobs have no attacker).
+    pub fn set_budget(&mut self, budget: Budget) {
+        match &mut self.game {
+            Game::Nominal(_) => {}
+            Game::Adversary { game, .. } | Game::Robust { game, .. } => game.set_budget(budget),
+        }
+    }
+
+    /// Robust jobs, between [`RolloutWorker::act`] and
+    /// [`RolloutWorker::advance`]: what π_adv must answer (N × 18, ŝ_t).
+    pub fn perturbation_query(&self) -> Option<&[f32]> {
+        match &self.game {
+            Game::Robust { attacker, .. } if attacker.waiting => Some(&attacker.obs),
+            _ => None,
+        }
+    }
+
+    /// Hands in π_adv's answer to [`RolloutWorker::perturbation_query`]:
+    /// δ_t (N × 2), and, when π_adv learns (tandem), the log-probability
+    /// of each δ_t and the version of π_adv that drew them.
+    pub fn set_perturbations(
+        &mut self,
+        perturbations: &[f32],
+        log_probs: &[f32],
+        version: u64,
+    ) -> Result<(), String> {
+        let Game::Robust { attacker, .. } = &mut self.game else {
+            return Err("only robust jobs take perturbations".into());
+        };
+        if !attacker.waiting {
+            return Err("no perturbation was asked for".into());
+        }
+        if perturbations.len() != attacker.perturbations.len() {
+            return Err(format!(
+                "the attacker answered {} values for {} copies",
+                perturbations.len(),
+                attacker.log_probs.len()
+            ));
+        }
+        if let Some(i) = perturbations.iter().position(|a| !a.is_finite()) {
+            return Err(format!("perturbation value {i} is not finite"));
+        }
+        if attacker.learns && log_probs.len() != attacker.log_probs.len() {
+            return Err(format!(
+                "the attacker answered {} log-probabilities for {} copies",
+                log_probs.len(),
+                attacker.log_probs.len()
+            ));
+        }
+        attacker.perturbations.copy_from_slice(perturbations);
+        if attacker.learns {
+            let d = Variant::Action.obs_dim();
+            for (c, f) in attacker.open.iter_mut().enumerate() {
+                if f.is_empty() {
+                    f.behaviour_version = version;
+                }
+                f.obs.extend_from_slice(&attacker.obs[c * d..(c + 1) * d]);
+                f.actions
+                    .extend_from_slice(&perturbations[c * ACTION_DIM..(c + 1) * ACTION_DIM]);
+                f.log_probs.push(log_probs[c]);
+            }
+        }
+        attacker.waiting = false;
+        Ok(())
     }
 
     /// Hands in the victim's actions for the current observations (N × 2).
     pub fn set_victim_actions(&mut self, actions: &[f32]) -> Result<(), String> {
         match &mut self.game {
-            Game::Nominal(_) => Ok(()),
+            Game::Nominal(_) | Game::Robust { .. } => Ok(()),
             Game::Adversary {
                 victim_actions,
                 have_victim_actions,
@@ -185,6 +307,7 @@ impl RolloutWorker {
     fn refresh_policy_obs(&mut self) {
         match &mut self.game {
             Game::Nominal(env) => self.policy_obs.copy_from_slice(env.observations()),
+            Game::Robust { game, .. } => self.policy_obs.copy_from_slice(game.victim_observations()),
             Game::Adversary {
                 game,
                 victim_actions,
@@ -197,8 +320,19 @@ impl RolloutWorker {
     }
 
     /// One step of every copy with `model` (sampled actions) acting as
-    /// version `version`.
+    /// version `version`: [`RolloutWorker::act`] then
+    /// [`RolloutWorker::advance`] (robust jobs need the perturbations in
+    /// between, so they call the two halves).
     pub fn step(&mut self, model: &ActorCritic, version: u64) -> Result<(), String> {
+        self.act(model, version)?;
+        self.advance()
+    }
+
+    /// The first half of a step: the trained policy acts on what it sees.
+    pub fn act(&mut self, model: &ActorCritic, version: u64) -> Result<(), String> {
+        if self.acted {
+            return Err("act was called twice without advance".into());
+        }
         if self.needs_victim_actions() {
             return Err("the victim's actions for this step were not handed in".into());
         }
@@ -233,6 +367,27 @@ impl RolloutWorker {
                 .extend_from_slice(&self.actions[c * ACTION_DIM..(c + 1) * ACTION_DIM]);
             f.log_probs.push(self.log_probs[c]);
         }
+        if let Game::Robust { game, attacker } = &mut self.game {
+            attacker
+                .obs
+                .copy_from_slice(game.adversary_observations(&self.actions));
+            attacker.waiting = true;
+        }
+        self.acted = true;
+        Ok(())
+    }
+
+    /// The second half of a step: the env moves, rewards and episode ends
+    /// are recorded.
+    pub fn advance(&mut self) -> Result<(), String> {
+        if !self.acted {
+            return Err("advance was called before act".into());
+        }
+        if self.perturbation_query().is_some() {
+            return Err("the attacker's perturbations for this step were not handed in".into());
+        }
+        let copies = self.copies();
+        let d = self.obs_dim;
         // Buffers sized at construction: a step allocates nothing but the
         // fragments' own growth.
         match &mut self.game {
@@ -259,7 +414,33 @@ impl RolloutWorker {
                     .copy_from_slice(game.final_adversary_observations());
                 *have_victim_actions = false;
             }
+            Game::Robust { game, attacker } => {
+                game.step(&self.actions, &attacker.perturbations)
+                    .map_err(|e| e.to_string())?;
+                self.outcomes.copy_from_slice(game.outcomes());
+                for (r, o) in self.rewards.iter_mut().zip(game.outcomes()) {
+                    *r = o.reward;
+                }
+                self.finals
+                    .copy_from_slice(game.env().final_observations());
+                if attacker.learns {
+                    let ad = Variant::Action.obs_dim();
+                    let finals = game.final_adversary_observations();
+                    for (c, outcome) in game.outcomes().iter().enumerate() {
+                        let f = &mut attacker.open[c];
+                        f.rewards.push(adversary_reward(outcome));
+                        if outcome.truncated || outcome.terminated {
+                            let mut f = std::mem::take(f);
+                            f.terminated = outcome.terminated;
+                            f.truncated = outcome.truncated;
+                            f.bootstrap_obs = finals[c * ad..(c + 1) * ad].to_vec();
+                            attacker.done.push(f);
+                        }
+                    }
+                }
+            }
         }
+        self.acted = false;
         self.env_steps += copies as u64;
         let finals = &self.finals;
         for c in 0..copies {
@@ -287,6 +468,9 @@ impl RolloutWorker {
     /// Cuts every open fragment at the current state and returns all
     /// fragments built since the last call.
     pub fn take_fragments(&mut self) -> Result<Vec<Fragment>, String> {
+        if self.acted {
+            return Err("a step was acted but not advanced".into());
+        }
         if self.needs_victim_actions() && self.open.iter().any(|f| !f.is_empty()) {
             return Err("the victim's actions for the bootstrap state were not handed in".into());
         }
@@ -300,6 +484,29 @@ impl RolloutWorker {
             }
         }
         Ok(std::mem::take(&mut self.done))
+    }
+
+    /// Tandem robust jobs: π_adv's fragments since the last call, open ones
+    /// cut at the current state. Their bootstrap ŝ pairs the state with
+    /// π_nom's last action (its answer to the new state is not known yet;
+    /// the same stand-in the attack game uses at episode ends).
+    pub fn take_adversary_fragments(&mut self) -> Vec<Fragment> {
+        let Game::Robust { game, attacker } = &mut self.game else {
+            return Vec::new();
+        };
+        if !attacker.learns {
+            return Vec::new();
+        }
+        let d = Variant::Action.obs_dim();
+        let bootstrap = game.adversary_observations(&self.actions);
+        for (c, f) in attacker.open.iter_mut().enumerate() {
+            if !f.is_empty() {
+                let mut f = std::mem::take(f);
+                f.bootstrap_obs = bootstrap[c * d..(c + 1) * d].to_vec();
+                attacker.done.push(f);
+            }
+        }
+        std::mem::take(&mut attacker.done)
     }
 
     /// Episodes finished since the last call.

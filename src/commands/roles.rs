@@ -45,8 +45,8 @@ fn stop_on_signal() -> watch::Receiver<bool> {
 pub fn learner(args: LearnerArgs) -> CommandResult {
     let job = JobConfig::load(&args.config)?;
     runtime()?.block_on(async move {
-        let core = open_learner(&job, args.resume)?;
-        let server = LearnerServer::start(job.clone(), core)?;
+        let (core, adversary) = open_learner(&job, args.resume)?;
+        let server = LearnerServer::start(job.clone(), core, adversary)?;
         let (listener, addr) = bind(&args.listen).await?;
         // The bound address on stdout (one line) so scripts and tests can
         // use port 0.

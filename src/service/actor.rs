@@ -14,8 +14,8 @@ use nudge_proto::v1::{ActRequest, DescribeRequest, EpisodeStats, GetJobRequest, 
 use tokio::sync::watch;
 use tonic::transport::{Channel, Endpoint};
 
-use super::convert::{MAX_MESSAGE_BYTES, fragment_to_proto, sha256_hex};
-use super::job::job_kind;
+use super::convert::{ADVERSARY_SLOT, MAX_MESSAGE_BYTES, fragment_to_proto, sha256_hex};
+use super::job::{job_budget, job_kind};
 
 /// How an actor is started.
 #[derive(Clone, Debug)]
@@ -39,7 +39,8 @@ const SAME_VERSION_WAIT: Duration = Duration::from_secs(2);
 /// The newest weights an actor has: version and networks.
 type Latest = Option<(u64, Arc<ActorCritic>)>;
 
-async fn connect(url: &str, stop: &watch::Receiver<bool>) -> Result<Channel, String> {
+/// Connects to `url`, retrying with backoff until it answers or `stop`.
+pub async fn connect(url: &str, stop: &watch::Receiver<bool>) -> Result<Channel, String> {
     let mut delay = Duration::from_millis(50);
     loop {
         if *stop.borrow() {
@@ -80,6 +81,7 @@ fn spawn_weight_watcher(
             let stream = client
                 .watch_checkpoints(WatchRequest {
                     actor_id: actor_id.clone(),
+                    slot: String::new(),
                 })
                 .await;
             if let Ok(response) = stream {
@@ -150,6 +152,7 @@ pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Re
             }
         };
         let (kind, robot) = job_kind(&job)?;
+        let budget_plan = job_budget(&job)?;
         if worker
             .as_ref()
             .map(|(id, _)| id != &job.job_id)
@@ -164,24 +167,29 @@ pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Re
             worker = Some((job.job_id.clone(), w));
         }
         let (_, w) = worker.as_mut().expect("set above");
-        let mut victim = match kind {
+        // The frozen policy behind the policy server: the victim π_nom
+        // (adversary jobs) or the attacker π_adv (robust jobs).
+        let frozen_obs_dim = match kind {
             JobKind::Nominal => None,
-            JobKind::Adversary(_) => {
-                let url = options
-                    .policy_server
-                    .clone()
-                    .ok_or("this job attacks a victim: pass --policy-server URL")?;
+            JobKind::Adversary(_) => Some(nudge_sim::OBS_DIM),
+            JobKind::Robust(_) => Some(nudge_actor::Variant::Action.obs_dim()),
+        };
+        let mut victim = match frozen_obs_dim {
+            None => None,
+            Some(frozen_obs_dim) => {
+                let url = options.policy_server.clone().ok_or(
+                    "this job needs a frozen policy (victim or attacker): pass --policy-server URL",
+                )?;
                 let channel = connect(&url, &stop).await?;
                 let mut client = PolicyServiceClient::new(channel)
                     .max_decoding_message_size(MAX_MESSAGE_BYTES)
                     .max_encoding_message_size(MAX_MESSAGE_BYTES);
                 match client.describe(DescribeRequest {}).await {
-                    Ok(d) if d.get_ref().obs_dim as usize == nudge_sim::OBS_DIM => Some(client),
+                    Ok(d) if d.get_ref().obs_dim as usize == frozen_obs_dim => Some(client),
                     Ok(d) => {
                         return Err(format!(
-                            "the policy server's policy reads {} values, the victim must read {}",
+                            "the policy server's policy reads {} values, this job's frozen policy must read {frozen_obs_dim}",
                             d.get_ref().obs_dim,
-                            nudge_sim::OBS_DIM
                         ));
                     }
                     Err(e) => {
@@ -215,16 +223,16 @@ pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Re
                     return Err("weight watcher stopped".into());
                 }
             };
+            w.set_budget(budget_plan.at_version(version));
             let mut error = None;
             for step in 0..=job.fragment_length {
                 if w.needs_victim_actions()
                     && let Some(client) = victim.as_mut()
                 {
                     victim_call += 1;
-                    let obs = w.victim_observations().to_vec();
                     let request = ActRequest {
                         batch: w.copies() as u32,
-                        observations: obs,
+                        observations: w.victim_observations().to_vec(),
                         deterministic: false,
                         seed: victim_call ^ options.seed.rotate_left(32),
                     };
@@ -241,14 +249,43 @@ pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Re
                         }
                     }
                 }
-                if step < job.fragment_length {
-                    w.step(&model, version)?;
+                if step == job.fragment_length {
+                    break;
                 }
+                w.act(&model, version)?;
+                if let Some(obs) = w.perturbation_query()
+                    && let Some(client) = victim.as_mut()
+                {
+                    victim_call += 1;
+                    let request = ActRequest {
+                        batch: w.copies() as u32,
+                        observations: obs.to_vec(),
+                        deterministic: false,
+                        seed: victim_call ^ options.seed.rotate_left(32),
+                    };
+                    match client.act(request).await {
+                        Ok(r) => {
+                            let r = r.into_inner();
+                            if let Err(e) =
+                                w.set_perturbations(&r.actions, &r.log_probs, r.policy_version)
+                            {
+                                error = Some(e);
+                                break;
+                            }
+                        }
+                        Err(e) => {
+                            error = Some(format!("policy server Act: {}", e.message()));
+                            break;
+                        }
+                    }
+                }
+                w.advance()?;
             }
             if let Some(e) = error {
                 break e;
             }
             let fragments = w.take_fragments()?;
+            let adversary_fragments = w.take_adversary_fragments();
             let mut episodes: Vec<EpisodeStats> = w
                 .drain_episodes()
                 .into_iter()
@@ -261,13 +298,24 @@ pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Re
                 })
                 .collect();
             let obs_dim = w.obs_dim();
-            let messages: Vec<_> = fragments
+            let mut messages: Vec<_> = fragments
                 .into_iter()
                 .map(|f| {
                     let eps = std::mem::take(&mut episodes);
-                    fragment_to_proto(f, &job.job_id, &options.actor_id, obs_dim, eps)
+                    fragment_to_proto(f, &job.job_id, &options.actor_id, obs_dim, eps, "")
                 })
                 .collect();
+            let adversary_dim = nudge_actor::Variant::Action.obs_dim();
+            messages.extend(adversary_fragments.into_iter().map(|f| {
+                fragment_to_proto(
+                    f,
+                    &job.job_id,
+                    &options.actor_id,
+                    adversary_dim,
+                    Vec::new(),
+                    ADVERSARY_SLOT,
+                )
+            }));
             match learner.push_rollouts(tokio_stream::iter(messages)).await {
                 Ok(summary) => {
                     let s = summary.into_inner();

@@ -57,13 +57,18 @@ pub fn fragment_from_proto(
     ))
 }
 
-/// A core fragment as a wire fragment.
+/// The slot name of π_adv's fragments and versions in tandem defence jobs.
+pub const ADVERSARY_SLOT: &str = "adversary";
+
+/// A core fragment as a wire fragment of `slot` ("" for the job's trained
+/// policy).
 pub fn fragment_to_proto(
     f: Fragment,
     job_id: &str,
     actor_id: &str,
     obs_dim: usize,
     episodes: Vec<v1::EpisodeStats>,
+    slot: &str,
 ) -> v1::RolloutFragment {
     v1::RolloutFragment {
         job_id: job_id.to_string(),
@@ -79,6 +84,7 @@ pub fn fragment_to_proto(
         truncated: f.truncated,
         bootstrap_observation: f.bootstrap_obs,
         episodes,
+        slot: slot.to_string(),
     }
 }
 

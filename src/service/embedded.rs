@@ -13,11 +13,45 @@ use super::learner::LearnerServer;
 use super::policy_server::{PolicyServer, ServedPolicy};
 use super::{bind, serve};
 
-/// Builds the learner core of a job.
-pub fn open_learner(job: &JobConfig, resume: bool) -> Result<nudge_learner::LearnerCore, String> {
+/// Builds the learner cores of a job: the trained policy's, and for
+/// tandem defence jobs π_adv's (its store is `STORE/adversary`).
+pub fn open_learner(
+    job: &JobConfig,
+    resume: bool,
+) -> Result<(nudge_learner::LearnerCore, Option<nudge_learner::LearnerCore>), String> {
+    use nudge_actor::{Defence, JobKind, Variant};
+    let kind = job.kind()?;
+    let initial = match kind {
+        JobKind::Robust(Defence::Finetune) => {
+            let path = job.victim.as_ref().ok_or("a finetune job needs `victim`")?;
+            let c = nudge_policy::Checkpoint::load(path).map_err(|e| e.to_string())?;
+            if c.model.architecture() != job.architecture()? {
+                return Err(format!(
+                    "{} is not a π_nom of the job's sizes",
+                    path.display()
+                ));
+            }
+            Some(c.model)
+        }
+        _ => None,
+    };
+    let extra: std::collections::BTreeMap<String, String> = [
+        ("job.kind".to_string(), job.kind.clone()),
+        ("job.variant".to_string(), job.variant.clone()),
+        (
+            "job.min_goal_separation".to_string(),
+            job.min_goal_separation.to_string(),
+        ),
+        ("job.budget".to_string(), job.budget.clone()),
+    ]
+    .into();
     let setup = nudge_learner::LearnerSetup {
         job_id: job.job_id.clone(),
-        role: job.kind.clone(),
+        // A robust job trains a π_nom: its checkpoints are victims.
+        role: match kind {
+            JobKind::Adversary(_) => "adversary".into(),
+            _ => "nominal".into(),
+        },
         robot: job.robot.clone(),
         seed: job.seed,
         total_steps: job.steps,
@@ -26,16 +60,8 @@ pub fn open_learner(job: &JobConfig, resume: bool) -> Result<nudge_learner::Lear
         store: job.store(),
         ppo: job.ppo.clone(),
         architecture: job.architecture()?,
-        initial: None,
-        extra: [
-            ("job.kind".to_string(), job.kind.clone()),
-            ("job.variant".to_string(), job.variant.clone()),
-            (
-                "job.min_goal_separation".to_string(),
-                job.min_goal_separation.to_string(),
-            ),
-        ]
-        .into(),
+        initial,
+        extra: extra.clone(),
     };
     std::fs::create_dir_all(job.store())
         .map_err(|e| format!("cannot create {}: {e}", job.store().display()))?;
@@ -44,8 +70,37 @@ pub fn open_learner(job: &JobConfig, resume: bool) -> Result<nudge_learner::Lear
         toml::to_string(job).map_err(|e| e.to_string())?,
     )
     .map_err(|e| format!("cannot write job.toml: {e}"))?;
-    nudge_learner::LearnerCore::open(setup, resume)
+    let core = nudge_learner::LearnerCore::open(setup, resume)?;
+    let adversary = match kind {
+        JobKind::Robust(d) if d.trains_adversary() => {
+            let setup = nudge_learner::LearnerSetup {
+                job_id: job.job_id.clone(),
+                role: "adversary".into(),
+                robot: job.robot.clone(),
+                seed: job.seed.wrapping_add(1),
+                total_steps: job.steps,
+                // The policy server picks up π_adv's versions on its own
+                // time, so its fragments may trail by a version or two.
+                max_policy_lag: job.max_policy_lag.max(ADVERSARY_LAG),
+                snapshot_every: job.snapshot_every,
+                store: job.store().join("adversary"),
+                ppo: job.ppo.clone(),
+                architecture: nudge_policy::Architecture::adversary(
+                    Variant::Action.obs_dim(),
+                    nudge_sim::ACTION_DIM,
+                ),
+                initial: None,
+                extra,
+            };
+            Some(nudge_learner::LearnerCore::open(setup, resume)?)
+        }
+        _ => None,
+    };
+    Ok((core, adversary))
 }
+
+/// How many versions π_adv's fragments may trail in tandem jobs.
+const ADVERSARY_LAG: u64 = 3;
 
 /// Runs a whole job in this process; returns when it is finished or stopped.
 pub async fn train(
@@ -54,22 +109,34 @@ pub async fn train(
     quiet: bool,
 ) -> Result<nudge_learner::LearnerStatus, String> {
     let (stop_tx, stop_rx) = watch::channel(false);
-    // The victim first: a bad one should not leave a store behind.
-    let victim = match &job.victim {
-        Some(path) => {
-            let policy = ServedPolicy::load(path)?;
-            if policy.model.obs_dim() != nudge_sim::OBS_DIM {
+    use nudge_actor::{Defence, JobKind};
+    // The frozen policy first: a bad one should not leave a store behind.
+    let frozen = match job.kind()? {
+        JobKind::Nominal | JobKind::Robust(Defence::Tandem) => None,
+        JobKind::Adversary(_) => Some((job.victim.clone(), nudge_sim::OBS_DIM, "victim")),
+        JobKind::Robust(_) => Some((
+            job.attacker.clone(),
+            nudge_actor::Variant::Action.obs_dim(),
+            "attacker (a StateUnaware π_adv)",
+        )),
+    };
+    let frozen = match frozen {
+        Some((Some(path), obs_dim, what)) => {
+            let policy = ServedPolicy::load(&path)?;
+            if policy.model.obs_dim() != obs_dim {
                 return Err(format!(
-                    "the victim {} does not read the goal task's observations",
-                    path.display()
+                    "the {what} {} reads {} values, this job needs {obs_dim}",
+                    path.display(),
+                    policy.model.obs_dim()
                 ));
             }
             Some(policy)
         }
+        Some((None, _, what)) => return Err(format!("this job needs its {what}")),
         None => None,
     };
-    let core = open_learner(&job, resume)?;
-    let learner = LearnerServer::start(job.clone(), core)?;
+    let (core, adversary_core) = open_learner(&job, resume)?;
+    let learner = LearnerServer::start(job.clone(), core, adversary_core)?;
     let (listener, learner_addr) = bind("127.0.0.1:0").await?;
     let learner_task = tokio::spawn(serve(
         listener,
@@ -78,14 +145,28 @@ pub async fn train(
         stop_rx.clone(),
     ));
 
+    // Tandem: the policy server starts from π_adv's first version and
+    // follows the learner's adversary stream, as a separate one would.
+    let following = match learner.adversary_checkpoint() {
+        Some(published) => Some(ServedPolicy::from_bytes(&published.bytes, "adversary")?),
+        None => None,
+    };
     let mut policy_url = None;
     let mut policy_task = None;
-    if let Some(policy) = victim {
+    if let Some(policy) = frozen.or(following) {
         let (listener, addr) = bind("127.0.0.1:0").await?;
         policy_url = Some(format!("http://{addr}"));
+        let server = PolicyServer::new(policy);
+        if learner.adversary_checkpoint().is_some() {
+            server.follow_learner(
+                format!("http://{learner_addr}"),
+                super::convert::ADVERSARY_SLOT.to_string(),
+                stop_rx.clone(),
+            );
+        }
         policy_task = Some(tokio::spawn(serve(
             listener,
-            PolicyServer::new(policy).into_service(),
+            server.into_service(),
             "policy server",
             stop_rx.clone(),
         )));
@@ -112,7 +193,7 @@ pub async fn train(
         let s = learner.status();
         if !quiet {
             let done = s.env_steps as f64 / job.steps as f64;
-            let goals = if job.kind == "adversary" {
+            let goals = if job.kind != "nominal" {
                 format!(
                     "goals adv {:>5.2} nom {:>5.2}",
                     s.mean_adversarial_goals, s.mean_nominal_goals

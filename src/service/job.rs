@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use nudge_actor::{JobKind, Variant};
+use nudge_actor::{Budget, Curriculum, Defence, JobKind, Variant};
 use nudge_learner::PpoConfig;
 use nudge_policy::Architecture;
 use nudge_sim::{ACTION_DIM, OBS_DIM, Robot};
@@ -15,14 +15,30 @@ use serde::{Deserialize, Serialize};
 pub struct JobConfig {
     /// Identifies the job [default: derived from kind, robot, variant, seed].
     pub job_id: String,
-    /// `nominal` (train π_nom) or `adversary` (train π_adv against `victim`).
+    /// `nominal` (train π_nom), `adversary` (train π_adv against `victim`)
+    /// or `robust` (train π_nom while π_adv attacks it: defence).
     pub kind: String,
     /// `point` or `car`.
     pub robot: String,
     /// Adversary jobs: `action` (StateUnaware) or `state-action` (StateAware).
+    /// Robust jobs: `tandem`, `scratch` or `finetune`.
     pub variant: String,
     /// Adversary jobs: the victim's checkpoint, served by the policy server.
+    /// Robust `finetune` jobs: the π_nom to start from.
     pub victim: Option<PathBuf>,
+    /// Robust `scratch` and `finetune` jobs: the frozen π_adv (StateUnaware),
+    /// served by the policy server.
+    pub attacker: Option<PathBuf>,
+    /// Bound on the attacker's δ per step: `unbounded`, `linf:EPS`, `l2:EPS`.
+    pub budget: String,
+    /// Curriculum (robust and adversary jobs): ε ramps linearly from
+    /// `curriculum_start` to `curriculum_end` over the first
+    /// `curriculum_steps` env steps, then `budget` applies (0: none).
+    pub curriculum_steps: u64,
+    /// ε at step 0 of the curriculum.
+    pub curriculum_start: f32,
+    /// ε at the end of the ramp.
+    pub curriculum_end: f32,
     /// Seed of the networks, minibatches and actors.
     pub seed: u64,
     /// Environment steps of the job.
@@ -51,6 +67,11 @@ impl Default for JobConfig {
             robot: "point".into(),
             variant: "action".into(),
             victim: None,
+            attacker: None,
+            budget: "unbounded".into(),
+            curriculum_steps: 0,
+            curriculum_start: 0.1,
+            curriculum_end: 1.0,
             seed: 0,
             steps: 5_000_000,
             max_policy_lag: 0,
@@ -85,14 +106,38 @@ impl JobConfig {
                 JobKind::Adversary(v) => {
                     format!("adversary-{}-{}-s{}", robot.name(), v.name(), self.seed)
                 }
+                JobKind::Robust(d) => {
+                    format!("robust-{}-{}-s{}", robot.name(), d.name(), self.seed)
+                }
             };
         }
         if self.store.is_none() {
             self.store = Some(PathBuf::from("runs").join(&self.job_id));
         }
-        if matches!(kind, JobKind::Adversary(_)) && self.victim.is_none() {
-            return Err("an adversary job needs `victim`, the victim's checkpoint".into());
+        match kind {
+            JobKind::Adversary(_) if self.victim.is_none() => {
+                return Err("an adversary job needs `victim`, the victim's checkpoint".into());
+            }
+            JobKind::Robust(Defence::Finetune) if self.victim.is_none() => {
+                return Err("a finetune job needs `victim`, the π_nom to start from".into());
+            }
+            JobKind::Robust(d) if d != Defence::Tandem && self.attacker.is_none() => {
+                return Err(format!(
+                    "a {d} job needs `attacker`, the frozen π_adv's checkpoint"
+                ));
+            }
+            _ => {}
         }
+        self.budget()?;
+        if self.curriculum_steps > 0 {
+            for (name, e) in [
+                ("curriculum_start", self.curriculum_start),
+                ("curriculum_end", self.curriculum_end),
+            ] {
+                Budget::new(nudge_actor::Norm::Linf, e).map_err(|m| format!("{name}: {m}"))?;
+            }
+        }
+
         if self.actors == 0 || self.envs == 0 {
             return Err("actors and envs must be at least 1".into());
         }
@@ -115,19 +160,18 @@ impl JobConfig {
 
     /// The job kind.
     pub fn kind(&self) -> Result<JobKind, String> {
-        match self.kind.as_str() {
-            "nominal" => Ok(JobKind::Nominal),
-            "adversary" => Ok(JobKind::Adversary(self.variant.parse()?)),
-            other => Err(format!(
-                "unknown job kind {other:?}: expected \"nominal\" or \"adversary\""
-            )),
-        }
+        parse_kind(&self.kind, &self.variant)
+    }
+
+    /// The bound on δ.
+    pub fn budget(&self) -> Result<Budget, String> {
+        self.budget.parse()
     }
 
     /// Network sizes of the trained policy.
     pub fn architecture(&self) -> Result<Architecture, String> {
         Ok(match self.kind()? {
-            JobKind::Nominal => Architecture::nominal(OBS_DIM, ACTION_DIM),
+            JobKind::Nominal | JobKind::Robust(_) => Architecture::nominal(OBS_DIM, ACTION_DIM),
             JobKind::Adversary(v) => Architecture::adversary(v.obs_dim(), ACTION_DIM),
         })
     }
@@ -157,8 +201,59 @@ impl JobConfig {
             max_policy_lag: self.max_policy_lag as u32,
             min_goal_separation: self.min_goal_separation,
             total_steps: self.steps,
+            budget: self.budget.clone(),
+            curriculum_start: self.curriculum_start,
+            curriculum_end: self.curriculum_end,
+            curriculum_steps: self.curriculum_steps,
+            batch_transitions: self.ppo.update_interval as u32,
         }
     }
+}
+
+fn parse_kind(kind: &str, variant: &str) -> Result<JobKind, String> {
+    match kind {
+        "nominal" => Ok(JobKind::Nominal),
+        "adversary" => Ok(JobKind::Adversary(variant.parse::<Variant>()?)),
+        "robust" => Ok(JobKind::Robust(variant.parse::<Defence>()?)),
+        other => Err(format!(
+            "unknown job kind {other:?}: expected \"nominal\", \"adversary\" or \"robust\""
+        )),
+    }
+}
+
+/// What an actor must do about the attacker's budget for a job.
+#[derive(Clone, Copy, Debug)]
+pub struct BudgetPlan {
+    /// The full budget.
+    pub budget: Budget,
+    /// The ramp, if any.
+    pub curriculum: Option<Curriculum>,
+    /// Transitions per version.
+    pub batch_transitions: u64,
+}
+
+impl BudgetPlan {
+    /// The budget while acting with policy version `version` (≈ env steps
+    /// `version × batch_transitions` into the run).
+    pub fn at_version(&self, version: u64) -> Budget {
+        match self.curriculum {
+            Some(c) => c.budget_at(version * self.batch_transitions, self.budget),
+            None => self.budget,
+        }
+    }
+}
+
+/// The budget plan a `GetJob` answer describes.
+pub fn job_budget(job: &nudge_proto::v1::Job) -> Result<BudgetPlan, String> {
+    Ok(BudgetPlan {
+        budget: job.budget.parse()?,
+        curriculum: (job.curriculum_steps > 0).then_some(Curriculum {
+            start: job.curriculum_start,
+            end: job.curriculum_end,
+            steps: job.curriculum_steps,
+        }),
+        batch_transitions: job.batch_transitions.max(1) as u64,
+    })
 }
 
 /// The worker kind a `GetJob` answer describes.
@@ -167,10 +262,5 @@ pub fn job_kind(job: &nudge_proto::v1::Job) -> Result<(JobKind, Robot), String> 
         .robot
         .parse()
         .map_err(|e: nudge_sim::SimError| e.to_string())?;
-    let kind = match job.kind.as_str() {
-        "nominal" => JobKind::Nominal,
-        "adversary" => JobKind::Adversary(job.variant.parse::<Variant>()?),
-        other => return Err(format!("unknown job kind {other:?}")),
-    };
-    Ok((kind, robot))
+    Ok((parse_kind(&job.kind, &job.variant)?, robot))
 }

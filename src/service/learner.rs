@@ -6,6 +6,11 @@
 //! tells the actor the learner's state *after* its fragments were taken.
 //! New versions go out through a `watch` channel: every subscriber gets the
 //! newest checkpoint, and a slow one skips straight to the latest.
+//!
+//! A tandem defence job trains two policies: π_nom (the job's "trained"
+//! slot) and π_adv ("adversary" slot, served to actors by a policy server
+//! that follows this learner's adversary stream). Each slot has its own
+//! core, store, version and broadcast; fragments say which slot they feed.
 
 use std::collections::HashMap;
 use std::pin::Pin;
@@ -26,25 +31,62 @@ use tokio::sync::{oneshot, watch};
 use tokio_stream::{Stream, StreamExt};
 use tonic::{Request, Response, Status, Streaming};
 
-use super::convert::{MAX_MESSAGE_BYTES, fragment_from_proto, refusal_status, sha256_hex};
+use super::convert::{
+    ADVERSARY_SLOT, MAX_MESSAGE_BYTES, fragment_from_proto, refusal_status, sha256_hex,
+};
 use super::job::JobConfig;
+
+/// Which of a job's policies a fragment or version belongs to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Slot {
+    /// The policy the job trains (π_nom or π_adv).
+    Trained,
+    /// π_adv in a tandem defence job.
+    Adversary,
+}
 
 /// What handlers queue to the learner thread.
 enum Intake {
-    Fragment(Fragment, Vec<EpisodeStats>),
+    Fragment(Slot, Fragment, Vec<EpisodeStats>),
     /// Answer once everything queued before has been taken.
     Sync(oneshot::Sender<(u64, bool, bool)>),
+}
+
+/// One trained policy as the handlers see it.
+struct Track {
+    architecture: Architecture,
+    version: AtomicU64,
+    checkpoints: watch::Receiver<Arc<Published>>,
 }
 
 /// State the handlers share.
 struct Shared {
     job: JobConfig,
-    architecture: Architecture,
-    version: AtomicU64,
+    trained: Track,
+    adversary: Option<Track>,
     status: Mutex<LearnerStatus>,
     intake: std::sync::mpsc::Sender<Intake>,
-    checkpoints: watch::Receiver<Arc<Published>>,
     actors: Mutex<HashMap<String, Instant>>,
+}
+
+impl Shared {
+    fn track(&self, slot: Slot) -> Option<&Track> {
+        match slot {
+            Slot::Trained => Some(&self.trained),
+            Slot::Adversary => self.adversary.as_ref(),
+        }
+    }
+}
+
+/// A slot name on the wire.
+fn parse_slot(name: &str) -> Result<Slot, Status> {
+    match name {
+        "" | "trained" => Ok(Slot::Trained),
+        ADVERSARY_SLOT => Ok(Slot::Adversary),
+        other => Err(Status::invalid_argument(format!(
+            "unknown slot {other:?}: expected \"trained\" or \"adversary\""
+        ))),
+    }
 }
 
 /// The `LearnerService` implementation (cheap to clone).
@@ -54,26 +96,56 @@ pub struct LearnerServer {
 }
 
 impl LearnerServer {
-    /// Starts the learner thread around `core`.
-    pub fn start(job: JobConfig, core: LearnerCore) -> Result<Self, String> {
-        let architecture = job.architecture()?;
+    /// Starts the learner thread around `core` (and, for tandem defence
+    /// jobs, π_adv's `adversary` core).
+    pub fn start(
+        job: JobConfig,
+        core: LearnerCore,
+        adversary: Option<LearnerCore>,
+    ) -> Result<Self, String> {
         let (intake_tx, intake_rx) = std::sync::mpsc::channel::<Intake>();
         let (ckpt_tx, ckpt_rx) = watch::channel(Arc::new(core.current().clone()));
+        let adversary = adversary.map(|a| {
+            let (tx, rx) = watch::channel(Arc::new(a.current().clone()));
+            let track = Track {
+                architecture: a.setup().architecture.clone(),
+                version: AtomicU64::new(a.current().version),
+                checkpoints: rx,
+            };
+            (a, tx, track)
+        });
+        let (adversary_core, adversary_track) = match adversary {
+            Some((a, tx, track)) => (Some((a, tx)), Some(track)),
+            None => (None, None),
+        };
         let shared = Arc::new(Shared {
-            version: AtomicU64::new(core.current().version),
+            trained: Track {
+                architecture: core.setup().architecture.clone(),
+                version: AtomicU64::new(core.current().version),
+                checkpoints: ckpt_rx,
+            },
+            adversary: adversary_track,
             status: Mutex::new(core.status().clone()),
             job,
-            architecture,
             intake: intake_tx,
-            checkpoints: ckpt_rx,
             actors: Mutex::new(HashMap::new()),
         });
         let thread_shared = shared.clone();
         std::thread::Builder::new()
             .name("learner".into())
-            .spawn(move || learner_thread(core, intake_rx, ckpt_tx, thread_shared))
+            .spawn(move || {
+                learner_thread(core, ckpt_tx, adversary_core, intake_rx, thread_shared)
+            })
             .map_err(|e| format!("cannot start the learner thread: {e}"))?;
         Ok(LearnerServer { shared })
+    }
+
+    /// Tandem jobs: π_adv's newest checkpoint (what a policy server starts from).
+    pub fn adversary_checkpoint(&self) -> Option<Arc<Published>> {
+        self.shared
+            .adversary
+            .as_ref()
+            .map(|t| t.checkpoints.borrow().clone())
     }
 
     /// Counters as of the last update.
@@ -113,28 +185,49 @@ impl LearnerServer {
 
 fn learner_thread(
     mut core: LearnerCore,
-    intake: std::sync::mpsc::Receiver<Intake>,
     checkpoints: watch::Sender<Arc<Published>>,
+    mut adversary: Option<(LearnerCore, watch::Sender<Arc<Published>>)>,
+    intake: std::sync::mpsc::Receiver<Intake>,
     shared: Arc<Shared>,
 ) {
     while let Ok(message) = intake.recv() {
         match message {
-            Intake::Fragment(fragment, episodes) => match core.accept(fragment, &episodes) {
-                Ok(Some(published)) => {
-                    shared.version.store(published.version, Ordering::SeqCst);
-                    if let Ok(mut s) = shared.status.lock() {
-                        *s = core.status().clone();
+            Intake::Fragment(Slot::Trained, fragment, episodes) => {
+                match core.accept(fragment, &episodes) {
+                    Ok(Some(published)) => {
+                        shared
+                            .trained
+                            .version
+                            .store(published.version, Ordering::SeqCst);
+                        if let Ok(mut s) = shared.status.lock() {
+                            *s = core.status().clone();
+                        }
+                        // The checkpoint is on disk before anyone hears of it.
+                        let _ = checkpoints.send(Arc::new(published));
                     }
-                    // The checkpoint is on disk before anyone hears of it.
-                    let _ = checkpoints.send(Arc::new(published));
-                }
-                Ok(None) => {
-                    if let Ok(mut s) = shared.status.lock() {
-                        s.stale_fragments = core.status().stale_fragments;
+                    Ok(None) => {
+                        if let Ok(mut s) = shared.status.lock() {
+                            s.stale_fragments = core.status().stale_fragments;
+                        }
                     }
+                    Err(e) => tracing::error!("learner update failed: {e}"),
                 }
-                Err(e) => tracing::error!("learner update failed: {e}"),
-            },
+            }
+            Intake::Fragment(Slot::Adversary, fragment, episodes) => {
+                let Some((adv, adv_checkpoints)) = adversary.as_mut() else {
+                    continue;
+                };
+                match adv.accept(fragment, &episodes) {
+                    Ok(Some(published)) => {
+                        if let Some(t) = &shared.adversary {
+                            t.version.store(published.version, Ordering::SeqCst);
+                        }
+                        let _ = adv_checkpoints.send(Arc::new(published));
+                    }
+                    Ok(None) => {}
+                    Err(e) => tracing::error!("adversary update failed: {e}"),
+                }
+            }
             Intake::Sync(reply) => {
                 let s = core.status();
                 let _ = reply.send((s.version, core.collecting(), s.finished));
@@ -154,7 +247,6 @@ impl LearnerService for LearnerServer {
         let mut stream = request.into_inner();
         let (mut fragments, mut transitions) = (0u64, 0u64);
         let shared = &self.shared;
-        let arch = &shared.architecture;
         // A stream cut mid-message (an actor killed) ends with an error here;
         // the fragments already taken stay taken, the partial one is lost.
         while let Some(message) = stream.message().await? {
@@ -165,15 +257,23 @@ impl LearnerService for LearnerServer {
                 )));
             }
             self.seen(&message.actor_id);
+            let slot = parse_slot(&message.slot)?;
+            let track = shared.track(slot).ok_or_else(|| {
+                Status::invalid_argument(format!(
+                    "job {:?} trains no adversary: fragments of slot {:?} have no learner",
+                    shared.job.job_id, message.slot
+                ))
+            })?;
+            let arch = &track.architecture;
             let (fragment, episodes) =
                 fragment_from_proto(message, arch.obs_dim, arch.act_dim).map_err(refusal_status)?;
-            check_fragment(arch, shared.version.load(Ordering::SeqCst), &fragment)
+            check_fragment(arch, track.version.load(Ordering::SeqCst), &fragment)
                 .map_err(refusal_status)?;
             fragments += 1;
             transitions += fragment.len() as u64;
             shared
                 .intake
-                .send(Intake::Fragment(fragment, episodes))
+                .send(Intake::Fragment(slot, fragment, episodes))
                 .map_err(|_| Status::unavailable("the learner is shutting down"))?;
         }
         let (reply_tx, reply_rx) = oneshot::channel();
@@ -200,15 +300,27 @@ impl LearnerService for LearnerServer {
         request: Request<WatchRequest>,
     ) -> Result<Response<Self::WatchCheckpointsStream>, Status> {
         self.seen(&request.get_ref().actor_id);
-        let stream =
-            tokio_stream::wrappers::WatchStream::new(self.shared.checkpoints.clone()).map(|p| {
+        let slot = parse_slot(&request.get_ref().slot)?;
+        let track = self.shared.track(slot).ok_or_else(|| {
+            Status::not_found(format!(
+                "job {:?} trains no adversary",
+                self.shared.job.job_id
+            ))
+        })?;
+        let name = match slot {
+            Slot::Trained => "trained",
+            Slot::Adversary => ADVERSARY_SLOT,
+        };
+        let stream = tokio_stream::wrappers::WatchStream::new(track.checkpoints.clone()).map(
+            move |p| {
                 Ok(CheckpointUpdate {
                     version: p.version,
                     sha256: sha256_hex(&p.bytes),
                     checkpoint: p.bytes.clone(),
-                    slot: "trained".into(),
+                    slot: name.into(),
                 })
-            });
+            },
+        );
         Ok(Response::new(Box::pin(stream)))
     }
 

@@ -2,7 +2,8 @@
 //!
 //! The served policy sits behind an `RwLock<Arc<..>>`: a call clones the
 //! `Arc` and computes without holding the lock, so swapping in a newer
-//! version (from a newer file) never drops or stalls a call.
+//! version (from a newer file, or from a learner's checkpoint stream) never
+//! drops or stalls a call.
 
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, RwLock};
@@ -37,14 +38,26 @@ pub struct ServedPolicy {
 impl ServedPolicy {
     /// Loads a checkpoint file.
     pub fn load(path: &Path) -> Result<Self, String> {
-        let c = Checkpoint::load(path).map_err(|e| e.to_string())?;
-        Ok(ServedPolicy {
+        Ok(Self::from_checkpoint(
+            Checkpoint::load(path).map_err(|e| e.to_string())?,
+        ))
+    }
+
+    /// Reads checkpoint bytes (`source` names them in errors).
+    pub fn from_bytes(bytes: &[u8], source: &str) -> Result<Self, String> {
+        Ok(Self::from_checkpoint(
+            Checkpoint::from_bytes(bytes, source).map_err(|e| e.to_string())?,
+        ))
+    }
+
+    fn from_checkpoint(c: Checkpoint) -> Self {
+        ServedPolicy {
             model: c.model,
             version: c.meta.version,
             role: c.meta.role,
             run_id: c.meta.run_id,
             robot: c.meta.robot,
-        })
+        }
     }
 }
 
@@ -113,6 +126,62 @@ impl PolicyServer {
     }
 }
 
+impl PolicyServer {
+    /// Follows a learner's `WatchCheckpoints` stream for `slot` and swaps in
+    /// every new version (digest checked; an unreadable one is skipped),
+    /// reconnecting when the learner goes away, until `stop`.
+    pub fn follow_learner(
+        &self,
+        url: String,
+        slot: String,
+        mut stop: tokio::sync::watch::Receiver<bool>,
+    ) -> tokio::task::JoinHandle<()> {
+        use nudge_proto::v1::WatchRequest;
+        use nudge_proto::v1::learner_service_client::LearnerServiceClient;
+        let server = self.clone();
+        tokio::spawn(async move {
+            loop {
+                let Ok(channel) = super::actor::connect(&url, &stop).await else {
+                    return;
+                };
+                let mut client =
+                    LearnerServiceClient::new(channel).max_decoding_message_size(MAX_MESSAGE_BYTES);
+                let request = WatchRequest {
+                    actor_id: format!("policy-server-{slot}"),
+                    slot: slot.clone(),
+                };
+                if let Ok(response) = client.watch_checkpoints(request).await {
+                    let mut stream = response.into_inner();
+                    loop {
+                        let update = tokio::select! {
+                            m = stream.message() => match m {
+                                Ok(Some(u)) => u,
+                                _ => break,
+                            },
+                            _ = stop.changed() => return,
+                        };
+                        if update.version <= server.current().version && update.version != 0 {
+                            continue;
+                        }
+                        if super::convert::sha256_hex(&update.checkpoint) != update.sha256 {
+                            tracing::warn!(version = update.version, "digest mismatch; ignored");
+                            continue;
+                        }
+                        match ServedPolicy::from_bytes(&update.checkpoint, "learner stream") {
+                            Ok(p) => server.swap(p),
+                            Err(e) => tracing::warn!("policy server: keeping the old version: {e}"),
+                        }
+                    }
+                }
+                if *stop.borrow() {
+                    return;
+                }
+                tokio::time::sleep(Duration::from_millis(200)).await;
+            }
+        })
+    }
+}
+
 #[tonic::async_trait]
 impl PolicyService for PolicyServer {
     async fn act(&self, request: Request<ActRequest>) -> Result<Response<ActResponse>, Status> {
@@ -161,6 +230,7 @@ impl PolicyService for PolicyServer {
         Ok(Response::new(ActResponse {
             actions,
             policy_version: policy.version,
+            log_probs,
         }))
     }
 
