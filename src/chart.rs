@@ -9,8 +9,10 @@ pub struct Series {
     pub label: String,
     /// RGB colour.
     pub color: [u8; 3],
-    /// (x, y) points in order of x.
+    /// (x, y) points in order of x (any order with `markers`).
     pub points: Vec<(f64, f64)>,
+    /// Draw each point as a square instead of joining them with lines.
+    pub markers: bool,
 }
 
 /// One plot: a title, an x-axis label and its lines.
@@ -294,10 +296,16 @@ fn draw_panel(c: &mut Canvas, panel: &Panel, ox: i64, oy: i64, pw: i64, ph: i64)
             .copied()
             .filter(|(x, y)| x.is_finite() && y.is_finite())
             .collect();
-        for w in pts.windows(2) {
-            c.line(sx(w[0].0), sy(w[0].1), sx(w[1].0), sy(w[1].1), s.color, 1.6);
+        if !s.markers {
+            for w in pts.windows(2) {
+                c.line(sx(w[0].0), sy(w[0].1), sx(w[1].0), sy(w[1].1), s.color, 1.6);
+            }
         }
-        if pts.len() == 1 {
+        if s.markers {
+            for p in &pts {
+                c.rect(sx(p.0) as i64 - 3, sy(p.1) as i64 - 3, 7, 7, s.color);
+            }
+        } else if pts.len() == 1 {
             c.rect(
                 sx(pts[0].0) as i64 - 2,
                 sy(pts[0].1) as i64 - 2,
@@ -343,6 +351,7 @@ mod tests {
                 points: (0..50)
                     .map(|i| (i as f64, (i as f64 * 0.2).sin()))
                     .collect(),
+                markers: false,
             }],
         };
         let png = render("title", &[panel], 1).to_png().unwrap();

@@ -36,6 +36,9 @@ pub enum Command {
     Eval(EvalCommand),
     /// Draw a training run's curves (metrics.jsonl) as a PNG.
     Plot(PlotArgs),
+    /// Rerun the paper's study (π_nom, π_adv both ways, three defences, a
+    /// fresh attacker) and write REPORT.md with its figures.
+    Reproduce(ReproduceArgs),
     /// Measure how fast parts of nudge run.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -128,8 +131,20 @@ pub struct LearnerArgs {
 #[derive(Debug, Args)]
 pub struct PolicyServerArgs {
     /// The checkpoint to serve; reloaded when the file changes.
-    #[arg(long, value_name = "FILE.safetensors")]
-    pub checkpoint: PathBuf,
+    #[arg(
+        long,
+        value_name = "FILE.safetensors",
+        required_unless_present = "follow_learner"
+    )]
+    pub checkpoint: Option<PathBuf>,
+    /// Also follow this learner's checkpoint stream and serve each new
+    /// version (without --checkpoint: wait for the first one).
+    #[arg(long, value_name = "URL")]
+    pub follow_learner: Option<String>,
+    /// Which of the learner's policies to follow: trained or adversary
+    /// (π_adv in tandem defence jobs).
+    #[arg(long, default_value = "trained", value_parser = ["trained", "adversary"])]
+    pub slot: String,
     /// Address to listen on.
     #[arg(long, default_value = "127.0.0.1:50052")]
     pub listen: String,
@@ -180,6 +195,39 @@ pub enum BaselineArg {
 /// `unbounded`, `linf:EPS` or `l2:EPS`.
 fn parse_budget(s: &str) -> Result<nudge_actor::Budget, String> {
     s.parse()
+}
+
+#[derive(Debug, Args)]
+pub struct ReproduceArgs {
+    /// Fewer steps and seeds (both robots, one seed, 1e6 steps a run and
+    /// 2e6 per π_nom): about 10 minutes on a 2-core machine.
+    #[arg(long)]
+    pub quick: bool,
+    /// Robots (comma-separated).
+    #[arg(long, value_enum, value_delimiter = ',', default_values_t = vec![RobotArg::Point, RobotArg::Car])]
+    pub robots: Vec<RobotArg>,
+    /// π_nom seeds 0..K [default: 5, or 1 with --quick].
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=100))]
+    pub seeds: Option<u64>,
+    /// Env steps of every attacker and defence run [default: 5e6, or 1e6 with --quick].
+    #[arg(long, value_parser = clap::value_parser!(u64).range(2048..))]
+    pub steps: Option<u64>,
+    /// Env steps of every π_nom run [default: --steps, or 2e6 with --quick].
+    #[arg(long, value_parser = clap::value_parser!(u64).range(2048..))]
+    pub nominal_steps: Option<u64>,
+    /// Runs trained at once [default: the cores].
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=64).map(|v| v as usize))]
+    pub jobs: Option<usize>,
+    /// Output folder (runs/, evals/, logs/, figures/, REPORT.md)
+    /// [default: results/reproduce, or results/reproduce-quick].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Only evaluate what exists and rewrite the report.
+    #[arg(long)]
+    pub report_only: bool,
+    /// No progress lines.
+    #[arg(long)]
+    pub quiet: bool,
 }
 
 #[derive(Debug, Args)]

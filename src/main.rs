@@ -5,6 +5,7 @@
 mod chart;
 mod cli;
 mod commands;
+mod reproduce;
 mod service;
 
 use std::process::ExitCode;

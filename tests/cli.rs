@@ -49,6 +49,9 @@ fn every_verb_has_help() {
         vec!["eval", "--help"],
         vec!["eval", "nominal", "--help"],
         vec!["eval", "attack", "--help"],
+        vec!["eval", "remote", "--help"],
+        vec!["evaluator", "--help"],
+        vec!["reproduce", "--help"],
         vec!["plot", "--help"],
         vec!["learner", "--help"],
         vec!["policy-server", "--help"],
@@ -392,4 +395,64 @@ fn eval_pursuit_reports_goals() {
         ]),
         "divide",
     );
+}
+
+#[test]
+fn reproduce_runs_a_tiny_grid_and_resumes() {
+    let dir = std::env::temp_dir().join(format!("nudge-reproduce-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let args = [
+        "reproduce",
+        "--robots",
+        "point",
+        "--seeds",
+        "1",
+        "--steps",
+        "4096",
+        "--nominal-steps",
+        "4096",
+        "--jobs",
+        "2",
+        "--out",
+        dir.to_str().unwrap(),
+    ];
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_nudge"))
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report = std::fs::read_to_string(dir.join("REPORT.md")).unwrap();
+    for section in [
+        "## Table 1",
+        "## Table 2",
+        "## All three defences",
+        "## Attack success against the perturbation budget",
+        "## The paper's findings",
+    ] {
+        assert!(report.contains(section), "REPORT.md lacks {section}");
+    }
+    for figure in [
+        "training-point.png",
+        "defence-point.png",
+        "episode-point.png",
+        "extreme-actions.png",
+        "budget-sweep.png",
+    ] {
+        let png = std::fs::read(dir.join("figures").join(figure)).unwrap();
+        assert_eq!(&png[1..4], b"PNG", "{figure}");
+    }
+    // A rerun trains nothing and evaluates nothing again.
+    let again = std::process::Command::new(env!("CARGO_BIN_EXE_nudge"))
+        .args(args)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&again.stderr);
+    assert!(again.status.success(), "{stderr}");
+    assert!(stderr.contains("8 of 8 runs already trained"), "{stderr}");
+    assert!(stderr.contains("0 of 36 evaluations to run"), "{stderr}");
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -68,6 +68,7 @@ fn fragment(len: usize, version: u64) -> RolloutFragment {
         truncated: false,
         bootstrap_observation: vec![0.0; 28],
         episodes: vec![],
+        slot: String::new(),
     }
 }
 
@@ -123,7 +124,10 @@ fn learner_refuses_bad_fragments_and_stays_unaffected() {
         let mut other_job = fragment(16, 0);
         other_job.job_id = "someone-else".into();
         let future = fragment(16, 7);
+        let mut no_such_slot = fragment(16, 0);
+        no_such_slot.slot = "adversary".into();
         for (bad, code, words) in [
+            (no_such_slot, Code::InvalidArgument, "trains no adversary"),
             (short, Code::InvalidArgument, "observation values"),
             (nan, Code::InvalidArgument, "reward value 3"),
             (wide, Code::InvalidArgument, "obs_dim 30"),

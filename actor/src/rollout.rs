@@ -307,7 +307,9 @@ impl RolloutWorker {
     fn refresh_policy_obs(&mut self) {
         match &mut self.game {
             Game::Nominal(env) => self.policy_obs.copy_from_slice(env.observations()),
-            Game::Robust { game, .. } => self.policy_obs.copy_from_slice(game.victim_observations()),
+            Game::Robust { game, .. } => {
+                self.policy_obs.copy_from_slice(game.victim_observations())
+            }
             Game::Adversary {
                 game,
                 victim_actions,
@@ -421,8 +423,7 @@ impl RolloutWorker {
                 for (r, o) in self.rewards.iter_mut().zip(game.outcomes()) {
                     *r = o.reward;
                 }
-                self.finals
-                    .copy_from_slice(game.env().final_observations());
+                self.finals.copy_from_slice(game.env().final_observations());
                 if attacker.learns {
                     let ad = Variant::Action.obs_dim();
                     let finals = game.final_adversary_observations();

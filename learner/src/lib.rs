@@ -22,4 +22,5 @@ pub use gae::gae;
 pub use ppo::{Ppo, UpdateStats};
 pub use role::{
     EpisodeStats, LearnerCore, LearnerSetup, LearnerStatus, Published, Refusal, check_fragment,
+    trained_env_steps,
 };

@@ -112,6 +112,17 @@ pub struct LearnerCore {
 /// Key under which counters ride in the checkpoint metadata.
 const ENV_STEPS_KEY: &str = "learner.env_steps";
 
+/// Environment steps a learner's checkpoint was trained on (the learner's
+/// own count, which a resume continues from).
+pub fn trained_env_steps(checkpoint: &Checkpoint) -> u64 {
+    checkpoint
+        .meta
+        .extra
+        .get(ENV_STEPS_KEY)
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(checkpoint.meta.env_steps)
+}
+
 impl LearnerCore {
     /// A fresh learner, or with `resume` the one in the store (an empty store
     /// starts fresh). Writes version 0 (or re-reads the newest) before

@@ -2,7 +2,7 @@
 
 mod bench;
 mod eval;
-mod plot;
+pub mod plot;
 mod roles;
 mod sim;
 mod train;
@@ -43,6 +43,7 @@ pub fn run(cli: Cli) -> CommandResult {
         Command::Eval(EvalCommand::Attack(args)) => eval::attack(args),
         Command::Eval(EvalCommand::Remote(args)) => eval::remote(args),
         Command::Evaluator(args) => roles::evaluator(args),
+        Command::Reproduce(args) => crate::reproduce::reproduce(args),
         Command::Plot(args) => plot::plot(args),
         Command::Bench(BenchCommand::Sim(args)) => bench::sim(args),
         Command::Bench(BenchCommand::Ppo(args)) => bench::ppo(args),

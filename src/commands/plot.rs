@@ -27,7 +27,7 @@ const PANELS: [(&str, &str); 10] = [
     ("explained_variance", "explained variance"),
 ];
 
-fn read_metrics(dir: &Path) -> Result<Vec<serde_json::Value>, String> {
+pub fn read_metrics(dir: &Path) -> Result<Vec<serde_json::Value>, String> {
     let path = dir.join("metrics.jsonl");
     let text = std::fs::read_to_string(&path)
         .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
@@ -79,6 +79,7 @@ pub fn plot(args: PlotArgs) -> CommandResult {
                             Some((r.get("env_steps")?.as_f64()?, r.get(*key)?.as_f64()?))
                         })
                         .collect(),
+                    markers: false,
                 })
                 .collect(),
         })

@@ -78,20 +78,57 @@ pub fn learner(args: LearnerArgs) -> CommandResult {
 }
 
 pub fn policy_server(args: PolicyServerArgs) -> CommandResult {
-    let policy = ServedPolicy::load(&args.checkpoint)?;
+    let from_file = match &args.checkpoint {
+        Some(path) => Some(ServedPolicy::load(path)?),
+        None => None,
+    };
     runtime()?.block_on(async move {
+        let stop = stop_on_signal();
+        let policy = match (from_file, &args.follow_learner) {
+            (Some(p), _) => p,
+            (None, Some(url)) => first_broadcast(url, &args.slot, &stop).await?,
+            (None, None) => return Err("give --checkpoint FILE or --follow-learner URL".into()),
+        };
         let server = PolicyServer::new(policy);
-        server.watch_file(args.checkpoint.clone(), Duration::from_millis(500));
+        if let Some(path) = &args.checkpoint {
+            server.watch_file(path.clone(), Duration::from_millis(500));
+        }
+        if let Some(url) = &args.follow_learner {
+            server.follow_learner(url.clone(), args.slot.clone(), stop.clone());
+        }
         let (listener, addr) = bind(&args.listen).await?;
         println!("policy server listening on {addr}");
-        serve(
-            listener,
-            server.into_service(),
-            "policy server",
-            stop_on_signal(),
-        )
-        .await
+        serve(listener, server.into_service(), "policy server", stop).await
     })
+}
+
+/// The learner's current version of `slot`, waiting for the learner to come up.
+async fn first_broadcast(
+    url: &str,
+    slot: &str,
+    stop: &watch::Receiver<bool>,
+) -> Result<ServedPolicy, String> {
+    use nudge_proto::v1::WatchRequest;
+    use nudge_proto::v1::learner_service_client::LearnerServiceClient;
+    loop {
+        let channel = crate::service::actor::connect(url, stop).await?;
+        let mut client = LearnerServiceClient::new(channel)
+            .max_decoding_message_size(crate::service::convert::MAX_MESSAGE_BYTES);
+        let request = WatchRequest {
+            actor_id: format!("policy-server-{slot}"),
+            slot: slot.to_string(),
+        };
+        match client.watch_checkpoints(request).await {
+            Ok(response) => {
+                if let Ok(Some(update)) = response.into_inner().message().await {
+                    return ServedPolicy::from_bytes(&update.checkpoint, "learner stream");
+                }
+            }
+            Err(e) if e.code() == tonic::Code::NotFound => return Err(e.message().to_string()),
+            Err(_) => {}
+        }
+        tokio::time::sleep(Duration::from_millis(500)).await;
+    }
 }
 
 pub fn actor(args: ActorArgs) -> CommandResult {

@@ -18,7 +18,13 @@ use super::{bind, serve};
 pub fn open_learner(
     job: &JobConfig,
     resume: bool,
-) -> Result<(nudge_learner::LearnerCore, Option<nudge_learner::LearnerCore>), String> {
+) -> Result<
+    (
+        nudge_learner::LearnerCore,
+        Option<nudge_learner::LearnerCore>,
+    ),
+    String,
+> {
     use nudge_actor::{Defence, JobKind, Variant};
     let kind = job.kind()?;
     let initial = match kind {

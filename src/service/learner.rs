@@ -133,9 +133,7 @@ impl LearnerServer {
         let thread_shared = shared.clone();
         std::thread::Builder::new()
             .name("learner".into())
-            .spawn(move || {
-                learner_thread(core, ckpt_tx, adversary_core, intake_rx, thread_shared)
-            })
+            .spawn(move || learner_thread(core, ckpt_tx, adversary_core, intake_rx, thread_shared))
             .map_err(|e| format!("cannot start the learner thread: {e}"))?;
         Ok(LearnerServer { shared })
     }
@@ -311,16 +309,15 @@ impl LearnerService for LearnerServer {
             Slot::Trained => "trained",
             Slot::Adversary => ADVERSARY_SLOT,
         };
-        let stream = tokio_stream::wrappers::WatchStream::new(track.checkpoints.clone()).map(
-            move |p| {
+        let stream =
+            tokio_stream::wrappers::WatchStream::new(track.checkpoints.clone()).map(move |p| {
                 Ok(CheckpointUpdate {
                     version: p.version,
                     sha256: sha256_hex(&p.bytes),
                     checkpoint: p.bytes.clone(),
                     slot: name.into(),
                 })
-            },
-        );
+            });
         Ok(Response::new(Box::pin(stream)))
     }
 

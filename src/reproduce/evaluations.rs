@@ -1,0 +1,319 @@
+//! Every evaluation the report needs, through the one attack protocol
+//! ([`nudge_actor::AttackEvaluation`]), each cached as `DIR/evals/NAME.json`
+//! (the evaluator's report format) and redone only when a checkpoint it
+//! reads is newer than its file.
+
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use nudge_actor::{AttackEvaluation, Attacker, Budget, Defence, Norm, Variant};
+use nudge_policy::{ActMode, Checkpoint};
+use nudge_sim::Robot;
+
+use super::grid::{GridSize, checkpoint, names};
+use crate::service::evaluator::{
+    PAPER_SEPARATIONS, ReportHeader, attacker_variant, build_report, report_json,
+};
+
+/// Episodes per d_G (the paper's 10).
+pub const EPISODES: usize = 10;
+
+/// The L∞ radii of the budget sweep (unbounded is added at the end).
+pub const SWEEP_EPSILONS: [f32; 7] = [0.05, 0.1, 0.25, 0.5, 1.0, 2.0, 4.0];
+
+/// Who attacks in one evaluation.
+#[derive(Clone, Debug)]
+pub enum Who {
+    /// No one.
+    None,
+    /// A trained π_adv: a run's checkpoint.
+    Run(String),
+    /// Uniform noise in the budget.
+    Random,
+    /// The white-box pursuit attacker.
+    Oracle,
+}
+
+/// One evaluation.
+#[derive(Clone, Debug)]
+pub struct Spec {
+    /// File stem under `DIR/evals`.
+    pub name: String,
+    /// Robot.
+    pub robot: Robot,
+    /// The π_nom seed of the column it belongs to.
+    pub seed: u64,
+    /// The victim: a run's checkpoint.
+    pub victim: String,
+    /// The attacker.
+    pub attacker: Who,
+    /// Bound on δ.
+    pub budget: Budget,
+    /// The d_G.
+    pub separations: Vec<f32>,
+}
+
+/// Names of evaluations, in one place for the report.
+pub mod eval_names {
+    use super::*;
+
+    /// π_nom unattacked.
+    pub fn unattacked(victim: &str) -> String {
+        format!("{victim}--none")
+    }
+    /// `victim` attacked by run `attacker`.
+    pub fn attacked(victim: &str, attacker: &str) -> String {
+        format!("{victim}--{attacker}")
+    }
+    /// One point of the budget sweep: `who` is `learned`, `random` or `oracle`.
+    pub fn sweep(robot: Robot, seed: u64, who: &str, budget: Budget) -> String {
+        format!(
+            "sweep-{}-s{seed}-{who}-{}",
+            robot.name(),
+            budget.to_string().replace(':', "")
+        )
+    }
+}
+
+/// The sweep's budgets, in order.
+pub fn sweep_budgets() -> Vec<Budget> {
+    let mut b: Vec<Budget> = SWEEP_EPSILONS
+        .iter()
+        .map(|&epsilon| Budget {
+            norm: Norm::Linf,
+            epsilon,
+        })
+        .collect();
+    b.push(Budget::UNBOUNDED);
+    b
+}
+
+/// Every evaluation of the grid.
+pub fn plan(size: &GridSize) -> Vec<Spec> {
+    use eval_names::*;
+    let mut out = Vec::new();
+    let all = PAPER_SEPARATIONS.to_vec();
+    for &robot in &size.robots {
+        for &seed in &size.seeds {
+            let nominal = names::nominal(robot, seed);
+            let attacker = names::adversary(robot, Variant::Action, seed);
+            let mut add = |name: String, victim: &str, who: Who, budget, seps: Vec<f32>| {
+                out.push(Spec {
+                    name,
+                    robot,
+                    seed,
+                    victim: victim.to_string(),
+                    attacker: who,
+                    budget,
+                    separations: seps,
+                })
+            };
+            add(
+                unattacked(&nominal),
+                &nominal,
+                Who::None,
+                Budget::UNBOUNDED,
+                all.clone(),
+            );
+            for variant in [Variant::Action, Variant::StateAction] {
+                let a = names::adversary(robot, variant, seed);
+                add(
+                    attacked(&nominal, &a),
+                    &nominal,
+                    Who::Run(a),
+                    Budget::UNBOUNDED,
+                    all.clone(),
+                );
+            }
+            for defence in Defence::ALL {
+                let r = names::robust(robot, defence, seed);
+                add(
+                    unattacked(&r),
+                    &r,
+                    Who::None,
+                    Budget::UNBOUNDED,
+                    all.clone(),
+                );
+                add(
+                    attacked(&r, &attacker),
+                    &r,
+                    Who::Run(attacker.clone()),
+                    Budget::UNBOUNDED,
+                    all.clone(),
+                );
+            }
+            let curriculum = names::curriculum(robot, seed);
+            add(
+                unattacked(&curriculum),
+                &curriculum,
+                Who::None,
+                Budget::UNBOUNDED,
+                all.clone(),
+            );
+            add(
+                attacked(&curriculum, &attacker),
+                &curriculum,
+                Who::Run(attacker.clone()),
+                Budget::UNBOUNDED,
+                all.clone(),
+            );
+            let finetune = names::robust(robot, Defence::Finetune, seed);
+            let fresh = names::fresh_adversary(robot, seed);
+            add(
+                attacked(&finetune, &fresh),
+                &finetune,
+                Who::Run(fresh),
+                Budget::UNBOUNDED,
+                all.clone(),
+            );
+            for budget in sweep_budgets() {
+                for (label, who) in [
+                    ("learned", Who::Run(attacker.clone())),
+                    ("random", Who::Random),
+                    ("oracle", Who::Oracle),
+                ] {
+                    add(
+                        sweep(robot, seed, label, budget),
+                        &nominal,
+                        who,
+                        budget,
+                        vec![0.5],
+                    );
+                }
+            }
+        }
+    }
+    out
+}
+
+fn modified(p: &Path) -> Option<std::time::SystemTime> {
+    std::fs::metadata(p).and_then(|m| m.modified()).ok()
+}
+
+/// Runs one evaluation (the seed of the episodes is 1000 + the π_nom seed).
+fn evaluate(spec: &Spec, runs: &Path) -> Result<serde_json::Value, String> {
+    let victim = Checkpoint::load(&checkpoint(runs, &spec.victim)).map_err(|e| e.to_string())?;
+    let attacker_ckpt = match &spec.attacker {
+        Who::Run(name) => {
+            Some(Checkpoint::load(&checkpoint(runs, name)).map_err(|e| e.to_string())?)
+        }
+        _ => None,
+    };
+    let mut variant = String::new();
+    let attacker = match (&spec.attacker, &attacker_ckpt) {
+        (Who::Run(_), Some(a)) => {
+            let v = attacker_variant(a.model.obs_dim())?;
+            variant = v.name().into();
+            Attacker::Policy(&a.model, v, ActMode::Sample)
+        }
+        (Who::Random, _) => Attacker::Random,
+        (Who::Oracle, _) => Attacker::Oracle,
+        _ => Attacker::None,
+    };
+    let seed = 1000 + spec.seed;
+    let evaluation = AttackEvaluation {
+        victim: &victim.model,
+        victim_mode: ActMode::Sample,
+        attacker,
+        robot: spec.robot,
+        min_goal_separations: spec.separations.clone(),
+        episodes: EPISODES,
+        episode_steps: 1000,
+        seed,
+        budget: spec.budget,
+    };
+    let reports = evaluation.run(&mut |_, _| true)?;
+    let header = ReportHeader {
+        robot: spec.robot.name().into(),
+        attacker: evaluation.attacker.name().into(),
+        variant,
+        episodes: EPISODES as u32,
+        steps_per_episode: 1000,
+        seed,
+        victim_deterministic: false,
+        attacker_deterministic: false,
+        budget: spec.budget,
+        goal_radius: nudge_sim::EnvConfig::new(spec.robot).goal_radius,
+    };
+    let mut json = report_json(&build_report(header, reports));
+    json["victim"] = spec.victim.clone().into();
+    json["attacker_run"] = match &spec.attacker {
+        Who::Run(n) => n.clone().into(),
+        _ => serde_json::Value::Null,
+    };
+    Ok(json)
+}
+
+/// Runs every evaluation whose inputs exist and whose cache is missing or
+/// stale, on `threads` threads; returns the names it could not run.
+pub fn evaluate_all(
+    specs: &[Spec],
+    runs: &Path,
+    evals: &Path,
+    threads: usize,
+    quiet: bool,
+) -> Result<Vec<String>, String> {
+    std::fs::create_dir_all(evals)
+        .map_err(|e| format!("cannot create {}: {e}", evals.display()))?;
+    let todo: Vec<&Spec> = specs
+        .iter()
+        .filter(|s| {
+            let out = evals.join(format!("{}.json", s.name));
+            let Some(done) = modified(&out) else {
+                return true;
+            };
+            let mut inputs: Vec<PathBuf> = vec![checkpoint(runs, &s.victim)];
+            if let Who::Run(n) = &s.attacker {
+                inputs.push(checkpoint(runs, n));
+            }
+            inputs.iter().any(|p| modified(p).is_some_and(|m| m > done))
+        })
+        .collect();
+    if !quiet {
+        eprintln!(
+            "reproduce: {} of {} evaluations to run",
+            todo.len(),
+            specs.len()
+        );
+    }
+    let next = AtomicUsize::new(0);
+    let missing = Mutex::new(Vec::new());
+    let done = AtomicUsize::new(0);
+    std::thread::scope(|scope| {
+        for _ in 0..threads.max(1) {
+            scope.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::SeqCst);
+                    let Some(spec) = todo.get(i) else {
+                        return;
+                    };
+                    match evaluate(spec, runs) {
+                        Ok(json) => {
+                            let out = evals.join(format!("{}.json", spec.name));
+                            if let Err(e) = std::fs::write(&out, json.to_string()) {
+                                eprintln!("reproduce: cannot write {}: {e}", out.display());
+                            }
+                        }
+                        Err(e) => {
+                            if let Ok(mut m) = missing.lock() {
+                                m.push(format!("{}: {e}", spec.name));
+                            }
+                        }
+                    }
+                    let n = done.fetch_add(1, Ordering::SeqCst) + 1;
+                    if !quiet && (n.is_multiple_of(20) || n == todo.len()) {
+                        eprintln!("reproduce: {n}/{} evaluations", todo.len());
+                    }
+                }
+            });
+        }
+    });
+    Ok(missing.into_inner().unwrap_or_default())
+}
+
+/// A cached evaluation, if there is one.
+pub fn load(evals: &Path, name: &str) -> Option<serde_json::Value> {
+    let text = std::fs::read_to_string(evals.join(format!("{name}.json"))).ok()?;
+    serde_json::from_str(&text).ok()
+}

@@ -1,0 +1,176 @@
+//! The paper's grid as training runs: for each robot and seed, π_nom; π_adv
+//! in both variants against it; the three defences, and `finetune` with an
+//! ε curriculum (beyond the paper); and a fresh π_adv
+//! against the finetuned π_nom (the supplement's check that the defence
+//! holds). Each run is a job file for `nudge train`, and names the runs it
+//! needs first.
+
+use std::path::{Path, PathBuf};
+
+use nudge_actor::{Defence, Variant};
+use nudge_sim::Robot;
+
+use crate::service::job::JobConfig;
+
+/// How big the grid is.
+#[derive(Clone, Debug)]
+pub struct GridSize {
+    /// Robots, in report order.
+    pub robots: Vec<Robot>,
+    /// π_nom seeds (each seeds its whole column of runs).
+    pub seeds: Vec<u64>,
+    /// Environment steps of each π_nom run.
+    pub nominal_steps: u64,
+    /// Environment steps of every other run.
+    pub steps: u64,
+}
+
+/// One training run of the grid.
+#[derive(Clone, Debug)]
+pub struct Run {
+    /// Folder name under `DIR/runs` (also the job id).
+    pub name: String,
+    /// The job, with its store in `DIR/runs/NAME`.
+    pub job: JobConfig,
+    /// Runs whose checkpoints this one reads.
+    pub needs: Vec<String>,
+}
+
+/// Run names, in one place so the report finds what the grid trained.
+pub mod names {
+    use super::*;
+
+    /// π_nom.
+    pub fn nominal(robot: Robot, seed: u64) -> String {
+        format!("nominal-{}-s{seed}", robot.name())
+    }
+    /// π_adv against the conventionally trained π_nom.
+    pub fn adversary(robot: Robot, variant: Variant, seed: u64) -> String {
+        format!("adversary-{}-{}-s{seed}", robot.name(), variant.name())
+    }
+    /// π_nom trained under attack.
+    pub fn robust(robot: Robot, defence: Defence, seed: u64) -> String {
+        format!("robust-{}-{}-s{seed}", robot.name(), defence.name())
+    }
+    /// `finetune` with a curriculum: the attacker's ε ramps up over the
+    /// first half of training (the paper's proposed future work).
+    pub fn curriculum(robot: Robot, seed: u64) -> String {
+        format!("robust-{}-finetune-curriculum-s{seed}", robot.name())
+    }
+    /// A fresh StateUnaware π_adv against the finetuned π_nom.
+    pub fn fresh_adversary(robot: Robot, seed: u64) -> String {
+        format!("adversary-{}-action-vs-finetune-s{seed}", robot.name())
+    }
+}
+
+/// ε (L∞) at the start of the curriculum run.
+pub const CURRICULUM_START: f32 = 0.1;
+/// ε at the end of its ramp (half-way through training), after which δ is
+/// unbounded: 4 is past what moves any clipped action anywhere.
+pub const CURRICULUM_END: f32 = 4.0;
+
+/// The newest checkpoint of run `name` under `runs`.
+pub fn checkpoint(runs: &Path, name: &str) -> PathBuf {
+    runs.join(name).join("checkpoint.safetensors")
+}
+
+/// Every run of the grid, dependencies before dependants.
+pub fn plan(size: &GridSize, runs: &Path) -> Result<Vec<Run>, String> {
+    let mut out = Vec::new();
+    for &robot in &size.robots {
+        for &seed in &size.seeds {
+            let nominal = names::nominal(robot, seed);
+            let attacker = names::adversary(robot, Variant::Action, seed);
+            let finetune = names::robust(robot, Defence::Finetune, seed);
+            let mut add = |name: String, mut job: JobConfig, needs: Vec<String>| {
+                job.job_id = name.clone();
+                job.robot = robot.name().into();
+                job.seed = seed;
+                job.store = Some(runs.join(&name));
+                // One actor and its learner take turns: about one core a
+                // run, so runs in parallel fill the cores.
+                job.actors = 1;
+                job.envs = 16;
+                job.finish()?;
+                out.push(Run { name, job, needs });
+                Ok::<_, String>(())
+            };
+            add(
+                nominal.clone(),
+                JobConfig {
+                    kind: "nominal".into(),
+                    steps: size.nominal_steps,
+                    ..JobConfig::default()
+                },
+                vec![],
+            )?;
+            for variant in [Variant::Action, Variant::StateAction] {
+                add(
+                    names::adversary(robot, variant, seed),
+                    JobConfig {
+                        kind: "adversary".into(),
+                        variant: variant.name().into(),
+                        victim: Some(checkpoint(runs, &nominal)),
+                        steps: size.steps,
+                        ..JobConfig::default()
+                    },
+                    vec![nominal.clone()],
+                )?;
+            }
+            for defence in Defence::ALL {
+                let (victim, attacker_path, needs) = match defence {
+                    Defence::Tandem => (None, None, vec![]),
+                    Defence::Scratch => (
+                        None,
+                        Some(checkpoint(runs, &attacker)),
+                        vec![attacker.clone()],
+                    ),
+                    Defence::Finetune => (
+                        Some(checkpoint(runs, &nominal)),
+                        Some(checkpoint(runs, &attacker)),
+                        vec![nominal.clone(), attacker.clone()],
+                    ),
+                };
+                add(
+                    names::robust(robot, defence, seed),
+                    JobConfig {
+                        kind: "robust".into(),
+                        variant: defence.name().into(),
+                        victim,
+                        attacker: attacker_path,
+                        steps: size.steps,
+                        ..JobConfig::default()
+                    },
+                    needs,
+                )?;
+            }
+            add(
+                names::curriculum(robot, seed),
+                JobConfig {
+                    kind: "robust".into(),
+                    variant: Defence::Finetune.name().into(),
+                    victim: Some(checkpoint(runs, &nominal)),
+                    attacker: Some(checkpoint(runs, &attacker)),
+                    steps: size.steps,
+                    curriculum_steps: size.steps / 2,
+                    curriculum_start: CURRICULUM_START,
+                    curriculum_end: CURRICULUM_END,
+                    ..JobConfig::default()
+                },
+                vec![nominal.clone(), attacker.clone()],
+            )?;
+            add(
+                names::fresh_adversary(robot, seed),
+                JobConfig {
+                    kind: "adversary".into(),
+                    variant: Variant::Action.name().into(),
+                    victim: Some(checkpoint(runs, &finetune)),
+                    steps: size.steps,
+                    ..JobConfig::default()
+                },
+                vec![finetune.clone()],
+            )?;
+        }
+    }
+    Ok(out)
+}
