@@ -157,6 +157,20 @@ fn curve(runs: &Path, run: &str, key: &str) -> Vec<(f64, f64)> {
         .collect()
 }
 
+/// One curve per seed of `key` from the runs `name(seed)`.
+fn seed_series(runs: &Path, seeds: &[u64], name: impl Fn(u64) -> String, key: &str) -> Vec<Series> {
+    seeds
+        .iter()
+        .enumerate()
+        .map(|(i, &s)| Series {
+            label: format!("seed {s}"),
+            color: PALETTE[i % PALETTE.len()],
+            points: curve(runs, &name(s), key),
+            markers: false,
+        })
+        .collect()
+}
+
 fn write_png(path: &Path, canvas: crate::chart::Canvas) -> Result<(), String> {
     let png = canvas.to_png()?;
     std::fs::write(path, png).map_err(|e| format!("cannot write {}: {e}", path.display()))
@@ -713,16 +727,7 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
                         }
                     ),
                     x_label: "environment steps".into(),
-                    series: seeds
-                        .iter()
-                        .enumerate()
-                        .map(|(i, &s)| Series {
-                            label: format!("seed {s}"),
-                            color: PALETTE[i % PALETTE.len()],
-                            points: curve(&runs, &names::adversary(robot, variant, s), key),
-                            markers: false,
-                        })
-                        .collect(),
+                    series: seed_series(&runs, seeds, |s| names::adversary(robot, variant, s), key),
                 });
             }
         }
@@ -749,20 +754,12 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
                     robot.name()
                 ),
                 x_label: "environment steps".into(),
-                series: seeds
-                    .iter()
-                    .enumerate()
-                    .map(|(i, &s)| Series {
-                        label: format!("seed {s}"),
-                        color: PALETTE[i % PALETTE.len()],
-                        points: curve(
-                            &runs,
-                            &names::robust(robot, defence, s),
-                            "nominal_goals_per_episode",
-                        ),
-                        markers: false,
-                    })
-                    .collect(),
+                series: seed_series(
+                    &runs,
+                    seeds,
+                    |s| names::robust(robot, defence, s),
+                    "nominal_goals_per_episode",
+                ),
             });
         }
         panels.push(Panel {
@@ -771,20 +768,12 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
                 robot.name()
             ),
             x_label: "environment steps".into(),
-            series: seeds
-                .iter()
-                .enumerate()
-                .map(|(i, &s)| Series {
-                    label: format!("seed {s}"),
-                    color: PALETTE[i % PALETTE.len()],
-                    points: curve(
-                        &runs,
-                        &names::robust(robot, Defence::Finetune, s),
-                        "adversarial_goals_per_episode",
-                    ),
-                    markers: false,
-                })
-                .collect(),
+            series: seed_series(
+                &runs,
+                seeds,
+                |s| names::robust(robot, Defence::Finetune, s),
+                "adversarial_goals_per_episode",
+            ),
         });
         let file = format!("defence-{}.png", robot.name());
         write_png(

@@ -64,13 +64,17 @@ pub async fn connect(url: &str, stop: &watch::Receiver<bool>) -> Result<Channel,
     }
 }
 
-/// Follows the learner's checkpoint stream, reconnecting as needed.
-fn spawn_weight_watcher(
+/// Follows a learner's `WatchCheckpoints` stream for `slot` ("" for the
+/// trained policy) until `stop`, reconnecting as needed: every update whose
+/// digest matches and whose bytes read as a checkpoint goes to `on_update`
+/// with its version; the others are reported and skipped.
+pub fn follow_checkpoints(
     url: String,
-    actor_id: String,
-    latest: watch::Sender<Latest>,
+    watcher_id: String,
+    slot: String,
     mut stop: watch::Receiver<bool>,
-) {
+    mut on_update: impl FnMut(u64, Checkpoint) + Send + 'static,
+) -> tokio::task::JoinHandle<()> {
     tokio::spawn(async move {
         loop {
             let Ok(channel) = connect(&url, &stop).await else {
@@ -80,8 +84,8 @@ fn spawn_weight_watcher(
                 LearnerServiceClient::new(channel).max_decoding_message_size(MAX_MESSAGE_BYTES);
             let stream = client
                 .watch_checkpoints(WatchRequest {
-                    actor_id: actor_id.clone(),
-                    slot: String::new(),
+                    actor_id: watcher_id.clone(),
+                    slot: slot.clone(),
                 })
                 .await;
             if let Ok(response) = stream {
@@ -102,9 +106,7 @@ fn spawn_weight_watcher(
                         continue;
                     }
                     match Checkpoint::from_bytes(&update.checkpoint, "broadcast") {
-                        Ok(c) => {
-                            let _ = latest.send(Some((update.version, Arc::new(c.model))));
-                        }
+                        Ok(c) => on_update(update.version, c),
                         Err(e) => tracing::warn!("broadcast checkpoint unreadable: {e}"),
                     }
                 }
@@ -114,17 +116,20 @@ fn spawn_weight_watcher(
             }
             tokio::time::sleep(Duration::from_millis(200)).await;
         }
-    });
+    })
 }
 
 /// Runs an actor until the job finishes or `stop` turns true.
 pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Result<(), String> {
     let (latest_tx, mut latest_rx) = watch::channel::<Latest>(None);
-    spawn_weight_watcher(
+    follow_checkpoints(
         options.learner.clone(),
         options.actor_id.clone(),
-        latest_tx,
+        String::new(),
         stop.clone(),
+        move |version, c| {
+            let _ = latest_tx.send(Some((version, Arc::new(c.model))));
+        },
     );
     let mut worker: Option<(String, RolloutWorker)> = None;
     let mut victim_call = 0u64;

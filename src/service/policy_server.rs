@@ -50,7 +50,8 @@ impl ServedPolicy {
         ))
     }
 
-    fn from_checkpoint(c: Checkpoint) -> Self {
+    /// What a checkpoint serves.
+    pub fn from_checkpoint(c: Checkpoint) -> Self {
         ServedPolicy {
             model: c.model,
             version: c.meta.version,
@@ -128,55 +129,19 @@ impl PolicyServer {
 
 impl PolicyServer {
     /// Follows a learner's `WatchCheckpoints` stream for `slot` and swaps in
-    /// every new version (digest checked; an unreadable one is skipped),
+    /// every newer version (digest checked; an unreadable one is skipped),
     /// reconnecting when the learner goes away, until `stop`.
     pub fn follow_learner(
         &self,
         url: String,
         slot: String,
-        mut stop: tokio::sync::watch::Receiver<bool>,
+        stop: tokio::sync::watch::Receiver<bool>,
     ) -> tokio::task::JoinHandle<()> {
-        use nudge_proto::v1::WatchRequest;
-        use nudge_proto::v1::learner_service_client::LearnerServiceClient;
         let server = self.clone();
-        tokio::spawn(async move {
-            loop {
-                let Ok(channel) = super::actor::connect(&url, &stop).await else {
-                    return;
-                };
-                let mut client =
-                    LearnerServiceClient::new(channel).max_decoding_message_size(MAX_MESSAGE_BYTES);
-                let request = WatchRequest {
-                    actor_id: format!("policy-server-{slot}"),
-                    slot: slot.clone(),
-                };
-                if let Ok(response) = client.watch_checkpoints(request).await {
-                    let mut stream = response.into_inner();
-                    loop {
-                        let update = tokio::select! {
-                            m = stream.message() => match m {
-                                Ok(Some(u)) => u,
-                                _ => break,
-                            },
-                            _ = stop.changed() => return,
-                        };
-                        if update.version <= server.current().version && update.version != 0 {
-                            continue;
-                        }
-                        if super::convert::sha256_hex(&update.checkpoint) != update.sha256 {
-                            tracing::warn!(version = update.version, "digest mismatch; ignored");
-                            continue;
-                        }
-                        match ServedPolicy::from_bytes(&update.checkpoint, "learner stream") {
-                            Ok(p) => server.swap(p),
-                            Err(e) => tracing::warn!("policy server: keeping the old version: {e}"),
-                        }
-                    }
-                }
-                if *stop.borrow() {
-                    return;
-                }
-                tokio::time::sleep(Duration::from_millis(200)).await;
+        let id = format!("policy-server-{slot}");
+        super::actor::follow_checkpoints(url, id, slot, stop, move |version, c| {
+            if version > server.current().version || version == 0 {
+                server.swap(ServedPolicy::from_checkpoint(c));
             }
         })
     }
