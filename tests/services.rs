@@ -387,3 +387,75 @@ fn killed_actor_and_killed_learner_lose_nothing() {
     }));
     drop(survivor);
 }
+
+#[test]
+fn tandem_defence_trains_both_policies_across_processes() {
+    let dir = temp_dir("tandem");
+    let job = dir.join("job.toml");
+    std::fs::write(
+        &job,
+        format!(
+            "job_id = \"tandem-job\"\nkind = \"robust\"\nvariant = \"tandem\"\nrobot = \"point\"\nsteps = 100000000\nenvs = 4\nstore = {:?}\nsnapshot_every = 0\n[ppo]\nupdate_interval = 256\nminibatch_size = 128\nepochs = 2\n",
+            dir.join("store").display().to_string()
+        ),
+    )
+    .unwrap();
+    let (_learner, learner_url) = start_server(&[
+        "learner",
+        "--config",
+        job.to_str().unwrap(),
+        "--listen",
+        "127.0.0.1:0",
+        "--quiet",
+    ]);
+    // The policy server serves π_adv as the learner publishes it.
+    let (_policy, policy_url) = start_server(&[
+        "policy-server",
+        "--follow-learner",
+        &learner_url,
+        "--slot",
+        "adversary",
+        "--listen",
+        "127.0.0.1:0",
+    ]);
+    let _actor = Proc(
+        Command::new(env!("CARGO_BIN_EXE_nudge"))
+            .args([
+                "actor",
+                "--learner",
+                &learner_url,
+                "--policy-server",
+                &policy_url,
+                "--envs",
+                "4",
+            ])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    runtime().block_on(async {
+        wait_for(&learner_url, Duration::from_secs(60), |s| s.version >= 4).await;
+        // π_adv learned too, and the policy server moved on from version 0.
+        let start = Instant::now();
+        loop {
+            let mut c = PolicyServiceClient::connect(policy_url.clone())
+                .await
+                .unwrap();
+            let d = c.describe(DescribeRequest {}).await.unwrap().into_inner();
+            assert_eq!(d.obs_dim, 18, "the policy server serves π_adv");
+            if d.version >= 2 {
+                break;
+            }
+            assert!(
+                start.elapsed() < Duration::from_secs(60),
+                "π_adv never advanced: version {}",
+                d.version
+            );
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+    });
+    let adversary = Checkpoint::load(&dir.join("store/adversary/checkpoint.safetensors")).unwrap();
+    assert_eq!(adversary.meta.role, "adversary");
+    assert!(adversary.meta.version >= 2);
+}
