@@ -60,7 +60,6 @@ pub fn reproduce(args: ReproduceArgs) -> CommandResult {
     } else {
         schedule::train_all(&runs, &out.join("logs"), &plan, parallel, args.quiet)?
     };
-    let train_seconds = start.elapsed().as_secs_f64();
     let specs = evaluations::plan(&size);
     let missing =
         evaluations::evaluate_all(&specs, &runs, &out.join("evals"), parallel, args.quiet)?;
@@ -84,12 +83,21 @@ pub fn reproduce(args: ReproduceArgs) -> CommandResult {
         )
         .collect::<Vec<_>>()
         .join(" ");
+    // The command that trained the grid, kept for later --report-only runs.
+    let command_file = out.join("command.txt");
+    let command = if args.report_only {
+        std::fs::read_to_string(&command_file)
+            .map(|c| c.trim().to_string())
+            .unwrap_or(command)
+    } else {
+        let _ = std::fs::write(&command_file, &command);
+        command
+    };
     report::write(
         &out,
         &report::ReportContext {
             size: &size,
             command,
-            train_seconds,
             failed,
         },
     )?;

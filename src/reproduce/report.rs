@@ -157,6 +157,20 @@ fn curve(runs: &Path, run: &str, key: &str) -> Vec<(f64, f64)> {
         .collect()
 }
 
+/// Seconds a run trained, over all its stints: the learner's `wall_time`
+/// restarts at every resume, so each drop closes a stint.
+fn training_seconds(runs: &Path, run: &str) -> Option<f64> {
+    let rows = crate::commands::plot::read_metrics(&runs.join(run)).ok()?;
+    let (mut total, mut last) = (0.0, 0.0);
+    for t in rows.iter().filter_map(|r| r.get("wall_time")?.as_f64()) {
+        if t < last {
+            total += last;
+        }
+        last = t;
+    }
+    (!rows.is_empty()).then_some(total + last)
+}
+
 /// One curve per seed of `key` from the runs `name(seed)`.
 fn seed_series(runs: &Path, seeds: &[u64], name: impl Fn(u64) -> String, key: &str) -> Vec<Series> {
     seeds
@@ -192,8 +206,6 @@ pub struct ReportContext<'a> {
     pub size: &'a GridSize,
     /// The command line that made it.
     pub command: String,
-    /// Training wall time of this invocation, seconds.
-    pub train_seconds: f64,
     /// Runs that failed or could not run.
     pub failed: Vec<String>,
 }
@@ -211,15 +223,33 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
         md,
         "Made by `{}`: robots {}, π_nom seeds {:?}, {} env steps per π_nom run and {} per other run; \
          evaluation: the paper's protocol, 10 sampled episodes of 1000 steps per d_G and seed (episode seed 1000 + π_nom seed), goal radius 0.3 for both goals. \
-         Figures are mean ± std over all episodes of all seeds, as in the paper. \
-         Training wall time of the invocation that wrote this: {:.1} min on this machine.\n",
+         Figures are mean ± std over all episodes of all seeds, as in the paper.\n",
         ctx.command,
         robots.join(", "),
         seeds,
         size.nominal_steps,
         size.steps,
-        ctx.train_seconds / 60.0
     );
+    let times: Vec<(String, f64)> = super::grid::plan(size, &runs)
+        .unwrap_or_default()
+        .iter()
+        .filter_map(|r| Some((r.name.clone(), training_seconds(&runs, &r.name)?)))
+        .collect();
+    if !times.is_empty() {
+        let total: f64 = times.iter().map(|t| t.1).sum();
+        let longest = times
+            .iter()
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(n, s)| format!("{n}, {:.1} min", s / 60.0))
+            .unwrap_or_default();
+        let _ = writeln!(
+            md,
+            "Training time, summed over every run's stints (from the metrics logs): {:.2} h of runs ({} runs; the longest {longest}); run two at a time on this 2-core machine, about {:.2} h of wall time.\n",
+            total / 3600.0,
+            times.len(),
+            total / 3600.0 / 2.0
+        );
+    }
     if !ctx.failed.is_empty() {
         let _ = writeln!(
             md,
