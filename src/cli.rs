@@ -246,7 +246,7 @@ pub struct EvalRemoteArgs {
     #[arg(long, default_value = "http://127.0.0.1:50053")]
     pub server: String,
     /// The victim: FILE (its bytes are sent), path:FILE (a file on the
-    /// evaluator) or run:NAME[@VERSION] (from the evaluator's runs folder).
+    /// evaluator) or `run:NAME[@VERSION]` (from the evaluator's runs folder).
     #[arg(long, value_name = "SOURCE")]
     pub nominal: String,
     /// The attacker, named like --nominal.
