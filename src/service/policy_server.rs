@@ -125,9 +125,7 @@ impl PolicyServer {
             }
         })
     }
-}
 
-impl PolicyServer {
     /// Follows a learner's `WatchCheckpoints` stream for `slot` and swaps in
     /// every newer version (digest checked; an unreadable one is skipped),
     /// reconnecting when the learner goes away, until `stop`.
