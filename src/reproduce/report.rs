@@ -230,8 +230,23 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
         size.nominal_steps,
         size.steps,
     );
-    let times: Vec<(String, f64)> = super::grid::plan(size, &runs)
-        .unwrap_or_default()
+    let plan = super::grid::plan(size, &runs).unwrap_or_default();
+    let unfinished: Vec<&str> = plan
+        .iter()
+        .filter(|r| super::schedule::run_state(&runs, r) != super::schedule::RunState::Finished)
+        .map(|r| r.name.as_str())
+        .collect();
+    if !unfinished.is_empty() {
+        let _ = writeln!(
+            md,
+            "**Partial report: {} of {} runs are finished.** Not yet trained (or trained only in part): {}. \
+             Rerun the same command to go on; figures below use what exists.\n",
+            plan.len() - unfinished.len(),
+            plan.len(),
+            unfinished.join(", ")
+        );
+    }
+    let times: Vec<(String, f64)> = plan
         .iter()
         .filter_map(|r| Some((r.name.clone(), training_seconds(&runs, &r.name)?)))
         .collect();
