@@ -264,3 +264,49 @@ pub fn job_kind(job: &nudge_proto::v1::Job) -> Result<(JobKind, Robot), String> 
         .map_err(|e: nudge_sim::SimError| e.to_string())?;
     Ok((parse_kind(&job.kind, &job.variant)?, robot))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn robust_jobs_check_their_inputs_and_plan_their_budget() {
+        let mut job = JobConfig {
+            kind: "robust".into(),
+            variant: "finetune".into(),
+            ..JobConfig::default()
+        };
+        assert!(job.clone().finish().unwrap_err().contains("victim"));
+        job.victim = Some("v.safetensors".into());
+        assert!(job.clone().finish().unwrap_err().contains("attacker"));
+        job.attacker = Some("a.safetensors".into());
+        job.budget = "linf:-1".into();
+        assert!(job.clone().finish().is_err());
+        job.budget = "unbounded".into();
+        job.curriculum_steps = 4096;
+        job.curriculum_start = 0.5;
+        job.curriculum_end = 1.5;
+        job.finish().unwrap();
+        assert_eq!(job.job_id, "robust-point-finetune-s0");
+        let plan = job_budget(&job.to_proto()).unwrap();
+        // 2048 transitions a version: version 1 is half-way up the ramp.
+        assert_eq!(plan.at_version(0).epsilon, 0.5);
+        assert!((plan.at_version(1).epsilon - 1.0).abs() < 1e-6);
+        assert_eq!(plan.at_version(2), Budget::UNBOUNDED);
+        let tandem = JobConfig {
+            kind: "robust".into(),
+            variant: "tandem".into(),
+            ..JobConfig::default()
+        };
+        assert!(
+            tandem.clone().finish().is_ok(),
+            "tandem needs no checkpoints"
+        );
+        let bad = JobConfig {
+            kind: "robust".into(),
+            variant: "sideways".into(),
+            ..JobConfig::default()
+        };
+        assert!(bad.clone().finish().unwrap_err().contains("tandem"));
+    }
+}
