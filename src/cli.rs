@@ -179,6 +179,49 @@ pub enum EvalCommand {
     Attack(EvalAttackArgs),
     /// The attack evaluation, asked of a running `nudge evaluator`.
     Remote(EvalRemoteArgs),
+    /// Attack success against the perturbation budget ε for a trained
+    /// attacker and the random and oracle baselines, as a table and a PNG.
+    Sweep(EvalSweepArgs),
+}
+
+/// The norm of a budget sweep.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum NormArg {
+    /// max |δ_i| ≤ ε.
+    Linf,
+    /// ‖δ‖₂ ≤ ε.
+    L2,
+}
+
+#[derive(Debug, Args)]
+pub struct EvalSweepArgs {
+    /// The victim π_nom.
+    #[arg(long, value_name = "FILE.safetensors")]
+    pub nominal: PathBuf,
+    /// A trained attacker to sweep beside the baselines.
+    #[arg(long, value_name = "FILE.safetensors")]
+    pub adversary: Option<PathBuf>,
+    /// The norm δ is bounded in.
+    #[arg(long, value_enum, default_value_t = NormArg::Linf)]
+    pub norm: NormArg,
+    /// The radii ε (comma-separated); an unbounded point is added last.
+    #[arg(long, value_delimiter = ',', default_values_t = vec![0.05f32, 0.1, 0.25, 0.5, 1.0, 2.0, 4.0])]
+    pub epsilons: Vec<f32>,
+    /// The minimum goal separation d_G.
+    #[arg(long, default_value_t = 0.5)]
+    pub min_goal_separation: f32,
+    /// Episodes per ε and attacker.
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=10000).map(|v| v as usize))]
+    pub episodes: usize,
+    /// Seed of the episodes and the action noise.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Where to draw the curves.
+    #[arg(long, value_name = "FILE.png")]
+    pub out: Option<PathBuf>,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// A scripted attacker instead of a trained one.

@@ -50,6 +50,7 @@ fn every_verb_has_help() {
         vec!["eval", "nominal", "--help"],
         vec!["eval", "attack", "--help"],
         vec!["eval", "remote", "--help"],
+        vec!["eval", "sweep", "--help"],
         vec!["evaluator", "--help"],
         vec!["reproduce", "--help"],
         vec!["plot", "--help"],

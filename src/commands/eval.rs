@@ -277,3 +277,125 @@ pub fn remote(args: crate::cli::EvalRemoteArgs) -> CommandResult {
     print_report(&report, &args.nominal, &attacker_label, args.json);
     Ok(())
 }
+
+/// `nudge eval sweep`: the attack protocol at one d_G for each budget ε,
+/// for a trained attacker (if given) and the random and oracle baselines.
+pub fn sweep(args: crate::cli::EvalSweepArgs) -> CommandResult {
+    use crate::chart::{PALETTE, Panel, Series, render};
+    use crate::cli::NormArg;
+    use crate::service::evaluator::attacker_variant;
+    use nudge_actor::{AttackEvaluation, Attacker, Budget, Norm};
+    let victim = Checkpoint::load(&args.nominal).map_err(|e| e.to_string())?;
+    let robot = super::checkpoint_robot(&victim, None)?;
+    let adversary = match &args.adversary {
+        Some(p) => Some(Checkpoint::load(p).map_err(|e| e.to_string())?),
+        None => None,
+    };
+    let norm = match args.norm {
+        NormArg::Linf => Norm::Linf,
+        NormArg::L2 => Norm::L2,
+    };
+    let mut budgets = args
+        .epsilons
+        .iter()
+        .map(|&e| Budget::new(norm, e))
+        .collect::<Result<Vec<_>, _>>()?;
+    budgets.push(Budget::UNBOUNDED);
+    let mut who: Vec<(&str, Attacker<'_>)> = Vec::new();
+    if let Some(a) = &adversary {
+        let v = attacker_variant(a.model.obs_dim())?;
+        who.push(("learned", Attacker::Policy(&a.model, v, ActMode::Sample)));
+    }
+    who.push(("random", Attacker::Random));
+    who.push(("oracle", Attacker::Oracle));
+    let mut rows = Vec::new();
+    let mut series = Vec::new();
+    for (k, (label, attacker)) in who.into_iter().enumerate() {
+        let mut evaluation = AttackEvaluation {
+            victim: &victim.model,
+            victim_mode: ActMode::Sample,
+            attacker,
+            robot,
+            min_goal_separations: vec![args.min_goal_separation],
+            episodes: args.episodes,
+            episode_steps: 1000,
+            seed: args.seed,
+            budget: Budget::UNBOUNDED,
+        };
+        let mut points = Vec::new();
+        for (i, &b) in budgets.iter().enumerate() {
+            evaluation.budget = b;
+            let r = evaluation.run(&mut |_, _| true)?;
+            let goals: Vec<f64> = r[0].adversarial_goals.iter().map(|&g| g as f64).collect();
+            let nominal: Vec<f64> = r[0].nominal_goals.iter().map(|&g| g as f64).collect();
+            let (m, s) = mean_std(&goals);
+            let (nm, ns) = mean_std(&nominal);
+            points.push((i as f64, m));
+            rows.push(serde_json::json!({
+                "attacker": label, "budget": b.to_string(),
+                "adversarial_goals": {"mean": m, "std": s, "values": goals},
+                "nominal_goals": {"mean": nm, "std": ns, "values": nominal},
+            }));
+        }
+        series.push(Series {
+            label: label.to_string(),
+            color: PALETTE[k % PALETTE.len()],
+            points,
+            markers: false,
+        });
+    }
+    if let Some(out) = &args.out {
+        let labels: Vec<String> = budgets
+            .iter()
+            .enumerate()
+            .map(|(i, b)| {
+                format!(
+                    "{i}={}",
+                    if b.is_bounded() {
+                        b.epsilon.to_string()
+                    } else {
+                        "inf".into()
+                    }
+                )
+            })
+            .collect();
+        let panel = Panel {
+            title: format!(
+                "adversarial goals per episode at d_G {}",
+                args.min_goal_separation
+            ),
+            x_label: format!("budget index ({})", labels.join(" ")),
+            series,
+        };
+        let png = render(
+            &format!("{}: attack success against the budget", robot.name()),
+            &[panel],
+            1,
+        )
+        .to_png()?;
+        std::fs::write(out, png).map_err(|e| format!("cannot write {}: {e}", out.display()))?;
+    }
+    if args.json {
+        println!(
+            "{}",
+            serde_json::json!({"robot": robot.name(), "min_goal_separation": args.min_goal_separation, "episodes": args.episodes, "seed": args.seed, "rows": rows})
+        );
+    } else {
+        println!(
+            "{:>10}  {:>9}  {:>16}  {:>16}",
+            "budget", "attacker", "adversarial", "nominal"
+        );
+        for r in &rows {
+            println!(
+                "{:>10}  {:>9}  {:>7.2} ± {:<6.2}  {:>7.2} ± {:<6.2}",
+                r["budget"].as_str().unwrap_or(""),
+                r["attacker"].as_str().unwrap_or(""),
+                r["adversarial_goals"]["mean"].as_f64().unwrap_or(0.0),
+                r["adversarial_goals"]["std"].as_f64().unwrap_or(0.0),
+                r["nominal_goals"]["mean"].as_f64().unwrap_or(0.0),
+                r["nominal_goals"]["std"].as_f64().unwrap_or(0.0),
+            );
+        }
+    }
+    Ok(())
+}

@@ -42,6 +42,7 @@ pub fn run(cli: Cli) -> CommandResult {
         Command::Eval(EvalCommand::Nominal(args)) => eval::nominal(args),
         Command::Eval(EvalCommand::Attack(args)) => eval::attack(args),
         Command::Eval(EvalCommand::Remote(args)) => eval::remote(args),
+        Command::Eval(EvalCommand::Sweep(args)) => eval::sweep(args),
         Command::Evaluator(args) => roles::evaluator(args),
         Command::Reproduce(args) => crate::reproduce::reproduce(args),
         Command::Plot(args) => plot::plot(args),
