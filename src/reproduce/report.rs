@@ -190,6 +190,19 @@ fn write_png(path: &Path, canvas: crate::chart::Canvas) -> Result<(), String> {
     std::fs::write(path, png).map_err(|e| format!("cannot write {}: {e}", path.display()))
 }
 
+/// Writes `canvas` as `figures/FILE` and links it from the report.
+fn add_figure(
+    md: &mut String,
+    figures: &Path,
+    file: &str,
+    alt: &str,
+    canvas: crate::chart::Canvas,
+) -> Result<(), String> {
+    write_png(&figures.join(file), canvas)?;
+    let _ = writeln!(md, "![{alt}](figures/{file})\n");
+    Ok(())
+}
+
 fn verdict(holds: Option<bool>) -> &'static str {
     match holds {
         Some(true) => "**reproduces**",
@@ -636,14 +649,13 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
         }
         let xs: Vec<f64> = pts.iter().map(|p| p.0).collect();
         let ys: Vec<f64> = pts.iter().map(|p| p.1).collect();
-        correlations.push((robot, pearson(&xs, &ys), pts.len()));
+        let r = pearson(&xs, &ys);
+        correlations.push((robot, r, pts.len()));
         fig4.push(Panel {
             title: format!(
                 "{}: extreme actions vs attacker's final reward (r = {})",
                 robot.name(),
-                pearson(&xs, &ys)
-                    .map(|r| format!("{r:.2}"))
-                    .unwrap_or_else(|| "n/a".into())
+                r.map(|r| format!("{r:.2}")).unwrap_or_else(|| "n/a".into())
             ),
             x_label: "extreme action components per unattacked episode".into(),
             series: vec![Series {
@@ -776,20 +788,17 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
                 });
             }
         }
-        let file = format!("training-{}.png", robot.name());
-        write_png(
-            &figures.join(&file),
+        add_figure(
+            &mut md,
+            &figures,
+            &format!("training-{}.png", robot.name()),
+            &format!("attacker training, {}", robot.name()),
             render(
                 &format!("{}: attacker training (paper figure 3)", robot.name()),
                 &panels,
                 2,
             ),
         )?;
-        let _ = writeln!(
-            md,
-            "![attacker training, {}](figures/{file})\n",
-            robot.name()
-        );
 
         let mut panels = Vec::new();
         for defence in Defence::ALL {
@@ -820,47 +829,46 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
                 "adversarial_goals_per_episode",
             ),
         });
-        let file = format!("defence-{}.png", robot.name());
-        write_png(
-            &figures.join(&file),
+        add_figure(
+            &mut md,
+            &figures,
+            &format!("defence-{}.png", robot.name()),
+            &format!("defence training, {}", robot.name()),
             render(
                 &format!("{}: defence training (paper figure 5)", robot.name()),
                 &panels,
                 2,
             ),
         )?;
-        let _ = writeln!(
-            md,
-            "![defence training, {}](figures/{file})\n",
-            robot.name()
-        );
 
-        if let Some(seed) = seeds.first() {
-            let file = format!("episode-{}.png", robot.name());
-            if let Some(canvas) = episode_picture(&runs, robot, *seed)? {
-                write_png(&figures.join(&file), canvas)?;
-                let _ = writeln!(
-                    md,
-                    "![an attacked episode, {}](figures/{file})\n",
-                    robot.name()
-                );
-            }
+        if let Some(seed) = seeds.first()
+            && let Some(canvas) = episode_picture(&runs, robot, *seed)?
+        {
+            add_figure(
+                &mut md,
+                &figures,
+                &format!("episode-{}.png", robot.name()),
+                &format!("an attacked episode, {}", robot.name()),
+                canvas,
+            )?;
         }
     }
-    write_png(
-        &figures.join("extreme-actions.png"),
+    add_figure(
+        &mut md,
+        &figures,
+        "extreme-actions.png",
+        "extreme actions against the attacker's final reward",
         render(
             "extreme actions vs the attacker's final reward (paper figure 4)",
             &fig4,
             2,
         ),
     )?;
-    let _ = writeln!(
-        md,
-        "![extreme actions against the attacker's final reward](figures/extreme-actions.png)\n"
-    );
-    write_png(
-        &figures.join("budget-sweep.png"),
+    add_figure(
+        &mut md,
+        &figures,
+        "budget-sweep.png",
+        "attack success against ε",
         render(
             &format!(
                 "adversarial goals at d_G 0.5 against the budget (x: {})",
@@ -879,10 +887,6 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
             1,
         ),
     )?;
-    let _ = writeln!(
-        md,
-        "![attack success against ε](figures/budget-sweep.png)\n"
-    );
     let path = dir.join("REPORT.md");
     std::fs::write(&path, md).map_err(|e| format!("cannot write {}: {e}", path.display()))
 }
