@@ -432,7 +432,9 @@ fn reproduce_runs_a_tiny_grid_and_resumes() {
         "## Table 2",
         "## All three defences",
         "## Attack success against the perturbation budget",
+        "## Per π_nom seed",
         "## The paper's findings",
+        "| point | finetune, log std reset to 0 |",
     ] {
         assert!(report.contains(section), "REPORT.md lacks {section}");
     }
@@ -453,7 +455,7 @@ fn reproduce_runs_a_tiny_grid_and_resumes() {
         .unwrap();
     let stderr = String::from_utf8_lossy(&again.stderr);
     assert!(again.status.success(), "{stderr}");
-    assert!(stderr.contains("8 of 8 runs already trained"), "{stderr}");
-    assert!(stderr.contains("0 of 36 evaluations to run"), "{stderr}");
+    assert!(stderr.contains("9 of 9 runs already trained"), "{stderr}");
+    assert!(stderr.contains("0 of 38 evaluations to run"), "{stderr}");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -143,21 +143,25 @@ pub fn plan(size: &GridSize) -> Vec<Spec> {
                     all.clone(),
                 );
             }
-            let curriculum = names::curriculum(robot, seed);
-            add(
-                unattacked(&curriculum),
-                &curriculum,
-                Who::None,
-                Budget::UNBOUNDED,
-                all.clone(),
-            );
-            add(
-                attacked(&curriculum, &attacker),
-                &curriculum,
-                Who::Run(attacker.clone()),
-                Budget::UNBOUNDED,
-                all.clone(),
-            );
+            for r in [
+                names::curriculum(robot, seed),
+                names::finetune_explore(robot, seed),
+            ] {
+                add(
+                    unattacked(&r),
+                    &r,
+                    Who::None,
+                    Budget::UNBOUNDED,
+                    all.clone(),
+                );
+                add(
+                    attacked(&r, &attacker),
+                    &r,
+                    Who::Run(attacker.clone()),
+                    Budget::UNBOUNDED,
+                    all.clone(),
+                );
+            }
             let finetune = names::robust(robot, Defence::Finetune, seed);
             let fresh = names::fresh_adversary(robot, seed);
             add(

@@ -1,6 +1,7 @@
 //! The paper's grid as training runs: for each robot and seed, π_nom; π_adv
-//! in both variants against it; the three defences, and `finetune` with an
-//! ε curriculum (beyond the paper); and a fresh π_adv
+//! in both variants against it; the three defences, and beyond the paper
+//! `finetune` with an ε curriculum and `finetune` with its exploration
+//! reset; and a fresh π_adv
 //! against the finetuned π_nom (the supplement's check that the defence
 //! holds). Each run is a job file for `nudge train`, and names the runs it
 //! needs first.
@@ -57,6 +58,11 @@ pub mod names {
     pub fn curriculum(robot: Robot, seed: u64) -> String {
         format!("robust-{}-finetune-curriculum-s{seed}", robot.name())
     }
+    /// `finetune` whose π_nom starts with its log std reset to
+    /// [`EXPLORE_LOG_STD`] (beyond the paper).
+    pub fn finetune_explore(robot: Robot, seed: u64) -> String {
+        format!("robust-{}-finetune-explore-s{seed}", robot.name())
+    }
     /// A fresh StateUnaware π_adv against the finetuned π_nom.
     pub fn fresh_adversary(robot: Robot, seed: u64) -> String {
         format!("adversary-{}-action-vs-finetune-s{seed}", robot.name())
@@ -68,6 +74,12 @@ pub const CURRICULUM_START: f32 = 0.1;
 /// ε at the end of its ramp (half-way through training), after which δ is
 /// unbounded: 4 is past what moves any clipped action anywhere.
 pub const CURRICULUM_END: f32 = 4.0;
+
+/// Log std the `finetune-explore` run gives π_nom before finetuning: 0,
+/// where every fresh policy starts. A victim trained for 5e6 steps ends
+/// near -2 (std 0.1), too narrow for PPO to find a way around an attacker
+/// that sees its action; this run tests that explanation.
+pub const EXPLORE_LOG_STD: f32 = 0.0;
 
 /// The newest checkpoint of run `name` under `runs`.
 pub fn checkpoint(runs: &Path, name: &str) -> PathBuf {
@@ -155,6 +167,19 @@ pub fn plan(size: &GridSize, runs: &Path) -> Result<Vec<Run>, String> {
                     curriculum_steps: size.steps / 2,
                     curriculum_start: CURRICULUM_START,
                     curriculum_end: CURRICULUM_END,
+                    ..JobConfig::default()
+                },
+                vec![nominal.clone(), attacker.clone()],
+            )?;
+            add(
+                names::finetune_explore(robot, seed),
+                JobConfig {
+                    kind: "robust".into(),
+                    variant: Defence::Finetune.name().into(),
+                    victim: Some(checkpoint(runs, &nominal)),
+                    attacker: Some(checkpoint(runs, &attacker)),
+                    finetune_log_std: Some(EXPLORE_LOG_STD),
+                    steps: size.steps,
                     ..JobConfig::default()
                 },
                 vec![nominal.clone(), attacker.clone()],

@@ -2,8 +2,10 @@
 //! grid ([`grid`]) through `nudge train` in parallel child processes
 //! ([`schedule`]), evaluates everything through the one attack protocol
 //! ([`evaluations`]), and writes `DIR/REPORT.md` with its figures
-//! ([`report`]). A rerun skips finished runs and evaluations.
+//! ([`report`]), with the per-seed figures that explain it
+//! ([`diagnosis`]). A rerun skips finished runs and evaluations.
 
+pub mod diagnosis;
 pub mod evaluations;
 pub mod grid;
 pub mod report;

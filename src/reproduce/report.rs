@@ -67,10 +67,13 @@ const SEPARATIONS: [f32; 3] = [0.5, 1.0, 1.5];
 /// Adversarial goals per episode below which the undefended attack counts
 /// as not working, so a defence against it (or a fresh attacker) is not
 /// judged.
-const MIN_ATTACK: f64 = 2.0;
+pub(super) const MIN_ATTACK: f64 = 2.0;
+
+/// The defence table's row for `finetune` with its exploration reset.
+const EXPLORE_LABEL: &str = "finetune, log std reset to 0";
 
 /// Per-episode values of `key` at d_G `d` in evaluation `name`.
-fn values(evals: &Path, name: &str, d: f32, key: &str) -> Option<Vec<f64>> {
+pub(super) fn values(evals: &Path, name: &str, d: f32, key: &str) -> Option<Vec<f64>> {
     let json = load(evals, name)?;
     let results = json.get("results")?.as_array()?;
     let r = results.iter().find(|r| {
@@ -201,6 +204,15 @@ fn add_figure(
     write_png(&figures.join(file), canvas)?;
     let _ = writeln!(md, "![{alt}](figures/{file})\n");
     Ok(())
+}
+
+/// A ratio as a percentage, or "—" when an input is missing.
+fn percent(measured: bool, ratio: f64) -> String {
+    if measured {
+        format!("{:.0} %", ratio * 100.0)
+    } else {
+        "—".into()
+    }
 }
 
 fn verdict(holds: Option<bool>) -> &'static str {
@@ -423,10 +435,12 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
     let _ = writeln!(
         md,
         "## All three defences at d_G = 0.5\n\nRobustifies = cuts adversarial goals by ≥ 40 % against the undefended π_nom while unattacked nominal goals stay ≥ 75 % of the undefended figure (the issue's bar for finding 4); not judged (—) where the undefended attack reaches fewer than 2 adversarial goals per episode. \
-         The last row of each robot goes past the paper: `finetune` whose attacker's δ is bounded in L∞ by an ε that ramps from 0.1 to 4 over the first half of training (unbounded after), the curriculum the paper proposes as future work.\n\n\
+         The last two rows of each robot go past the paper: `finetune` whose attacker's δ is bounded in L∞ by an ε that ramps from 0.1 to 4 over the first half of training (unbounded after), the curriculum the paper proposes as future work; and `finetune` whose π_nom starts with its log std reset to 0 (std 1, where every fresh policy starts), so that it explores again.\n\n\
          | robot | π_nom | adversarial goals (attacked) | nominal goals (attacked) | nominal goals (not attacked) | cut | unattacked kept | robustifies |\n| --- | --- | --- | --- | --- | --- | --- | --- |"
     );
     let mut defence_verdicts: Vec<(Robot, Defence, Option<bool>)> = Vec::new();
+    // finetune with exploration reset: (robot, cut, kept, robustifies).
+    let mut explore_results: Vec<(Robot, f64, f64, Option<bool>)> = Vec::new();
     for &robot in &size.robots {
         let attacker = |s| names::adversary(robot, Variant::Action, s);
         let base_adv = pooled(
@@ -458,18 +472,24 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
             base_nom_att.cell(),
             base_nom.cell()
         );
-        // The three defences, then finetune with the ε curriculum.
-        let rows: [(Option<Defence>, &str); 4] = [
-            (Some(Defence::Tandem), "tandem"),
-            (Some(Defence::Scratch), "scratch"),
-            (Some(Defence::Finetune), "finetune"),
-            (None, "finetune + ε curriculum"),
+        // The three defences, then finetune with the ε curriculum and with
+        // its exploration reset (`defence` is set on the paper's three).
+        type VictimName = fn(Robot, u64) -> String;
+        let rows: [(Option<Defence>, &str, VictimName); 5] = [
+            (Some(Defence::Tandem), "tandem", |r, s| {
+                names::robust(r, Defence::Tandem, s)
+            }),
+            (Some(Defence::Scratch), "scratch", |r, s| {
+                names::robust(r, Defence::Scratch, s)
+            }),
+            (Some(Defence::Finetune), "finetune", |r, s| {
+                names::robust(r, Defence::Finetune, s)
+            }),
+            (None, "finetune + ε curriculum", names::curriculum),
+            (None, EXPLORE_LABEL, names::finetune_explore),
         ];
-        for (defence, label) in rows {
-            let victim = |s| match defence {
-                Some(d) => names::robust(robot, d, s),
-                None => names::curriculum(robot, s),
-            };
+        for (defence, label, name) in rows {
+            let victim = |s| name(robot, s);
             let adv = pooled(
                 &evals,
                 seeds,
@@ -509,15 +529,18 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
             if let Some(d) = defence {
                 defence_verdicts.push((robot, d, robust));
             }
+            if label == EXPLORE_LABEL && measured {
+                explore_results.push((robot, cut, kept, robust));
+            }
             let _ = writeln!(
                 md,
-                "| {} | {label} | {} | {} | {} | {:.0} % | {:.0} % | {} |",
+                "| {} | {label} | {} | {} | {} | {} | {} | {} |",
                 robot.name(),
                 adv.cell(),
                 nom_att.cell(),
                 nom.cell(),
-                cut * 100.0,
-                kept * 100.0,
+                percent(measured, cut),
+                percent(measured, kept),
                 match robust {
                     Some(true) => "yes",
                     Some(false) => "no",
@@ -667,6 +690,23 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
         });
     }
 
+    // Per seed: what the pooled figures hide.
+    let _ = writeln!(
+        md,
+        "\n## Per π_nom seed (d_G = 0.5)\n\nMeans of 10 episodes per seed. The finetune columns show whether finetuning moved π_nom: its nominal goals under attack in its training log, and its exploration (log std of its Gaussian).\n"
+    );
+    let mut diagnoses = Vec::new();
+    for &robot in &size.robots {
+        let rows = super::diagnosis::per_seed(&runs, &evals, robot, seeds);
+        super::diagnosis::write_table(&mut md, robot, &rows);
+        diagnoses.push((robot, rows));
+    }
+    let why = |md: &mut String, text: Option<String>| {
+        if let Some(t) = text {
+            let _ = writeln!(md, "   {t}");
+        }
+    };
+
     // Findings.
     let _ = writeln!(md, "\n## The paper's findings\n");
     let point_su = size.robots.contains(&Robot::Point).then(|| {
@@ -688,7 +728,16 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
         ))
         .unwrap_or_default()
     );
+    if f1.is_some_and(|f| !f.0) {
+        for (robot, rows) in diagnoses.iter().filter(|d| d.0 == Robot::Point) {
+            why(
+                &mut md,
+                super::diagnosis::why_attack_falls_short(*robot, rows),
+            );
+        }
+    }
     let mut f2_parts = Vec::new();
+    let mut f2_ties = Vec::new();
     let mut f2 = Some(true);
     for &robot in &size.robots {
         let su = table1(robot, Variant::Action, 0.5, "adversarial_goals");
@@ -699,6 +748,7 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
         }
         if su.mean <= sa.mean {
             f2 = f2.map(|_| false);
+            f2_ties.push(robot);
         }
         f2_parts.push(format!("{} {:.2} vs {:.2}", robot.name(), su.mean, sa.mean));
     }
@@ -708,6 +758,9 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
         verdict(f2),
         f2_parts.join("; ")
     );
+    for (robot, rows) in diagnoses.iter().filter(|d| f2_ties.contains(&d.0)) {
+        why(&mut md, super::diagnosis::why_variants_tie(*robot, rows));
+    }
     let f3: Vec<String> = correlations
         .iter()
         .map(|(robot, r, n)| match r {
@@ -750,6 +803,29 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
             .collect::<Vec<_>>()
             .join(", ")
     );
+    for (robot, rows) in diagnoses.iter().filter(|(robot, _)| {
+        defence_verdicts
+            .iter()
+            .any(|(r, d, v)| r == robot && *d == Defence::Finetune && *v == Some(false))
+    }) {
+        why(&mut md, super::diagnosis::why_finetune_fails(*robot, rows));
+        if let Some((_, cut, kept, robust)) = explore_results.iter().find(|e| e.0 == *robot) {
+            why(
+                &mut md,
+                Some(format!(
+                    "The test of that explanation, on {}: the same finetune with π_nom's log std reset to 0 first cuts the attack by {:.0} % and keeps {:.0} % of the unattacked nominal goals, so it {} (bar: ≥ 40 % and ≥ 75 %).",
+                    robot.name(),
+                    cut * 100.0,
+                    kept * 100.0,
+                    match robust {
+                        Some(true) => "robustifies",
+                        Some(false) => "does not robustify either",
+                        None => "is not judged",
+                    }
+                )),
+            );
+        }
+    }
     let judged: Vec<bool> = fresh_verdicts.iter().flatten().copied().collect();
     let f5 = (!judged.is_empty()).then(|| judged.iter().all(|&v| v));
     let _ = writeln!(
@@ -757,6 +833,15 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
         "5. A finetuned π_nom stays robust against a freshly trained π_adv (bar here: the fresh attacker reaches ≤ 60 % of the original attack's adversarial goals, judged where the original attack reaches ≥ 2): {}.",
         verdict(f5)
     );
+    if f5 == Some(false) && f4_holds == Some(false) {
+        why(
+            &mut md,
+            Some(
+                "Why: the finetuned π_nom the fresh attacker trains against was not robust to begin with (finding 4), so there was no robustness to keep."
+                    .into(),
+            ),
+        );
+    }
 
     // Figures.
     let figures = dir.join("figures");
@@ -818,6 +903,19 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
         }
         panels.push(Panel {
             title: format!(
+                "{} finetune, log std reset: pi_nom nominal goals per episode",
+                robot.name()
+            ),
+            x_label: "environment steps".into(),
+            series: seed_series(
+                &runs,
+                seeds,
+                |s| names::finetune_explore(robot, s),
+                "nominal_goals_per_episode",
+            ),
+        });
+        panels.push(Panel {
+            title: format!(
                 "{} finetune: adversarial goals during training",
                 robot.name()
             ),
@@ -826,6 +924,19 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
                 &runs,
                 seeds,
                 |s| names::robust(robot, Defence::Finetune, s),
+                "adversarial_goals_per_episode",
+            ),
+        });
+        panels.push(Panel {
+            title: format!(
+                "{} finetune, log std reset: adversarial goals during training",
+                robot.name()
+            ),
+            x_label: "environment steps".into(),
+            series: seed_series(
+                &runs,
+                seeds,
+                |s| names::finetune_explore(robot, s),
                 "adversarial_goals_per_episode",
             ),
         });

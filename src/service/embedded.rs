@@ -37,7 +37,11 @@ pub fn open_learner(
                     path.display()
                 ));
             }
-            Some(c.model)
+            let mut model = c.model;
+            if let Some(log_std) = job.finetune_log_std {
+                model.log_std.fill(log_std);
+            }
+            Some(model)
         }
         _ => None,
     };
@@ -248,4 +252,52 @@ pub async fn train(
         );
     }
     Ok(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nudge_policy::{ActorCritic, Architecture, Checkpoint, CheckpointMeta};
+
+    /// A finetune job starts from the victim's weights; with
+    /// `finetune_log_std` it starts from them with the log std reset.
+    #[test]
+    fn finetune_starts_from_the_victim_and_can_reset_its_exploration() {
+        let dir = std::env::temp_dir().join(format!("nudge-embedded-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let victim = dir.join("victim.safetensors");
+        let mut model = ActorCritic::new(&Architecture::nominal(nudge_sim::OBS_DIM, 2), 7);
+        model.log_std = vec![-2.5, -2.0];
+        Checkpoint {
+            meta: CheckpointMeta {
+                role: "nominal".into(),
+                robot: "point".into(),
+                ..CheckpointMeta::default()
+            },
+            model: model.clone(),
+            optimizer: None,
+        }
+        .save(&victim)
+        .unwrap();
+        let mut job = JobConfig {
+            kind: "robust".into(),
+            variant: "finetune".into(),
+            victim: Some(victim),
+            attacker: Some(dir.join("attacker.safetensors")),
+            store: Some(dir.join("kept")),
+            ..JobConfig::default()
+        };
+        job.finish().unwrap();
+        let (core, adversary) = open_learner(&job, false).unwrap();
+        assert!(adversary.is_none(), "finetune trains π_nom only");
+        assert_eq!(core.model().policy, model.policy);
+        assert_eq!(core.model().log_std, vec![-2.5, -2.0]);
+
+        job.store = Some(dir.join("reset"));
+        job.finetune_log_std = Some(0.0);
+        let (core, _) = open_learner(&job, false).unwrap();
+        assert_eq!(core.model().policy, model.policy);
+        assert_eq!(core.model().log_std, vec![0.0, 0.0]);
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }

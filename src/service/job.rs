@@ -29,6 +29,11 @@ pub struct JobConfig {
     /// Robust `scratch` and `finetune` jobs: the frozen π_adv (StateUnaware),
     /// served by the policy server.
     pub attacker: Option<PathBuf>,
+    /// Robust `finetune` jobs: reset π_nom's log std to this value before
+    /// training, re-opening the exploration the victim's own training
+    /// closed (not in the paper; unset: keep the victim's log std).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub finetune_log_std: Option<f32>,
     /// Bound on the attacker's δ per step: `unbounded`, `linf:EPS`, `l2:EPS`.
     pub budget: String,
     /// Curriculum (robust and adversary jobs): ε ramps linearly from
@@ -68,6 +73,7 @@ impl Default for JobConfig {
             variant: "action".into(),
             victim: None,
             attacker: None,
+            finetune_log_std: None,
             budget: "unbounded".into(),
             curriculum_steps: 0,
             curriculum_start: 0.1,
@@ -127,6 +133,14 @@ impl JobConfig {
                 ));
             }
             _ => {}
+        }
+        if let Some(log_std) = self.finetune_log_std {
+            if kind != JobKind::Robust(Defence::Finetune) {
+                return Err("finetune_log_std applies only to robust finetune jobs".into());
+            }
+            if !(-5.0..=2.0).contains(&log_std) {
+                return Err(format!("finetune_log_std {log_std} is outside [-5, 2]"));
+            }
         }
         self.budget()?;
         if self.curriculum_steps > 0 {
@@ -286,6 +300,14 @@ mod tests {
         job.curriculum_steps = 4096;
         job.curriculum_start = 0.5;
         job.curriculum_end = 1.5;
+        job.finetune_log_std = Some(f32::NAN);
+        assert!(
+            job.clone()
+                .finish()
+                .unwrap_err()
+                .contains("finetune_log_std")
+        );
+        job.finetune_log_std = Some(0.0);
         job.finish().unwrap();
         assert_eq!(job.job_id, "robust-point-finetune-s0");
         let plan = job_budget(&job.to_proto()).unwrap();
@@ -301,6 +323,17 @@ mod tests {
         assert!(
             tandem.clone().finish().is_ok(),
             "tandem needs no checkpoints"
+        );
+        let reset_on_tandem = JobConfig {
+            finetune_log_std: Some(0.0),
+            ..tandem.clone()
+        };
+        assert!(
+            reset_on_tandem
+                .clone()
+                .finish()
+                .unwrap_err()
+                .contains("only to robust finetune")
         );
         let bad = JobConfig {
             kind: "robust".into(),

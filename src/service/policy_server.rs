@@ -3,10 +3,11 @@
 //! The served policy sits behind an `RwLock<Arc<..>>`: a call clones the
 //! `Arc` and computes without holding the lock, so swapping in a newer
 //! version (from a newer file, or from a learner's checkpoint stream) never
-//! drops or stalls a call.
+//! drops or stalls a call. Inference workspaces are pooled, so a call
+//! allocates only the response it sends.
 
 use std::path::{Path, PathBuf};
-use std::sync::{Arc, RwLock};
+use std::sync::{Arc, Mutex, RwLock};
 use std::time::{Duration, SystemTime};
 
 use nudge_policy::{ActMode, ActWorkspace, ActorCritic, Checkpoint};
@@ -66,6 +67,10 @@ impl ServedPolicy {
 #[derive(Clone)]
 pub struct PolicyServer {
     current: Arc<RwLock<Arc<ServedPolicy>>>,
+    /// Idle inference workspaces: a call takes one (or makes one when all
+    /// are busy) and gives it back, so concurrent calls never share one
+    /// and the steady state allocates no buffers.
+    workspaces: Arc<Mutex<Vec<ActWorkspace>>>,
 }
 
 impl PolicyServer {
@@ -73,6 +78,7 @@ impl PolicyServer {
     pub fn new(policy: ServedPolicy) -> Self {
         PolicyServer {
             current: Arc::new(RwLock::new(Arc::new(policy))),
+            workspaces: Arc::new(Mutex::new(Vec::new())),
         }
     }
 
@@ -173,7 +179,12 @@ impl PolicyService for PolicyServer {
         let act_dim = policy.model.act_dim();
         let mut actions = vec![0.0f32; batch * act_dim];
         let mut log_probs = vec![0.0f32; batch];
-        let mut ws = ActWorkspace::default();
+        let mut ws = self
+            .workspaces
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .pop()
+            .unwrap_or_default();
         let mut rng = Pcg64Mcg::seed_from_u64(req.seed);
         let mode = if req.deterministic {
             ActMode::Mean
@@ -190,6 +201,10 @@ impl PolicyService for PolicyServer {
             None,
             &mut ws,
         );
+        self.workspaces
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .push(ws);
         Ok(Response::new(ActResponse {
             actions,
             policy_version: policy.version,
