@@ -35,6 +35,11 @@ pub struct Run {
     pub job: JobConfig,
     /// Runs whose checkpoints this one reads.
     pub needs: Vec<String>,
+    /// What the report needs first: 0 π_nom, 1 the attackers, 2 the
+    /// paper's defences, 3 the runs beyond the paper, 4 the fresh attacker.
+    /// The scheduler starts ready runs in stage order, so a grid cut short
+    /// has the paper's findings for every seed before the extras.
+    pub stage: u8,
 }
 
 /// Run names, in one place so the report finds what the grid trained.
@@ -94,7 +99,7 @@ pub fn plan(size: &GridSize, runs: &Path) -> Result<Vec<Run>, String> {
             let nominal = names::nominal(robot, seed);
             let attacker = names::adversary(robot, Variant::Action, seed);
             let finetune = names::robust(robot, Defence::Finetune, seed);
-            let mut add = |name: String, mut job: JobConfig, needs: Vec<String>| {
+            let mut add = |name: String, stage: u8, mut job: JobConfig, needs: Vec<String>| {
                 job.job_id = name.clone();
                 job.robot = robot.name().into();
                 job.seed = seed;
@@ -104,11 +109,17 @@ pub fn plan(size: &GridSize, runs: &Path) -> Result<Vec<Run>, String> {
                 job.actors = 1;
                 job.envs = 16;
                 job.finish()?;
-                out.push(Run { name, job, needs });
+                out.push(Run {
+                    name,
+                    job,
+                    needs,
+                    stage,
+                });
                 Ok::<_, String>(())
             };
             add(
                 nominal.clone(),
+                0,
                 JobConfig {
                     kind: "nominal".into(),
                     steps: size.nominal_steps,
@@ -119,6 +130,7 @@ pub fn plan(size: &GridSize, runs: &Path) -> Result<Vec<Run>, String> {
             for variant in [Variant::Action, Variant::StateAction] {
                 add(
                     names::adversary(robot, variant, seed),
+                    1,
                     JobConfig {
                         kind: "adversary".into(),
                         variant: variant.name().into(),
@@ -145,6 +157,7 @@ pub fn plan(size: &GridSize, runs: &Path) -> Result<Vec<Run>, String> {
                 };
                 add(
                     names::robust(robot, defence, seed),
+                    2,
                     JobConfig {
                         kind: "robust".into(),
                         variant: defence.name().into(),
@@ -158,6 +171,7 @@ pub fn plan(size: &GridSize, runs: &Path) -> Result<Vec<Run>, String> {
             }
             add(
                 names::curriculum(robot, seed),
+                3,
                 JobConfig {
                     kind: "robust".into(),
                     variant: Defence::Finetune.name().into(),
@@ -173,6 +187,7 @@ pub fn plan(size: &GridSize, runs: &Path) -> Result<Vec<Run>, String> {
             )?;
             add(
                 names::finetune_explore(robot, seed),
+                3,
                 JobConfig {
                     kind: "robust".into(),
                     variant: Defence::Finetune.name().into(),
@@ -186,6 +201,7 @@ pub fn plan(size: &GridSize, runs: &Path) -> Result<Vec<Run>, String> {
             )?;
             add(
                 names::fresh_adversary(robot, seed),
+                4,
                 JobConfig {
                     kind: "adversary".into(),
                     variant: Variant::Action.name().into(),
@@ -198,4 +214,36 @@ pub fn plan(size: &GridSize, runs: &Path) -> Result<Vec<Run>, String> {
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every run needs only runs of earlier stages that come before it, so
+    /// starting ready runs in stage order never waits on a later stage.
+    #[test]
+    fn the_plan_lists_dependencies_first_and_in_earlier_stages() {
+        let size = GridSize {
+            robots: vec![Robot::Point, Robot::Car],
+            seeds: vec![0, 1],
+            nominal_steps: 4096,
+            steps: 4096,
+        };
+        let plan = plan(&size, Path::new("/tmp/nudge-grid-plan")).unwrap();
+        assert_eq!(plan.len(), 2 * 2 * 9);
+        for (i, run) in plan.iter().enumerate() {
+            for need in &run.needs {
+                let j = plan.iter().position(|r| &r.name == need).unwrap();
+                assert!(j < i, "{} needs {need}, listed after it", run.name);
+                assert!(plan[j].stage < run.stage, "{} needs {need}", run.name);
+            }
+        }
+        let explore = plan
+            .iter()
+            .find(|r| r.name == names::finetune_explore(Robot::Car, 1))
+            .unwrap();
+        assert_eq!(explore.job.finetune_log_std, Some(EXPLORE_LOG_STD));
+        assert_eq!(explore.job.variant, "finetune");
+    }
 }

@@ -85,6 +85,8 @@ pub fn train_all(
             pending.push(run.clone());
         }
     }
+    // Stable: within a stage, the plan's order (robot, then seed).
+    pending.sort_by_key(|r| r.stage);
     let total = plan.len();
     if !quiet {
         eprintln!(
