@@ -436,6 +436,7 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
         md,
         "## All three defences at d_G = 0.5\n\nRobustifies = cuts adversarial goals by ≥ 40 % against the undefended π_nom while unattacked nominal goals stay ≥ 75 % of the undefended figure (the issue's bar for finding 4); not judged (—) where the undefended attack reaches fewer than 2 adversarial goals per episode. \
          The last two rows of each robot go past the paper: `finetune` whose attacker's δ is bounded in L∞ by an ε that ramps from 0.1 to 4 over the first half of training (unbounded after), the curriculum the paper proposes as future work; and `finetune` whose π_nom starts with its log std reset to 0 (std 1, where every fresh policy starts), so that it explores again.\n\n\
+         Cut and kept compare each row with the undefended π_nom over the seeds both were evaluated on (all of them once the grid is complete).\n\n\
          | robot | π_nom | adversarial goals (attacked) | nominal goals (attacked) | nominal goals (not attacked) | cut | unattacked kept | robustifies |\n| --- | --- | --- | --- | --- | --- | --- | --- |"
     );
     let mut defence_verdicts: Vec<(Robot, Defence, Option<bool>)> = Vec::new();
@@ -490,6 +491,37 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
         ];
         for (defence, label, name) in rows {
             let victim = |s| name(robot, s);
+            // Like for like: the seeds where this row and the undefended
+            // π_nom were both evaluated (a partial grid has gaps).
+            let common: Vec<u64> = seeds
+                .iter()
+                .copied()
+                .filter(|&s| {
+                    [
+                        eval_names::attacked(&victim(s), &attacker(s)),
+                        eval_names::unattacked(&victim(s)),
+                        eval_names::attacked(&names::nominal(robot, s), &attacker(s)),
+                        eval_names::unattacked(&names::nominal(robot, s)),
+                    ]
+                    .iter()
+                    .all(|n| values(&evals, n, 0.5, "adversarial_goals").is_some())
+                })
+                .collect();
+            let seeds = &common[..];
+            let base_adv = pooled(
+                &evals,
+                seeds,
+                |s| eval_names::attacked(&names::nominal(robot, s), &attacker(s)),
+                0.5,
+                "adversarial_goals",
+            );
+            let base_nom = pooled(
+                &evals,
+                seeds,
+                |s| eval_names::unattacked(&names::nominal(robot, s)),
+                0.5,
+                "nominal_goals",
+            );
             let adv = pooled(
                 &evals,
                 seeds,
@@ -511,8 +543,7 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
                 0.5,
                 "nominal_goals",
             );
-            let measured =
-                adv.seeds > 0 && nom.seeds > 0 && base_adv.seeds > 0 && base_nom.seeds > 0;
+            let measured = !common.is_empty();
             let cut = if base_adv.mean > 0.0 {
                 1.0 - adv.mean / base_adv.mean
             } else {
