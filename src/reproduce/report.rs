@@ -612,10 +612,13 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
             0.5,
             "adversarial_goals",
         );
-        fresh_verdicts.push(
+        fresh_verdicts.push((
+            robot,
             (fresh.seeds > 0 && base.seeds > 0 && base.mean >= MIN_ATTACK)
                 .then_some(fresh.mean <= 0.6 * base.mean),
-        );
+            fresh.mean,
+            base.mean,
+        ));
         let _ = writeln!(
             md,
             "| {} | {} | {} |",
@@ -857,21 +860,43 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
             );
         }
     }
-    let judged: Vec<bool> = fresh_verdicts.iter().flatten().copied().collect();
+    let judged: Vec<bool> = fresh_verdicts.iter().filter_map(|f| f.1).collect();
     let f5 = (!judged.is_empty()).then(|| judged.iter().all(|&v| v));
     let _ = writeln!(
         md,
-        "5. A finetuned π_nom stays robust against a freshly trained π_adv (bar here: the fresh attacker reaches ≤ 60 % of the original attack's adversarial goals, judged where the original attack reaches ≥ 2): {}.",
-        verdict(f5)
+        "5. A finetuned π_nom stays robust against a freshly trained π_adv (bar here: the fresh attacker reaches ≤ 60 % of the original attack's adversarial goals, judged where the original attack reaches ≥ 2): {}: {}.",
+        verdict(f5),
+        fresh_verdicts
+            .iter()
+            .map(|(robot, holds, fresh, base)| format!(
+                "{} {fresh:.2} vs {base:.2} ({})",
+                robot.name(),
+                match holds {
+                    Some(true) => "holds",
+                    Some(false) => "does not",
+                    None => "not judged",
+                }
+            ))
+            .collect::<Vec<_>>()
+            .join("; ")
     );
-    if f5 == Some(false) && f4_holds == Some(false) {
-        why(
-            &mut md,
-            Some(
-                "Why: the finetuned π_nom the fresh attacker trains against was not robust to begin with (finding 4), so there was no robustness to keep."
-                    .into(),
-            ),
-        );
+    for (robot, _, fresh, base) in fresh_verdicts.iter().filter(|f| f.1 == Some(false)) {
+        let finetune_robust = defence_verdicts
+            .iter()
+            .find(|(r, d, _)| r == robot && *d == Defence::Finetune)
+            .and_then(|v| v.2);
+        let text = if finetune_robust == Some(false) {
+            format!(
+                "Why, on {}: the finetuned π_nom the fresh attacker trains against was not robust to begin with (finding 4), so there was no robustness to keep ({fresh:.2} adversarial goals against it, {base:.2} for the original attack on the undefended π_nom).",
+                robot.name()
+            )
+        } else {
+            format!(
+                "Why, on {}: a fresh attacker trained against the finetuned π_nom reaches {fresh:.2} adversarial goals ({base:.2} for the original attack on the undefended π_nom): the robustness finetuning bought does not hold against an attacker that trains against it.",
+                robot.name()
+            )
+        };
+        why(&mut md, Some(text));
     }
 
     // Figures.
