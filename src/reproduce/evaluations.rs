@@ -126,27 +126,15 @@ pub fn plan(size: &GridSize) -> Vec<Spec> {
                     all.clone(),
                 );
             }
-            for defence in Defence::ALL {
-                let r = names::robust(robot, defence, seed);
-                add(
-                    unattacked(&r),
-                    &r,
-                    Who::None,
-                    Budget::UNBOUNDED,
-                    all.clone(),
-                );
-                add(
-                    attacked(&r, &attacker),
-                    &r,
-                    Who::Run(attacker.clone()),
-                    Budget::UNBOUNDED,
-                    all.clone(),
-                );
-            }
-            for r in [
-                names::curriculum(robot, seed),
-                names::finetune_explore(robot, seed),
-            ] {
+            // Every defended π_nom: the paper's three, then the extras.
+            let defended = Defence::ALL
+                .iter()
+                .map(|&d| names::robust(robot, d, seed))
+                .chain([
+                    names::curriculum(robot, seed),
+                    names::finetune_explore(robot, seed),
+                ]);
+            for r in defended {
                 add(
                     unattacked(&r),
                     &r,

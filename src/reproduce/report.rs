@@ -444,27 +444,26 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
     let mut explore_results: Vec<(Robot, f64, f64, Option<bool>)> = Vec::new();
     for &robot in &size.robots {
         let attacker = |s| names::adversary(robot, Variant::Action, s);
-        let base_adv = pooled(
-            &evals,
-            seeds,
-            |s| eval_names::attacked(&names::nominal(robot, s), &attacker(s)),
-            0.5,
-            "adversarial_goals",
-        );
-        let base_nom_att = pooled(
-            &evals,
-            seeds,
-            |s| eval_names::attacked(&names::nominal(robot, s), &attacker(s)),
-            0.5,
-            "nominal_goals",
-        );
-        let base_nom = pooled(
-            &evals,
-            seeds,
-            |s| eval_names::unattacked(&names::nominal(robot, s)),
-            0.5,
-            "nominal_goals",
-        );
+        // The undefended π_nom over `seeds`: attacked (true) or not.
+        let undefended = |seeds: &[u64], attacked: bool, key: &str| {
+            pooled(
+                &evals,
+                seeds,
+                |s| {
+                    let nominal = names::nominal(robot, s);
+                    if attacked {
+                        eval_names::attacked(&nominal, &attacker(s))
+                    } else {
+                        eval_names::unattacked(&nominal)
+                    }
+                },
+                0.5,
+                key,
+            )
+        };
+        let base_adv = undefended(seeds, true, "adversarial_goals");
+        let base_nom_att = undefended(seeds, true, "nominal_goals");
+        let base_nom = undefended(seeds, false, "nominal_goals");
         let _ = writeln!(
             md,
             "| {} | undefended | {} | {} | {} | — | — | — |",
@@ -508,20 +507,8 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
                 })
                 .collect();
             let seeds = &common[..];
-            let base_adv = pooled(
-                &evals,
-                seeds,
-                |s| eval_names::attacked(&names::nominal(robot, s), &attacker(s)),
-                0.5,
-                "adversarial_goals",
-            );
-            let base_nom = pooled(
-                &evals,
-                seeds,
-                |s| eval_names::unattacked(&names::nominal(robot, s)),
-                0.5,
-                "nominal_goals",
-            );
+            let base_adv = undefended(seeds, true, "adversarial_goals");
+            let base_nom = undefended(seeds, false, "nominal_goals");
             let adv = pooled(
                 &evals,
                 seeds,
