@@ -169,19 +169,23 @@ pub fn plan(size: &GridSize, runs: &Path) -> Result<Vec<Run>, String> {
                     needs,
                 )?;
             }
+            // The extras are `finetune` jobs with one knob changed.
+            let finetune_job = JobConfig {
+                kind: "robust".into(),
+                variant: Defence::Finetune.name().into(),
+                victim: Some(checkpoint(runs, &nominal)),
+                attacker: Some(checkpoint(runs, &attacker)),
+                steps: size.steps,
+                ..JobConfig::default()
+            };
             add(
                 names::curriculum(robot, seed),
                 3,
                 JobConfig {
-                    kind: "robust".into(),
-                    variant: Defence::Finetune.name().into(),
-                    victim: Some(checkpoint(runs, &nominal)),
-                    attacker: Some(checkpoint(runs, &attacker)),
-                    steps: size.steps,
                     curriculum_steps: size.steps / 2,
                     curriculum_start: CURRICULUM_START,
                     curriculum_end: CURRICULUM_END,
-                    ..JobConfig::default()
+                    ..finetune_job.clone()
                 },
                 vec![nominal.clone(), attacker.clone()],
             )?;
@@ -189,13 +193,8 @@ pub fn plan(size: &GridSize, runs: &Path) -> Result<Vec<Run>, String> {
                 names::finetune_explore(robot, seed),
                 3,
                 JobConfig {
-                    kind: "robust".into(),
-                    variant: Defence::Finetune.name().into(),
-                    victim: Some(checkpoint(runs, &nominal)),
-                    attacker: Some(checkpoint(runs, &attacker)),
                     finetune_log_std: Some(EXPLORE_LOG_STD),
-                    steps: size.steps,
-                    ..JobConfig::default()
+                    ..finetune_job
                 },
                 vec![nominal.clone(), attacker.clone()],
             )?;

@@ -928,61 +928,41 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
             ),
         )?;
 
-        let mut panels = Vec::new();
-        for defence in Defence::ALL {
-            panels.push(Panel {
-                title: format!(
-                    "{} {defence}: pi_nom nominal goals per episode",
-                    robot.name()
-                ),
-                x_label: "environment steps".into(),
-                series: seed_series(
-                    &runs,
-                    seeds,
-                    |s| names::robust(robot, defence, s),
-                    "nominal_goals_per_episode",
-                ),
-            });
-        }
-        panels.push(Panel {
-            title: format!(
-                "{} finetune, log std reset: pi_nom nominal goals per episode",
-                robot.name()
-            ),
+        // One panel: `key` over training, a curve per seed of `run(seed)`.
+        let panel = |what: String, run: &dyn Fn(u64) -> String, key: &str| Panel {
+            title: format!("{} {what}", robot.name()),
             x_label: "environment steps".into(),
-            series: seed_series(
-                &runs,
-                seeds,
-                |s| names::finetune_explore(robot, s),
-                "nominal_goals_per_episode",
-            ),
-        });
-        panels.push(Panel {
-            title: format!(
-                "{} finetune: adversarial goals during training",
-                robot.name()
-            ),
-            x_label: "environment steps".into(),
-            series: seed_series(
-                &runs,
-                seeds,
-                |s| names::robust(robot, Defence::Finetune, s),
-                "adversarial_goals_per_episode",
-            ),
-        });
-        panels.push(Panel {
-            title: format!(
-                "{} finetune, log std reset: adversarial goals during training",
-                robot.name()
-            ),
-            x_label: "environment steps".into(),
-            series: seed_series(
-                &runs,
-                seeds,
-                |s| names::finetune_explore(robot, s),
-                "adversarial_goals_per_episode",
-            ),
-        });
+            series: seed_series(&runs, seeds, run, key),
+        };
+        let nominal_goals = "nominal_goals_per_episode";
+        let adversarial_goals = "adversarial_goals_per_episode";
+        let finetune = |s| names::robust(robot, Defence::Finetune, s);
+        let explore = |s| names::finetune_explore(robot, s);
+        let mut panels: Vec<Panel> = Defence::ALL
+            .iter()
+            .map(|&defence| {
+                panel(
+                    format!("{defence}: pi_nom nominal goals per episode"),
+                    &|s| names::robust(robot, defence, s),
+                    nominal_goals,
+                )
+            })
+            .collect();
+        panels.push(panel(
+            "finetune, log std reset: pi_nom nominal goals per episode".into(),
+            &explore,
+            nominal_goals,
+        ));
+        panels.push(panel(
+            "finetune: adversarial goals during training".into(),
+            &finetune,
+            adversarial_goals,
+        ));
+        panels.push(panel(
+            "finetune, log std reset: adversarial goals during training".into(),
+            &explore,
+            adversarial_goals,
+        ));
         add_figure(
             &mut md,
             &figures,
