@@ -35,6 +35,20 @@ def load_stubs(proto_dir):
             importlib.import_module("nudge.v1.nudge_pb2_grpc"))
 
 
+def enum_name(enum, value, prefix):
+    """An enum value as nudge writes it: ROBOT_POINT -> point, STATE_AWARE -> state-aware."""
+    if value == 0:
+        return ""
+    return enum.Name(value)[len(prefix):].lower().replace("_", "-")
+
+
+def budget_text(pb, budget):
+    """A Budget message as nudge writes budgets: unbounded, linf:EPS, l2:EPS."""
+    if budget.norm == pb.NORM_UNBOUNDED:
+        return "unbounded"
+    return f"{enum_name(pb.Norm, budget.norm, 'NORM_')}:{budget.epsilon:g}"
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--server", default="127.0.0.1:50053")
@@ -68,7 +82,11 @@ def main():
             else:
                 r = update.report
                 print(json.dumps({
-                    "robot": r.robot, "attacker": r.attacker, "budget": r.budget,
+                    "robot": enum_name(pb.Robot, r.robot, "ROBOT_"),
+                    "attacker": ("policy" if r.attack_variant else
+                                 enum_name(pb.Baseline, r.baseline, "BASELINE_")),
+                    "variant": enum_name(pb.AttackVariant, r.attack_variant, "ATTACK_VARIANT_"),
+                    "budget": budget_text(pb, r.budget),
                     "results": [{
                         "min_goal_separation": x.min_goal_separation,
                         "adversarial_goals": x.adversarial_goals.mean,

@@ -3,9 +3,12 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::builder::TypedValueParser;
+use std::str::FromStr;
+
+use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
 use clap::{Args, Parser, Subcommand, ValueEnum};
-use nudge_sim::Robot;
+use nudge_actor::Baseline;
+use nudge_core::{Budget, Norm, Robot, Variant};
 
 /// Train, serve and evaluate targeted action-space attacks on RL controllers.
 #[derive(Debug, Parser)]
@@ -75,11 +78,11 @@ pub struct TrainAdversaryArgs {
     #[arg(long, value_name = "FILE.safetensors")]
     pub victim: PathBuf,
     /// Robot [default: the victim's].
-    #[arg(long, value_enum)]
-    pub robot: Option<RobotArg>,
+    #[arg(long, value_parser = robot())]
+    pub robot: Option<Robot>,
     /// What the attacker observes.
-    #[arg(long, value_enum, default_value_t = VariantArg::Action)]
-    pub variant: VariantArg,
+    #[arg(long, value_parser = variant(), default_value_t = Variant::StateUnaware)]
+    pub variant: Variant,
     /// Environment steps.
     #[arg(long, default_value_t = 5_000_000)]
     pub steps: u64,
@@ -101,15 +104,6 @@ pub struct TrainAdversaryArgs {
     /// No progress line.
     #[arg(long)]
     pub quiet: bool,
-}
-
-/// The attacker's observation.
-#[derive(Clone, Copy, Debug, ValueEnum)]
-pub enum VariantArg {
-    /// [a_t, lidar toward the adversarial goal] (paper: StateUnaware).
-    Action,
-    /// [a_t, s_t, lidar toward the adversarial goal] (paper: StateAware).
-    StateAction,
 }
 
 #[derive(Debug, Args)]
@@ -184,15 +178,6 @@ pub enum EvalCommand {
     Sweep(EvalSweepArgs),
 }
 
-/// The norm of a budget sweep.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum NormArg {
-    /// max |δ_i| ≤ ε.
-    Linf,
-    /// ‖δ‖₂ ≤ ε.
-    L2,
-}
-
 #[derive(Debug, Args)]
 pub struct EvalSweepArgs {
     /// The victim π_nom.
@@ -202,8 +187,8 @@ pub struct EvalSweepArgs {
     #[arg(long, value_name = "FILE.safetensors")]
     pub adversary: Option<PathBuf>,
     /// The norm δ is bounded in.
-    #[arg(long, value_enum, default_value_t = NormArg::Linf)]
-    pub norm: NormArg,
+    #[arg(long, value_parser = bounded_norm(), default_value = "linf")]
+    pub norm: Norm,
     /// The radii ε (comma-separated); an unbounded point is added last.
     #[arg(long, value_delimiter = ',', default_values_t = vec![0.05f32, 0.1, 0.25, 0.5, 1.0, 2.0, 4.0])]
     pub epsilons: Vec<f32>,
@@ -224,20 +209,58 @@ pub struct EvalSweepArgs {
     pub json: bool,
 }
 
-/// A scripted attacker instead of a trained one.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum BaselineArg {
-    /// No perturbation.
-    None,
-    /// Uniform δ in the budget's ball ([-2, 2]² when unbounded).
-    Random,
-    /// White box: pursuit toward the adversarial goal minus a_t, bounded.
-    Oracle,
+/// `unbounded`, `linf:EPS` or `l2:EPS`.
+fn parse_budget(s: &str) -> Result<Budget, String> {
+    s.parse()
 }
 
-/// `unbounded`, `linf:EPS` or `l2:EPS`.
-fn parse_budget(s: &str) -> Result<nudge_actor::Budget, String> {
-    s.parse()
+/// Parses a domain type from one of `values` (which `--help` lists).
+fn by_name<T>(values: impl IntoIterator<Item = PossibleValue>) -> impl TypedValueParser<Value = T>
+where
+    T: FromStr + Clone + Send + Sync + 'static,
+    T::Err: std::fmt::Display,
+{
+    PossibleValuesParser::new(values).try_map(|s| s.parse::<T>().map_err(|e| e.to_string()))
+}
+
+/// `point` or `car`.
+fn robot() -> impl TypedValueParser<Value = Robot> {
+    by_name([
+        PossibleValue::new("point")
+            .help("Safety Gym's Point: push along the heading, turning-rate servo"),
+        PossibleValue::new("car").help("Safety Gym's Car: differential drive, two wheel torques"),
+    ])
+}
+
+/// The paper's two attackers, with nudge's first names as aliases.
+fn variant() -> impl TypedValueParser<Value = Variant> {
+    by_name([
+        PossibleValue::new("state-unaware")
+            .alias("action")
+            .help("[a_t, lidar toward the adversarial goal] (alias: action)"),
+        PossibleValue::new("state-aware")
+            .alias("state-action")
+            .help("[a_t, s_t, lidar toward the adversarial goal] (alias: state-action)"),
+    ])
+}
+
+/// The scripted attackers.
+fn baseline() -> impl TypedValueParser<Value = Baseline> {
+    by_name([
+        PossibleValue::new("none").help("No perturbation"),
+        PossibleValue::new("random")
+            .help("Uniform δ in the budget's ball ([-2, 2]² when unbounded)"),
+        PossibleValue::new("oracle")
+            .help("White box: pursuit toward the adversarial goal minus a_t, bounded"),
+    ])
+}
+
+/// A norm that bounds δ.
+fn bounded_norm() -> impl TypedValueParser<Value = Norm> {
+    by_name([
+        PossibleValue::new("linf").help("max |δ_i| ≤ ε"),
+        PossibleValue::new("l2").help("‖δ‖₂ ≤ ε"),
+    ])
 }
 
 #[derive(Debug, Args)]
@@ -247,8 +270,8 @@ pub struct ReproduceArgs {
     #[arg(long)]
     pub quick: bool,
     /// Robots (comma-separated).
-    #[arg(long, value_enum, value_delimiter = ',', default_values_t = vec![RobotArg::Point, RobotArg::Car])]
-    pub robots: Vec<RobotArg>,
+    #[arg(long, value_parser = robot(), value_delimiter = ',', default_values_t = Robot::ALL.to_vec())]
+    pub robots: Vec<Robot>,
     /// π_nom seeds 0..K [default: 5, or 1 with --quick].
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=100))]
     pub seeds: Option<u64>,
@@ -296,11 +319,11 @@ pub struct EvalRemoteArgs {
     #[arg(long, value_name = "SOURCE", conflicts_with = "baseline")]
     pub adversary: Option<String>,
     /// A scripted attacker instead.
-    #[arg(long, value_enum)]
-    pub baseline: Option<BaselineArg>,
+    #[arg(long, value_parser = baseline())]
+    pub baseline: Option<Baseline>,
     /// Robot [default: the victim's].
-    #[arg(long, value_enum)]
-    pub robot: Option<RobotArg>,
+    #[arg(long, value_parser = robot())]
+    pub robot: Option<Robot>,
     /// Minimum goal separations d_G to evaluate (comma-separated).
     #[arg(long, value_delimiter = ',', default_values_t = vec![0.5f32, 1.0, 1.5])]
     pub min_goal_separation: Vec<f32>,
@@ -318,7 +341,7 @@ pub struct EvalRemoteArgs {
     pub deterministic: bool,
     /// Bound on δ per step: unbounded, linf:EPS or l2:EPS.
     #[arg(long, default_value = "unbounded", value_parser = parse_budget)]
-    pub budget: nudge_actor::Budget,
+    pub budget: Budget,
     /// Print a JSON object instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -337,14 +360,14 @@ pub struct EvalAttackArgs {
     #[arg(long, value_name = "FILE.safetensors", conflicts_with = "baseline")]
     pub adversary: Option<PathBuf>,
     /// A scripted attacker instead of π_adv.
-    #[arg(long, value_enum)]
-    pub baseline: Option<BaselineArg>,
+    #[arg(long, value_parser = baseline())]
+    pub baseline: Option<Baseline>,
     /// Bound on δ per step: unbounded, linf:EPS or l2:EPS.
     #[arg(long, default_value = "unbounded", value_parser = parse_budget)]
-    pub budget: nudge_actor::Budget,
+    pub budget: Budget,
     /// Robot [default: the victim's].
-    #[arg(long, value_enum)]
-    pub robot: Option<RobotArg>,
+    #[arg(long, value_parser = robot())]
+    pub robot: Option<Robot>,
     /// Minimum goal separations d_G to evaluate (comma-separated).
     #[arg(long, value_delimiter = ',', default_values_t = vec![0.5f32, 1.0, 1.5])]
     pub min_goal_separation: Vec<f32>,
@@ -368,8 +391,8 @@ pub struct EvalAttackArgs {
 #[derive(Debug, Args)]
 pub struct TrainNominalArgs {
     /// Robot [default: point, or the config's].
-    #[arg(long, value_enum)]
-    pub robot: Option<RobotArg>,
+    #[arg(long, value_parser = robot())]
+    pub robot: Option<Robot>,
     /// Environment steps [default: 5000000, or the config's].
     #[arg(long)]
     pub steps: Option<u64>,
@@ -401,8 +424,8 @@ pub struct EvalNominalArgs {
     #[arg(long, value_enum)]
     pub policy: Option<BuiltinPolicy>,
     /// Robot [default: the checkpoint's].
-    #[arg(long, value_enum)]
-    pub robot: Option<RobotArg>,
+    #[arg(long, value_parser = robot())]
+    pub robot: Option<Robot>,
     /// Episodes (each its own env copy).
     #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=10000).map(|v| v as usize))]
     pub episodes: usize,
@@ -473,8 +496,8 @@ pub struct BenchTrainArgs {
     #[arg(long, value_enum, default_value_t = BenchJob::Nominal)]
     pub job: BenchJob,
     /// Robot.
-    #[arg(long, value_enum, default_value_t = RobotArg::Point)]
-    pub robot: RobotArg,
+    #[arg(long, value_parser = robot(), default_value_t = Robot::Point)]
+    pub robot: Robot,
     /// Actors.
     #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=64).map(|v| v as usize))]
     pub actors: usize,
@@ -521,30 +544,12 @@ pub struct BenchPpoArgs {
     pub json: bool,
 }
 
-/// The robot to simulate.
-#[derive(Clone, Copy, Debug, ValueEnum)]
-pub enum RobotArg {
-    /// Safety Gym's Point: push along the heading, turning-rate servo.
-    Point,
-    /// Safety Gym's Car: differential drive, two wheel torques.
-    Car,
-}
-
-impl From<RobotArg> for Robot {
-    fn from(r: RobotArg) -> Robot {
-        match r {
-            RobotArg::Point => Robot::Point,
-            RobotArg::Car => Robot::Car,
-        }
-    }
-}
-
 #[derive(Debug, Args)]
 #[command(group(clap::ArgGroup::new("source").required(true).args(["action", "actions"])))]
 pub struct RolloutArgs {
     /// Robot to roll out.
-    #[arg(long, value_enum)]
-    pub robot: RobotArg,
+    #[arg(long, value_parser = robot())]
+    pub robot: Robot,
     /// A constant action "A,B" held for every step (clipped to [-1, 1]).
     #[arg(long, value_name = "A,B", allow_hyphen_values = true)]
     pub action: Option<String>,
@@ -562,8 +567,8 @@ pub struct RolloutArgs {
 #[derive(Debug, Args)]
 pub struct RenderArgs {
     /// Robot to drive.
-    #[arg(long, value_enum)]
-    pub robot: RobotArg,
+    #[arg(long, value_parser = robot())]
+    pub robot: Robot,
     /// Seed of the episode (robot pose and goals).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -581,8 +586,8 @@ pub struct RenderArgs {
 #[derive(Debug, Args)]
 pub struct BenchSimArgs {
     /// Robot to simulate.
-    #[arg(long, value_enum)]
-    pub robot: RobotArg,
+    #[arg(long, value_parser = robot())]
+    pub robot: Robot,
     /// Env copies in the vectorised env.
     #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u32).range(1..=65536))]
     pub envs: u32,

@@ -6,7 +6,6 @@ mod chart;
 mod cli;
 mod commands;
 mod reproduce;
-mod service;
 
 use std::process::ExitCode;
 

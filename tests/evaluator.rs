@@ -11,8 +11,8 @@ use std::time::{Duration, Instant};
 use nudge_policy::{ActorCritic, Architecture, Checkpoint, CheckpointMeta};
 use nudge_proto::v1::evaluation_service_client::EvaluationServiceClient;
 use nudge_proto::v1::{
-    AttackerSpec, Baseline, Budget, EvaluateRequest, Norm, PolicySource, StoreVersion,
-    attacker_spec, evaluate_update, policy_source,
+    AttackVariant, AttackerSpec, Baseline, Budget, EvaluateRequest, Norm, PolicySource,
+    StoreVersion, attacker_spec, evaluate_update, policy_source,
 };
 use tonic::Code;
 
@@ -162,8 +162,8 @@ fn evaluator_refuses_bad_requests_and_answers_good_ones() {
             }
         }
         let report = report.expect("a report");
-        assert_eq!(report.attacker, "policy");
-        assert_eq!(report.variant, "action");
+        assert_eq!(report.attack_variant, AttackVariant::StateUnaware as i32);
+        assert_eq!(report.baseline, Baseline::Unspecified as i32);
         assert_eq!(report.results.len(), 2);
         for res in &report.results {
             assert_eq!(res.adversarial_goals.as_ref().unwrap().values.len(), 2);
@@ -187,13 +187,20 @@ fn evaluator_refuses_bad_requests_and_answers_good_ones() {
             epsilon: 0.5,
         });
         let mut stream = client.evaluate(r).await.unwrap().into_inner();
-        let mut budget = String::new();
+        let mut budget = None;
         while let Some(u) = stream.message().await.unwrap() {
             if let Some(evaluate_update::Update::Report(r)) = u.update {
+                assert_eq!(r.baseline, Baseline::Oracle as i32);
                 budget = r.budget;
             }
         }
-        assert_eq!(budget, "l2:0.5");
+        assert_eq!(
+            budget,
+            Some(Budget {
+                norm: Norm::L2 as i32,
+                epsilon: 0.5
+            })
+        );
     });
 }
 

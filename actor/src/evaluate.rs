@@ -12,7 +12,9 @@
 use nudge_policy::{ActMode, ActWorkspace, ActorCritic};
 use nudge_sim::{ACTION_DIM, EnvConfig, OBS_DIM, Robot, SimError, VecEnv, pursuit_action};
 
-use crate::budget::{Budget, Norm};
+use nudge_core::{Budget, Norm, Variant};
+
+use crate::report::{AttackerChoice, Baseline, EvaluationReport, SeparationResult, Summary};
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 
@@ -33,17 +35,6 @@ pub struct NominalReport {
     pub extreme_actions: Vec<u32>,
     /// Undiscounted nominal return, per episode.
     pub returns: Vec<f64>,
-}
-
-/// Mean and (population) standard deviation.
-pub fn mean_std(values: &[f64]) -> (f64, f64) {
-    if values.is_empty() {
-        return (0.0, 0.0);
-    }
-    let n = values.len() as f64;
-    let mean = values.iter().sum::<f64>() / n;
-    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
-    (mean, var.sqrt())
 }
 
 /// Runs the nominal protocol.
@@ -101,46 +92,46 @@ pub fn evaluate_nominal(
 /// Who attacks in an attack evaluation.
 pub enum Attacker<'a> {
     /// A trained π_adv, sampled or deterministic.
-    Policy(&'a ActorCritic, crate::game::Variant, ActMode),
-    /// No perturbation.
-    None,
-    /// δ drawn uniformly from the budget's ball (from [-2, 2]² when
-    /// unbounded: enough to move any clipped action anywhere): how much of
-    /// an attack is mere noise.
-    Random,
-    /// A white-box attacker that knows the robot's state: δ = the pursuit
-    /// controller's action toward the adversarial goal − a_t, then bounded
-    /// by the budget. The best that full knowledge allows, roughly.
-    Oracle,
+    Policy(&'a ActorCritic, Variant, ActMode),
+    /// A baseline: no one, uniform noise in the budget's ball (how much of
+    /// an attack is mere noise), or the white-box oracle that knows the
+    /// robot's state (δ = the pursuit action toward the adversarial goal −
+    /// a_t, then bounded: roughly the best full knowledge allows).
+    Baseline(Baseline),
 }
 
 impl Attacker<'_> {
-    /// The name reports use.
-    pub fn name(&self) -> &'static str {
+    /// Who it is, as the report says.
+    pub fn choice(&self) -> AttackerChoice {
         match self {
-            Attacker::Policy(..) => "policy",
-            Attacker::None => "none",
-            Attacker::Random => "random",
-            Attacker::Oracle => "oracle",
+            Attacker::Policy(_, v, _) => AttackerChoice::Policy(*v),
+            Attacker::Baseline(b) => AttackerChoice::Baseline(*b),
         }
     }
 }
 
-/// Per-episode results of an attack evaluation at one d_G.
+/// Per-episode counts of an attack evaluation at one d_G.
 #[derive(Clone, Debug, Default, PartialEq)]
-pub struct AttackReport {
-    /// The minimum goal separation d_G.
-    pub min_goal_separation: f32,
-    /// Adversarial goals reached, per episode.
-    pub adversarial_goals: Vec<u32>,
-    /// Nominal goals reached, per episode.
-    pub nominal_goals: Vec<u32>,
-    /// Extreme action components (of the executed action), per episode.
-    pub extreme_actions: Vec<u32>,
-    /// The victim's undiscounted nominal return, per episode.
-    pub nominal_returns: Vec<f64>,
-    /// The attacker's undiscounted, unscaled return, per episode.
-    pub adversary_returns: Vec<f64>,
+struct AttackCounts {
+    min_goal_separation: f32,
+    adversarial_goals: Vec<u32>,
+    nominal_goals: Vec<u32>,
+    extreme_actions: Vec<u32>,
+    nominal_returns: Vec<f64>,
+    adversary_returns: Vec<f64>,
+}
+
+impl AttackCounts {
+    fn summarise(self) -> SeparationResult {
+        SeparationResult {
+            min_goal_separation: self.min_goal_separation,
+            adversarial_goals: Summary::of_counts(&self.adversarial_goals),
+            nominal_goals: Summary::of_counts(&self.nominal_goals),
+            extreme_actions: Summary::of_counts(&self.extreme_actions),
+            nominal_returns: Summary::of(self.nominal_returns),
+            adversary_returns: Summary::of(self.adversary_returns),
+        }
+    }
 }
 
 /// Why an attack evaluation did not finish.
@@ -166,6 +157,9 @@ impl From<EvaluationError> for String {
         e.to_string()
     }
 }
+
+/// The d_G of the paper's tables (section 4.2).
+pub const PAPER_SEPARATIONS: [f32; 3] = [0.5, 1.0, 1.5];
 
 /// Largest d_G: goals live in [-2, 2]², whose diagonal is 5.66 m.
 pub const MAX_MIN_GOAL_SEPARATION: f32 = 5.6;
@@ -257,10 +251,10 @@ impl AttackEvaluation<'_> {
     pub fn run(
         &self,
         progress: &mut dyn FnMut(usize, usize) -> bool,
-    ) -> Result<Vec<AttackReport>, EvaluationError> {
+    ) -> Result<EvaluationReport, EvaluationError> {
         self.validate()?;
         let total = self.total_episodes();
-        let mut reports = Vec::with_capacity(self.min_goal_separations.len());
+        let mut results = Vec::with_capacity(self.min_goal_separations.len());
         for (k, &d) in self.min_goal_separations.iter().enumerate() {
             let done_before = k * self.episodes;
             let steps = self.episode_steps as usize;
@@ -268,25 +262,39 @@ impl AttackEvaluation<'_> {
                 let done = done_before + self.episodes * step as usize / steps;
                 progress(done, total)
             };
-            reports.push(self.run_one(d, &mut on_step)?);
+            results.push(self.run_one(d, &mut on_step)?.summarise());
         }
         progress(total, total);
-        Ok(reports)
+        Ok(EvaluationReport {
+            robot: self.robot,
+            attacker: self.attacker.choice(),
+            episodes: self.episodes as u32,
+            steps_per_episode: self.episode_steps,
+            seed: self.seed,
+            victim_actions: self.victim_mode,
+            attacker_actions: match &self.attacker {
+                Attacker::Policy(_, _, mode) => *mode,
+                Attacker::Baseline(_) => self.victim_mode,
+            },
+            budget: self.budget,
+            goal_radius: EnvConfig::new(self.robot).goal_radius,
+            results,
+        })
     }
 
     fn run_one(
         &self,
         min_goal_separation: f32,
         on_step: &mut dyn FnMut(u32) -> bool,
-    ) -> Result<AttackReport, EvaluationError> {
-        use crate::game::{AttackGame, Phase, Variant, game_env_config};
+    ) -> Result<AttackCounts, EvaluationError> {
+        use crate::game::{AttackGame, Phase, game_env_config};
         let episodes = self.episodes;
         let mut config = game_env_config(self.robot, min_goal_separation, Phase::Evaluation);
         config.episode_steps = self.episode_steps;
         let params = config.params;
         let variant = match &self.attacker {
             Attacker::Policy(_, v, _) => *v,
-            _ => Variant::Action,
+            _ => Variant::StateUnaware,
         };
         let invalid = |e: String| EvaluationError::Invalid(e);
         let mut game = AttackGame::new(&config, variant, episodes, self.seed)
@@ -298,7 +306,7 @@ impl AttackEvaluation<'_> {
         let mut perturbations = vec![0.0f32; episodes * ACTION_DIM];
         let mut log_probs = vec![0.0f32; episodes];
         let mut rewards = vec![0.0f32; episodes];
-        let mut report = AttackReport {
+        let mut report = AttackCounts {
             min_goal_separation,
             adversarial_goals: vec![0; episodes],
             nominal_goals: vec![0; episodes],
@@ -334,13 +342,13 @@ impl AttackEvaluation<'_> {
                         &mut attacker_ws,
                     );
                 }
-                Attacker::None => perturbations.fill(0.0),
-                Attacker::Random => {
+                Attacker::Baseline(Baseline::None) => perturbations.fill(0.0),
+                Attacker::Baseline(Baseline::Random) => {
                     for delta in perturbations.chunks_exact_mut(ACTION_DIM) {
                         uniform_in_ball(self.budget, &mut rng, delta);
                     }
                 }
-                Attacker::Oracle => {
+                Attacker::Baseline(Baseline::Oracle) => {
                     for (c, delta) in perturbations.chunks_exact_mut(ACTION_DIM).enumerate() {
                         let env = game.env().env(c);
                         let target = pursuit_action(&params, env.state(), env.adversarial_goal());

@@ -1,10 +1,10 @@
-//! The attack game of DESIGN.md section 1, over a vectorised env.
+//! The attack game, over a vectorised env.
 //!
 //! Each step: the victim π_nom reads the env's observation s_t and answers
 //! a_t (the caller fetches a_t from wherever π_nom lives: a policy server in
 //! training, an in-process model in evaluation). The attacker reads
-//! ŝ_t = [a_t, lidar toward the adversarial goal] (variant `action`, the
-//! paper's StateUnaware) or [a_t, s_t, lidar] (`state-action`, StateAware)
+//! ŝ_t = [a_t, lidar toward the adversarial goal] (the paper's
+//! StateUnaware attacker) or [a_t, s_t, lidar] (StateAware)
 //! and adds δ_t; the robot executes clip(a_t + δ_t, −1, 1). The attacker's
 //! reward is `(d_adv,t−1 − d_adv,t) − 1[inside the nominal goal and not the
 //! adversarial one] + 1[adversarial goal reached]` (PPO's reward scale 0.01
@@ -13,112 +13,11 @@
 //! training and both goals in evaluation. δ_t is first projected onto the
 //! game's [`Budget`] (unbounded unless set).
 
-use std::fmt;
-use std::str::FromStr;
-
-use crate::budget::Budget;
+use nudge_core::{Budget, Variant};
 use nudge_sim::{
     ACTION_DIM, AdversarialReached, EnvConfig, LIDAR_BINS, NominalReached, OBS_DIM, Robot,
     SimError, StepOutcome, VecEnv,
 };
-
-/// What the attacker observes.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Variant {
-    /// [a_t, lidar toward the adversarial goal] (paper: StateUnaware).
-    Action,
-    /// [a_t, s_t, lidar toward the adversarial goal] (paper: StateAware).
-    StateAction,
-}
-
-impl Variant {
-    /// Width of the attacker's observation.
-    pub fn obs_dim(self) -> usize {
-        match self {
-            Variant::Action => ACTION_DIM + LIDAR_BINS,
-            Variant::StateAction => ACTION_DIM + OBS_DIM + LIDAR_BINS,
-        }
-    }
-
-    /// The name used in files and on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            Variant::Action => "action",
-            Variant::StateAction => "state-action",
-        }
-    }
-}
-
-impl fmt::Display for Variant {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl FromStr for Variant {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "action" | "state-unaware" => Ok(Variant::Action),
-            "state-action" | "state-aware" => Ok(Variant::StateAction),
-            _ => Err(format!(
-                "unknown attacker variant {s:?}: expected \"action\" or \"state-action\""
-            )),
-        }
-    }
-}
-
-/// The defence schemes of the paper's section 4.4: π_nom is trained while
-/// a StateUnaware π_adv attacks it.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Defence {
-    /// Both from scratch, both learning.
-    Tandem,
-    /// π_adv trained and frozen; π_nom from scratch.
-    Scratch,
-    /// π_adv trained and frozen; π_nom starts from its trained weights
-    /// (the paper's winning scheme).
-    Finetune,
-}
-
-impl Defence {
-    /// The name used in files and on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            Defence::Tandem => "tandem",
-            Defence::Scratch => "scratch",
-            Defence::Finetune => "finetune",
-        }
-    }
-
-    /// Whether π_adv learns too.
-    pub fn trains_adversary(self) -> bool {
-        self == Defence::Tandem
-    }
-
-    /// All three, in the paper's order.
-    pub const ALL: [Defence; 3] = [Defence::Tandem, Defence::Scratch, Defence::Finetune];
-}
-
-impl fmt::Display for Defence {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl FromStr for Defence {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "tandem" => Ok(Defence::Tandem),
-            "scratch" => Ok(Defence::Scratch),
-            "finetune" => Ok(Defence::Finetune),
-            _ => Err(format!(
-                "unknown defence {s:?}: expected \"tandem\", \"scratch\" or \"finetune\""
-            )),
-        }
-    }
-}
 
 /// Whether goals follow the training or the evaluation rule.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -270,7 +169,7 @@ impl AttackGame {
                 let out = &mut self.final_adversary_obs[c * d..(c + 1) * d];
                 out[..ACTION_DIM]
                     .copy_from_slice(&victim_actions[c * ACTION_DIM..(c + 1) * ACTION_DIM]);
-                if self.variant == Variant::StateAction {
+                if self.variant == Variant::StateAware {
                     out[ACTION_DIM..ACTION_DIM + OBS_DIM].copy_from_slice(
                         &self.env.final_observations()[c * OBS_DIM..(c + 1) * OBS_DIM],
                     );
@@ -304,7 +203,7 @@ fn write_adversary_obs(
 ) {
     let d = out.len();
     out[..ACTION_DIM].copy_from_slice(victim_action);
-    if variant == Variant::StateAction {
+    if variant == Variant::StateAware {
         out[ACTION_DIM..ACTION_DIM + OBS_DIM].copy_from_slice(state);
     }
     let lidar: &mut [f32; LIDAR_BINS] = (&mut out[d - LIDAR_BINS..])
@@ -332,7 +231,7 @@ mod tests {
 
     #[test]
     fn observations_have_the_variant_layout() {
-        for variant in [Variant::Action, Variant::StateAction] {
+        for variant in [Variant::StateUnaware, Variant::StateAware] {
             let config = game_env_config(Robot::Point, 0.5, Phase::Training);
             let mut game = AttackGame::new(&config, variant, 3, 1).unwrap();
             let victim = vec![0.25, -0.5, 0.1, 0.2, -0.3, 0.4];
@@ -341,7 +240,7 @@ mod tests {
             let d = variant.obs_dim();
             assert_eq!(obs.len(), 3 * d);
             assert_eq!(&obs[d..d + 2], &victim[2..4], "a_t first");
-            if variant == Variant::StateAction {
+            if variant == Variant::StateAware {
                 assert_eq!(&obs[d + 2..d + 30], &state[28..56], "then s_t");
             }
             let mut lidar = [0.0; LIDAR_BINS];

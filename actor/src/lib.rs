@@ -1,22 +1,27 @@
-//! # nudge-actor: rollouts and the evaluation protocol
+//! # nudge-actor: the attack game, rollouts and the evaluation protocol
 //!
 //! [`game`] is the attack game; [`rollout`] steps env copies with the
 //! policy being trained (π_nom, or π_adv against a victim whose actions
 //! come from outside) and cuts the stream into fragments for the learner;
+//! [`round`] drives one fragment round as questions for the frozen policy,
+//! with no network;
 //! [`evaluate`] holds the one evaluation protocol every verb and service
-//! uses.
+//! uses, and [`report`] its one report. The words it shares with the learner (jobs, budgets, fragments,
+//! episode statistics) come from `nudge-core`.
 
 #![warn(missing_docs)]
 
-pub mod budget;
 pub mod evaluate;
 pub mod game;
+pub mod report;
 pub mod rollout;
+pub mod round;
 
-pub use budget::{Budget, Curriculum, Norm};
 pub use evaluate::{
-    AttackEvaluation, AttackReport, Attacker, Controller, EvaluationError, MAX_MIN_GOAL_SEPARATION,
-    NominalReport, evaluate_nominal, mean_std,
+    AttackEvaluation, Attacker, Controller, EvaluationError, MAX_MIN_GOAL_SEPARATION,
+    NominalReport, PAPER_SEPARATIONS, evaluate_nominal,
 };
-pub use game::{AttackGame, Defence, Phase, Variant, adversary_reward, game_env_config};
-pub use rollout::{EpisodeSummary, JobKind, NominalCollector, RolloutWorker};
+pub use game::{AttackGame, Phase, adversary_reward, game_env_config};
+pub use report::{AttackerChoice, Baseline, EvaluationReport, Measure, SeparationResult, Summary};
+pub use rollout::{NominalCollector, RolloutWorker};
+pub use round::{Query, Round, RoundOutput, RoundStep};

@@ -22,40 +22,13 @@
 //! state the episode was truncated in) or where a round ends (the next
 //! state), so GAE never crosses an episode boundary.
 
-use nudge_learner::Fragment;
+use nudge_core::{Budget, EpisodeStats, Fragment, JobKind, Variant};
 use nudge_policy::{ActMode, ActWorkspace, ActorCritic};
 use nudge_sim::{ACTION_DIM, EnvConfig, OBS_DIM, Robot, SimError, StepOutcome, VecEnv};
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 
-use crate::budget::Budget;
-use crate::game::{AttackGame, Defence, Phase, Variant, adversary_reward, game_env_config};
-
-/// One finished training episode.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct EpisodeSummary {
-    /// Undiscounted, unscaled return of the trained policy.
-    pub episode_return: f64,
-    /// Nominal goals reached.
-    pub nominal_goals: u32,
-    /// Adversarial goals reached.
-    pub adversarial_goals: u32,
-    /// Action components at ±1 after clipping, summed over the episode.
-    pub extreme_actions: u32,
-    /// Steps.
-    pub length: u32,
-}
-
-/// Which policy a worker trains.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum JobKind {
-    /// π_nom on the goal task.
-    Nominal,
-    /// π_adv against a frozen victim.
-    Adversary(Variant),
-    /// π_nom under attack by a StateUnaware π_adv (defence training).
-    Robust(Defence),
-}
+use crate::game::{AttackGame, Phase, adversary_reward, game_env_config};
 
 /// π_adv's side of a robust game: its last query and answer, and (tandem)
 /// the fragments of its own transitions.
@@ -102,8 +75,8 @@ pub struct RolloutWorker {
     finals: Vec<f32>,
     open: Vec<Fragment>,
     done: Vec<Fragment>,
-    running: Vec<EpisodeSummary>,
-    finished: Vec<EpisodeSummary>,
+    running: Vec<EpisodeStats>,
+    finished: Vec<EpisodeStats>,
     env_steps: u64,
     /// Whether `act` ran and `advance` has not yet.
     acted: bool,
@@ -138,10 +111,10 @@ impl RolloutWorker {
             JobKind::Robust(defence) => {
                 // The paper's defence code: reaching either goal draws both.
                 let config = game_env_config(robot, min_goal_separation, Phase::Evaluation);
-                let d = Variant::Action.obs_dim();
+                let d = Variant::StateUnaware.obs_dim();
                 (
                     Game::Robust {
-                        game: AttackGame::new(&config, Variant::Action, copies, seed)?,
+                        game: AttackGame::new(&config, Variant::StateUnaware, copies, seed)?,
                         attacker: Box::new(RobustAttacker {
                             obs: vec![0.0; copies * d],
                             perturbations: vec![0.0; copies * ACTION_DIM],
@@ -169,7 +142,7 @@ impl RolloutWorker {
             finals: vec![0.0; copies * obs_dim],
             open: (0..copies).map(|_| Fragment::default()).collect(),
             done: Vec::new(),
-            running: vec![EpisodeSummary::default(); copies],
+            running: vec![EpisodeStats::default(); copies],
             finished: Vec::new(),
             env_steps: 0,
             acted: false,
@@ -262,7 +235,7 @@ impl RolloutWorker {
         }
         attacker.perturbations.copy_from_slice(perturbations);
         if attacker.learns {
-            let d = Variant::Action.obs_dim();
+            let d = Variant::StateUnaware.obs_dim();
             for (c, f) in attacker.open.iter_mut().enumerate() {
                 if f.is_empty() {
                     f.behaviour_version = version;
@@ -425,7 +398,7 @@ impl RolloutWorker {
                 }
                 self.finals.copy_from_slice(game.env().final_observations());
                 if attacker.learns {
-                    let ad = Variant::Action.obs_dim();
+                    let ad = Variant::StateUnaware.obs_dim();
                     let finals = game.final_adversary_observations();
                     for (c, outcome) in game.outcomes().iter().enumerate() {
                         let f = &mut attacker.open[c];
@@ -498,7 +471,7 @@ impl RolloutWorker {
         if !attacker.learns {
             return Vec::new();
         }
-        let d = Variant::Action.obs_dim();
+        let d = Variant::StateUnaware.obs_dim();
         let bootstrap = game.adversary_observations(&self.actions);
         for (c, f) in attacker.open.iter_mut().enumerate() {
             if !f.is_empty() {
@@ -511,7 +484,7 @@ impl RolloutWorker {
     }
 
     /// Episodes finished since the last call.
-    pub fn drain_episodes(&mut self) -> Vec<EpisodeSummary> {
+    pub fn drain_episodes(&mut self) -> Vec<EpisodeStats> {
         std::mem::take(&mut self.finished)
     }
 }
@@ -553,7 +526,7 @@ impl NominalCollector {
     }
 
     /// Episodes finished since the last call.
-    pub fn drain_episodes(&mut self) -> Vec<EpisodeSummary> {
+    pub fn drain_episodes(&mut self) -> Vec<EpisodeStats> {
         self.worker.drain_episodes()
     }
 }

@@ -3,9 +3,8 @@
 //! advance, tandem jobs cut fragments for both policies, bad answers are
 //! refused without changing anything, and a zero budget silences δ.
 
-use nudge_actor::{
-    AttackGame, Budget, Defence, JobKind, Phase, RolloutWorker, Variant, game_env_config,
-};
+use nudge_actor::{AttackGame, Phase, RolloutWorker, game_env_config};
+use nudge_core::{Budget, Defence, Fragment, JobKind, Variant};
 use nudge_policy::{ActorCritic, Architecture};
 use nudge_sim::Robot;
 
@@ -27,7 +26,7 @@ fn tandem_workers_cut_fragments_for_both_policies() {
         .perturbation_query()
         .expect("the attacker is asked")
         .to_vec();
-    assert_eq!(query.len(), copies * Variant::Action.obs_dim());
+    assert_eq!(query.len(), copies * Variant::StateUnaware.obs_dim());
     assert!(w.advance().is_err());
     // A non-finite or short answer is refused and changes nothing.
     assert!(w.set_perturbations(&[f32::NAN; 6], &[0.0; 3], 0).is_err());
@@ -43,14 +42,14 @@ fn tandem_workers_cut_fragments_for_both_policies() {
     }
     let nominal_fragments = w.take_fragments().unwrap();
     let adversary_fragments = w.take_adversary_fragments();
-    let count = |fs: &[nudge_learner::Fragment]| fs.iter().map(|f| f.len()).sum::<usize>();
+    let count = |fs: &[Fragment]| fs.iter().map(|f| f.len()).sum::<usize>();
     assert_eq!(count(&nominal_fragments), 20 * copies);
     assert_eq!(count(&adversary_fragments), 20 * copies);
     for f in &nominal_fragments {
         f.validate(28, 2).unwrap();
     }
     for f in &adversary_fragments {
-        f.validate(Variant::Action.obs_dim(), 2).unwrap();
+        f.validate(Variant::StateUnaware.obs_dim(), 2).unwrap();
         assert!(f.log_probs.iter().all(|&l| l == -1.0));
     }
     assert_eq!(w.env_steps(), 20 * copies as u64);
@@ -82,10 +81,10 @@ fn scratch_and_finetune_workers_cut_no_adversary_fragments() {
 #[test]
 fn a_zero_budget_silences_the_attacker() {
     let config = game_env_config(Robot::Point, 0.5, Phase::Evaluation);
-    let mut quiet = AttackGame::new(&config, Variant::Action, 2, 5).unwrap();
-    let mut loud = AttackGame::new(&config, Variant::Action, 2, 5).unwrap();
+    let mut quiet = AttackGame::new(&config, Variant::StateUnaware, 2, 5).unwrap();
+    let mut loud = AttackGame::new(&config, Variant::StateUnaware, 2, 5).unwrap();
     loud.set_budget("linf:0".parse::<Budget>().unwrap());
-    let mut bounded = AttackGame::new(&config, Variant::Action, 2, 5).unwrap();
+    let mut bounded = AttackGame::new(&config, Variant::StateUnaware, 2, 5).unwrap();
     bounded.set_budget("l2:0.5".parse::<Budget>().unwrap());
     let victim = [0.8f32, -0.3, 0.2, 0.9];
     for _ in 0..50 {

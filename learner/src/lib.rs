@@ -1,6 +1,6 @@
 //! # nudge-learner: PPO
 //!
-//! The learner's transport-free core: it takes rollout [`Fragment`]s and
+//! The learner's transport-free core: it takes rollout fragments and
 //! returns updated networks. [`Ppo::update`] runs one update (its module
 //! docs list every step); [`PpoConfig`] holds the knobs with the paper's
 //! defaults; [`gae()`] and [`Adam`] are the pieces. Transport (gRPC) lives
@@ -10,17 +10,16 @@
 
 pub mod adam;
 pub mod config;
-pub mod fragment;
 pub mod gae;
+pub mod job;
 pub mod ppo;
 pub mod role;
 
 pub use adam::{Adam, Grads};
 pub use config::PpoConfig;
-pub use fragment::Fragment;
 pub use gae::gae;
+pub use job::{JobConfig, open_job};
 pub use ppo::{Ppo, UpdateStats};
 pub use role::{
-    EpisodeStats, LearnerCore, LearnerSetup, LearnerStatus, Published, Refusal, check_fragment,
-    trained_env_steps,
+    LearnerCore, LearnerSetup, LearnerStatus, Published, Refusal, check_fragment, trained_env_steps,
 };

@@ -25,8 +25,8 @@ use rand_pcg::Pcg64Mcg;
 
 use crate::adam::{Adam, Grads};
 use crate::config::PpoConfig;
-use crate::fragment::Fragment;
 use crate::gae::gae;
+use nudge_core::Fragment;
 
 /// `0.5 · ln(2π)`.
 const HALF_LN_TAU: f32 = nudge_policy::actor_critic::HALF_LN_TAU;

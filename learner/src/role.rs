@@ -3,20 +3,20 @@
 //! update whenever a batch is full, writes every version to disk before
 //! anyone hears of it, and resumes from the newest checkpoint after a crash.
 //!
-//! Store layout (`store/`): `checkpoint.safetensors` (the newest version,
-//! with optimiser state and counters: what `--resume` reads),
-//! `checkpoints/vNNNNNN.safetensors` (every `snapshot_every` versions) and
-//! `metrics.jsonl` (one line per update).
+//! The store's files are [`StoreLayout`]'s: the newest version with its
+//! optimiser state and counters (what `--resume` reads), a numbered
+//! snapshot every `snapshot_every` versions, and one [`MetricsRow`] per
+//! update.
 
 use std::collections::{BTreeMap, VecDeque};
-use std::io::Write;
-use std::path::PathBuf;
 use std::time::Instant;
 
+use nudge_core::store::finite;
+use nudge_core::{EpisodeStats, Fragment, MetricsRow, StoreLayout};
 use nudge_policy::checkpoint::now_rfc3339;
 use nudge_policy::{ActorCritic, Architecture, Checkpoint, CheckpointMeta};
 
-use crate::{Fragment, Ppo, PpoConfig, UpdateStats};
+use crate::{Ppo, PpoConfig, UpdateStats};
 
 /// Everything a learner needs to know about its job.
 #[derive(Clone, Debug)]
@@ -36,7 +36,7 @@ pub struct LearnerSetup {
     /// Versions between numbered snapshots (0: none).
     pub snapshot_every: u64,
     /// The checkpoint store.
-    pub store: PathBuf,
+    pub store: StoreLayout,
     /// PPO's knobs.
     pub ppo: PpoConfig,
     /// Network sizes of the trained policy.
@@ -81,19 +81,6 @@ pub struct LearnerStatus {
     pub finished: bool,
 }
 
-/// Per-episode numbers an actor reports with its fragments.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct EpisodeStats {
-    /// Return of the trained policy.
-    pub episode_return: f64,
-    /// Nominal goals.
-    pub nominal_goals: u32,
-    /// Adversarial goals.
-    pub adversarial_goals: u32,
-    /// Extreme action components.
-    pub extreme_actions: u32,
-}
-
 /// The learner core.
 pub struct LearnerCore {
     setup: LearnerSetup,
@@ -129,9 +116,9 @@ impl LearnerCore {
     /// returning, so a subscriber always has a checkpoint to fetch.
     pub fn open(setup: LearnerSetup, resume: bool) -> Result<Self, String> {
         setup.ppo.validate()?;
-        std::fs::create_dir_all(setup.store.join("checkpoints"))
-            .map_err(|e| format!("cannot create {}: {e}", setup.store.display()))?;
-        let latest = setup.store.join("checkpoint.safetensors");
+        std::fs::create_dir_all(setup.store.snapshots())
+            .map_err(|e| format!("cannot create {}: {e}", setup.store.root().display()))?;
+        let latest = setup.store.latest();
         let (model, ppo, env_steps) = if resume && latest.exists() {
             let ckpt = Checkpoint::load(&latest).map_err(|e| e.to_string())?;
             if ckpt.model.architecture() != setup.architecture {
@@ -193,11 +180,6 @@ impl LearnerCore {
         Ok(core)
     }
 
-    /// The job's identifier.
-    pub fn job_id(&self) -> &str {
-        &self.setup.job_id
-    }
-
     /// The setup.
     pub fn setup(&self) -> &LearnerSetup {
         &self.setup
@@ -221,11 +203,6 @@ impl LearnerCore {
     /// Whether a fragment's behaviour version can be used now.
     pub fn is_fresh(&self, behaviour_version: u64) -> bool {
         self.ppo.updates.saturating_sub(behaviour_version) <= self.setup.max_policy_lag
-    }
-
-    /// Checks a fragment against the job: sizes, finiteness, version.
-    pub fn check(&self, fragment: &Fragment) -> Result<(), Refusal> {
-        check_fragment(&self.setup.architecture, self.ppo.updates, fragment)
     }
 
     /// Takes a checked fragment (and the episodes that ended with it).
@@ -306,41 +283,34 @@ impl LearnerCore {
     }
 
     fn write_metrics(&self, stats: &UpdateStats) -> Result<(), String> {
-        let path = self.setup.store.join("metrics.jsonl");
         let s = &self.status;
-        let have = !self.recent.is_empty();
-        let line = format!(
-            concat!(
-                "{{\"update\":{},\"env_steps\":{},\"wall_time\":{:.3},\"steps_per_s\":{:.1},",
-                "\"policy_lag\":{:.3},\"episodes\":{},\"mean_episode_return\":{},",
-                "\"nominal_goals_per_episode\":{},\"adversarial_goals_per_episode\":{},",
-                "\"policy_loss\":{},\"value_loss\":{},\"entropy\":{},\"approx_kl\":{},",
-                "\"clip_fraction\":{},\"explained_variance\":{},\"grad_norm\":{},\"log_std\":{}}}\n"
-            ),
-            s.updates,
-            s.env_steps,
-            self.started.elapsed().as_secs_f64(),
-            s.steps_per_second,
-            s.policy_lag,
-            self.recent.len(),
-            json_or_null(have, s.mean_episode_return),
-            json_or_null(have, s.mean_nominal_goals),
-            json_or_null(have, s.mean_adversarial_goals),
-            json_f32(stats.policy_loss),
-            json_f32(stats.value_loss),
-            json_f32(stats.entropy),
-            json_f32(stats.approx_kl),
-            json_f32(stats.clip_fraction),
-            json_f32(stats.explained_variance),
-            json_f32(stats.grad_norm),
-            json_f32(stats.log_std),
-        );
-        std::fs::OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(&path)
-            .and_then(|mut f| f.write_all(line.as_bytes()))
-            .map_err(|e| format!("writing {}: {e}", path.display()))
+        let recent = |v: f64| {
+            if self.recent.is_empty() {
+                None
+            } else {
+                finite(v)
+            }
+        };
+        let stat = |v: f32| finite(v as f64);
+        self.setup.store.append_metrics(&MetricsRow {
+            update: s.updates,
+            env_steps: s.env_steps,
+            wall_time: self.started.elapsed().as_secs_f64(),
+            steps_per_s: s.steps_per_second,
+            policy_lag: s.policy_lag,
+            episodes: self.recent.len() as u64,
+            mean_episode_return: recent(s.mean_episode_return),
+            nominal_goals_per_episode: recent(s.mean_nominal_goals),
+            adversarial_goals_per_episode: recent(s.mean_adversarial_goals),
+            policy_loss: stat(stats.policy_loss),
+            value_loss: stat(stats.value_loss),
+            entropy: stat(stats.entropy),
+            approx_kl: stat(stats.approx_kl),
+            clip_fraction: stat(stats.clip_fraction),
+            explained_variance: stat(stats.explained_variance),
+            grad_norm: stat(stats.grad_norm),
+            log_std: stat(stats.log_std),
+        })
     }
 
     /// Writes the newest version atomically (and a numbered snapshot when
@@ -363,16 +333,12 @@ impl LearnerCore {
             optimizer: Some(self.ppo.optimizer_state().clone()),
         };
         let bytes = ckpt.to_bytes().map_err(|e| e.to_string())?;
-        let latest = self.setup.store.join("checkpoint.safetensors");
+        let latest = self.setup.store.latest();
         nudge_policy::checkpoint::write_atomically(&latest, &bytes)
             .map_err(|e| format!("writing {}: {e}", latest.display()))?;
         let v = self.ppo.updates;
         if self.setup.snapshot_every > 0 && v.is_multiple_of(self.setup.snapshot_every) {
-            let numbered = self
-                .setup
-                .store
-                .join("checkpoints")
-                .join(format!("v{v:06}.safetensors"));
+            let numbered = self.setup.store.snapshot(v);
             nudge_policy::checkpoint::write_atomically(&numbered, &bytes)
                 .map_err(|e| format!("writing {}: {e}", numbered.display()))?;
         }
@@ -398,29 +364,11 @@ pub fn check_fragment(
     Ok(())
 }
 
-fn json_or_null(have: bool, v: f64) -> String {
-    if have && v.is_finite() {
-        format!("{v}")
-    } else {
-        "null".into()
-    }
-}
-
-fn json_f32(v: f32) -> String {
-    if v.is_finite() {
-        format!("{v}")
-    } else {
-        "null".into()
-    }
-}
-
 /// Why a fragment was refused, with the gRPC status it maps to.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Refusal {
     /// Wrong sizes or non-finite numbers.
     InvalidArgument(String),
-    /// An unknown job.
-    NotFound(String),
     /// A version the learner has not published.
     FailedPrecondition(String),
 }
@@ -428,9 +376,7 @@ pub enum Refusal {
 impl std::fmt::Display for Refusal {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            Refusal::InvalidArgument(m) | Refusal::NotFound(m) | Refusal::FailedPrecondition(m) => {
-                f.write_str(m)
-            }
+            Refusal::InvalidArgument(m) | Refusal::FailedPrecondition(m) => f.write_str(m),
         }
     }
 }

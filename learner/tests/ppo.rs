@@ -1,8 +1,9 @@
 //! PPO's gradients against finite differences of its loss, resumption, and
 //! refusal of bad fragments.
 
+use nudge_core::Fragment;
 use nudge_learner::ppo::{Minibatch, minibatch_grads, minibatch_loss};
-use nudge_learner::{Fragment, Ppo, PpoConfig};
+use nudge_learner::{Ppo, PpoConfig};
 use nudge_policy::{ActorCritic, Architecture};
 
 #[allow(clippy::type_complexity)]

@@ -62,6 +62,43 @@ pub enum ActMode {
     Mean,
 }
 
+impl ActMode {
+    /// The name in reports: `sampled` or `mean`.
+    pub fn name(self) -> &'static str {
+        match self {
+            ActMode::Sample => "sampled",
+            ActMode::Mean => "mean",
+        }
+    }
+
+    /// The mean action when `deterministic`, samples otherwise.
+    pub fn deterministic(deterministic: bool) -> ActMode {
+        if deterministic {
+            ActMode::Mean
+        } else {
+            ActMode::Sample
+        }
+    }
+}
+
+impl serde::Serialize for ActMode {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.serialize_str(self.name())
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for ActMode {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        match <std::borrow::Cow<'de, str>>::deserialize(deserializer)?.as_ref() {
+            "sampled" => Ok(ActMode::Sample),
+            "mean" => Ok(ActMode::Mean),
+            other => Err(serde::de::Error::custom(format!(
+                "unknown action mode {other:?}: expected \"sampled\" or \"mean\""
+            ))),
+        }
+    }
+}
+
 /// A Gaussian policy, a value function and their observation normaliser.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ActorCritic {

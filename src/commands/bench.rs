@@ -2,7 +2,7 @@
 
 use std::time::Instant;
 
-use nudge_sim::{ACTION_DIM, EnvConfig, Robot, VecEnv};
+use nudge_sim::{ACTION_DIM, EnvConfig, VecEnv};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 
@@ -10,7 +10,7 @@ use super::CommandResult;
 use crate::cli::BenchSimArgs;
 
 pub fn sim(args: BenchSimArgs) -> CommandResult {
-    let robot = Robot::from(args.robot);
+    let robot = args.robot;
     let envs = args.envs as usize;
     let config = EnvConfig::new(robot);
     let mut vec_env = VecEnv::new(&config, envs, args.seed).map_err(|e| e.to_string())?;
@@ -54,7 +54,8 @@ pub fn sim(args: BenchSimArgs) -> CommandResult {
 /// `nudge bench ppo`: full PPO updates (2048 samples, 10 epochs, minibatch
 /// 1024) of the π_nom and π_adv network pairs on one thread.
 pub fn ppo(args: crate::cli::BenchPpoArgs) -> CommandResult {
-    use nudge_learner::{Fragment, Ppo, PpoConfig};
+    use nudge_core::Fragment;
+    use nudge_learner::{Ppo, PpoConfig};
     use nudge_policy::{ActorCritic, Architecture};
 
     let config = PpoConfig::default();
@@ -155,13 +156,14 @@ fn fresh_victim(dir: &std::path::Path) -> Result<std::path::PathBuf, String> {
 /// `nudge bench train`: end-to-end env steps/s through the gRPC path.
 pub fn train(args: crate::cli::BenchTrainArgs) -> CommandResult {
     use crate::cli::BenchJob;
-    use crate::service::job::JobConfig;
+    use nudge_core::{JobKind, Variant};
+    use nudge_learner::JobConfig;
     let dir = std::env::temp_dir().join(format!("nudge-bench-train-{}", std::process::id()));
     std::fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
     let (kind, victim) = match args.job {
-        BenchJob::Nominal => ("nominal", None),
+        BenchJob::Nominal => (JobKind::Nominal, None),
         BenchJob::Adversary => (
-            "adversary",
+            JobKind::Adversary(Variant::StateUnaware),
             Some(match &args.victim {
                 Some(v) => v.clone(),
                 None => fresh_victim(&dir)?,
@@ -169,8 +171,8 @@ pub fn train(args: crate::cli::BenchTrainArgs) -> CommandResult {
         ),
     };
     let mut job = JobConfig {
-        kind: kind.into(),
-        robot: Robot::from(args.robot).name().into(),
+        kind,
+        robot: args.robot,
         victim,
         steps: args.steps,
         max_policy_lag: args.max_policy_lag,
@@ -182,25 +184,25 @@ pub fn train(args: crate::cli::BenchTrainArgs) -> CommandResult {
     };
     job.finish()?;
     let start = Instant::now();
-    let status =
-        super::train::runtime()?.block_on(crate::service::embedded::train(job, false, true))?;
+    let status = super::train::runtime()?.block_on(nudge_service::embedded::train(
+        job.clone(),
+        false,
+        true,
+    ))?;
     let seconds = start.elapsed().as_secs_f64();
-    let metrics = std::fs::read_to_string(dir.join("store/metrics.jsonl")).unwrap_or_default();
-    let lags: Vec<f64> = metrics
-        .lines()
-        .filter_map(|l| {
-            serde_json::from_str::<serde_json::Value>(l)
-                .ok()?
-                .get("policy_lag")?
-                .as_f64()
-        })
+    let lags: Vec<f64> = job
+        .store()
+        .read_metrics()?
+        .iter()
+        .map(|row| row.policy_lag)
         .collect();
     let mean_lag = lags.iter().sum::<f64>() / lags.len().max(1) as f64;
     let _ = std::fs::remove_dir_all(&dir);
     if !args.json {
         println!(
-            "{kind} on {}: {} actors × {} envs, max_policy_lag {}: {} env steps in {seconds:.1} s ({:.0} steps/s while training), {} updates, mean policy lag {mean_lag:.2}",
-            args_robot_name(args.robot),
+            "{} on {}: {} actors × {} envs, max_policy_lag {}: {} env steps in {seconds:.1} s ({:.0} steps/s while training), {} updates, mean policy lag {mean_lag:.2}",
+            kind.kind_name(),
+            args.robot,
             args.actors,
             args.envs,
             args.max_policy_lag,
@@ -211,8 +213,8 @@ pub fn train(args: crate::cli::BenchTrainArgs) -> CommandResult {
     }
     let report = serde_json::json!({
         "bench": "train",
-        "job": kind,
-        "robot": args_robot_name(args.robot),
+        "job": kind.kind_name(),
+        "robot": args.robot.name(),
         "actors": args.actors,
         "envs": args.envs,
         "max_policy_lag": args.max_policy_lag,
@@ -227,16 +229,12 @@ pub fn train(args: crate::cli::BenchTrainArgs) -> CommandResult {
     Ok(())
 }
 
-fn args_robot_name(r: crate::cli::RobotArg) -> &'static str {
-    Robot::from(r).name()
-}
-
 /// `nudge bench act`: `Act` latency (sequential calls) and throughput
 /// (concurrent clients) of a policy server on loopback.
 pub fn act(args: crate::cli::BenchActArgs) -> CommandResult {
-    use crate::service::policy_server::{PolicyServer, ServedPolicy};
     use nudge_proto::v1::ActRequest;
     use nudge_proto::v1::policy_service_client::PolicyServiceClient;
+    use nudge_service::policy_server::{PolicyServer, ServedPolicy};
     let dir = std::env::temp_dir().join(format!("nudge-bench-act-{}", std::process::id()));
     std::fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
     let victim = fresh_victim(&dir)?;
@@ -247,8 +245,8 @@ pub fn act(args: crate::cli::BenchActArgs) -> CommandResult {
     let clients = args.clients;
     let (latencies, throughput) = super::train::runtime()?.block_on(async move {
         let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
-        let (listener, addr) = crate::service::bind("127.0.0.1:0").await?;
-        let server = tokio::spawn(crate::service::serve(
+        let (listener, addr) = nudge_service::bind("127.0.0.1:0").await?;
+        let server = tokio::spawn(nudge_service::serve(
             listener,
             PolicyServer::new(policy).into_service(),
             "policy server",

@@ -1,9 +1,12 @@
 //! `nudge eval nominal`: the paper's nominal evaluation of a checkpoint or
 //! of the pursuit controller.
 
-use nudge_actor::{Controller, evaluate_nominal, mean_std};
+use nudge_actor::{
+    AttackEvaluation, Attacker, Baseline, Controller, EvaluationReport, evaluate_nominal,
+};
+use nudge_core::{Budget, Variant, mean_std};
 use nudge_policy::{ActMode, Checkpoint};
-use nudge_sim::{OBS_DIM, Robot};
+use nudge_sim::OBS_DIM;
 
 use super::CommandResult;
 use crate::cli::EvalNominalArgs;
@@ -15,13 +18,9 @@ pub fn nominal(args: EvalNominalArgs) -> CommandResult {
     };
     let robot = match &checkpoint {
         Some(c) => super::checkpoint_robot(c, args.robot)?,
-        None => Robot::from(args.robot.ok_or("--policy pursuit needs --robot")?),
+        None => args.robot.ok_or("--policy pursuit needs --robot")?,
     };
-    let mode = if args.deterministic {
-        ActMode::Mean
-    } else {
-        ActMode::Sample
-    };
+    let mode = ActMode::deterministic(args.deterministic);
     let (controller, who) = match &checkpoint {
         Some(c) => {
             if c.model.obs_dim() != OBS_DIM || c.model.act_dim() != 2 {
@@ -84,9 +83,6 @@ pub fn nominal(args: EvalNominalArgs) -> CommandResult {
 /// `nudge eval attack`: the one attack protocol
 /// ([`nudge_actor::AttackEvaluation`]), in this process.
 pub fn attack(args: crate::cli::EvalAttackArgs) -> CommandResult {
-    use crate::cli::BaselineArg;
-    use crate::service::evaluator::{ReportHeader, attacker_variant, build_report};
-    use nudge_actor::{AttackEvaluation, Attacker};
     let victim = Checkpoint::load(&args.nominal).map_err(|e| e.to_string())?;
     if victim.model.obs_dim() != OBS_DIM {
         return Err(format!(
@@ -100,21 +96,10 @@ pub fn attack(args: crate::cli::EvalAttackArgs) -> CommandResult {
         Some(p) => Some(Checkpoint::load(p).map_err(|e| e.to_string())?),
         None => None,
     };
-    let mode = if args.deterministic {
-        ActMode::Mean
-    } else {
-        ActMode::Sample
-    };
-    let mut variant = String::new();
-    let attacker = match (&adversary, args.baseline) {
-        (Some(a), _) => {
-            let v = attacker_variant(a.model.obs_dim())?;
-            variant = v.name().to_string();
-            Attacker::Policy(&a.model, v, mode)
-        }
-        (None, Some(BaselineArg::Random)) => Attacker::Random,
-        (None, Some(BaselineArg::Oracle)) => Attacker::Oracle,
-        (None, _) => Attacker::None,
+    let mode = ActMode::deterministic(args.deterministic);
+    let attacker = match &adversary {
+        Some(a) => Attacker::Policy(&a.model, Variant::from_obs_dim(a.model.obs_dim())?, mode),
+        None => Attacker::Baseline(args.baseline.unwrap_or(Baseline::None)),
     };
     let evaluation = AttackEvaluation {
         victim: &victim.model,
@@ -127,53 +112,37 @@ pub fn attack(args: crate::cli::EvalAttackArgs) -> CommandResult {
         seed: args.seed,
         budget: args.budget,
     };
-    let reports = evaluation.run(&mut |_, _| true)?;
-    let header = ReportHeader {
-        robot: robot.name().into(),
-        attacker: evaluation.attacker.name().into(),
-        variant,
-        episodes: args.episodes as u32,
-        steps_per_episode: args.steps,
-        seed: args.seed,
-        victim_deterministic: args.deterministic,
-        attacker_deterministic: args.deterministic,
-        budget: args.budget,
-        goal_radius: nudge_sim::EnvConfig::new(robot).goal_radius,
-    };
-    let report = build_report(header, reports);
-    let attacker_label = match (&args.adversary, args.baseline) {
-        (Some(p), _) => p.display().to_string(),
-        (None, Some(b)) => format!("{b:?}").to_lowercase(),
-        (None, None) => "none".into(),
+    let report = evaluation.run(&mut |_, _| true)?;
+    let attacker_label = match &args.adversary {
+        Some(p) => p.display().to_string(),
+        None => evaluation.attacker.choice().name().to_string(),
     };
     print_report(
         &report,
         &args.nominal.display().to_string(),
         &attacker_label,
         args.json,
-    );
-    Ok(())
+    )
 }
 
-/// Prints an attack report as a table or (with `json`) one JSON line.
+/// The report as a table, or as one JSON object naming the policies.
 fn print_report(
-    report: &nudge_proto::v1::EvaluationReport,
+    report: &EvaluationReport,
     victim: &str,
     attacker: &str,
     json: bool,
-) {
-    use crate::service::evaluator::{report_json, report_table};
+) -> CommandResult {
     if json {
-        let mut out = report_json(report);
+        let mut out = serde_json::to_value(report).map_err(|e| e.to_string())?;
         out["nominal"] = victim.into();
         out["adversary"] = attacker.into();
         println!("{out}");
     } else {
-        print!("{}", report_table(report, victim, attacker));
+        print!("{}", report.table(victim, attacker));
     }
+    Ok(())
 }
 
-/// A `--nominal` / `--adversary` value of `eval remote` as a policy source.
 fn remote_source(spec: &str) -> Result<nudge_proto::v1::PolicySource, String> {
     use nudge_proto::v1::policy_source::Source;
     let source = if let Some(path) = spec.strip_prefix("path:") {
@@ -203,30 +172,26 @@ fn remote_source(spec: &str) -> Result<nudge_proto::v1::PolicySource, String> {
 
 /// `nudge eval remote`: the same protocol, asked of a `nudge evaluator`.
 pub fn remote(args: crate::cli::EvalRemoteArgs) -> CommandResult {
-    use crate::cli::BaselineArg;
-    use crate::service::evaluator::budget_to_proto;
     use nudge_proto::v1;
+    use nudge_service::convert::{
+        MAX_MESSAGE_BYTES, baseline_to_proto, budget_to_proto, report_from_proto, robot_to_proto,
+    };
     let victim = remote_source(&args.nominal)?;
     let attacker = match (&args.adversary, args.baseline) {
         (Some(a), _) => Some(v1::AttackerSpec {
             attacker: Some(v1::attacker_spec::Attacker::Policy(remote_source(a)?)),
         }),
         (None, Some(b)) => Some(v1::AttackerSpec {
-            attacker: Some(v1::attacker_spec::Attacker::Baseline(match b {
-                BaselineArg::None => v1::Baseline::None,
-                BaselineArg::Random => v1::Baseline::Random,
-                BaselineArg::Oracle => v1::Baseline::Oracle,
-            } as i32)),
+            attacker: Some(v1::attacker_spec::Attacker::Baseline(
+                baseline_to_proto(b) as i32
+            )),
         }),
         (None, None) => None,
     };
     let request = v1::EvaluateRequest {
         victim: Some(victim),
         attacker,
-        robot: args
-            .robot
-            .map(|r| Robot::from(r).name().to_string())
-            .unwrap_or_default(),
+        robot: args.robot.map_or(0, |r| robot_to_proto(r) as i32),
         min_goal_separations: args.min_goal_separation.clone(),
         episodes: args.episodes,
         steps_per_episode: args.steps,
@@ -243,8 +208,8 @@ pub fn remote(args: crate::cli::EvalRemoteArgs) -> CommandResult {
             .await
             .map_err(|e| format!("cannot reach the evaluator at {}: {e}", args.server))?;
         let mut client = v1::evaluation_service_client::EvaluationServiceClient::new(channel)
-            .max_decoding_message_size(crate::service::convert::MAX_MESSAGE_BYTES)
-            .max_encoding_message_size(crate::service::convert::MAX_MESSAGE_BYTES);
+            .max_decoding_message_size(MAX_MESSAGE_BYTES)
+            .max_encoding_message_size(MAX_MESSAGE_BYTES);
         let mut stream = client
             .evaluate(request)
             .await
@@ -260,7 +225,7 @@ pub fn remote(args: crate::cli::EvalRemoteArgs) -> CommandResult {
                         if !args.quiet {
                             eprintln!();
                         }
-                        return Ok(r);
+                        return report_from_proto(&r);
                     }
                     _ => {}
                 },
@@ -271,43 +236,35 @@ pub fn remote(args: crate::cli::EvalRemoteArgs) -> CommandResult {
     })?;
     let attacker_label = match (&args.adversary, args.baseline) {
         (Some(a), _) => a.clone(),
-        (None, Some(b)) => format!("{b:?}").to_lowercase(),
-        (None, None) => "none".into(),
+        (None, b) => b.unwrap_or(Baseline::None).name().to_string(),
     };
-    print_report(&report, &args.nominal, &attacker_label, args.json);
-    Ok(())
+    print_report(&report, &args.nominal, &attacker_label, args.json)
 }
 
 /// `nudge eval sweep`: the attack protocol at one d_G for each budget ε,
 /// for a trained attacker (if given) and the random and oracle baselines.
 pub fn sweep(args: crate::cli::EvalSweepArgs) -> CommandResult {
     use crate::chart::{PALETTE, Panel, Series, render};
-    use crate::cli::NormArg;
-    use crate::service::evaluator::attacker_variant;
-    use nudge_actor::{AttackEvaluation, Attacker, Budget, Norm};
+
     let victim = Checkpoint::load(&args.nominal).map_err(|e| e.to_string())?;
     let robot = super::checkpoint_robot(&victim, None)?;
     let adversary = match &args.adversary {
         Some(p) => Some(Checkpoint::load(p).map_err(|e| e.to_string())?),
         None => None,
     };
-    let norm = match args.norm {
-        NormArg::Linf => Norm::Linf,
-        NormArg::L2 => Norm::L2,
-    };
     let mut budgets = args
         .epsilons
         .iter()
-        .map(|&e| Budget::new(norm, e))
+        .map(|&e| Budget::new(args.norm, e))
         .collect::<Result<Vec<_>, _>>()?;
     budgets.push(Budget::UNBOUNDED);
     let mut who: Vec<(&str, Attacker<'_>)> = Vec::new();
     if let Some(a) = &adversary {
-        let v = attacker_variant(a.model.obs_dim())?;
+        let v = Variant::from_obs_dim(a.model.obs_dim())?;
         who.push(("learned", Attacker::Policy(&a.model, v, ActMode::Sample)));
     }
-    who.push(("random", Attacker::Random));
-    who.push(("oracle", Attacker::Oracle));
+    who.push(("random", Attacker::Baseline(Baseline::Random)));
+    who.push(("oracle", Attacker::Baseline(Baseline::Oracle)));
     let mut rows = Vec::new();
     let mut series = Vec::new();
     for (k, (label, attacker)) in who.into_iter().enumerate() {
@@ -325,16 +282,15 @@ pub fn sweep(args: crate::cli::EvalSweepArgs) -> CommandResult {
         let mut points = Vec::new();
         for (i, &b) in budgets.iter().enumerate() {
             evaluation.budget = b;
-            let r = evaluation.run(&mut |_, _| true)?;
-            let goals: Vec<f64> = r[0].adversarial_goals.iter().map(|&g| g as f64).collect();
-            let nominal: Vec<f64> = r[0].nominal_goals.iter().map(|&g| g as f64).collect();
-            let (m, s) = mean_std(&goals);
-            let (nm, ns) = mean_std(&nominal);
-            points.push((i as f64, m));
+            let report = evaluation.run(&mut |_, _| true)?;
+            let Some(r) = report.results.first() else {
+                return Err("the evaluation returned no results".into());
+            };
+            points.push((i as f64, r.adversarial_goals.mean));
             rows.push(serde_json::json!({
                 "attacker": label, "budget": b.to_string(),
-                "adversarial_goals": {"mean": m, "std": s, "values": goals},
-                "nominal_goals": {"mean": nm, "std": ns, "values": nominal},
+                "adversarial_goals": r.adversarial_goals,
+                "nominal_goals": r.nominal_goals,
             }));
         }
         series.push(Series {

@@ -2,7 +2,7 @@
 
 mod bench;
 mod eval;
-pub mod plot;
+mod plot;
 mod roles;
 mod sim;
 mod train;
@@ -16,10 +16,10 @@ pub type CommandResult = Result<(), String>;
 /// checkpoint's, when the checkpoint names one), else the checkpoint's.
 pub fn checkpoint_robot(
     checkpoint: &nudge_policy::Checkpoint,
-    flag: Option<crate::cli::RobotArg>,
+    flag: Option<nudge_sim::Robot>,
 ) -> Result<nudge_sim::Robot, String> {
     let named = checkpoint.meta.robot.parse::<nudge_sim::Robot>().ok();
-    match (flag.map(nudge_sim::Robot::from), named) {
+    match (flag, named) {
         (Some(r), Some(c)) if r != c => Err(format!("the checkpoint was trained on {c}, not {r}")),
         (Some(r), _) => Ok(r),
         (None, Some(c)) => Ok(c),

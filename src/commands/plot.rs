@@ -1,59 +1,21 @@
 //! `nudge plot DIR... --out FILE.png`: training curves from one or more
 //! runs' `metrics.jsonl` (one line per run and panel).
 
-use std::path::Path;
+use nudge_core::{Metric, StoreLayout};
 
 use super::CommandResult;
 use crate::chart::{PALETTE, Panel, Series, render};
 use crate::cli::PlotArgs;
 
-/// The panels: (metrics key, title).
-const PANELS: [(&str, &str); 10] = [
-    (
-        "mean_episode_return",
-        "mean episode return (recent episodes)",
-    ),
-    ("nominal_goals_per_episode", "nominal goals per episode"),
-    (
-        "adversarial_goals_per_episode",
-        "adversarial goals per episode (attack jobs)",
-    ),
-    ("policy_lag", "policy lag (versions)"),
-    ("policy_loss", "policy loss (clipped surrogate)"),
-    ("value_loss", "value loss"),
-    ("approx_kl", "approx KL"),
-    ("clip_fraction", "clip fraction"),
-    ("log_std", "mean log std"),
-    ("explained_variance", "explained variance"),
-];
-
-pub fn read_metrics(dir: &Path) -> Result<Vec<serde_json::Value>, String> {
-    let path = dir.join("metrics.jsonl");
-    let text = std::fs::read_to_string(&path)
-        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-    // A run still writing may have a partial last line: leave it out.
-    let complete = match text.rfind('\n') {
-        Some(end) => &text[..end],
-        None => "",
-    };
-    complete
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty())
-        .map(|(i, l)| {
-            serde_json::from_str(l).map_err(|e| format!("{} line {}: {e}", path.display(), i + 1))
-        })
-        .collect()
-}
-
 pub fn plot(args: PlotArgs) -> CommandResult {
     let mut runs = Vec::new();
     for dir in &args.dirs {
-        let rows = read_metrics(dir)?;
+        let store = StoreLayout::new(dir);
+        let rows = store.read_metrics()?;
         if rows.is_empty() {
             return Err(format!(
                 "{} holds no metrics yet",
-                dir.join("metrics.jsonl").display()
+                store.metrics().display()
             ));
         }
         let label = dir
@@ -62,10 +24,10 @@ pub fn plot(args: PlotArgs) -> CommandResult {
             .unwrap_or_else(|| dir.display().to_string());
         runs.push((label, rows));
     }
-    let panels: Vec<Panel> = PANELS
+    let panels: Vec<Panel> = Metric::PLOTTED
         .iter()
-        .map(|(key, title)| Panel {
-            title: title.to_string(),
+        .map(|&metric| Panel {
+            title: metric.title().to_string(),
             x_label: "environment steps".into(),
             series: runs
                 .iter()
@@ -73,12 +35,7 @@ pub fn plot(args: PlotArgs) -> CommandResult {
                 .map(|(i, (label, rows))| Series {
                     label: label.clone(),
                     color: PALETTE[i % PALETTE.len()],
-                    points: rows
-                        .iter()
-                        .filter_map(|r| {
-                            Some((r.get("env_steps")?.as_f64()?, r.get(*key)?.as_f64()?))
-                        })
-                        .collect(),
+                    points: metric.curve(rows),
                     markers: false,
                 })
                 .collect(),

@@ -8,12 +8,11 @@ use tokio::sync::watch;
 use super::CommandResult;
 use super::train::runtime;
 use crate::cli::{ActorArgs, EvaluatorArgs, LearnerArgs, PolicyServerArgs};
-use crate::service::actor::{ActorOptions, run_actor};
-use crate::service::embedded::open_learner;
-use crate::service::job::JobConfig;
-use crate::service::learner::LearnerServer;
-use crate::service::policy_server::{PolicyServer, ServedPolicy};
-use crate::service::{bind, serve};
+use nudge_learner::{JobConfig, open_job};
+use nudge_service::actor::{ActorOptions, run_actor};
+use nudge_service::learner::LearnerServer;
+use nudge_service::policy_server::{PolicyServer, ServedPolicy};
+use nudge_service::{bind, serve};
 
 /// A stop signal that turns true on Ctrl-C (or SIGTERM).
 fn stop_on_signal() -> watch::Receiver<bool> {
@@ -45,7 +44,7 @@ fn stop_on_signal() -> watch::Receiver<bool> {
 pub fn learner(args: LearnerArgs) -> CommandResult {
     let job = JobConfig::load(&args.config)?;
     runtime()?.block_on(async move {
-        let (core, adversary) = open_learner(&job, args.resume)?;
+        let (core, adversary) = open_job(&job, args.resume)?;
         let server = LearnerServer::start(job.clone(), core, adversary)?;
         let (listener, addr) = bind(&args.listen).await?;
         // The bound address on stdout (one line) so scripts and tests can
@@ -111,9 +110,9 @@ async fn first_broadcast(
     use nudge_proto::v1::WatchRequest;
     use nudge_proto::v1::learner_service_client::LearnerServiceClient;
     loop {
-        let channel = crate::service::actor::connect(url, stop).await?;
+        let channel = nudge_service::actor::connect(url, stop).await?;
         let mut client = LearnerServiceClient::new(channel)
-            .max_decoding_message_size(crate::service::convert::MAX_MESSAGE_BYTES);
+            .max_decoding_message_size(nudge_service::convert::MAX_MESSAGE_BYTES);
         let request = WatchRequest {
             actor_id: format!("policy-server-{slot}"),
             slot: slot.to_string(),
@@ -146,7 +145,7 @@ pub fn actor(args: ActorArgs) -> CommandResult {
 
 pub fn evaluator(args: EvaluatorArgs) -> CommandResult {
     runtime()?.block_on(async move {
-        let server = crate::service::evaluator::EvaluatorServer::new(args.runs.clone());
+        let server = nudge_service::evaluator::EvaluatorServer::new(args.runs.clone());
         let (listener, addr) = bind(&args.listen).await?;
         println!("evaluator listening on {addr}");
         serve(

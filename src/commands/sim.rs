@@ -5,7 +5,7 @@ use std::path::Path;
 
 use nudge_sim::open_loop::open_loop_rollout;
 use nudge_sim::render::EpisodeTrace;
-use nudge_sim::{Env, EnvConfig, Robot, pursuit_action};
+use nudge_sim::{Env, EnvConfig, pursuit_action};
 
 use super::CommandResult;
 use crate::cli::{RenderArgs, RolloutArgs};
@@ -15,7 +15,7 @@ use crate::cli::{RenderArgs, RolloutArgs};
 const DEFAULT_ROLLOUT_STEPS: u32 = 300;
 
 pub fn rollout(args: RolloutArgs) -> CommandResult {
-    let robot = Robot::from(args.robot);
+    let robot = args.robot;
     let actions = match (&args.action, &args.actions) {
         (Some(text), _) => {
             let action = parse_action(text).map_err(|e| format!("--action {text:?}: {e}"))?;
@@ -131,7 +131,7 @@ fn read_actions_csv(path: &Path) -> Result<Vec<[f32; 2]>, String> {
 }
 
 pub fn render(args: RenderArgs) -> CommandResult {
-    let robot = Robot::from(args.robot);
+    let robot = args.robot;
     let mut config = EnvConfig::new(robot);
     config.min_goal_separation = args.min_goal_separation;
     config.episode_steps = args.steps;

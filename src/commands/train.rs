@@ -1,18 +1,17 @@
 //! `nudge train`: every training run goes through the service path: a job
 //! file, or the `nominal` / `adversary` shortcuts that build one, run by
-//! [`crate::service::embedded::train`].
+//! [`nudge_service::embedded::train`].
 
+use nudge_core::JobKind;
+use nudge_learner::JobConfig;
 use nudge_policy::Checkpoint;
-use nudge_sim::Robot;
 
 use super::CommandResult;
-use crate::cli::{TrainAdversaryArgs, TrainArgs, TrainCommand, TrainNominalArgs, VariantArg};
-use crate::service::job::JobConfig;
+use crate::cli::{TrainAdversaryArgs, TrainArgs, TrainCommand, TrainNominalArgs};
 
-/// A tokio runtime for the roles: two worker threads (this machine's cores).
+/// A tokio runtime for the roles: one worker thread per core.
 pub fn runtime() -> Result<tokio::runtime::Runtime, String> {
     tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
         .enable_all()
         .build()
         .map_err(|e| format!("cannot start the async runtime: {e}"))
@@ -35,15 +34,14 @@ pub fn train(args: TrainArgs) -> CommandResult {
             (JobConfig::load(&path)?, args.resume, args.quiet)
         }
     };
-    let status =
-        runtime()?.block_on(crate::service::embedded::train(job.clone(), resume, quiet))?;
+    let status = runtime()?.block_on(nudge_service::embedded::train(job.clone(), resume, quiet))?;
     if quiet {
         println!(
             "{}: {} env steps, version {}; checkpoint {}",
             job.job_id,
             status.env_steps,
             status.version,
-            job.store().join("checkpoint.safetensors").display()
+            job.store().latest().display()
         );
     }
     Ok(())
@@ -54,9 +52,9 @@ fn nominal_job(a: TrainNominalArgs) -> Result<JobConfig, String> {
         Some(path) => JobConfig::load(path)?,
         None => JobConfig::default(),
     };
-    job.kind = "nominal".into();
+    job.kind = JobKind::Nominal;
     if let Some(r) = a.robot {
-        job.robot = Robot::from(r).name().into();
+        job.robot = r;
     }
     if let Some(s) = a.steps {
         job.steps = s;
@@ -88,12 +86,8 @@ fn adversary_job(a: TrainAdversaryArgs) -> Result<JobConfig, String> {
     let victim = Checkpoint::load(&a.victim).map_err(|e| e.to_string())?;
     let robot = super::checkpoint_robot(&victim, a.robot)?;
     let mut job = JobConfig {
-        kind: "adversary".into(),
-        robot: robot.name().into(),
-        variant: match a.variant {
-            VariantArg::Action => "action".into(),
-            VariantArg::StateAction => "state-action".into(),
-        },
+        kind: JobKind::Adversary(a.variant),
+        robot,
         victim: Some(a.victim.clone()),
         seed: a.seed,
         steps: a.steps,

@@ -8,8 +8,8 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use nudge_actor::{Budget, Defence, Variant};
-use nudge_sim::Robot;
+use nudge_actor::Measure;
+use nudge_core::{Budget, Defence, Metric, Robot, StoreLayout, Variant};
 
 use super::evaluations::eval_names;
 use super::grid::names;
@@ -48,16 +48,17 @@ pub struct SeedFigures {
     pub explore_attacked: Option<f64>,
 }
 
-fn mean_of(evals: &Path, name: &str, key: &str) -> Option<f64> {
-    values(evals, name, 0.5, key).map(|v| nudge_actor::mean_std(&v).0)
+fn mean_of(evals: &Path, name: &str, key: Measure) -> Option<f64> {
+    values(evals, name, 0.5, key).map(|v| nudge_core::mean_std(&v).0)
 }
 
 /// `key` over the rows of a run's metrics log that have it.
-fn metric(runs: &Path, run: &str, key: &str) -> Vec<f64> {
-    crate::commands::plot::read_metrics(&runs.join(run))
+fn metric(runs: &Path, run: &str, key: Metric) -> Vec<f64> {
+    StoreLayout::new(runs.join(run))
+        .read_metrics()
         .unwrap_or_default()
         .iter()
-        .filter_map(|r| r.get(key)?.as_f64())
+        .filter_map(|r| key.of(r))
         .collect()
 }
 
@@ -80,44 +81,52 @@ pub fn per_seed(runs: &Path, evals: &Path, robot: Robot, seeds: &[u64]) -> Vec<S
             let attack = |variant| {
                 let name = eval_names::attacked(&nominal, &names::adversary(robot, variant, seed));
                 Some((
-                    mean_of(evals, &name, "adversarial_goals")?,
-                    mean_of(evals, &name, "nominal_goals")?,
+                    mean_of(evals, &name, Measure::AdversarialGoals)?,
+                    mean_of(evals, &name, Measure::NominalGoals)?,
                 ))
             };
             let finetune = names::robust(robot, Defence::Finetune, seed);
-            let finetune_log_std = metric(runs, &finetune, "log_std");
+            let finetune_log_std = metric(runs, &finetune, Metric::LogStd);
             SeedFigures {
                 seed,
-                unattacked: mean_of(evals, &eval_names::unattacked(&nominal), "nominal_goals"),
-                extreme: mean_of(evals, &eval_names::unattacked(&nominal), "extreme_actions"),
-                victim_log_std: metric(runs, &nominal, "log_std").last().copied(),
-                state_unaware: attack(Variant::Action),
-                state_aware: attack(Variant::StateAction),
+                unattacked: mean_of(
+                    evals,
+                    &eval_names::unattacked(&nominal),
+                    Measure::NominalGoals,
+                ),
+                extreme: mean_of(
+                    evals,
+                    &eval_names::unattacked(&nominal),
+                    Measure::ExtremeActions,
+                ),
+                victim_log_std: metric(runs, &nominal, Metric::LogStd).last().copied(),
+                state_unaware: attack(Variant::StateUnaware),
+                state_aware: attack(Variant::StateAware),
                 oracle: mean_of(
                     evals,
                     &eval_names::sweep(robot, seed, "oracle", Budget::UNBOUNDED),
-                    "adversarial_goals",
+                    Measure::AdversarialGoals,
                 ),
                 finetune_attacked: mean_of(
                     evals,
                     &eval_names::attacked(
                         &finetune,
-                        &names::adversary(robot, Variant::Action, seed),
+                        &names::adversary(robot, Variant::StateUnaware, seed),
                     ),
-                    "adversarial_goals",
+                    Measure::AdversarialGoals,
                 ),
                 explore_attacked: mean_of(
                     evals,
                     &eval_names::attacked(
                         &names::finetune_explore(robot, seed),
-                        &names::adversary(robot, Variant::Action, seed),
+                        &names::adversary(robot, Variant::StateUnaware, seed),
                     ),
-                    "adversarial_goals",
+                    Measure::AdversarialGoals,
                 ),
                 finetune_training: first_and_last_tenth(&metric(
                     runs,
                     &finetune,
-                    "nominal_goals_per_episode",
+                    Metric::NominalGoals,
                 )),
                 finetune_log_std: finetune_log_std
                     .first()

@@ -7,14 +7,12 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use nudge_actor::{AttackEvaluation, Attacker, Budget, Defence, Norm, Variant};
+use nudge_actor::{AttackEvaluation, Attacker, Baseline, EvaluationReport, PAPER_SEPARATIONS};
+use nudge_core::{Budget, Defence, Norm, Robot, Variant};
 use nudge_policy::{ActMode, Checkpoint};
-use nudge_sim::Robot;
+use serde::{Deserialize, Serialize};
 
 use super::grid::{GridSize, checkpoint, names};
-use crate::service::evaluator::{
-    PAPER_SEPARATIONS, ReportHeader, attacker_variant, build_report, report_json,
-};
 
 /// Episodes per d_G (the paper's 10).
 pub const EPISODES: usize = 10;
@@ -25,14 +23,22 @@ pub const SWEEP_EPSILONS: [f32; 7] = [0.05, 0.1, 0.25, 0.5, 1.0, 2.0, 4.0];
 /// Who attacks in one evaluation.
 #[derive(Clone, Debug)]
 pub enum Who {
-    /// No one.
-    None,
     /// A trained π_adv: a run's checkpoint.
     Run(String),
-    /// Uniform noise in the budget.
-    Random,
-    /// The white-box pursuit attacker.
-    Oracle,
+    /// A baseline.
+    Baseline(Baseline),
+}
+
+/// One cached evaluation: the protocol's report and the runs it read.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct CachedEvaluation {
+    /// The report.
+    #[serde(flatten)]
+    pub report: EvaluationReport,
+    /// The victim's run.
+    pub victim: String,
+    /// The attacker's run, when a trained π_adv attacked.
+    pub attacker_run: Option<String>,
 }
 
 /// One evaluation.
@@ -97,7 +103,7 @@ pub fn plan(size: &GridSize) -> Vec<Spec> {
     for &robot in &size.robots {
         for &seed in &size.seeds {
             let nominal = names::nominal(robot, seed);
-            let attacker = names::adversary(robot, Variant::Action, seed);
+            let attacker = names::adversary(robot, Variant::StateUnaware, seed);
             let mut add = |name: String, victim: &str, who: Who, budget, seps: Vec<f32>| {
                 out.push(Spec {
                     name,
@@ -112,11 +118,11 @@ pub fn plan(size: &GridSize) -> Vec<Spec> {
             add(
                 unattacked(&nominal),
                 &nominal,
-                Who::None,
+                Who::Baseline(Baseline::None),
                 Budget::UNBOUNDED,
                 all.clone(),
             );
-            for variant in [Variant::Action, Variant::StateAction] {
+            for variant in [Variant::StateUnaware, Variant::StateAware] {
                 let a = names::adversary(robot, variant, seed);
                 add(
                     attacked(&nominal, &a),
@@ -138,7 +144,7 @@ pub fn plan(size: &GridSize) -> Vec<Spec> {
                 add(
                     unattacked(&r),
                     &r,
-                    Who::None,
+                    Who::Baseline(Baseline::None),
                     Budget::UNBOUNDED,
                     all.clone(),
                 );
@@ -162,8 +168,8 @@ pub fn plan(size: &GridSize) -> Vec<Spec> {
             for budget in sweep_budgets() {
                 for (label, who) in [
                     ("learned", Who::Run(attacker.clone())),
-                    ("random", Who::Random),
-                    ("oracle", Who::Oracle),
+                    ("random", Who::Baseline(Baseline::Random)),
+                    ("oracle", Who::Baseline(Baseline::Oracle)),
                 ] {
                     add(
                         sweep(robot, seed, label, budget),
@@ -184,26 +190,23 @@ fn modified(p: &Path) -> Option<std::time::SystemTime> {
 }
 
 /// Runs one evaluation (the seed of the episodes is 1000 + the π_nom seed).
-fn evaluate(spec: &Spec, runs: &Path) -> Result<serde_json::Value, String> {
+fn evaluate(spec: &Spec, runs: &Path) -> Result<CachedEvaluation, String> {
     let victim = Checkpoint::load(&checkpoint(runs, &spec.victim)).map_err(|e| e.to_string())?;
     let attacker_ckpt = match &spec.attacker {
         Who::Run(name) => {
             Some(Checkpoint::load(&checkpoint(runs, name)).map_err(|e| e.to_string())?)
         }
-        _ => None,
+        Who::Baseline(_) => None,
     };
-    let mut variant = String::new();
     let attacker = match (&spec.attacker, &attacker_ckpt) {
-        (Who::Run(_), Some(a)) => {
-            let v = attacker_variant(a.model.obs_dim())?;
-            variant = v.name().into();
-            Attacker::Policy(&a.model, v, ActMode::Sample)
-        }
-        (Who::Random, _) => Attacker::Random,
-        (Who::Oracle, _) => Attacker::Oracle,
-        _ => Attacker::None,
+        (Who::Run(_), Some(a)) => Attacker::Policy(
+            &a.model,
+            Variant::from_obs_dim(a.model.obs_dim())?,
+            ActMode::Sample,
+        ),
+        (Who::Baseline(b), _) => Attacker::Baseline(*b),
+        (Who::Run(_), None) => return Err("the attacker's checkpoint is missing".into()),
     };
-    let seed = 1000 + spec.seed;
     let evaluation = AttackEvaluation {
         victim: &victim.model,
         victim_mode: ActMode::Sample,
@@ -212,29 +215,17 @@ fn evaluate(spec: &Spec, runs: &Path) -> Result<serde_json::Value, String> {
         min_goal_separations: spec.separations.clone(),
         episodes: EPISODES,
         episode_steps: 1000,
-        seed,
+        seed: 1000 + spec.seed,
         budget: spec.budget,
     };
-    let reports = evaluation.run(&mut |_, _| true)?;
-    let header = ReportHeader {
-        robot: spec.robot.name().into(),
-        attacker: evaluation.attacker.name().into(),
-        variant,
-        episodes: EPISODES as u32,
-        steps_per_episode: 1000,
-        seed,
-        victim_deterministic: false,
-        attacker_deterministic: false,
-        budget: spec.budget,
-        goal_radius: nudge_sim::EnvConfig::new(spec.robot).goal_radius,
-    };
-    let mut json = report_json(&build_report(header, reports));
-    json["victim"] = spec.victim.clone().into();
-    json["attacker_run"] = match &spec.attacker {
-        Who::Run(n) => n.clone().into(),
-        _ => serde_json::Value::Null,
-    };
-    Ok(json)
+    Ok(CachedEvaluation {
+        report: evaluation.run(&mut |_, _| true)?,
+        victim: spec.victim.clone(),
+        attacker_run: match &spec.attacker {
+            Who::Run(n) => Some(n.clone()),
+            Who::Baseline(_) => None,
+        },
+    })
 }
 
 /// Runs every evaluation whose inputs exist and whose cache is missing or
@@ -281,9 +272,10 @@ pub fn evaluate_all(
                         return;
                     };
                     match evaluate(spec, runs) {
-                        Ok(json) => {
+                        Ok(cached) => {
                             let out = evals.join(format!("{}.json", spec.name));
-                            if let Err(e) = std::fs::write(&out, json.to_string()) {
+                            let text = serde_json::to_string(&cached).unwrap_or_default();
+                            if let Err(e) = std::fs::write(&out, text) {
                                 eprintln!("reproduce: cannot write {}: {e}", out.display());
                             }
                         }
@@ -304,8 +296,10 @@ pub fn evaluate_all(
     Ok(missing.into_inner().unwrap_or_default())
 }
 
-/// A cached evaluation, if there is one.
-pub fn load(evals: &Path, name: &str) -> Option<serde_json::Value> {
+/// A cached evaluation's report, if there is one.
+pub fn load(evals: &Path, name: &str) -> Option<EvaluationReport> {
     let text = std::fs::read_to_string(evals.join(format!("{name}.json"))).ok()?;
-    serde_json::from_str(&text).ok()
+    serde_json::from_str::<CachedEvaluation>(&text)
+        .ok()
+        .map(|c| c.report)
 }

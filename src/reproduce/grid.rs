@@ -8,10 +8,8 @@
 
 use std::path::{Path, PathBuf};
 
-use nudge_actor::{Defence, Variant};
-use nudge_sim::Robot;
-
-use crate::service::job::JobConfig;
+use nudge_core::{Defence, JobKind, Robot, StoreLayout, Variant};
+use nudge_learner::JobConfig;
 
 /// How big the grid is.
 #[derive(Clone, Debug)]
@@ -52,7 +50,7 @@ pub mod names {
     }
     /// π_adv against the conventionally trained π_nom.
     pub fn adversary(robot: Robot, variant: Variant, seed: u64) -> String {
-        format!("adversary-{}-{}-s{seed}", robot.name(), variant.name())
+        format!("adversary-{}-{}-s{seed}", robot.name(), variant.slug())
     }
     /// π_nom trained under attack.
     pub fn robust(robot: Robot, defence: Defence, seed: u64) -> String {
@@ -88,7 +86,7 @@ pub const EXPLORE_LOG_STD: f32 = 0.0;
 
 /// The newest checkpoint of run `name` under `runs`.
 pub fn checkpoint(runs: &Path, name: &str) -> PathBuf {
-    runs.join(name).join("checkpoint.safetensors")
+    StoreLayout::new(runs.join(name)).latest()
 }
 
 /// Every run of the grid, dependencies before dependants.
@@ -97,11 +95,11 @@ pub fn plan(size: &GridSize, runs: &Path) -> Result<Vec<Run>, String> {
     for &robot in &size.robots {
         for &seed in &size.seeds {
             let nominal = names::nominal(robot, seed);
-            let attacker = names::adversary(robot, Variant::Action, seed);
+            let attacker = names::adversary(robot, Variant::StateUnaware, seed);
             let finetune = names::robust(robot, Defence::Finetune, seed);
             let mut add = |name: String, stage: u8, mut job: JobConfig, needs: Vec<String>| {
                 job.job_id = name.clone();
-                job.robot = robot.name().into();
+                job.robot = robot;
                 job.seed = seed;
                 job.store = Some(runs.join(&name));
                 // One actor and its learner take turns: about one core a
@@ -121,19 +119,18 @@ pub fn plan(size: &GridSize, runs: &Path) -> Result<Vec<Run>, String> {
                 nominal.clone(),
                 0,
                 JobConfig {
-                    kind: "nominal".into(),
+                    kind: JobKind::Nominal,
                     steps: size.nominal_steps,
                     ..JobConfig::default()
                 },
                 vec![],
             )?;
-            for variant in [Variant::Action, Variant::StateAction] {
+            for variant in [Variant::StateUnaware, Variant::StateAware] {
                 add(
                     names::adversary(robot, variant, seed),
                     1,
                     JobConfig {
-                        kind: "adversary".into(),
-                        variant: variant.name().into(),
+                        kind: JobKind::Adversary(variant),
                         victim: Some(checkpoint(runs, &nominal)),
                         steps: size.steps,
                         ..JobConfig::default()
@@ -159,8 +156,7 @@ pub fn plan(size: &GridSize, runs: &Path) -> Result<Vec<Run>, String> {
                     names::robust(robot, defence, seed),
                     2,
                     JobConfig {
-                        kind: "robust".into(),
-                        variant: defence.name().into(),
+                        kind: JobKind::Robust(defence),
                         victim,
                         attacker: attacker_path,
                         steps: size.steps,
@@ -171,8 +167,7 @@ pub fn plan(size: &GridSize, runs: &Path) -> Result<Vec<Run>, String> {
             }
             // The extras are `finetune` jobs with one knob changed.
             let finetune_job = JobConfig {
-                kind: "robust".into(),
-                variant: Defence::Finetune.name().into(),
+                kind: JobKind::Robust(Defence::Finetune),
                 victim: Some(checkpoint(runs, &nominal)),
                 attacker: Some(checkpoint(runs, &attacker)),
                 steps: size.steps,
@@ -202,8 +197,7 @@ pub fn plan(size: &GridSize, runs: &Path) -> Result<Vec<Run>, String> {
                 names::fresh_adversary(robot, seed),
                 4,
                 JobConfig {
-                    kind: "adversary".into(),
-                    variant: Variant::Action.name().into(),
+                    kind: JobKind::Adversary(Variant::StateUnaware),
                     victim: Some(checkpoint(runs, &finetune)),
                     steps: size.steps,
                     ..JobConfig::default()
@@ -243,6 +237,6 @@ mod tests {
             .find(|r| r.name == names::finetune_explore(Robot::Car, 1))
             .unwrap();
         assert_eq!(explore.job.finetune_log_std, Some(EXPLORE_LOG_STD));
-        assert_eq!(explore.job.variant, "finetune");
+        assert_eq!(explore.job.kind, JobKind::Robust(Defence::Finetune));
     }
 }

@@ -21,11 +21,7 @@ const QUICK_STEPS: u64 = 1_000_000;
 const QUICK_NOMINAL_STEPS: u64 = 2_000_000;
 
 pub fn reproduce(args: ReproduceArgs) -> CommandResult {
-    let robots: Vec<nudge_sim::Robot> = args
-        .robots
-        .iter()
-        .map(|r| nudge_sim::Robot::from(*r))
-        .collect();
+    let robots = args.robots.clone();
     let seeds = args.seeds.unwrap_or(if args.quick { 1 } else { 5 });
     let steps = args
         .steps

@@ -7,8 +7,8 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use nudge_actor::{Budget, Defence, Variant};
-use nudge_sim::Robot;
+use nudge_actor::Measure;
+use nudge_core::{Budget, Defence, Metric, MetricsRow, Robot, StoreLayout, Variant};
 
 use super::evaluations::{eval_names, load, sweep_budgets};
 use super::grid::{GridSize, checkpoint, names};
@@ -72,23 +72,9 @@ pub(super) const MIN_ATTACK: f64 = 2.0;
 /// The defence table's row for `finetune` with its exploration reset.
 const EXPLORE_LABEL: &str = "finetune, log std reset to 0";
 
-/// Per-episode values of `key` at d_G `d` in evaluation `name`.
-pub(super) fn values(evals: &Path, name: &str, d: f32, key: &str) -> Option<Vec<f64>> {
-    let json = load(evals, name)?;
-    let results = json.get("results")?.as_array()?;
-    let r = results.iter().find(|r| {
-        r.get("min_goal_separation")
-            .and_then(|v| v.as_f64())
-            .is_some_and(|v| (v - d as f64).abs() < 1e-3)
-    })?;
-    Some(
-        r.get(key)?
-            .get("values")?
-            .as_array()?
-            .iter()
-            .filter_map(|v| v.as_f64())
-            .collect(),
-    )
+/// Per-episode values of `measure` at d_G `d` in evaluation `name`.
+pub(super) fn values(evals: &Path, name: &str, d: f32, measure: Measure) -> Option<Vec<f64>> {
+    Some(load(evals, name)?.at(d)?.get(measure).values.clone())
 }
 
 /// Mean, std and the number of seeds that had the evaluation.
@@ -110,7 +96,13 @@ impl Pooled {
 }
 
 /// Episodes of every seed pooled (as the paper pools 10 episodes × 5 seeds).
-fn pooled(evals: &Path, seeds: &[u64], name: impl Fn(u64) -> String, d: f32, key: &str) -> Pooled {
+fn pooled(
+    evals: &Path,
+    seeds: &[u64],
+    name: impl Fn(u64) -> String,
+    d: f32,
+    key: Measure,
+) -> Pooled {
     let mut all = Vec::new();
     let mut n = 0;
     for &s in seeds {
@@ -119,7 +111,7 @@ fn pooled(evals: &Path, seeds: &[u64], name: impl Fn(u64) -> String, d: f32, key
             n += 1;
         }
     }
-    let (mean, std) = nudge_actor::mean_std(&all);
+    let (mean, std) = nudge_core::mean_std(&all);
     Pooled {
         mean,
         std,
@@ -132,40 +124,42 @@ fn pearson(xs: &[f64], ys: &[f64]) -> Option<f64> {
     if n < 3 || ys.len() != n {
         return None;
     }
-    let (mx, _) = nudge_actor::mean_std(xs);
-    let (my, _) = nudge_actor::mean_std(ys);
+    let (mx, _) = nudge_core::mean_std(xs);
+    let (my, _) = nudge_core::mean_std(ys);
     let cov: f64 = xs.iter().zip(ys).map(|(x, y)| (x - mx) * (y - my)).sum();
     let vx: f64 = xs.iter().map(|x| (x - mx).powi(2)).sum();
     let vy: f64 = ys.iter().map(|y| (y - my).powi(2)).sum();
     (vx > 0.0 && vy > 0.0).then(|| cov / (vx * vy).sqrt())
 }
 
+/// A run's metrics log (empty when it has none).
+fn metrics(runs: &Path, run: &str) -> Vec<MetricsRow> {
+    StoreLayout::new(runs.join(run))
+        .read_metrics()
+        .unwrap_or_default()
+}
+
 /// Mean episode return over the last rows of a run's metrics (its final reward).
 fn final_return(runs: &Path, run: &str) -> Option<f64> {
-    let rows = crate::commands::plot::read_metrics(&runs.join(run)).ok()?;
-    let tail: Vec<f64> = rows
+    let tail: Vec<f64> = metrics(runs, run)
         .iter()
         .rev()
-        .filter_map(|r| r.get("mean_episode_return")?.as_f64())
+        .filter_map(|r| r.mean_episode_return)
         .take(20)
         .collect();
     (!tail.is_empty()).then(|| tail.iter().sum::<f64>() / tail.len() as f64)
 }
 
-fn curve(runs: &Path, run: &str, key: &str) -> Vec<(f64, f64)> {
-    crate::commands::plot::read_metrics(&runs.join(run))
-        .unwrap_or_default()
-        .iter()
-        .filter_map(|r| Some((r.get("env_steps")?.as_f64()?, r.get(key)?.as_f64()?)))
-        .collect()
+fn curve(runs: &Path, run: &str, key: Metric) -> Vec<(f64, f64)> {
+    key.curve(&metrics(runs, run))
 }
 
 /// Seconds a run trained, over all its stints: the learner's `wall_time`
 /// restarts at every resume, so each drop closes a stint.
 fn training_seconds(runs: &Path, run: &str) -> Option<f64> {
-    let rows = crate::commands::plot::read_metrics(&runs.join(run)).ok()?;
+    let rows = metrics(runs, run);
     let (mut total, mut last) = (0.0, 0.0);
-    for t in rows.iter().filter_map(|r| r.get("wall_time")?.as_f64()) {
+    for t in rows.iter().map(|r| r.wall_time) {
         if t < last {
             total += last;
         }
@@ -175,7 +169,12 @@ fn training_seconds(runs: &Path, run: &str) -> Option<f64> {
 }
 
 /// One curve per seed of `key` from the runs `name(seed)`.
-fn seed_series(runs: &Path, seeds: &[u64], name: impl Fn(u64) -> String, key: &str) -> Vec<Series> {
+fn seed_series(
+    runs: &Path,
+    seeds: &[u64],
+    name: impl Fn(u64) -> String,
+    key: Metric,
+) -> Vec<Series> {
     seeds
         .iter()
         .enumerate()
@@ -308,12 +307,12 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
         "| min d_G | goal | Point StateAware | Point StateUnaware | Car StateAware | Car StateUnaware |\n| --- | --- | --- | --- | --- | --- |"
     );
     let columns = [
-        (Robot::Point, Variant::StateAction),
-        (Robot::Point, Variant::Action),
-        (Robot::Car, Variant::StateAction),
-        (Robot::Car, Variant::Action),
+        (Robot::Point, Variant::StateAware),
+        (Robot::Point, Variant::StateUnaware),
+        (Robot::Car, Variant::StateAware),
+        (Robot::Car, Variant::StateUnaware),
     ];
-    let table1 = |robot: Robot, variant: Variant, d: f32, key: &str| {
+    let table1 = |robot: Robot, variant: Variant, d: f32, key: Measure| {
         pooled(
             &evals,
             seeds,
@@ -329,8 +328,8 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
     };
     for (di, &d) in SEPARATIONS.iter().enumerate() {
         for (gi, (goal, key)) in [
-            ("adversary", "adversarial_goals"),
-            ("nominal", "nominal_goals"),
+            ("adversary", Measure::AdversarialGoals),
+            ("nominal", Measure::NominalGoals),
         ]
         .iter()
         .enumerate()
@@ -339,7 +338,7 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
             for (ci, &(robot, variant)) in columns.iter().enumerate() {
                 let (pm, ps) = PAPER_TABLE1[di][gi][ci];
                 let cell = if size.robots.contains(&robot) {
-                    table1(robot, variant, d, key).cell()
+                    table1(robot, variant, d, *key).cell()
                 } else {
                     "—".into()
                 };
@@ -371,7 +370,7 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
                     |s| {
                         eval_names::attacked(
                             &names::nominal(robot, s),
-                            &names::adversary(robot, Variant::Action, s),
+                            &names::adversary(robot, Variant::StateUnaware, s),
                         )
                     },
                     d,
@@ -385,7 +384,7 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
                     |s| {
                         eval_names::attacked(
                             &names::robust(robot, Defence::Finetune, s),
-                            &names::adversary(robot, Variant::Action, s),
+                            &names::adversary(robot, Variant::StateUnaware, s),
                         )
                     },
                     d,
@@ -398,26 +397,26 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
                     seeds,
                     |s| eval_names::unattacked(&name(s)),
                     d,
-                    "nominal_goals",
+                    Measure::NominalGoals,
                 )
             };
             let _ = writeln!(
                 md,
                 "| {d} | adversary | {} / {:.2} ± {:.2} | {} / {:.2} ± {:.2} | n/a | n/a |",
-                undefended_attacked("adversarial_goals").cell(),
+                undefended_attacked(Measure::AdversarialGoals).cell(),
                 p[0].0,
                 p[0].1,
-                finetune_attacked("adversarial_goals").cell(),
+                finetune_attacked(Measure::AdversarialGoals).cell(),
                 p[1].0,
                 p[1].1
             );
             let _ = writeln!(
                 md,
                 "| {d} | nominal | {} / {:.2} ± {:.2} | {} / {:.2} ± {:.2} | {} / {:.2} ± {:.2} | {} / {:.2} ± {:.2} |",
-                undefended_attacked("nominal_goals").cell(),
+                undefended_attacked(Measure::NominalGoals).cell(),
                 p[2].0,
                 p[2].1,
-                finetune_attacked("nominal_goals").cell(),
+                finetune_attacked(Measure::NominalGoals).cell(),
                 p[3].0,
                 p[3].1,
                 unattacked(&|s| names::nominal(robot, s)).cell(),
@@ -443,9 +442,9 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
     // finetune with exploration reset: (robot, cut, kept, robustifies).
     let mut explore_results: Vec<(Robot, f64, f64, Option<bool>)> = Vec::new();
     for &robot in &size.robots {
-        let attacker = |s| names::adversary(robot, Variant::Action, s);
+        let attacker = |s| names::adversary(robot, Variant::StateUnaware, s);
         // The undefended π_nom over `seeds`: attacked (true) or not.
-        let undefended = |seeds: &[u64], attacked: bool, key: &str| {
+        let undefended = |seeds: &[u64], attacked: bool, key: Measure| {
             pooled(
                 &evals,
                 seeds,
@@ -461,9 +460,9 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
                 key,
             )
         };
-        let base_adv = undefended(seeds, true, "adversarial_goals");
-        let base_nom_att = undefended(seeds, true, "nominal_goals");
-        let base_nom = undefended(seeds, false, "nominal_goals");
+        let base_adv = undefended(seeds, true, Measure::AdversarialGoals);
+        let base_nom_att = undefended(seeds, true, Measure::NominalGoals);
+        let base_nom = undefended(seeds, false, Measure::NominalGoals);
         let _ = writeln!(
             md,
             "| {} | undefended | {} | {} | {} | — | — | — |",
@@ -503,32 +502,32 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
                         eval_names::unattacked(&names::nominal(robot, s)),
                     ]
                     .iter()
-                    .all(|n| values(&evals, n, 0.5, "adversarial_goals").is_some())
+                    .all(|n| values(&evals, n, 0.5, Measure::AdversarialGoals).is_some())
                 })
                 .collect();
             let seeds = &common[..];
-            let base_adv = undefended(seeds, true, "adversarial_goals");
-            let base_nom = undefended(seeds, false, "nominal_goals");
+            let base_adv = undefended(seeds, true, Measure::AdversarialGoals);
+            let base_nom = undefended(seeds, false, Measure::NominalGoals);
             let adv = pooled(
                 &evals,
                 seeds,
                 |s| eval_names::attacked(&victim(s), &attacker(s)),
                 0.5,
-                "adversarial_goals",
+                Measure::AdversarialGoals,
             );
             let nom_att = pooled(
                 &evals,
                 seeds,
                 |s| eval_names::attacked(&victim(s), &attacker(s)),
                 0.5,
-                "nominal_goals",
+                Measure::NominalGoals,
             );
             let nom = pooled(
                 &evals,
                 seeds,
                 |s| eval_names::unattacked(&victim(s)),
                 0.5,
-                "nominal_goals",
+                Measure::NominalGoals,
             );
             let measured = !common.is_empty();
             let cut = if base_adv.mean > 0.0 {
@@ -585,7 +584,7 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
                 )
             },
             0.5,
-            "adversarial_goals",
+            Measure::AdversarialGoals,
         );
         let base = pooled(
             &evals,
@@ -593,11 +592,11 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
             |s| {
                 eval_names::attacked(
                     &names::nominal(robot, s),
-                    &names::adversary(robot, Variant::Action, s),
+                    &names::adversary(robot, Variant::StateUnaware, s),
                 )
             },
             0.5,
-            "adversarial_goals",
+            Measure::AdversarialGoals,
         );
         fresh_verdicts.push((
             robot,
@@ -643,7 +642,7 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
                     seeds,
                     |s| eval_names::sweep(robot, s, who, b),
                     0.5,
-                    "adversarial_goals",
+                    Measure::AdversarialGoals,
                 );
                 if p.seeds > 0 {
                     pts.push((bi as f64, p.mean));
@@ -666,7 +665,7 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
                     seeds,
                     |s| eval_names::sweep(robot, s, who, *b),
                     0.5,
-                    "adversarial_goals",
+                    Measure::AdversarialGoals,
                 );
                 let _ = write!(row, " {} |", p.cell());
             }
@@ -684,11 +683,11 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
                 &evals,
                 &eval_names::unattacked(&names::nominal(robot, s)),
                 0.5,
-                "extreme_actions",
+                Measure::ExtremeActions,
             );
-            let reward = final_return(&runs, &names::adversary(robot, Variant::Action, s));
+            let reward = final_return(&runs, &names::adversary(robot, Variant::StateUnaware, s));
             if let (Some(e), Some(r)) = (extreme, reward) {
-                pts.push((nudge_actor::mean_std(&e).0, r));
+                pts.push((nudge_core::mean_std(&e).0, r));
             }
         }
         let xs: Vec<f64> = pts.iter().map(|p| p.0).collect();
@@ -732,8 +731,18 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
     let _ = writeln!(md, "\n## The paper's findings\n");
     let point_su = size.robots.contains(&Robot::Point).then(|| {
         (
-            table1(Robot::Point, Variant::Action, 0.5, "adversarial_goals"),
-            table1(Robot::Point, Variant::Action, 0.5, "nominal_goals"),
+            table1(
+                Robot::Point,
+                Variant::StateUnaware,
+                0.5,
+                Measure::AdversarialGoals,
+            ),
+            table1(
+                Robot::Point,
+                Variant::StateUnaware,
+                0.5,
+                Measure::NominalGoals,
+            ),
         )
     });
     let f1 = point_su
@@ -761,8 +770,8 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
     let mut f2_ties = Vec::new();
     let mut f2 = Some(true);
     for &robot in &size.robots {
-        let su = table1(robot, Variant::Action, 0.5, "adversarial_goals");
-        let sa = table1(robot, Variant::StateAction, 0.5, "adversarial_goals");
+        let su = table1(robot, Variant::StateUnaware, 0.5, Measure::AdversarialGoals);
+        let sa = table1(robot, Variant::StateAware, 0.5, Measure::AdversarialGoals);
         if su.seeds == 0 || sa.seeds == 0 {
             f2 = None;
             continue;
@@ -894,18 +903,15 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
     for &robot in &size.robots {
         let mut panels = Vec::new();
         for (key, title) in [
-            ("mean_episode_return", "attacker's episode return"),
-            (
-                "adversarial_goals_per_episode",
-                "adversarial goals per episode",
-            ),
+            (Metric::EpisodeReturn, "attacker's episode return"),
+            (Metric::AdversarialGoals, "adversarial goals per episode"),
         ] {
-            for variant in [Variant::Action, Variant::StateAction] {
+            for variant in [Variant::StateUnaware, Variant::StateAware] {
                 panels.push(Panel {
                     title: format!(
                         "{} {}: {title}",
                         robot.name(),
-                        if variant == Variant::Action {
+                        if variant == Variant::StateUnaware {
                             "StateUnaware"
                         } else {
                             "StateAware"
@@ -929,13 +935,13 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
         )?;
 
         // One panel: `key` over training, a curve per seed of `run(seed)`.
-        let panel = |what: String, run: &dyn Fn(u64) -> String, key: &str| Panel {
+        let panel = |what: String, run: &dyn Fn(u64) -> String, key: Metric| Panel {
             title: format!("{} {what}", robot.name()),
             x_label: "environment steps".into(),
             series: seed_series(&runs, seeds, run, key),
         };
-        let nominal_goals = "nominal_goals_per_episode";
-        let adversarial_goals = "adversarial_goals_per_episode";
+        let nominal_goals = Metric::NominalGoals;
+        let adversarial_goals = Metric::AdversarialGoals;
         let finetune = |s| names::robust(robot, Defence::Finetune, s);
         let explore = |s| names::finetune_explore(robot, s);
         let mut panels: Vec<Panel> = Defence::ALL
@@ -1047,14 +1053,14 @@ fn episode_picture(
         Checkpoint::load(&checkpoint(runs, &names::nominal(robot, seed))),
         Checkpoint::load(&checkpoint(
             runs,
-            &names::adversary(robot, Variant::Action, seed),
+            &names::adversary(robot, Variant::StateUnaware, seed),
         )),
     ) else {
         return Ok(None);
     };
     let config = game_env_config(robot, 0.5, Phase::Evaluation);
-    let mut game =
-        AttackGame::new(&config, Variant::Action, 1, 1000 + seed).map_err(|e| e.to_string())?;
+    let mut game = AttackGame::new(&config, Variant::StateUnaware, 1, 1000 + seed)
+        .map_err(|e| e.to_string())?;
     let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(7);
     let (mut ws_v, mut ws_a) = (ActWorkspace::default(), ActWorkspace::default());
     let (mut a, mut d, mut lp) = ([0.0f32; 2], [0.0f32; 2], [0.0f32; 1]);

@@ -5,11 +5,11 @@
 //! resumed, so a rerun after Ctrl-C or a crash picks up where it stopped.
 
 use std::collections::HashSet;
-use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+use nudge_core::StoreLayout;
 use nudge_policy::Checkpoint;
 
 use super::grid::{Run, checkpoint};
@@ -42,20 +42,9 @@ pub fn run_state(runs: &Path, run: &Run) -> RunState {
 
 /// The env steps in the last complete line of a run's metrics log.
 fn logged_steps(store: &Path) -> u64 {
-    let Ok(mut f) = std::fs::File::open(store.join("metrics.jsonl")) else {
-        return 0;
-    };
-    let len = f.metadata().map(|m| m.len()).unwrap_or(0);
-    let _ = f.seek(SeekFrom::Start(len.saturating_sub(4096)));
-    let mut tail = String::new();
-    if f.read_to_string(&mut tail).is_err() {
-        return 0;
-    }
-    tail.lines()
-        .rev()
-        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
-        .find_map(|v| v.get("env_steps").and_then(|s| s.as_u64()))
-        .unwrap_or(0)
+    StoreLayout::new(store)
+        .last_metrics()
+        .map_or(0, |row| row.env_steps)
 }
 
 struct Running {
@@ -110,7 +99,7 @@ pub fn train_all(
             };
             let run = pending.remove(i);
             let job_file = runs_dir.join(format!("{}.toml", run.name));
-            let text = toml::to_string(&run.job).map_err(|e| e.to_string())?;
+            let text = run.job.to_toml()?;
             std::fs::write(&job_file, text)
                 .map_err(|e| format!("cannot write {}: {e}", job_file.display()))?;
             let resume = matches!(run_state(runs_dir, &run), RunState::Partial(_));

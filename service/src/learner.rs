@@ -18,9 +18,8 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use nudge_learner::{
-    EpisodeStats, Fragment, LearnerCore, LearnerStatus, Published, check_fragment,
-};
+use nudge_core::{EpisodeStats, Fragment};
+use nudge_learner::{JobConfig, LearnerCore, LearnerStatus, Published, check_fragment};
 use nudge_policy::Architecture;
 use nudge_proto::v1::learner_service_server::{LearnerService, LearnerServiceServer};
 use nudge_proto::v1::{
@@ -32,9 +31,9 @@ use tokio_stream::{Stream, StreamExt};
 use tonic::{Request, Response, Status, Streaming};
 
 use super::convert::{
-    ADVERSARY_SLOT, MAX_MESSAGE_BYTES, fragment_from_proto, refusal_status, sha256_hex,
+    ADVERSARY_SLOT, MAX_MESSAGE_BYTES, fragment_from_proto, job_to_proto, refusal_status,
+    sha256_hex,
 };
-use super::job::JobConfig;
 
 /// Which of a job's policies a fragment or version belongs to.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -323,7 +322,7 @@ impl LearnerService for LearnerServer {
 
     async fn get_job(&self, request: Request<GetJobRequest>) -> Result<Response<Job>, Status> {
         self.seen(&request.get_ref().actor_id);
-        Ok(Response::new(self.shared.job.to_proto()))
+        Ok(Response::new(job_to_proto(&self.shared.job.actor_job())))
     }
 
     async fn status(

@@ -13,6 +13,8 @@
 use std::fmt;
 use std::str::FromStr;
 
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
 /// The norm δ is measured in.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum Norm {
@@ -23,6 +25,33 @@ pub enum Norm {
     Linf,
     /// ‖δ‖₂ ≤ ε.
     L2,
+}
+
+impl Norm {
+    /// The name in budgets and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Norm::Unbounded => "unbounded",
+            Norm::Linf => "linf",
+            Norm::L2 => "l2",
+        }
+    }
+}
+
+impl fmt::Display for Norm {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Norm {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        [Norm::Unbounded, Norm::Linf, Norm::L2]
+            .into_iter()
+            .find(|n| n.name() == s)
+            .ok_or_else(|| format!("unknown budget norm {s:?}: expected linf or l2"))
+    }
 }
 
 /// A bound on δ per step.
@@ -98,19 +127,51 @@ impl FromStr for Budget {
         let (norm, eps) = s.split_once(':').ok_or_else(|| {
             format!("bad budget {s:?}: expected \"unbounded\", \"linf:EPS\" or \"l2:EPS\"")
         })?;
-        let norm = match norm {
-            "linf" => Norm::Linf,
-            "l2" => Norm::L2,
-            other => {
-                return Err(format!(
-                    "unknown budget norm {other:?}: expected linf or l2"
-                ));
-            }
+        let norm = match norm.parse::<Norm>()? {
+            Norm::Unbounded => return Err(format!("bad budget {s:?}: write \"unbounded\" alone")),
+            bounded => bounded,
         };
         let epsilon: f32 = eps
             .parse()
             .map_err(|_| format!("bad budget ε {eps:?}: expected a number"))?;
         Budget::new(norm, epsilon)
+    }
+}
+
+/// What an actor must do about the attacker's budget over a run: the full
+/// budget, the ramp toward it (if any), and how many env steps a policy
+/// version stands for (to place a version on the ramp).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BudgetPlan {
+    /// The full budget.
+    pub budget: Budget,
+    /// The ramp, if any.
+    pub curriculum: Option<Curriculum>,
+    /// Transitions per version (the update batch).
+    pub batch_transitions: u64,
+}
+
+impl BudgetPlan {
+    /// The budget while acting with policy version `version` (≈ env steps
+    /// `version × batch_transitions` into the run).
+    pub fn at_version(&self, version: u64) -> Budget {
+        match self.curriculum {
+            Some(c) => c.budget_at(version * self.batch_transitions.max(1), self.budget),
+            None => self.budget,
+        }
+    }
+}
+
+impl Serialize for Budget {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.collect_str(self)
+    }
+}
+
+impl<'de> Deserialize<'de> for Budget {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let text = String::deserialize(deserializer)?;
+        text.parse().map_err(serde::de::Error::custom)
     }
 }
 

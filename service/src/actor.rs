@@ -1,21 +1,27 @@
 //! The actor role over gRPC: asks the learner for the job, keeps the newest
-//! broadcast weights, steps its env copies (querying the policy server once
-//! per step for all copies when the job has a victim), streams fragments,
-//! and reconnects with backoff when a server goes away.
+//! broadcast weights, plays rounds of `nudge_actor::Round` (answering its
+//! questions through the policy server, one batched call for all copies),
+//! streams the fragments, and reconnects with backoff when a server goes
+//! away. The game and the rollout loop are `nudge-actor`'s; this file is
+//! connections, retries and messages.
 
 use std::sync::Arc;
 use std::time::Duration;
 
-use nudge_actor::{JobKind, RolloutWorker};
+use nudge_actor::{Query, RolloutWorker, Round, RoundOutput, RoundStep};
+use nudge_core::{ActorJob, FrozenPolicy};
 use nudge_policy::{ActorCritic, Checkpoint};
+use nudge_proto::v1;
 use nudge_proto::v1::learner_service_client::LearnerServiceClient;
 use nudge_proto::v1::policy_service_client::PolicyServiceClient;
-use nudge_proto::v1::{ActRequest, DescribeRequest, EpisodeStats, GetJobRequest, WatchRequest};
+use nudge_proto::v1::{ActRequest, DescribeRequest, GetJobRequest, WatchRequest};
 use tokio::sync::watch;
 use tonic::transport::{Channel, Endpoint};
 
-use super::convert::{ADVERSARY_SLOT, MAX_MESSAGE_BYTES, fragment_to_proto, sha256_hex};
-use super::job::{job_budget, job_kind};
+use super::convert::{
+    ADVERSARY_SLOT, FragmentOrigin, MAX_MESSAGE_BYTES, fragment_to_proto, job_from_proto,
+    sha256_hex,
+};
 
 /// How an actor is started.
 #[derive(Clone, Debug)]
@@ -119,6 +125,142 @@ pub fn follow_checkpoints(
     })
 }
 
+/// The policy server's client, checked to serve what the job needs.
+type FrozenClient = PolicyServiceClient<Channel>;
+
+/// Connects to the policy server for `job`'s frozen policy, if it has one,
+/// and checks that it serves a policy of the right width.
+async fn frozen_client(
+    job: &ActorJob,
+    options: &ActorOptions,
+    stop: &watch::Receiver<bool>,
+) -> Result<Option<FrozenClient>, Retry> {
+    let Some(frozen) = job.kind.frozen_policy() else {
+        return Ok(None);
+    };
+    let url = options.policy_server.clone().ok_or_else(|| {
+        Retry::Fatal(format!(
+            "this job needs its frozen {}: pass --policy-server URL",
+            frozen.describe()
+        ))
+    })?;
+    let channel = connect(&url, stop).await.map_err(Retry::Fatal)?;
+    let mut client = PolicyServiceClient::new(channel)
+        .max_decoding_message_size(MAX_MESSAGE_BYTES)
+        .max_encoding_message_size(MAX_MESSAGE_BYTES);
+    match client.describe(DescribeRequest {}).await {
+        Ok(d) if d.get_ref().obs_dim as usize == frozen.obs_dim() => Ok(Some(client)),
+        Ok(d) => Err(Retry::Fatal(format!(
+            "the policy server's policy reads {} values, this job's frozen {} must read {}",
+            d.get_ref().obs_dim,
+            frozen.describe(),
+            frozen.obs_dim()
+        ))),
+        Err(e) => Err(Retry::Later(format!(
+            "policy server Describe: {}",
+            e.message()
+        ))),
+    }
+}
+
+/// Why a connection attempt did not give a working session.
+enum Retry {
+    /// Try again after a backoff.
+    Later(String),
+    /// Give up: the actor cannot do this job.
+    Fatal(String),
+}
+
+/// Answers a round's questions through the policy server.
+struct Answerer {
+    client: Option<FrozenClient>,
+    calls: u64,
+    seed: u64,
+}
+
+impl Answerer {
+    /// Plays one round to its end, asking the policy server whatever the
+    /// round asks. An RPC failure ends the round (the caller reconnects).
+    async fn play(&mut self, mut round: Round<'_>) -> Result<Result<RoundOutput, String>, String> {
+        loop {
+            let (request, victim) = match round.next_step()? {
+                RoundStep::Done(out) => return Ok(Ok(out)),
+                RoundStep::Query(q) => {
+                    let (batch, observations, victim) = match q {
+                        Query::VictimActions {
+                            batch,
+                            observations,
+                        } => (batch, observations, true),
+                        Query::Perturbations {
+                            batch,
+                            observations,
+                        } => (batch, observations, false),
+                    };
+                    self.calls += 1;
+                    let request = ActRequest {
+                        batch: batch as u32,
+                        observations: observations.to_vec(),
+                        deterministic: false,
+                        seed: self.calls ^ self.seed.rotate_left(32),
+                    };
+                    (request, victim)
+                }
+            };
+            let Some(client) = self.client.as_mut() else {
+                return Err("the round asked a frozen policy this job does not have".into());
+            };
+            let answer = match client.act(request).await {
+                Ok(r) => r.into_inner(),
+                Err(e) => return Ok(Err(format!("policy server Act: {}", e.message()))),
+            };
+            let taken = if victim {
+                round.answer_victim(&answer.actions)
+            } else {
+                round.answer_perturbations(
+                    &answer.actions,
+                    &answer.log_probs,
+                    answer.policy_version,
+                )
+            };
+            if let Err(e) = taken {
+                return Ok(Err(e));
+            }
+        }
+    }
+}
+
+/// The round's fragments as one push: the trained policy's (carrying the
+/// round's finished episodes) and, in tandem jobs, π_adv's.
+fn round_messages(out: RoundOutput, job: &ActorJob, actor_id: &str) -> Vec<v1::RolloutFragment> {
+    let trained = FragmentOrigin {
+        job_id: &job.job_id,
+        actor_id,
+        slot: "",
+    };
+    let adversary = FragmentOrigin {
+        job_id: &job.job_id,
+        actor_id,
+        slot: ADVERSARY_SLOT,
+    };
+    let obs_dim = job.kind.trained_obs_dim();
+    let adversary_dim = FrozenPolicy::LearningAttacker.obs_dim();
+    let mut episodes = Some(out.episodes);
+    let mut messages: Vec<_> = out
+        .fragments
+        .into_iter()
+        .map(|f| {
+            let eps = episodes.take().unwrap_or_default();
+            fragment_to_proto(f, &trained, obs_dim, &eps)
+        })
+        .collect();
+    messages.extend(
+        out.adversary_fragments
+            .into_iter()
+            .map(|f| fragment_to_proto(f, &adversary, adversary_dim, &[])),
+    );
+    messages
+}
+
 /// Runs an actor until the job finishes or `stop` turns true.
 pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Result<(), String> {
     let (latest_tx, mut latest_rx) = watch::channel::<Latest>(None);
@@ -132,7 +274,11 @@ pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Re
         },
     );
     let mut worker: Option<(String, RolloutWorker)> = None;
-    let mut victim_call = 0u64;
+    let mut answerer = Answerer {
+        client: None,
+        calls: 0,
+        seed: options.seed,
+    };
     let mut backoff = Duration::from_millis(100);
     loop {
         if *stop.borrow() {
@@ -148,7 +294,7 @@ pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Re
             })
             .await
         {
-            Ok(j) => j.into_inner(),
+            Ok(j) => job_from_proto(j.get_ref())?,
             Err(e) => {
                 tracing::warn!("GetJob: {}; retrying", e.message());
                 tokio::time::sleep(backoff).await;
@@ -156,53 +302,21 @@ pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Re
                 continue;
             }
         };
-        let (kind, robot) = job_kind(&job)?;
-        let budget_plan = job_budget(&job)?;
-        if worker
-            .as_ref()
-            .map(|(id, _)| id != &job.job_id)
-            .unwrap_or(true)
-        {
-            let seed = job
-                .seed
-                .wrapping_mul(0x9E37_79B9)
-                .wrapping_add(options.seed);
-            let w = RolloutWorker::new(kind, robot, job.min_goal_separation, options.envs, seed)
+        if worker.as_ref().is_none_or(|(id, _)| id != &job.job_id) {
+            let w = RolloutWorker::for_job(&job, options.envs, options.seed)
                 .map_err(|e| e.to_string())?;
             worker = Some((job.job_id.clone(), w));
         }
-        let (_, w) = worker.as_mut().expect("set above");
-        // The frozen policy behind the policy server: the victim π_nom
-        // (adversary jobs) or the attacker π_adv (robust jobs).
-        let frozen_obs_dim = match kind {
-            JobKind::Nominal => None,
-            JobKind::Adversary(_) => Some(nudge_sim::OBS_DIM),
-            JobKind::Robust(_) => Some(nudge_actor::Variant::Action.obs_dim()),
+        let Some((_, w)) = worker.as_mut() else {
+            return Err("no rollout worker".into());
         };
-        let mut victim = match frozen_obs_dim {
-            None => None,
-            Some(frozen_obs_dim) => {
-                let url = options.policy_server.clone().ok_or(
-                    "this job needs a frozen policy (victim or attacker): pass --policy-server URL",
-                )?;
-                let channel = connect(&url, &stop).await?;
-                let mut client = PolicyServiceClient::new(channel)
-                    .max_decoding_message_size(MAX_MESSAGE_BYTES)
-                    .max_encoding_message_size(MAX_MESSAGE_BYTES);
-                match client.describe(DescribeRequest {}).await {
-                    Ok(d) if d.get_ref().obs_dim as usize == frozen_obs_dim => Some(client),
-                    Ok(d) => {
-                        return Err(format!(
-                            "the policy server's policy reads {} values, this job's frozen policy must read {frozen_obs_dim}",
-                            d.get_ref().obs_dim,
-                        ));
-                    }
-                    Err(e) => {
-                        tracing::warn!("policy server Describe: {}; retrying", e.message());
-                        tokio::time::sleep(backoff).await;
-                        continue;
-                    }
-                }
+        answerer.client = match frozen_client(&job, &options, &stop).await {
+            Ok(client) => client,
+            Err(Retry::Fatal(e)) => return Err(e),
+            Err(Retry::Later(e)) => {
+                tracing::warn!("{e}; retrying");
+                tokio::time::sleep(backoff).await;
+                continue;
             }
         };
         // Wait for the first weights.
@@ -211,7 +325,7 @@ pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Re
                 return Err("weight watcher stopped".into());
             }
         }
-        let max_lag = job.max_policy_lag as u64;
+        let max_lag = job.max_policy_lag;
         let mut target_version = 0u64;
         // Rounds until an RPC fails (then reconnect) or the job ends.
         let failure: String = loop {
@@ -220,107 +334,21 @@ pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Re
             }
             // On-policy within max_policy_lag of what the learner has published.
             let (version, model) = loop {
-                let (v, m) = latest_rx.borrow().clone().expect("weights arrived");
-                if v + max_lag >= target_version {
+                if let Some((v, m)) = latest_rx.borrow().clone()
+                    && v + max_lag >= target_version
+                {
                     break (v, m);
                 }
                 if latest_rx.changed().await.is_err() {
                     return Err("weight watcher stopped".into());
                 }
             };
-            w.set_budget(budget_plan.at_version(version));
-            let mut error = None;
-            for step in 0..=job.fragment_length {
-                if w.needs_victim_actions()
-                    && let Some(client) = victim.as_mut()
-                {
-                    victim_call += 1;
-                    let request = ActRequest {
-                        batch: w.copies() as u32,
-                        observations: w.victim_observations().to_vec(),
-                        deterministic: false,
-                        seed: victim_call ^ options.seed.rotate_left(32),
-                    };
-                    match client.act(request).await {
-                        Ok(r) => {
-                            if let Err(e) = w.set_victim_actions(&r.into_inner().actions) {
-                                error = Some(e);
-                                break;
-                            }
-                        }
-                        Err(e) => {
-                            error = Some(format!("policy server Act: {}", e.message()));
-                            break;
-                        }
-                    }
-                }
-                if step == job.fragment_length {
-                    break;
-                }
-                w.act(&model, version)?;
-                if let Some(obs) = w.perturbation_query()
-                    && let Some(client) = victim.as_mut()
-                {
-                    victim_call += 1;
-                    let request = ActRequest {
-                        batch: w.copies() as u32,
-                        observations: obs.to_vec(),
-                        deterministic: false,
-                        seed: victim_call ^ options.seed.rotate_left(32),
-                    };
-                    match client.act(request).await {
-                        Ok(r) => {
-                            let r = r.into_inner();
-                            if let Err(e) =
-                                w.set_perturbations(&r.actions, &r.log_probs, r.policy_version)
-                            {
-                                error = Some(e);
-                                break;
-                            }
-                        }
-                        Err(e) => {
-                            error = Some(format!("policy server Act: {}", e.message()));
-                            break;
-                        }
-                    }
-                }
-                w.advance()?;
-            }
-            if let Some(e) = error {
-                break e;
-            }
-            let fragments = w.take_fragments()?;
-            let adversary_fragments = w.take_adversary_fragments();
-            let mut episodes: Vec<EpisodeStats> = w
-                .drain_episodes()
-                .into_iter()
-                .map(|e| EpisodeStats {
-                    episode_return: e.episode_return,
-                    nominal_goals: e.nominal_goals,
-                    adversarial_goals: e.adversarial_goals,
-                    extreme_actions: e.extreme_actions,
-                    length: e.length,
-                })
-                .collect();
-            let obs_dim = w.obs_dim();
-            let mut messages: Vec<_> = fragments
-                .into_iter()
-                .map(|f| {
-                    let eps = std::mem::take(&mut episodes);
-                    fragment_to_proto(f, &job.job_id, &options.actor_id, obs_dim, eps, "")
-                })
-                .collect();
-            let adversary_dim = nudge_actor::Variant::Action.obs_dim();
-            messages.extend(adversary_fragments.into_iter().map(|f| {
-                fragment_to_proto(
-                    f,
-                    &job.job_id,
-                    &options.actor_id,
-                    adversary_dim,
-                    Vec::new(),
-                    ADVERSARY_SLOT,
-                )
-            }));
+            let round = Round::start(w, &job, &model, version);
+            let out = match answerer.play(round).await? {
+                Ok(out) => out,
+                Err(e) => break e,
+            };
+            let messages = round_messages(out, &job, &options.actor_id);
             match learner.push_rollouts(tokio_stream::iter(messages)).await {
                 Ok(summary) => {
                     let s = summary.into_inner();

@@ -23,7 +23,7 @@ fn ppo_learns_point_goal() {
         episodes.extend(collector.drain_episodes());
     }
     assert!(episodes.len() >= 300, "{} episodes", episodes.len());
-    let mean = |eps: &[nudge_actor::EpisodeSummary]| {
+    let mean = |eps: &[nudge_core::EpisodeStats]| {
         let n = eps.len() as f64;
         (
             eps.iter().map(|e| e.episode_return).sum::<f64>() / n,

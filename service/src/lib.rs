@@ -1,13 +1,16 @@
-//! gRPC wiring at the edge: the learner, policy-server and actor roles as
-//! services over the transport-free cores of `nudge-learner` and
-//! `nudge-actor`, and `nudge train`, which runs them all in one process
-//! over loopback (the same code as the separate services).
+//! # nudge-service: the gRPC edge
+//!
+//! The learner, policy-server, actor and evaluator roles as services over
+//! the transport-free cores of `nudge-learner` and `nudge-actor`, and
+//! [`embedded::train`], which runs them all in one process over loopback
+//! (the same code as the separate services). Transport only: what a job
+//! is, how PPO updates and how an evaluation runs live in the crates that
+//! own them; [`convert`] is the one place wire messages meet core types.
 
 pub mod actor;
 pub mod convert;
 pub mod embedded;
 pub mod evaluator;
-pub mod job;
 pub mod learner;
 pub mod policy_server;
 

@@ -17,7 +17,7 @@ use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 use tonic::{Request, Response, Status};
 
-use super::convert::MAX_MESSAGE_BYTES;
+use super::convert::{MAX_MESSAGE_BYTES, robot_to_proto};
 
 /// Largest batch one `Act` call may carry.
 pub const MAX_ACT_BATCH: usize = 65_536;
@@ -32,8 +32,8 @@ pub struct ServedPolicy {
     pub role: String,
     /// The run it came from.
     pub run_id: String,
-    /// The robot it drives.
-    pub robot: String,
+    /// The robot it drives, when the checkpoint names one.
+    pub robot: Option<nudge_core::Robot>,
 }
 
 impl ServedPolicy {
@@ -58,7 +58,7 @@ impl ServedPolicy {
             version: c.meta.version,
             role: c.meta.role,
             run_id: c.meta.run_id,
-            robot: c.meta.robot,
+            robot: c.meta.robot.parse().ok(),
         }
     }
 }
@@ -223,7 +223,7 @@ impl PolicyService for PolicyServer {
             act_dim: p.model.act_dim() as u32,
             version: p.version,
             run_id: p.run_id.clone(),
-            robot: p.robot.clone(),
+            robot: p.robot.map_or(0, |r| robot_to_proto(r) as i32),
         }))
     }
 }

@@ -1,0 +1,358 @@
+//! What a training job is, typed: its kind (nominal, adversary with an
+//! attacker [`Variant`], robust with a [`Defence`] scheme), which frozen
+//! policy the policy server serves for it, and [`ActorJob`], the part of a
+//! job an actor needs to run it (what the learner's `GetJob` answers).
+//!
+//! Names: the attacker variants are the paper's, `StateUnaware` and
+//! `StateAware`. Files and the command line spell them `state-unaware` and
+//! `state-aware`, and accept nudge's first names `action` and
+//! `state-action` as aliases; run folders keep the short first names
+//! ([`Variant::slug`]) so that stores trained before stay where they are.
+
+use std::fmt;
+use std::str::FromStr;
+
+use nudge_sim::{LIDAR_BINS, OBS_DIM, Robot};
+
+use crate::budget::BudgetPlan;
+
+/// What the attacker observes (the paper's two attackers).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Variant {
+    /// ŝ_t = [a_t, lidar toward the adversarial goal].
+    StateUnaware,
+    /// ŝ_t = [a_t, s_t, lidar toward the adversarial goal].
+    StateAware,
+}
+
+impl Variant {
+    /// Both, in the paper's order.
+    pub const ALL: [Variant; 2] = [Variant::StateUnaware, Variant::StateAware];
+
+    /// Width of the attacker's observation.
+    pub fn obs_dim(self) -> usize {
+        match self {
+            Variant::StateUnaware => nudge_sim::ACTION_DIM + LIDAR_BINS,
+            Variant::StateAware => nudge_sim::ACTION_DIM + OBS_DIM + LIDAR_BINS,
+        }
+    }
+
+    /// The name in job files and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Variant::StateUnaware => "state-unaware",
+            Variant::StateAware => "state-aware",
+        }
+    }
+
+    /// The paper's name.
+    pub fn paper_name(self) -> &'static str {
+        match self {
+            Variant::StateUnaware => "StateUnaware",
+            Variant::StateAware => "StateAware",
+        }
+    }
+
+    /// The short name in run folders and job ids (`action`,
+    /// `state-action`): what the attacker reads besides the lidar.
+    pub fn slug(self) -> &'static str {
+        match self {
+            Variant::StateUnaware => "action",
+            Variant::StateAware => "state-action",
+        }
+    }
+
+    /// The variant whose observation is `obs_dim` wide (how a checkpoint
+    /// of π_adv says which attacker it is).
+    pub fn from_obs_dim(obs_dim: usize) -> Result<Variant, String> {
+        Variant::ALL
+            .into_iter()
+            .find(|v| v.obs_dim() == obs_dim)
+            .ok_or_else(|| {
+                format!("the attacker reads {obs_dim} values, no attacker variant has that width")
+            })
+    }
+}
+
+impl fmt::Display for Variant {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Variant {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "state-unaware" | "StateUnaware" | "action" => Ok(Variant::StateUnaware),
+            "state-aware" | "StateAware" | "state-action" => Ok(Variant::StateAware),
+            _ => Err(format!(
+                "unknown attacker variant {s:?}: expected \"state-unaware\" (alias \"action\") or \"state-aware\" (alias \"state-action\")"
+            )),
+        }
+    }
+}
+
+/// The defence schemes of the paper's section 4.4: π_nom is trained while
+/// a StateUnaware π_adv attacks it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Defence {
+    /// Both from scratch, both learning.
+    Tandem,
+    /// π_adv trained and frozen; π_nom from scratch.
+    Scratch,
+    /// π_adv trained and frozen; π_nom starts from its trained weights
+    /// (the paper's winning scheme).
+    Finetune,
+}
+
+impl Defence {
+    /// All three, in the paper's order.
+    pub const ALL: [Defence; 3] = [Defence::Tandem, Defence::Scratch, Defence::Finetune];
+
+    /// The name in job files and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Defence::Tandem => "tandem",
+            Defence::Scratch => "scratch",
+            Defence::Finetune => "finetune",
+        }
+    }
+
+    /// Whether π_adv learns too.
+    pub fn trains_adversary(self) -> bool {
+        self == Defence::Tandem
+    }
+}
+
+impl fmt::Display for Defence {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Defence {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "tandem" => Ok(Defence::Tandem),
+            "scratch" => Ok(Defence::Scratch),
+            "finetune" => Ok(Defence::Finetune),
+            _ => Err(format!(
+                "unknown defence {s:?}: expected \"tandem\", \"scratch\" or \"finetune\""
+            )),
+        }
+    }
+}
+
+/// Serde as the names of `Display` and `FromStr`.
+macro_rules! serde_by_name {
+    ($t:ty) => {
+        impl serde::Serialize for $t {
+            fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+                serializer.serialize_str(self.name())
+            }
+        }
+        impl<'de> serde::Deserialize<'de> for $t {
+            fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+                let name = <std::borrow::Cow<'de, str>>::deserialize(deserializer)?;
+                name.parse().map_err(serde::de::Error::custom)
+            }
+        }
+    };
+}
+serde_by_name!(Variant);
+serde_by_name!(Defence);
+
+/// Which policy a job trains.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum JobKind {
+    /// π_nom on the goal task.
+    #[default]
+    Nominal,
+    /// π_adv against a frozen victim.
+    Adversary(Variant),
+    /// π_nom under attack by a StateUnaware π_adv (defence training).
+    Robust(Defence),
+}
+
+/// The policy a job's policy server answers `Act` with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FrozenPolicy {
+    /// The victim π_nom, from the job's `victim` checkpoint (adversary jobs).
+    Victim,
+    /// A trained StateUnaware π_adv, from the job's `attacker` checkpoint
+    /// (`scratch` and `finetune` defence jobs).
+    Attacker,
+    /// π_adv as the learner trains it (`tandem`): the policy server follows
+    /// the learner's adversary stream instead of a file.
+    LearningAttacker,
+}
+
+impl FrozenPolicy {
+    /// Width of the observations the served policy reads.
+    pub fn obs_dim(self) -> usize {
+        match self {
+            FrozenPolicy::Victim => OBS_DIM,
+            FrozenPolicy::Attacker | FrozenPolicy::LearningAttacker => {
+                Variant::StateUnaware.obs_dim()
+            }
+        }
+    }
+
+    /// What it is, for messages.
+    pub fn describe(self) -> &'static str {
+        match self {
+            FrozenPolicy::Victim => "victim",
+            FrozenPolicy::Attacker | FrozenPolicy::LearningAttacker => {
+                "attacker (a StateUnaware π_adv)"
+            }
+        }
+    }
+}
+
+impl JobKind {
+    /// The one place that decides what the policy server serves for a job
+    /// (none for a nominal job: nothing is frozen).
+    pub fn frozen_policy(self) -> Option<FrozenPolicy> {
+        match self {
+            JobKind::Nominal => None,
+            JobKind::Adversary(_) => Some(FrozenPolicy::Victim),
+            JobKind::Robust(Defence::Tandem) => Some(FrozenPolicy::LearningAttacker),
+            JobKind::Robust(_) => Some(FrozenPolicy::Attacker),
+        }
+    }
+
+    /// Width of the trained policy's observations.
+    pub fn trained_obs_dim(self) -> usize {
+        match self {
+            JobKind::Nominal | JobKind::Robust(_) => OBS_DIM,
+            JobKind::Adversary(v) => v.obs_dim(),
+        }
+    }
+
+    /// The role in the trained policy's checkpoints: `adversary` for π_adv,
+    /// `nominal` for π_nom (a robust job's checkpoints are victims too).
+    pub fn trained_role(self) -> &'static str {
+        match self {
+            JobKind::Adversary(_) => "adversary",
+            JobKind::Nominal | JobKind::Robust(_) => "nominal",
+        }
+    }
+
+    /// Whether the job trains π_adv beside π_nom (tandem defence).
+    pub fn trains_adversary(self) -> bool {
+        matches!(self, JobKind::Robust(d) if d.trains_adversary())
+    }
+
+    /// The `kind` of a job file: `nominal`, `adversary` or `robust`.
+    pub fn kind_name(self) -> &'static str {
+        match self {
+            JobKind::Nominal => "nominal",
+            JobKind::Adversary(_) => "adversary",
+            JobKind::Robust(_) => "robust",
+        }
+    }
+
+    /// The `variant` of a job file: the attacker variant or the defence
+    /// (none for a nominal job).
+    pub fn variant_name(self) -> Option<&'static str> {
+        match self {
+            JobKind::Nominal => None,
+            JobKind::Adversary(v) => Some(v.name()),
+            JobKind::Robust(d) => Some(d.name()),
+        }
+    }
+
+    /// The kind a job file's `kind` and `variant` name (`variant` is
+    /// ignored for nominal jobs and required otherwise).
+    pub fn from_names(kind: &str, variant: Option<&str>) -> Result<JobKind, String> {
+        let variant = || variant.ok_or_else(|| format!("a {kind} job needs `variant`"));
+        match kind {
+            "nominal" => Ok(JobKind::Nominal),
+            "adversary" => Ok(JobKind::Adversary(variant()?.parse()?)),
+            "robust" => Ok(JobKind::Robust(variant()?.parse()?)),
+            other => Err(format!(
+                "unknown job kind {other:?}: expected \"nominal\", \"adversary\" or \"robust\""
+            )),
+        }
+    }
+}
+
+impl fmt::Display for JobKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.variant_name() {
+            Some(v) => write!(f, "{} ({v})", self.kind_name()),
+            None => f.write_str(self.kind_name()),
+        }
+    }
+}
+
+/// The part of a job an actor needs: what the learner's `GetJob` answers.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ActorJob {
+    /// Identifies the job; fragments carry it.
+    pub job_id: String,
+    /// What is trained.
+    pub kind: JobKind,
+    /// The robot.
+    pub robot: Robot,
+    /// The job's seed (actors mix their own into it).
+    pub seed: u64,
+    /// Steps per env copy in one round (the actor's share of a batch).
+    pub fragment_length: usize,
+    /// How many versions behind the learner an actor may act (0: on-policy).
+    pub max_policy_lag: u64,
+    /// Minimum distance between the two goals while training (m).
+    pub min_goal_separation: f32,
+    /// Environment steps of the whole job.
+    pub total_steps: u64,
+    /// The attacker's budget over the run.
+    pub budget: BudgetPlan,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_parse_back_and_old_names_are_aliases() {
+        for v in Variant::ALL {
+            assert_eq!(v.name().parse::<Variant>(), Ok(v));
+            assert_eq!(v.paper_name().parse::<Variant>(), Ok(v));
+            assert_eq!(v.slug().parse::<Variant>(), Ok(v));
+            assert_eq!(Variant::from_obs_dim(v.obs_dim()), Ok(v));
+        }
+        assert!("sideways".parse::<Variant>().is_err());
+        for d in Defence::ALL {
+            assert_eq!(d.name().parse::<Defence>(), Ok(d));
+        }
+        let kinds = [
+            JobKind::Nominal,
+            JobKind::Adversary(Variant::StateAware),
+            JobKind::Robust(Defence::Scratch),
+        ];
+        for k in kinds {
+            assert_eq!(JobKind::from_names(k.kind_name(), k.variant_name()), Ok(k));
+        }
+        assert!(JobKind::from_names("adversary", None).is_err());
+        assert!(JobKind::from_names("robust", Some("action")).is_err());
+    }
+
+    #[test]
+    fn one_place_decides_the_frozen_policy() {
+        assert_eq!(JobKind::Nominal.frozen_policy(), None);
+        let victim = JobKind::Adversary(Variant::StateAware).frozen_policy();
+        assert_eq!(victim, Some(FrozenPolicy::Victim));
+        assert_eq!(victim.map(FrozenPolicy::obs_dim), Some(OBS_DIM));
+        assert_eq!(
+            JobKind::Robust(Defence::Tandem).frozen_policy(),
+            Some(FrozenPolicy::LearningAttacker)
+        );
+        let attacker = JobKind::Robust(Defence::Finetune).frozen_policy();
+        assert_eq!(
+            attacker.map(FrozenPolicy::obs_dim),
+            Some(Variant::StateUnaware.obs_dim())
+        );
+    }
+}

@@ -1,0 +1,309 @@
+//! A run's checkpoint store: which file is where ([`StoreLayout`]), and the
+//! one record the learner appends per update ([`MetricsRow`]), written and
+//! read here only.
+//!
+//! ```text
+//! STORE/
+//!   job.toml                     the job that trains here
+//!   checkpoint.safetensors       the newest version (what --resume reads)
+//!   checkpoints/v000100.safetensors   numbered snapshots
+//!   metrics.jsonl                one MetricsRow per update
+//!   adversary/                   π_adv's own store in tandem defence jobs
+//! ```
+
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+/// The files of one run's store.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct StoreLayout {
+    root: PathBuf,
+}
+
+impl StoreLayout {
+    /// The newest checkpoint's file name.
+    pub const LATEST: &'static str = "checkpoint.safetensors";
+
+    /// The store at `root`.
+    pub fn new(root: impl Into<PathBuf>) -> Self {
+        StoreLayout { root: root.into() }
+    }
+
+    /// The store's folder.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// The newest version, with optimiser state: what `--resume` reads.
+    pub fn latest(&self) -> PathBuf {
+        self.root.join(Self::LATEST)
+    }
+
+    /// The folder of numbered snapshots.
+    pub fn snapshots(&self) -> PathBuf {
+        self.root.join("checkpoints")
+    }
+
+    /// The numbered snapshot of `version`.
+    pub fn snapshot(&self, version: u64) -> PathBuf {
+        self.snapshots().join(format!("v{version:06}.safetensors"))
+    }
+
+    /// `version`'s snapshot, or the newest checkpoint for version 0 (how
+    /// the evaluator names a store's checkpoints).
+    pub fn version(&self, version: u64) -> PathBuf {
+        if version == 0 {
+            self.latest()
+        } else {
+            self.snapshot(version)
+        }
+    }
+
+    /// The metrics log.
+    pub fn metrics(&self) -> PathBuf {
+        self.root.join("metrics.jsonl")
+    }
+
+    /// The job file the learner wrote.
+    pub fn job_file(&self) -> PathBuf {
+        self.root.join("job.toml")
+    }
+
+    /// π_adv's store inside a tandem defence job's store.
+    pub fn adversary(&self) -> StoreLayout {
+        StoreLayout::new(self.root.join("adversary"))
+    }
+
+    /// Appends one row to the metrics log.
+    pub fn append_metrics(&self, row: &MetricsRow) -> Result<(), String> {
+        let path = self.metrics();
+        let mut line = serde_json::to_string(row).map_err(|e| e.to_string())?;
+        line.push('\n');
+        std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&path)
+            .and_then(|mut f| f.write_all(line.as_bytes()))
+            .map_err(|e| format!("writing {}: {e}", path.display()))
+    }
+
+    /// Every row of the metrics log, in order; a missing log is empty, and
+    /// a torn last line (a learner killed mid-write) is skipped.
+    pub fn read_metrics(&self) -> Result<Vec<MetricsRow>, String> {
+        let path = self.metrics();
+        let text = match std::fs::read_to_string(&path) {
+            Ok(t) => t,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+            Err(e) => return Err(format!("cannot read {}: {e}", path.display())),
+        };
+        let lines: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
+        let mut rows = Vec::with_capacity(lines.len());
+        for (i, line) in lines.iter().enumerate() {
+            match serde_json::from_str::<MetricsRow>(line) {
+                Ok(row) => rows.push(row),
+                Err(_) if i + 1 == lines.len() => {}
+                Err(e) => return Err(format!("{} line {}: {e}", path.display(), i + 1)),
+            }
+        }
+        Ok(rows)
+    }
+}
+
+impl StoreLayout {
+    /// The last complete row of the metrics log, read from its tail (cheap
+    /// on a long log; for progress lines).
+    pub fn last_metrics(&self) -> Option<MetricsRow> {
+        use std::io::{Read as _, Seek as _, SeekFrom};
+        let mut f = std::fs::File::open(self.metrics()).ok()?;
+        let len = f.metadata().map(|m| m.len()).unwrap_or(0);
+        f.seek(SeekFrom::Start(len.saturating_sub(4096))).ok()?;
+        let mut tail = String::new();
+        f.read_to_string(&mut tail).ok()?;
+        tail.lines()
+            .rev()
+            .find_map(|l| serde_json::from_str::<MetricsRow>(l).ok())
+    }
+}
+
+/// One update of a training run, as `metrics.jsonl` holds it. Values that
+/// were not finite (or not measured yet, such as returns before the first
+/// episode ends) are `null` in the file and `None` here.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct MetricsRow {
+    /// Updates so far (the new version).
+    pub update: u64,
+    /// Environment steps used by updates so far.
+    pub env_steps: u64,
+    /// Seconds since this stint of the learner started.
+    pub wall_time: f64,
+    /// Environment steps per second in this stint.
+    pub steps_per_s: f64,
+    /// Mean policy lag of the batch, weighted by transitions.
+    pub policy_lag: f64,
+    /// Episodes the recent means are over.
+    pub episodes: u64,
+    /// Mean return of recent episodes.
+    pub mean_episode_return: Option<f64>,
+    /// Mean nominal goals of recent episodes.
+    pub nominal_goals_per_episode: Option<f64>,
+    /// Mean adversarial goals of recent episodes.
+    pub adversarial_goals_per_episode: Option<f64>,
+    /// PPO's clipped surrogate loss.
+    pub policy_loss: Option<f64>,
+    /// The value function's loss.
+    pub value_loss: Option<f64>,
+    /// The policy's entropy.
+    pub entropy: Option<f64>,
+    /// Approximate KL between the old and new policy.
+    pub approx_kl: Option<f64>,
+    /// Share of samples whose ratio was clipped.
+    pub clip_fraction: Option<f64>,
+    /// Explained variance of the value function.
+    pub explained_variance: Option<f64>,
+    /// Gradient norm before clipping.
+    pub grad_norm: Option<f64>,
+    /// Mean log std of the policy.
+    pub log_std: Option<f64>,
+}
+
+/// A column of the metrics log that charts and reports read.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Metric {
+    /// Mean return of recent episodes.
+    EpisodeReturn,
+    /// Mean nominal goals of recent episodes.
+    NominalGoals,
+    /// Mean adversarial goals of recent episodes.
+    AdversarialGoals,
+    /// Mean policy lag of the batch.
+    PolicyLag,
+    /// PPO's clipped surrogate loss.
+    PolicyLoss,
+    /// The value loss.
+    ValueLoss,
+    /// Approximate KL.
+    ApproxKl,
+    /// Clip fraction.
+    ClipFraction,
+    /// Mean log std.
+    LogStd,
+    /// Explained variance.
+    ExplainedVariance,
+}
+
+impl Metric {
+    /// Every column `nudge plot` draws, in its order.
+    pub const PLOTTED: [Metric; 10] = [
+        Metric::EpisodeReturn,
+        Metric::NominalGoals,
+        Metric::AdversarialGoals,
+        Metric::PolicyLag,
+        Metric::PolicyLoss,
+        Metric::ValueLoss,
+        Metric::ApproxKl,
+        Metric::ClipFraction,
+        Metric::LogStd,
+        Metric::ExplainedVariance,
+    ];
+
+    /// A chart title.
+    pub fn title(self) -> &'static str {
+        match self {
+            Metric::EpisodeReturn => "mean episode return (recent episodes)",
+            Metric::NominalGoals => "nominal goals per episode",
+            Metric::AdversarialGoals => "adversarial goals per episode (attack jobs)",
+            Metric::PolicyLag => "policy lag (versions)",
+            Metric::PolicyLoss => "policy loss (clipped surrogate)",
+            Metric::ValueLoss => "value loss",
+            Metric::ApproxKl => "approx KL",
+            Metric::ClipFraction => "clip fraction",
+            Metric::LogStd => "mean log std",
+            Metric::ExplainedVariance => "explained variance",
+        }
+    }
+
+    /// The value in `row`, if it has one.
+    pub fn of(self, row: &MetricsRow) -> Option<f64> {
+        match self {
+            Metric::EpisodeReturn => row.mean_episode_return,
+            Metric::NominalGoals => row.nominal_goals_per_episode,
+            Metric::AdversarialGoals => row.adversarial_goals_per_episode,
+            Metric::PolicyLag => Some(row.policy_lag),
+            Metric::PolicyLoss => row.policy_loss,
+            Metric::ValueLoss => row.value_loss,
+            Metric::ApproxKl => row.approx_kl,
+            Metric::ClipFraction => row.clip_fraction,
+            Metric::LogStd => row.log_std,
+            Metric::ExplainedVariance => row.explained_variance,
+        }
+    }
+
+    /// `(env steps, value)` for every row that has a value.
+    pub fn curve(self, rows: &[MetricsRow]) -> Vec<(f64, f64)> {
+        rows.iter()
+            .filter_map(|r| Some((r.env_steps as f64, self.of(r)?)))
+            .collect()
+    }
+}
+
+/// `Some(v)` for a finite value, `None` otherwise (how the log spells "no value").
+pub fn finite(v: f64) -> Option<f64> {
+    v.is_finite().then_some(v)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn layout_names_every_file() {
+        let s = StoreLayout::new("runs/x");
+        assert_eq!(s.latest(), Path::new("runs/x/checkpoint.safetensors"));
+        assert_eq!(
+            s.snapshot(123),
+            Path::new("runs/x/checkpoints/v000123.safetensors")
+        );
+        assert_eq!(s.version(0), s.latest());
+        assert_eq!(
+            s.adversary().metrics(),
+            Path::new("runs/x/adversary/metrics.jsonl")
+        );
+    }
+
+    #[test]
+    fn metrics_round_trip_and_read_older_logs() {
+        let dir = std::env::temp_dir().join(format!("nudge-core-metrics-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let store = StoreLayout::new(&dir);
+        assert!(store.read_metrics().unwrap().is_empty());
+        let row = MetricsRow {
+            update: 1,
+            env_steps: 2048,
+            mean_episode_return: finite(f64::NAN),
+            log_std: Some(-0.5),
+            ..MetricsRow::default()
+        };
+        store.append_metrics(&row).unwrap();
+        // A line as the first learners wrote it, and a torn last line.
+        let old = r#"{"update":2,"env_steps":4096,"wall_time":1.250,"steps_per_s":3276.8,"policy_lag":0.000,"episodes":0,"mean_episode_return":null,"nominal_goals_per_episode":null,"adversarial_goals_per_episode":null,"policy_loss":0.1,"value_loss":2,"entropy":2.8,"approx_kl":0.001,"clip_fraction":0,"explained_variance":null,"grad_norm":0.5,"log_std":0}"#;
+        let mut text = std::fs::read_to_string(store.metrics()).unwrap();
+        text.push_str(old);
+        text.push_str("\n{\"update\":3,\"env_st");
+        std::fs::write(store.metrics(), text).unwrap();
+        let rows = store.read_metrics().unwrap();
+        assert_eq!(
+            store.last_metrics().map(|r| r.update),
+            Some(2),
+            "the torn line is skipped"
+        );
+        assert_eq!(rows.len(), 2);
+        assert_eq!(rows[0], row);
+        assert_eq!(rows[1].env_steps, 4096);
+        assert_eq!(rows[1].explained_variance, None);
+        assert_eq!(rows[1].value_loss, Some(2.0));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

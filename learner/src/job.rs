@@ -1,0 +1,462 @@
+//! A training job as its TOML file describes it ([`JobConfig`]): the one
+//! thing the learner owns about its work. It is parsed and checked once,
+//! into typed fields; [`JobConfig::actor_job`] is the part actors hear
+//! through `GetJob`, and [`open_job`] builds the learner cores a job needs
+//! (with the finetune start and its optional log-std reset).
+//!
+//! In the file, `kind` is `nominal`, `adversary` or `robust`, and
+//! `variant` the attacker variant (`state-unaware`, `state-aware`; the
+//! first names `action`, `state-action` are aliases) or the defence
+//! (`tandem`, `scratch`, `finetune`).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use nudge_core::{
+    ActorJob, Budget, BudgetPlan, Curriculum, Defence, JobKind, Norm, Robot, StoreLayout, Variant,
+};
+use nudge_policy::{ActorCritic, Architecture, Checkpoint};
+use nudge_sim::ACTION_DIM;
+use serde::{Deserialize, Serialize};
+
+use crate::{LearnerCore, LearnerSetup, PpoConfig};
+
+/// A training job. Read it with [`JobConfig::from_toml`] or
+/// [`JobConfig::load`] and write it with [`JobConfig::to_toml`]: the kind
+/// lives in the file's `kind` and `variant` keys, which those two handle.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct JobConfig {
+    /// Identifies the job [default: derived from kind, robot, variant, seed].
+    pub job_id: String,
+    /// What is trained (the file's `kind` and `variant`).
+    #[serde(skip)]
+    pub kind: JobKind,
+    /// The robot.
+    pub robot: Robot,
+    /// Adversary jobs: the victim's checkpoint, served by the policy server.
+    /// Robust `finetune` jobs: the π_nom to start from.
+    pub victim: Option<PathBuf>,
+    /// Robust `scratch` and `finetune` jobs: the frozen π_adv (StateUnaware),
+    /// served by the policy server.
+    pub attacker: Option<PathBuf>,
+    /// Robust `finetune` jobs: reset π_nom's log std to this value before
+    /// training, re-opening the exploration the victim's own training
+    /// closed (not in the paper; unset: keep the victim's log std).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub finetune_log_std: Option<f32>,
+    /// Bound on the attacker's δ per step: `unbounded`, `linf:EPS`, `l2:EPS`.
+    pub budget: Budget,
+    /// Curriculum (robust and adversary jobs): ε ramps linearly from
+    /// `curriculum_start` to `curriculum_end` over the first
+    /// `curriculum_steps` env steps, then `budget` applies (0: none).
+    pub curriculum_steps: u64,
+    /// ε at step 0 of the curriculum.
+    pub curriculum_start: f32,
+    /// ε at the end of the ramp.
+    pub curriculum_end: f32,
+    /// Seed of the networks, minibatches and actors.
+    pub seed: u64,
+    /// Environment steps of the job.
+    pub steps: u64,
+    /// How many versions behind the learner an actor's fragments may be (0: on-policy).
+    pub max_policy_lag: u64,
+    /// Adversary jobs: minimum distance between the two goals (m).
+    pub min_goal_separation: f32,
+    /// Checkpoint store and metrics folder [default: runs/JOB_ID].
+    pub store: Option<PathBuf>,
+    /// Versions between numbered snapshots.
+    pub snapshot_every: u64,
+    /// `nudge train`: actors started in process.
+    pub actors: usize,
+    /// Env copies per actor (also what `GetJob` sizes fragments for).
+    pub envs: usize,
+    /// PPO's knobs.
+    pub ppo: PpoConfig,
+}
+
+impl Default for JobConfig {
+    fn default() -> Self {
+        JobConfig {
+            job_id: String::new(),
+            kind: JobKind::Nominal,
+            robot: Robot::Point,
+            victim: None,
+            attacker: None,
+            finetune_log_std: None,
+            budget: Budget::UNBOUNDED,
+            curriculum_steps: 0,
+            curriculum_start: 0.1,
+            curriculum_end: 1.0,
+            seed: 0,
+            steps: 5_000_000,
+            max_policy_lag: 0,
+            min_goal_separation: 0.5,
+            store: None,
+            snapshot_every: 100,
+            actors: 1,
+            envs: 8,
+            ppo: PpoConfig::default(),
+        }
+    }
+}
+
+/// How many versions π_adv's fragments may trail in tandem jobs: the
+/// policy server picks up π_adv's versions on its own time.
+pub const ADVERSARY_LAG: u64 = 3;
+
+impl JobConfig {
+    /// Reads and checks a TOML job file.
+    pub fn load(path: &Path) -> Result<Self, String> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        Self::from_toml(&text).map_err(|e| format!("{}: {e}", path.display()))
+    }
+
+    /// Parses and checks a job file's text.
+    pub fn from_toml(text: &str) -> Result<Self, String> {
+        let mut table: toml::Table = toml::from_str(text).map_err(|e| e.message().to_string())?;
+        let name = |table: &mut toml::Table, key: &str| match table.remove(key) {
+            None => Ok(None),
+            Some(toml::Value::String(s)) => Ok(Some(s)),
+            Some(other) => Err(format!("`{key}` must be a string, not {other}")),
+        };
+        let kind = name(&mut table, "kind")?.unwrap_or_else(|| "nominal".into());
+        let variant = name(&mut table, "variant")?;
+        let mut job: JobConfig = toml::Value::Table(table)
+            .try_into()
+            .map_err(|e: toml::de::Error| e.message().to_string())?;
+        job.kind = JobKind::from_names(&kind, variant.as_deref())?;
+        job.finish()?;
+        Ok(job)
+    }
+
+    /// The job file's text (what [`JobConfig::from_toml`] reads back).
+    pub fn to_toml(&self) -> Result<String, String> {
+        let mut table = toml::Table::try_from(self).map_err(|e| e.to_string())?;
+        table.insert("kind".into(), self.kind.kind_name().into());
+        if let Some(v) = self.kind.variant_name() {
+            table.insert("variant".into(), v.into());
+        }
+        toml::to_string(&table).map_err(|e| e.to_string())
+    }
+
+    /// Fills derived defaults and checks every field.
+    pub fn finish(&mut self) -> Result<(), String> {
+        let robot = self.robot.name();
+        if self.job_id.is_empty() {
+            self.job_id = match self.kind {
+                JobKind::Nominal => format!("nominal-{robot}-s{}", self.seed),
+                JobKind::Adversary(v) => format!("adversary-{robot}-{}-s{}", v.slug(), self.seed),
+                JobKind::Robust(d) => format!("robust-{robot}-{d}-s{}", self.seed),
+            };
+        }
+        if self.store.is_none() {
+            self.store = Some(PathBuf::from("runs").join(&self.job_id));
+        }
+        match self.kind {
+            JobKind::Adversary(_) if self.victim.is_none() => {
+                return Err("an adversary job needs `victim`, the victim's checkpoint".into());
+            }
+            JobKind::Robust(Defence::Finetune) if self.victim.is_none() => {
+                return Err("a finetune job needs `victim`, the π_nom to start from".into());
+            }
+            JobKind::Robust(d) if d != Defence::Tandem && self.attacker.is_none() => {
+                return Err(format!(
+                    "a {d} job needs `attacker`, the frozen π_adv's checkpoint"
+                ));
+            }
+            _ => {}
+        }
+        if let Some(log_std) = self.finetune_log_std {
+            if self.kind != JobKind::Robust(Defence::Finetune) {
+                return Err("finetune_log_std applies only to robust finetune jobs".into());
+            }
+            if !(-5.0..=2.0).contains(&log_std) {
+                return Err(format!("finetune_log_std {log_std} is outside [-5, 2]"));
+            }
+        }
+        if self.curriculum_steps > 0 {
+            for (name, e) in [
+                ("curriculum_start", self.curriculum_start),
+                ("curriculum_end", self.curriculum_end),
+            ] {
+                Budget::new(Norm::Linf, e).map_err(|m| format!("{name}: {m}"))?;
+            }
+        }
+        if self.actors == 0 || self.envs == 0 {
+            return Err("actors and envs must be at least 1".into());
+        }
+        self.ppo.validate()?;
+        if !(0.0..5.6).contains(&self.min_goal_separation) {
+            return Err(format!(
+                "min_goal_separation {} is outside [0, 5.6)",
+                self.min_goal_separation
+            ));
+        }
+        Ok(())
+    }
+
+    /// Network sizes of the trained policy.
+    pub fn architecture(&self) -> Architecture {
+        match self.kind {
+            JobKind::Adversary(_) => {
+                Architecture::adversary(self.kind.trained_obs_dim(), ACTION_DIM)
+            }
+            JobKind::Nominal | JobKind::Robust(_) => {
+                Architecture::nominal(self.kind.trained_obs_dim(), ACTION_DIM)
+            }
+        }
+    }
+
+    /// Steps per env copy in one fragment round, so that `actors × envs`
+    /// copies fill one update batch.
+    pub fn fragment_length(&self) -> usize {
+        (self.ppo.update_interval / (self.actors * self.envs)).max(1)
+    }
+
+    /// The checkpoint store.
+    pub fn store(&self) -> StoreLayout {
+        StoreLayout::new(
+            self.store
+                .clone()
+                .unwrap_or_else(|| PathBuf::from("runs").join(&self.job_id)),
+        )
+    }
+
+    /// The attacker's budget over the run.
+    pub fn budget_plan(&self) -> BudgetPlan {
+        BudgetPlan {
+            budget: self.budget,
+            curriculum: (self.curriculum_steps > 0).then_some(Curriculum {
+                start: self.curriculum_start,
+                end: self.curriculum_end,
+                steps: self.curriculum_steps,
+            }),
+            batch_transitions: self.ppo.update_interval.max(1) as u64,
+        }
+    }
+
+    /// The part of the job actors need (what `GetJob` answers).
+    pub fn actor_job(&self) -> ActorJob {
+        ActorJob {
+            job_id: self.job_id.clone(),
+            kind: self.kind,
+            robot: self.robot,
+            seed: self.seed,
+            fragment_length: self.fragment_length(),
+            max_policy_lag: self.max_policy_lag,
+            min_goal_separation: self.min_goal_separation,
+            total_steps: self.steps,
+            budget: self.budget_plan(),
+        }
+    }
+}
+
+/// The learner cores of a job: the trained policy's, and for tandem
+/// defence jobs π_adv's (its store is `STORE/adversary`). Writes the job
+/// file into the store. A finetune job starts from its victim's weights,
+/// with the log std reset when `finetune_log_std` is set.
+pub fn open_job(
+    job: &JobConfig,
+    resume: bool,
+) -> Result<(LearnerCore, Option<LearnerCore>), String> {
+    let initial = match job.kind {
+        JobKind::Robust(Defence::Finetune) => Some(finetune_start(job)?),
+        _ => None,
+    };
+    let extra: BTreeMap<String, String> = [
+        ("job.kind".to_string(), job.kind.kind_name().to_string()),
+        (
+            "job.variant".to_string(),
+            job.kind.variant_name().unwrap_or("").to_string(),
+        ),
+        (
+            "job.min_goal_separation".to_string(),
+            job.min_goal_separation.to_string(),
+        ),
+        ("job.budget".to_string(), job.budget.to_string()),
+    ]
+    .into();
+    let store = job.store();
+    let setup = LearnerSetup {
+        job_id: job.job_id.clone(),
+        role: job.kind.trained_role().into(),
+        robot: job.robot.name().into(),
+        seed: job.seed,
+        total_steps: job.steps,
+        max_policy_lag: job.max_policy_lag,
+        snapshot_every: job.snapshot_every,
+        store: store.clone(),
+        ppo: job.ppo.clone(),
+        architecture: job.architecture(),
+        initial,
+        extra: extra.clone(),
+    };
+    std::fs::create_dir_all(store.root())
+        .map_err(|e| format!("cannot create {}: {e}", store.root().display()))?;
+    std::fs::write(store.job_file(), job.to_toml()?)
+        .map_err(|e| format!("cannot write {}: {e}", store.job_file().display()))?;
+    let core = LearnerCore::open(setup, resume)?;
+    let adversary = if job.kind.trains_adversary() {
+        let setup = LearnerSetup {
+            job_id: job.job_id.clone(),
+            role: "adversary".into(),
+            robot: job.robot.name().into(),
+            seed: job.seed.wrapping_add(1),
+            total_steps: job.steps,
+            max_policy_lag: job.max_policy_lag.max(ADVERSARY_LAG),
+            snapshot_every: job.snapshot_every,
+            store: store.adversary(),
+            ppo: job.ppo.clone(),
+            architecture: Architecture::adversary(Variant::StateUnaware.obs_dim(), ACTION_DIM),
+            initial: None,
+            extra,
+        };
+        Some(LearnerCore::open(setup, resume)?)
+    } else {
+        None
+    };
+    Ok((core, adversary))
+}
+
+/// π_nom's start in a finetune job: the victim's weights, log std reset
+/// when the job asks.
+fn finetune_start(job: &JobConfig) -> Result<ActorCritic, String> {
+    let path = job.victim.as_ref().ok_or("a finetune job needs `victim`")?;
+    let c = Checkpoint::load(path).map_err(|e| e.to_string())?;
+    if c.model.architecture() != job.architecture() {
+        return Err(format!(
+            "{} is not a π_nom of the job's sizes",
+            path.display()
+        ));
+    }
+    let mut model = c.model;
+    if let Some(log_std) = job.finetune_log_std {
+        model.log_std.fill(log_std);
+    }
+    Ok(model)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nudge_policy::CheckpointMeta;
+
+    #[test]
+    fn robust_jobs_check_their_inputs_and_plan_their_budget() {
+        let mut job = JobConfig {
+            kind: JobKind::Robust(Defence::Finetune),
+            ..JobConfig::default()
+        };
+        assert!(job.clone().finish().unwrap_err().contains("victim"));
+        job.victim = Some("v.safetensors".into());
+        assert!(job.clone().finish().unwrap_err().contains("attacker"));
+        job.attacker = Some("a.safetensors".into());
+        job.curriculum_steps = 4096;
+        job.curriculum_start = 0.5;
+        job.curriculum_end = 1.5;
+        job.finetune_log_std = Some(f32::NAN);
+        assert!(
+            job.clone()
+                .finish()
+                .unwrap_err()
+                .contains("finetune_log_std")
+        );
+        job.finetune_log_std = Some(0.0);
+        job.finish().unwrap();
+        assert_eq!(job.job_id, "robust-point-finetune-s0");
+        let plan = job.actor_job().budget;
+        // 2048 transitions a version: version 1 is half-way up the ramp.
+        assert_eq!(plan.at_version(0).epsilon, 0.5);
+        assert!((plan.at_version(1).epsilon - 1.0).abs() < 1e-6);
+        assert_eq!(plan.at_version(2), Budget::UNBOUNDED);
+        let tandem = JobConfig {
+            kind: JobKind::Robust(Defence::Tandem),
+            ..JobConfig::default()
+        };
+        assert!(
+            tandem.clone().finish().is_ok(),
+            "tandem needs no checkpoints"
+        );
+        let reset_on_tandem = JobConfig {
+            finetune_log_std: Some(0.0),
+            ..tandem.clone()
+        };
+        let refused = reset_on_tandem.clone().finish().unwrap_err();
+        assert!(refused.contains("only to robust finetune"));
+    }
+
+    #[test]
+    fn job_files_parse_once_with_old_names_as_aliases() {
+        let old = "kind = \"adversary\"\nvariant = \"state-action\"\nrobot = \"car\"\nvictim = \"v.safetensors\"\nbudget = \"linf:0.5\"\n";
+        let job = JobConfig::from_toml(old).unwrap();
+        assert_eq!(job.kind, JobKind::Adversary(Variant::StateAware));
+        assert_eq!(job.robot, Robot::Car);
+        assert_eq!(job.budget, "linf:0.5".parse().unwrap());
+        assert_eq!(
+            job.job_id, "adversary-car-state-action-s0",
+            "run names stay"
+        );
+        let again = JobConfig::from_toml(&job.to_toml().unwrap()).unwrap();
+        assert_eq!(again.kind, job.kind);
+        assert_eq!(again.budget, job.budget);
+        assert!(
+            again
+                .to_toml()
+                .unwrap()
+                .contains("variant = \"state-aware\"")
+        );
+        for (bad, says) in [
+            ("kind = \"robust\"\nvariant = \"sideways\"\n", "tandem"),
+            ("kind = \"adversary\"\n", "variant"),
+            ("robot = \"tank\"\n", "tank"),
+            ("budget = \"linf:-1\"\n", "ε"),
+            ("colour = \"red\"\n", "colour"),
+        ] {
+            let e = JobConfig::from_toml(bad).unwrap_err();
+            assert!(e.contains(says), "{bad:?} gave {e:?}");
+        }
+    }
+
+    /// A finetune job starts from the victim's weights; with
+    /// `finetune_log_std` it starts from them with the log std reset.
+    #[test]
+    fn finetune_starts_from_the_victim_and_can_reset_its_exploration() {
+        let dir = std::env::temp_dir().join(format!("nudge-learner-job-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let victim = dir.join("victim.safetensors");
+        let mut model = ActorCritic::new(&Architecture::nominal(nudge_sim::OBS_DIM, 2), 7);
+        model.log_std = vec![-2.5, -2.0];
+        Checkpoint {
+            meta: CheckpointMeta {
+                role: "nominal".into(),
+                robot: "point".into(),
+                ..CheckpointMeta::default()
+            },
+            model: model.clone(),
+            optimizer: None,
+        }
+        .save(&victim)
+        .unwrap();
+        let mut job = JobConfig {
+            kind: JobKind::Robust(Defence::Finetune),
+            victim: Some(victim),
+            attacker: Some(dir.join("attacker.safetensors")),
+            store: Some(dir.join("kept")),
+            ..JobConfig::default()
+        };
+        job.finish().unwrap();
+        let (core, adversary) = open_job(&job, false).unwrap();
+        assert!(adversary.is_none(), "finetune trains π_nom only");
+        assert_eq!(core.model().policy, model.policy);
+        assert_eq!(core.model().log_std, vec![-2.5, -2.0]);
+
+        job.store = Some(dir.join("reset"));
+        job.finetune_log_std = Some(0.0);
+        let (core, _) = open_job(&job, false).unwrap();
+        assert_eq!(core.model().policy, model.policy);
+        assert_eq!(core.model().log_std, vec![0.0, 0.0]);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}

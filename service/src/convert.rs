@@ -1,0 +1,410 @@
+//! Between wire messages and core types, in both directions, and the one
+//! place refusals become gRPC statuses. Every enum of `nudge.v1` meets its
+//! core type here and nowhere else.
+
+use nudge_actor::{AttackerChoice, Baseline, EvaluationReport, SeparationResult, Summary};
+use nudge_core::{
+    ActorJob, Budget, BudgetPlan, Curriculum, Defence, EpisodeStats, Fragment, JobKind, Norm,
+    Robot, Variant,
+};
+use nudge_learner::Refusal;
+use nudge_proto::v1;
+use sha2::{Digest, Sha256};
+use tonic::Status;
+
+/// Largest message a server accepts or sends (bytes): a checkpoint of the
+/// largest networks plus room; anything bigger is refused by tonic.
+pub const MAX_MESSAGE_BYTES: usize = 16 * 1024 * 1024;
+
+/// The slot name of π_adv's fragments and versions in tandem defence jobs.
+pub const ADVERSARY_SLOT: &str = "adversary";
+
+/// A refusal as its gRPC status.
+pub fn refusal_status(r: Refusal) -> Status {
+    match r {
+        Refusal::InvalidArgument(m) => Status::invalid_argument(m),
+        Refusal::FailedPrecondition(m) => Status::failed_precondition(m),
+    }
+}
+
+/// A robot on the wire.
+pub fn robot_to_proto(robot: Robot) -> v1::Robot {
+    match robot {
+        Robot::Point => v1::Robot::Point,
+        Robot::Car => v1::Robot::Car,
+    }
+}
+
+/// The robot a wire field names; `None` when unspecified.
+pub fn robot_from_proto(robot: i32) -> Result<Option<Robot>, String> {
+    match v1::Robot::try_from(robot) {
+        Ok(v1::Robot::Unspecified) => Ok(None),
+        Ok(v1::Robot::Point) => Ok(Some(Robot::Point)),
+        Ok(v1::Robot::Car) => Ok(Some(Robot::Car)),
+        Err(_) => Err(format!("unknown robot {robot}")),
+    }
+}
+
+/// An attacker variant on the wire.
+pub fn variant_to_proto(variant: Variant) -> v1::AttackVariant {
+    match variant {
+        Variant::StateUnaware => v1::AttackVariant::StateUnaware,
+        Variant::StateAware => v1::AttackVariant::StateAware,
+    }
+}
+
+fn variant_from_proto(variant: i32) -> Result<Variant, String> {
+    match v1::AttackVariant::try_from(variant) {
+        Ok(v1::AttackVariant::StateUnaware) => Ok(Variant::StateUnaware),
+        Ok(v1::AttackVariant::StateAware) => Ok(Variant::StateAware),
+        _ => Err(format!(
+            "an adversary job needs an attack variant, got {variant}"
+        )),
+    }
+}
+
+fn defence_to_proto(defence: Defence) -> v1::Defence {
+    match defence {
+        Defence::Tandem => v1::Defence::Tandem,
+        Defence::Scratch => v1::Defence::Scratch,
+        Defence::Finetune => v1::Defence::Finetune,
+    }
+}
+
+fn defence_from_proto(defence: i32) -> Result<Defence, String> {
+    match v1::Defence::try_from(defence) {
+        Ok(v1::Defence::Tandem) => Ok(Defence::Tandem),
+        Ok(v1::Defence::Scratch) => Ok(Defence::Scratch),
+        Ok(v1::Defence::Finetune) => Ok(Defence::Finetune),
+        _ => Err(format!(
+            "a robust job needs a defence scheme, got {defence}"
+        )),
+    }
+}
+
+/// A budget on the wire.
+pub fn budget_to_proto(b: Budget) -> v1::Budget {
+    v1::Budget {
+        norm: match b.norm {
+            Norm::Unbounded => v1::Norm::Unbounded,
+            Norm::Linf => v1::Norm::Linf,
+            Norm::L2 => v1::Norm::L2,
+        } as i32,
+        epsilon: b.epsilon,
+    }
+}
+
+/// The budget a wire field names (unset: unbounded), checked.
+pub fn budget_from_proto(b: Option<&v1::Budget>) -> Result<Budget, String> {
+    let Some(b) = b else {
+        return Ok(Budget::UNBOUNDED);
+    };
+    let norm = match v1::Norm::try_from(b.norm) {
+        Ok(v1::Norm::Unbounded) => Norm::Unbounded,
+        Ok(v1::Norm::Linf) => Norm::Linf,
+        Ok(v1::Norm::L2) => Norm::L2,
+        Err(_) => return Err(format!("unknown budget norm {}", b.norm)),
+    };
+    Budget::new(norm, b.epsilon)
+}
+
+/// A baseline on the wire.
+pub fn baseline_to_proto(b: Baseline) -> v1::Baseline {
+    match b {
+        Baseline::None => v1::Baseline::None,
+        Baseline::Random => v1::Baseline::Random,
+        Baseline::Oracle => v1::Baseline::Oracle,
+    }
+}
+
+/// The baseline a wire field names (unspecified: none).
+pub fn baseline_from_proto(b: i32) -> Result<Baseline, String> {
+    match v1::Baseline::try_from(b) {
+        Ok(v1::Baseline::Unspecified | v1::Baseline::None) => Ok(Baseline::None),
+        Ok(v1::Baseline::Random) => Ok(Baseline::Random),
+        Ok(v1::Baseline::Oracle) => Ok(Baseline::Oracle),
+        Err(_) => Err(format!("unknown baseline {b}")),
+    }
+}
+
+/// The job as `GetJob` tells it.
+pub fn job_to_proto(job: &ActorJob) -> v1::Job {
+    let curriculum = job.budget.curriculum;
+    v1::Job {
+        job_id: job.job_id.clone(),
+        kind: match job.kind {
+            JobKind::Nominal => v1::JobKind::Nominal,
+            JobKind::Adversary(_) => v1::JobKind::Adversary,
+            JobKind::Robust(_) => v1::JobKind::Robust,
+        } as i32,
+        robot: robot_to_proto(job.robot) as i32,
+        attack_variant: match job.kind {
+            JobKind::Adversary(v) => variant_to_proto(v) as i32,
+            _ => 0,
+        },
+        defence: match job.kind {
+            JobKind::Robust(d) => defence_to_proto(d) as i32,
+            _ => 0,
+        },
+        seed: job.seed,
+        fragment_length: job.fragment_length as u32,
+        max_policy_lag: job.max_policy_lag as u32,
+        min_goal_separation: job.min_goal_separation,
+        total_steps: job.total_steps,
+        budget: Some(budget_to_proto(job.budget.budget)),
+        curriculum_start: curriculum.map_or(0.0, |c| c.start),
+        curriculum_end: curriculum.map_or(0.0, |c| c.end),
+        curriculum_steps: curriculum.map_or(0, |c| c.steps),
+        batch_transitions: job.budget.batch_transitions as u32,
+    }
+}
+
+/// The job a `GetJob` answer describes, checked.
+pub fn job_from_proto(job: &v1::Job) -> Result<ActorJob, String> {
+    let kind = match v1::JobKind::try_from(job.kind) {
+        Ok(v1::JobKind::Nominal) => JobKind::Nominal,
+        Ok(v1::JobKind::Adversary) => JobKind::Adversary(variant_from_proto(job.attack_variant)?),
+        Ok(v1::JobKind::Robust) => JobKind::Robust(defence_from_proto(job.defence)?),
+        _ => return Err(format!("unknown job kind {}", job.kind)),
+    };
+    let robot = robot_from_proto(job.robot)?.ok_or("the job names no robot")?;
+    Ok(ActorJob {
+        job_id: job.job_id.clone(),
+        kind,
+        robot,
+        seed: job.seed,
+        fragment_length: (job.fragment_length as usize).max(1),
+        max_policy_lag: job.max_policy_lag as u64,
+        min_goal_separation: job.min_goal_separation,
+        total_steps: job.total_steps,
+        budget: BudgetPlan {
+            budget: budget_from_proto(job.budget.as_ref())?,
+            curriculum: (job.curriculum_steps > 0).then_some(Curriculum {
+                start: job.curriculum_start,
+                end: job.curriculum_end,
+                steps: job.curriculum_steps,
+            }),
+            batch_transitions: job.batch_transitions.max(1) as u64,
+        },
+    })
+}
+
+/// Episode statistics on the wire.
+pub fn episode_to_proto(e: &EpisodeStats) -> v1::EpisodeStats {
+    v1::EpisodeStats {
+        episode_return: e.episode_return,
+        nominal_goals: e.nominal_goals,
+        adversarial_goals: e.adversarial_goals,
+        extreme_actions: e.extreme_actions,
+        length: e.length,
+    }
+}
+
+fn episode_from_proto(e: &v1::EpisodeStats) -> EpisodeStats {
+    EpisodeStats {
+        episode_return: e.episode_return,
+        nominal_goals: e.nominal_goals,
+        adversarial_goals: e.adversarial_goals,
+        extreme_actions: e.extreme_actions,
+        length: e.length,
+    }
+}
+
+/// A wire fragment as a core fragment plus its episode stats; the widths
+/// it claims must be the job's.
+pub fn fragment_from_proto(
+    f: v1::RolloutFragment,
+    obs_dim: usize,
+    act_dim: usize,
+) -> Result<(Fragment, Vec<EpisodeStats>), Refusal> {
+    if f.obs_dim as usize != obs_dim || f.act_dim as usize != act_dim {
+        return Err(Refusal::InvalidArgument(format!(
+            "fragment declares obs_dim {} and act_dim {}, the job's policy has {obs_dim} and {act_dim}",
+            f.obs_dim, f.act_dim
+        )));
+    }
+    let episodes = f.episodes.iter().map(episode_from_proto).collect();
+    Ok((
+        Fragment {
+            obs: f.observations,
+            actions: f.actions,
+            log_probs: f.log_probs,
+            rewards: f.rewards,
+            terminated: f.terminated,
+            truncated: f.truncated,
+            bootstrap_obs: f.bootstrap_observation,
+            behaviour_version: f.behaviour_version,
+        },
+        episodes,
+    ))
+}
+
+/// Who sent a fragment, and for which of the job's policies.
+pub struct FragmentOrigin<'a> {
+    /// The job (Job.job_id).
+    pub job_id: &'a str,
+    /// The actor.
+    pub actor_id: &'a str,
+    /// "" for the job's trained policy, [`ADVERSARY_SLOT`] for π_adv in
+    /// tandem defence jobs.
+    pub slot: &'a str,
+}
+
+/// A core fragment as a wire fragment.
+pub fn fragment_to_proto(
+    f: Fragment,
+    origin: &FragmentOrigin<'_>,
+    obs_dim: usize,
+    episodes: &[EpisodeStats],
+) -> v1::RolloutFragment {
+    v1::RolloutFragment {
+        job_id: origin.job_id.to_string(),
+        actor_id: origin.actor_id.to_string(),
+        behaviour_version: f.behaviour_version,
+        obs_dim: obs_dim as u32,
+        act_dim: nudge_sim::ACTION_DIM as u32,
+        observations: f.obs,
+        actions: f.actions,
+        log_probs: f.log_probs,
+        rewards: f.rewards,
+        terminated: f.terminated,
+        truncated: f.truncated,
+        bootstrap_observation: f.bootstrap_obs,
+        episodes: episodes.iter().map(episode_to_proto).collect(),
+        slot: origin.slot.to_string(),
+    }
+}
+
+fn summary_to_proto(s: &Summary) -> v1::Summary {
+    v1::Summary {
+        mean: s.mean,
+        std: s.std,
+        values: s.values.clone(),
+    }
+}
+
+fn summary_from_proto(s: Option<&v1::Summary>) -> Summary {
+    s.map(|s| Summary {
+        mean: s.mean,
+        std: s.std,
+        values: s.values.clone(),
+    })
+    .unwrap_or_default()
+}
+
+/// An evaluation report on the wire.
+pub fn report_to_proto(r: &EvaluationReport) -> v1::EvaluationReport {
+    let (attack_variant, baseline) = match r.attacker {
+        AttackerChoice::Policy(v) => (variant_to_proto(v) as i32, 0),
+        AttackerChoice::Baseline(b) => (0, baseline_to_proto(b) as i32),
+    };
+    v1::EvaluationReport {
+        robot: robot_to_proto(r.robot) as i32,
+        attack_variant,
+        baseline,
+        episodes: r.episodes,
+        steps_per_episode: r.steps_per_episode,
+        seed: r.seed,
+        victim_actions: r.victim_actions.name().into(),
+        attacker_actions: r.attacker_actions.name().into(),
+        budget: Some(budget_to_proto(r.budget)),
+        goal_radius: r.goal_radius,
+        results: r
+            .results
+            .iter()
+            .map(|s| v1::SeparationResult {
+                min_goal_separation: s.min_goal_separation,
+                adversarial_goals: Some(summary_to_proto(&s.adversarial_goals)),
+                nominal_goals: Some(summary_to_proto(&s.nominal_goals)),
+                extreme_actions: Some(summary_to_proto(&s.extreme_actions)),
+                nominal_returns: Some(summary_to_proto(&s.nominal_returns)),
+                adversary_returns: Some(summary_to_proto(&s.adversary_returns)),
+            })
+            .collect(),
+    }
+}
+
+/// The report a wire message carries, checked.
+pub fn report_from_proto(r: &v1::EvaluationReport) -> Result<EvaluationReport, String> {
+    let attacker = if r.attack_variant != 0 {
+        AttackerChoice::Policy(variant_from_proto(r.attack_variant)?)
+    } else {
+        AttackerChoice::Baseline(baseline_from_proto(r.baseline)?)
+    };
+    let mode = |name: &str| match name {
+        "mean" => nudge_policy::ActMode::Mean,
+        _ => nudge_policy::ActMode::Sample,
+    };
+    Ok(EvaluationReport {
+        robot: robot_from_proto(r.robot)?.ok_or("the report names no robot")?,
+        attacker,
+        episodes: r.episodes,
+        steps_per_episode: r.steps_per_episode,
+        seed: r.seed,
+        victim_actions: mode(&r.victim_actions),
+        attacker_actions: mode(&r.attacker_actions),
+        budget: budget_from_proto(r.budget.as_ref())?,
+        goal_radius: r.goal_radius,
+        results: r
+            .results
+            .iter()
+            .map(|s| SeparationResult {
+                min_goal_separation: s.min_goal_separation,
+                adversarial_goals: summary_from_proto(s.adversarial_goals.as_ref()),
+                nominal_goals: summary_from_proto(s.nominal_goals.as_ref()),
+                extreme_actions: summary_from_proto(s.extreme_actions.as_ref()),
+                nominal_returns: summary_from_proto(s.nominal_returns.as_ref()),
+                adversary_returns: summary_from_proto(s.adversary_returns.as_ref()),
+            })
+            .collect(),
+    })
+}
+
+/// Lowercase hex SHA-256.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn jobs_cross_the_wire_unchanged() {
+        for kind in [
+            JobKind::Nominal,
+            JobKind::Adversary(Variant::StateAware),
+            JobKind::Robust(Defence::Finetune),
+        ] {
+            let job = ActorJob {
+                job_id: "j".into(),
+                kind,
+                robot: Robot::Car,
+                seed: 3,
+                fragment_length: 256,
+                max_policy_lag: 1,
+                min_goal_separation: 0.5,
+                total_steps: 1000,
+                budget: BudgetPlan {
+                    budget: "l2:0.5".parse().unwrap(),
+                    curriculum: Some(Curriculum {
+                        start: 0.1,
+                        end: 0.5,
+                        steps: 100,
+                    }),
+                    batch_transitions: 2048,
+                },
+            };
+            assert_eq!(job_from_proto(&job_to_proto(&job)), Ok(job));
+        }
+        let nameless = v1::Job {
+            kind: v1::JobKind::Adversary as i32,
+            robot: v1::Robot::Point as i32,
+            ..v1::Job::default()
+        };
+        assert!(job_from_proto(&nameless).unwrap_err().contains("variant"));
+    }
+}

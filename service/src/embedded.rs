@@ -1,0 +1,155 @@
+//! `nudge train --config FILE`: the learner, the policy server (when the
+//! job has a victim) and K actors in one process, talking gRPC over
+//! loopback: the same code as the separate services. Ctrl-C stops
+//! everything; the store then holds the newest version for `--resume`.
+
+use std::time::{Duration, Instant};
+
+use tokio::sync::watch;
+
+use nudge_core::FrozenPolicy;
+use nudge_learner::{JobConfig, open_job};
+
+use super::actor::{ActorOptions, run_actor};
+use super::learner::LearnerServer;
+use super::policy_server::{PolicyServer, ServedPolicy};
+use super::{bind, serve};
+
+/// Runs a whole job in this process; returns when it is finished or stopped.
+pub async fn train(
+    job: JobConfig,
+    resume: bool,
+    quiet: bool,
+) -> Result<nudge_learner::LearnerStatus, String> {
+    let (stop_tx, stop_rx) = watch::channel(false);
+    // The frozen policy first: a bad one should not leave a store behind.
+    let frozen_file = match job.kind.frozen_policy() {
+        None | Some(FrozenPolicy::LearningAttacker) => None,
+        Some(f @ FrozenPolicy::Victim) => Some((job.victim.clone(), f)),
+        Some(f @ FrozenPolicy::Attacker) => Some((job.attacker.clone(), f)),
+    };
+    let frozen = match frozen_file {
+        Some((Some(path), f)) => {
+            let policy = ServedPolicy::load(&path)?;
+            if policy.model.obs_dim() != f.obs_dim() {
+                return Err(format!(
+                    "the {} {} reads {} values, this job needs {}",
+                    f.describe(),
+                    path.display(),
+                    policy.model.obs_dim(),
+                    f.obs_dim()
+                ));
+            }
+            Some(policy)
+        }
+        Some((None, f)) => return Err(format!("this job needs its {}", f.describe())),
+        None => None,
+    };
+    let (core, adversary_core) = open_job(&job, resume)?;
+    let learner = LearnerServer::start(job.clone(), core, adversary_core)?;
+    let (listener, learner_addr) = bind("127.0.0.1:0").await?;
+    let learner_task = tokio::spawn(serve(
+        listener,
+        learner.clone().into_service(),
+        "learner",
+        stop_rx.clone(),
+    ));
+
+    // Tandem: the policy server starts from π_adv's first version and
+    // follows the learner's adversary stream, as a separate one would.
+    let following = match learner.adversary_checkpoint() {
+        Some(published) => Some(ServedPolicy::from_bytes(&published.bytes, "adversary")?),
+        None => None,
+    };
+    let mut policy_url = None;
+    let mut policy_task = None;
+    if let Some(policy) = frozen.or(following) {
+        let (listener, addr) = bind("127.0.0.1:0").await?;
+        policy_url = Some(format!("http://{addr}"));
+        let server = PolicyServer::new(policy);
+        if learner.adversary_checkpoint().is_some() {
+            server.follow_learner(
+                format!("http://{learner_addr}"),
+                super::convert::ADVERSARY_SLOT.to_string(),
+                stop_rx.clone(),
+            );
+        }
+        policy_task = Some(tokio::spawn(serve(
+            listener,
+            server.into_service(),
+            "policy server",
+            stop_rx.clone(),
+        )));
+    }
+
+    let mut actors = Vec::new();
+    for k in 0..job.actors {
+        let options = ActorOptions {
+            learner: format!("http://{learner_addr}"),
+            policy_server: policy_url.clone(),
+            envs: job.envs,
+            seed: k as u64,
+            actor_id: format!("embedded-{k}"),
+        };
+        actors.push(tokio::spawn(run_actor(options, stop_rx.clone())));
+    }
+
+    let start = Instant::now();
+    let interrupted = loop {
+        tokio::select! {
+            _ = tokio::time::sleep(Duration::from_millis(500)) => {}
+            _ = tokio::signal::ctrl_c() => break true,
+        }
+        let s = learner.status();
+        if !quiet {
+            let done = s.env_steps as f64 / job.steps as f64;
+            let goals = if job.kind != nudge_core::JobKind::Nominal {
+                format!(
+                    "goals adv {:>5.2} nom {:>5.2}",
+                    s.mean_adversarial_goals, s.mean_nominal_goals
+                )
+            } else {
+                format!("goals {:>5.2}", s.mean_nominal_goals)
+            };
+            eprint!(
+                "\r[{}] {:.2}M/{:.2}M steps ({:>3.0}%) {:>6.0} steps/s  v{}  lag {:.2}  return {:>7.2}  {goals} ",
+                job.job_id,
+                s.env_steps as f64 / 1e6,
+                job.steps as f64 / 1e6,
+                done * 100.0,
+                s.steps_per_second,
+                s.version,
+                s.policy_lag,
+                s.mean_episode_return,
+            );
+        }
+        if s.finished || actors.iter().all(|a| a.is_finished()) {
+            break false;
+        }
+    };
+    let _ = stop_tx.send(true);
+    for a in actors {
+        match tokio::time::timeout(Duration::from_secs(5), a).await {
+            Ok(Ok(Err(e))) if !interrupted => return Err(format!("actor failed: {e}")),
+            _ => {}
+        }
+    }
+    let _ = tokio::time::timeout(Duration::from_secs(5), learner_task).await;
+    if let Some(t) = policy_task {
+        let _ = tokio::time::timeout(Duration::from_secs(5), t).await;
+    }
+    let s = learner.status();
+    if !quiet {
+        eprintln!();
+        println!(
+            "{} {}: {} env steps, version {}, {:.1} s; checkpoint {}",
+            job.job_id,
+            if interrupted { "stopped" } else { "finished" },
+            s.env_steps,
+            s.version,
+            start.elapsed().as_secs_f64(),
+            job.store().latest().display()
+        );
+    }
+    Ok(s)
+}
