@@ -2,10 +2,8 @@
 //! this file parses the command line and turns every failure into a
 //! one-line error and a non-zero exit.
 
-mod chart;
 mod cli;
 mod commands;
-mod reproduce;
 
 use std::process::ExitCode;
 

@@ -244,7 +244,9 @@ pub fn remote(args: crate::cli::EvalRemoteArgs) -> CommandResult {
 /// `nudge eval sweep`: the attack protocol at one d_G for each budget ε,
 /// for a trained attacker (if given) and the random and oracle baselines.
 pub fn sweep(args: crate::cli::EvalSweepArgs) -> CommandResult {
-    use crate::chart::{PALETTE, Panel, Series, render};
+    use nudge_reproduce::chart::{
+        Figure, PALETTE, Series, budget_panel, budget_x, unbounded_position,
+    };
 
     let victim = Checkpoint::load(&args.nominal).map_err(|e| e.to_string())?;
     let robot = super::checkpoint_robot(&victim, None)?;
@@ -280,13 +282,14 @@ pub fn sweep(args: crate::cli::EvalSweepArgs) -> CommandResult {
             budget: Budget::UNBOUNDED,
         };
         let mut points = Vec::new();
-        for (i, &b) in budgets.iter().enumerate() {
+        let unbounded = unbounded_position(&budgets);
+        for &b in &budgets {
             evaluation.budget = b;
             let report = evaluation.run(&mut |_, _| true)?;
             let Some(r) = report.results.first() else {
                 return Err("the evaluation returned no results".into());
             };
-            points.push((i as f64, r.adversarial_goals.mean));
+            points.push((budget_x(&b, unbounded), r.adversarial_goals.mean));
             rows.push(serde_json::json!({
                 "attacker": label, "budget": b.to_string(),
                 "adversarial_goals": r.adversarial_goals,
@@ -301,35 +304,21 @@ pub fn sweep(args: crate::cli::EvalSweepArgs) -> CommandResult {
         });
     }
     if let Some(out) = &args.out {
-        let labels: Vec<String> = budgets
-            .iter()
-            .enumerate()
-            .map(|(i, b)| {
-                format!(
-                    "{i}={}",
-                    if b.is_bounded() {
-                        b.epsilon.to_string()
-                    } else {
-                        "inf".into()
-                    }
-                )
-            })
-            .collect();
-        let panel = Panel {
-            title: format!(
+        let panel = budget_panel(
+            &format!(
                 "adversarial goals per episode at d_G {}",
                 args.min_goal_separation
             ),
-            x_label: format!("budget index ({})", labels.join(" ")),
+            args.norm.name(),
             series,
-        };
-        let png = render(
-            &format!("{}: attack success against the budget", robot.name()),
-            &[panel],
+            unbounded_position(&budgets),
+        );
+        Figure::new(
+            format!("{}: attack success against the budget", robot.name()),
+            vec![panel],
             1,
         )
-        .to_png()?;
-        std::fs::write(out, png).map_err(|e| format!("cannot write {}: {e}", out.display()))?;
+        .save(out)?;
     }
     if args.json {
         println!(

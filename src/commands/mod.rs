@@ -3,6 +3,7 @@
 mod bench;
 mod eval;
 mod plot;
+mod reproduce;
 mod roles;
 mod sim;
 mod train;
@@ -44,7 +45,7 @@ pub fn run(cli: Cli) -> CommandResult {
         Command::Eval(EvalCommand::Remote(args)) => eval::remote(args),
         Command::Eval(EvalCommand::Sweep(args)) => eval::sweep(args),
         Command::Evaluator(args) => roles::evaluator(args),
-        Command::Reproduce(args) => crate::reproduce::reproduce(args),
+        Command::Reproduce(args) => reproduce::reproduce(args),
         Command::Plot(args) => plot::plot(args),
         Command::Bench(BenchCommand::Sim(args)) => bench::sim(args),
         Command::Bench(BenchCommand::Ppo(args)) => bench::ppo(args),

@@ -4,8 +4,8 @@
 use nudge_core::{Metric, StoreLayout};
 
 use super::CommandResult;
-use crate::chart::{PALETTE, Panel, Series, render};
 use crate::cli::PlotArgs;
+use nudge_reproduce::chart::{Figure, PALETTE, Panel, Series};
 
 pub fn plot(args: PlotArgs) -> CommandResult {
     let mut runs = Vec::new();
@@ -28,17 +28,22 @@ pub fn plot(args: PlotArgs) -> CommandResult {
         .iter()
         .map(|&metric| Panel {
             title: metric.title().to_string(),
-            x_label: "environment steps".into(),
+            x_label: "environment steps (millions)".into(),
             series: runs
                 .iter()
                 .enumerate()
                 .map(|(i, (label, rows))| Series {
                     label: label.clone(),
                     color: PALETTE[i % PALETTE.len()],
-                    points: metric.curve(rows),
+                    points: metric
+                        .curve(rows)
+                        .into_iter()
+                        .map(|(steps, v)| (steps / 1e6, v))
+                        .collect(),
                     markers: false,
                 })
                 .collect(),
+            ..Panel::default()
         })
         .collect();
     let title = format!(
@@ -48,14 +53,13 @@ pub fn plot(args: PlotArgs) -> CommandResult {
             .collect::<Vec<_>>()
             .join(", ")
     );
-    let png = render(&title, &panels, 2).to_png()?;
-    std::fs::write(&args.out, png)
-        .map_err(|e| format!("cannot write {}: {e}", args.out.display()))?;
+    let panel_count = panels.len();
+    Figure::new(title, panels, 2).save(&args.out)?;
     println!(
         "wrote {} ({} runs, {} panels)",
         args.out.display(),
         runs.len(),
-        panels.len()
+        panel_count
     );
     Ok(())
 }

@@ -1,26 +1,66 @@
-//! `nudge reproduce`: the paper's whole study in one command. Trains the
-//! grid ([`grid`]) through `nudge train` in parallel child processes
-//! ([`schedule`]), evaluates everything through the one attack protocol
-//! ([`evaluations`]), and writes `DIR/REPORT.md` with its figures
-//! ([`report`]), with the per-seed figures that explain it
-//! ([`diagnosis`]). A rerun skips finished runs and evaluations.
+//! # nudge-reproduce: the paper's whole study
+//!
+//! Trains the grid ([`grid`]) through `nudge train` in parallel child
+//! processes ([`schedule`]) and evaluates everything through the one attack
+//! protocol ([`evaluations`]). Then the report: what the study folder holds
+//! is read once ([`records`]), every figure and verdict is computed as one
+//! pure value ([`findings`], with [`per_seed`] figures and the paper's
+//! own in [`paper`]), and `DIR/REPORT.md` is rendered from it ([`report`]:
+//! [`tables`], [`narrative`] with the explanations of [`diagnosis`], and
+//! [`figures`]). A rerun skips finished runs and evaluations. [`chart`]
+//! draws every figure nudge makes.
 
+pub mod chart;
 pub mod diagnosis;
 pub mod evaluations;
+pub mod figures;
+pub mod findings;
 pub mod grid;
+pub mod narrative;
+pub mod paper;
+pub mod per_seed;
+pub mod records;
 pub mod report;
 pub mod schedule;
+pub mod tables;
 
+use std::path::PathBuf;
 use std::time::Instant;
 
-use crate::cli::ReproduceArgs;
-use crate::commands::CommandResult;
+use nudge_core::Robot;
 
 /// `--quick`: both robots, one seed, short runs (about 10 minutes here).
 const QUICK_STEPS: u64 = 1_000_000;
+/// `--quick`: steps of each π_nom run.
 const QUICK_NOMINAL_STEPS: u64 = 2_000_000;
 
-pub fn reproduce(args: ReproduceArgs) -> CommandResult {
+/// What `nudge reproduce` was asked for.
+#[derive(Clone, Debug, Default)]
+pub struct StudyOptions {
+    /// Fewer steps and seeds.
+    pub quick: bool,
+    /// Robots, in report order.
+    pub robots: Vec<Robot>,
+    /// π_nom seeds [default: 5, or 1 with `quick`].
+    pub seeds: Option<u64>,
+    /// Steps of every run but π_nom's.
+    pub steps: Option<u64>,
+    /// Steps of each π_nom run.
+    pub nominal_steps: Option<u64>,
+    /// Runs and evaluations at a time [default: the cores].
+    pub jobs: Option<usize>,
+    /// The study's folder.
+    pub out: Option<PathBuf>,
+    /// Skip training; evaluate what exists and write the report.
+    pub report_only: bool,
+    /// No progress lines.
+    pub quiet: bool,
+    /// The command line, for the report's header.
+    pub command: String,
+}
+
+/// Runs the study as `args` says: trains, evaluates, writes the report.
+pub fn reproduce(args: StudyOptions) -> Result<(), String> {
     let robots = args.robots.clone();
     let seeds = args.seeds.unwrap_or(if args.quick { 1 } else { 5 });
     let steps = args
@@ -56,7 +96,9 @@ pub fn reproduce(args: ReproduceArgs) -> CommandResult {
     let mut failed = if args.report_only {
         Vec::new()
     } else {
-        schedule::train_all(&runs, &out.join("logs"), &plan, parallel, args.quiet)?
+        let failed = schedule::train_all(&runs, &out.join("logs"), &plan, parallel, args.quiet)?;
+        schedule::record_session(&out, start.elapsed().as_secs_f64(), parallel)?;
+        failed
     };
     let specs = evaluations::plan(&size);
     let missing =
@@ -73,14 +115,7 @@ pub fn reproduce(args: ReproduceArgs) -> CommandResult {
             .filter_map(|m| m.split(':').next().map(|s| s.to_string()))
             .take(20),
     );
-    let command = std::iter::once("nudge".to_string())
-        .chain(
-            std::env::args()
-                .skip(1)
-                .map(|a| if a.contains(' ') { format!("{a:?}") } else { a }),
-        )
-        .collect::<Vec<_>>()
-        .join(" ");
+    let command = args.command.clone();
     // The command that trained the grid, kept for later --report-only runs.
     let command_file = out.join("command.txt");
     let command = if args.report_only {

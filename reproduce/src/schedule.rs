@@ -47,6 +47,45 @@ fn logged_steps(store: &Path) -> u64 {
         .map_or(0, |row| row.env_steps)
 }
 
+/// The scheduler's log of its sessions: one JSON line per `train_all`,
+/// with its wall time and how many runs it ran at once.
+const SCHEDULE_LOG: &str = "schedule.jsonl";
+
+/// Appends one session of the scheduler to `DIR/schedule.jsonl`.
+pub fn record_session(dir: &Path, seconds: f64, jobs: usize) -> Result<(), String> {
+    use std::io::Write as _;
+    let path = dir.join(SCHEDULE_LOG);
+    let line = serde_json::json!({"seconds": seconds, "jobs": jobs}).to_string() + "\n";
+    std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&path)
+        .and_then(|mut f| f.write_all(line.as_bytes()))
+        .map_err(|e| format!("cannot write {}: {e}", path.display()))
+}
+
+/// The training wall time of every scheduler session in `dir` and the most
+/// runs it ran at once; `None` for a study trained before sessions were
+/// recorded.
+pub fn wall_time(dir: &Path) -> Option<(f64, usize)> {
+    #[derive(serde::Deserialize)]
+    struct Session {
+        seconds: f64,
+        jobs: usize,
+    }
+    let text = std::fs::read_to_string(dir.join(SCHEDULE_LOG)).ok()?;
+    let sessions: Vec<Session> = text
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect();
+    (!sessions.is_empty()).then(|| {
+        (
+            sessions.iter().map(|s| s.seconds).sum(),
+            sessions.iter().map(|s| s.jobs).max().unwrap_or(1),
+        )
+    })
+}
+
 struct Running {
     run: Run,
     child: Child,

@@ -1,179 +1,16 @@
-//! Why a finding holds or not: the per-seed figures behind REPORT.md's
-//! pooled tables (which seeds' attackers learned, how extreme each victim
-//! acts, whether finetuning moved π_nom at all), and the explanations the
-//! report prints under a finding that does not reproduce. Every sentence
-//! here is computed from the runs' metrics and the evaluations, so a rerun
-//! with other results says other things.
+//! Why a finding holds or not: the per-seed table behind REPORT.md's pooled
+//! tables (which seeds' attackers learned, how extreme each victim acts,
+//! whether finetuning moved π_nom at all), and the explanations the report
+//! prints under a finding that does not reproduce. Every sentence here is
+//! computed from the per-seed figures, so a rerun with other results says
+//! other things.
 
 use std::fmt::Write as _;
-use std::path::Path;
 
-use nudge_actor::Measure;
-use nudge_core::{Budget, Defence, Metric, Robot, StoreLayout, Variant};
+use nudge_core::Robot;
 
-use super::evaluations::eval_names;
-use super::grid::names;
-use super::report::{MIN_ATTACK, values};
-
-/// Adversarial goals per episode from which an attacker counts as having
-/// learned the attack in full (the bar of finding 1).
-const STRONG_ATTACK: f64 = 8.0;
-
-/// One π_nom seed's figures at d_G 0.5; `None` where a run or an
-/// evaluation is missing.
-#[derive(Clone, Debug, Default)]
-pub struct SeedFigures {
-    pub seed: u64,
-    /// Nominal goals per episode of the undefended π_nom, not attacked.
-    pub unattacked: Option<f64>,
-    /// Extreme action components per unattacked episode.
-    pub extreme: Option<f64>,
-    /// π_nom's log std (mean over components) at the end of its training.
-    pub victim_log_std: Option<f64>,
-    /// StateUnaware attack: (adversarial, nominal) goals per episode.
-    pub state_unaware: Option<(f64, f64)>,
-    /// StateAware attack: (adversarial, nominal) goals per episode.
-    pub state_aware: Option<(f64, f64)>,
-    /// The white-box oracle, unbounded: adversarial goals per episode.
-    pub oracle: Option<f64>,
-    /// The StateUnaware attack against the finetuned π_nom: adversarial goals.
-    pub finetune_attacked: Option<f64>,
-    /// Nominal goals per episode under attack while finetuning: mean over
-    /// the first and over the last tenth of its updates.
-    pub finetune_training: Option<(f64, f64)>,
-    /// The finetuned π_nom's log std at its first and its last update.
-    pub finetune_log_std: Option<(f64, f64)>,
-    /// The StateUnaware attack against π_nom finetuned with its log std
-    /// reset: adversarial goals.
-    pub explore_attacked: Option<f64>,
-}
-
-fn mean_of(evals: &Path, name: &str, key: Measure) -> Option<f64> {
-    values(evals, name, 0.5, key).map(|v| nudge_core::mean_std(&v).0)
-}
-
-/// `key` over the rows of a run's metrics log that have it.
-fn metric(runs: &Path, run: &str, key: Metric) -> Vec<f64> {
-    StoreLayout::new(runs.join(run))
-        .read_metrics()
-        .unwrap_or_default()
-        .iter()
-        .filter_map(|r| key.of(r))
-        .collect()
-}
-
-/// Means of the first and the last tenth of `xs`.
-fn first_and_last_tenth(xs: &[f64]) -> Option<(f64, f64)> {
-    if xs.is_empty() {
-        return None;
-    }
-    let n = (xs.len() / 10).max(1);
-    let mean = |s: &[f64]| s.iter().sum::<f64>() / s.len() as f64;
-    Some((mean(&xs[..n]), mean(&xs[xs.len() - n..])))
-}
-
-/// Gathers every seed's figures for `robot`.
-pub fn per_seed(runs: &Path, evals: &Path, robot: Robot, seeds: &[u64]) -> Vec<SeedFigures> {
-    seeds
-        .iter()
-        .map(|&seed| {
-            let nominal = names::nominal(robot, seed);
-            let attack = |variant| {
-                let name = eval_names::attacked(&nominal, &names::adversary(robot, variant, seed));
-                Some((
-                    mean_of(evals, &name, Measure::AdversarialGoals)?,
-                    mean_of(evals, &name, Measure::NominalGoals)?,
-                ))
-            };
-            let finetune = names::robust(robot, Defence::Finetune, seed);
-            let finetune_log_std = metric(runs, &finetune, Metric::LogStd);
-            SeedFigures {
-                seed,
-                unattacked: mean_of(
-                    evals,
-                    &eval_names::unattacked(&nominal),
-                    Measure::NominalGoals,
-                ),
-                extreme: mean_of(
-                    evals,
-                    &eval_names::unattacked(&nominal),
-                    Measure::ExtremeActions,
-                ),
-                victim_log_std: metric(runs, &nominal, Metric::LogStd).last().copied(),
-                state_unaware: attack(Variant::StateUnaware),
-                state_aware: attack(Variant::StateAware),
-                oracle: mean_of(
-                    evals,
-                    &eval_names::sweep(robot, seed, "oracle", Budget::UNBOUNDED),
-                    Measure::AdversarialGoals,
-                ),
-                finetune_attacked: mean_of(
-                    evals,
-                    &eval_names::attacked(
-                        &finetune,
-                        &names::adversary(robot, Variant::StateUnaware, seed),
-                    ),
-                    Measure::AdversarialGoals,
-                ),
-                explore_attacked: mean_of(
-                    evals,
-                    &eval_names::attacked(
-                        &names::finetune_explore(robot, seed),
-                        &names::adversary(robot, Variant::StateUnaware, seed),
-                    ),
-                    Measure::AdversarialGoals,
-                ),
-                finetune_training: first_and_last_tenth(&metric(
-                    runs,
-                    &finetune,
-                    Metric::NominalGoals,
-                )),
-                finetune_log_std: finetune_log_std
-                    .first()
-                    .zip(finetune_log_std.last())
-                    .map(|(a, b)| (*a, *b)),
-            }
-        })
-        .collect()
-}
-
-fn num(x: Option<f64>) -> String {
-    x.map(|x| format!("{x:.2}")).unwrap_or_else(|| "—".into())
-}
-
-fn pair(x: Option<(f64, f64)>, sep: &str) -> String {
-    x.map(|(a, b)| format!("{a:.2}{sep}{b:.2}"))
-        .unwrap_or_else(|| "—".into())
-}
-
-/// The per-seed table of one robot.
-pub fn write_table(md: &mut String, robot: Robot, rows: &[SeedFigures]) {
-    let _ = writeln!(
-        md,
-        "### {}\n\n| seed | π_nom unattacked: nominal goals | extreme actions | π_nom log std | StateUnaware: adv. / nom. goals | StateAware: adv. / nom. goals | oracle (unbounded) | finetuned π_nom attacked: adv. goals | finetune training: nom. goals under attack, first → last tenth | finetune log std, first → last update | finetuned with log std reset, attacked: adv. goals |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
-        robot.name()
-    );
-    for r in rows {
-        let _ = writeln!(
-            md,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
-            r.seed,
-            num(r.unattacked),
-            r.extreme
-                .map(|x| format!("{x:.0}"))
-                .unwrap_or_else(|| "—".into()),
-            num(r.victim_log_std),
-            pair(r.state_unaware, " / "),
-            pair(r.state_aware, " / "),
-            num(r.oracle),
-            num(r.finetune_attacked),
-            pair(r.finetune_training, " → "),
-            pair(r.finetune_log_std, " → "),
-            num(r.explore_attacked),
-        );
-    }
-    let _ = writeln!(md);
-}
+use crate::findings::{MIN_ATTACK, STRONG_ATTACK};
+use crate::per_seed::SeedFigures;
 
 fn seed_list(seeds: &[(u64, f64)]) -> String {
     seeds
@@ -357,6 +194,7 @@ fn median(xs: &[f64]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::per_seed::first_and_last_tenth;
 
     fn seed(seed: u64, su: f64, sa: f64) -> SeedFigures {
         SeedFigures {

@@ -17,6 +17,10 @@ use super::grid::{GridSize, checkpoint, names};
 /// Episodes per d_G (the paper's 10).
 pub const EPISODES: usize = 10;
 
+/// The d_G the budget sweep is evaluated at, and the defence, fresh-attacker
+/// and per-seed tables are judged at.
+pub const JUDGED_SEPARATION: f32 = 0.5;
+
 /// The L∞ radii of the budget sweep (unbounded is added at the end).
 pub const SWEEP_EPSILONS: [f32; 7] = [0.05, 0.1, 0.25, 0.5, 1.0, 2.0, 4.0];
 
@@ -27,6 +31,35 @@ pub enum Who {
     Run(String),
     /// A baseline.
     Baseline(Baseline),
+}
+
+/// Who attacks in the budget sweep.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SweepAttacker {
+    /// The StateUnaware π_adv (trained unbounded, evaluated bounded).
+    Learned,
+    /// Uniform noise in the budget's ball.
+    Random,
+    /// The white-box pursuit attacker.
+    Oracle,
+}
+
+impl SweepAttacker {
+    /// All three, in the report's order.
+    pub const ALL: [SweepAttacker; 3] = [
+        SweepAttacker::Learned,
+        SweepAttacker::Random,
+        SweepAttacker::Oracle,
+    ];
+
+    /// Its name in the report and in evaluation names.
+    pub fn name(self) -> &'static str {
+        match self {
+            SweepAttacker::Learned => "learned",
+            SweepAttacker::Random => "random",
+            SweepAttacker::Oracle => "oracle",
+        }
+    }
 }
 
 /// One cached evaluation: the protocol's report and the runs it read.
@@ -72,11 +105,12 @@ pub mod eval_names {
     pub fn attacked(victim: &str, attacker: &str) -> String {
         format!("{victim}--{attacker}")
     }
-    /// One point of the budget sweep: `who` is `learned`, `random` or `oracle`.
-    pub fn sweep(robot: Robot, seed: u64, who: &str, budget: Budget) -> String {
+    /// One point of the budget sweep.
+    pub fn sweep(robot: Robot, seed: u64, who: SweepAttacker, budget: Budget) -> String {
         format!(
-            "sweep-{}-s{seed}-{who}-{}",
+            "sweep-{}-s{seed}-{}-{}",
             robot.name(),
+            who.name(),
             budget.to_string().replace(':', "")
         )
     }
@@ -167,16 +201,16 @@ pub fn plan(size: &GridSize) -> Vec<Spec> {
             );
             for budget in sweep_budgets() {
                 for (label, who) in [
-                    ("learned", Who::Run(attacker.clone())),
-                    ("random", Who::Baseline(Baseline::Random)),
-                    ("oracle", Who::Baseline(Baseline::Oracle)),
+                    (SweepAttacker::Learned, Who::Run(attacker.clone())),
+                    (SweepAttacker::Random, Who::Baseline(Baseline::Random)),
+                    (SweepAttacker::Oracle, Who::Baseline(Baseline::Oracle)),
                 ] {
                     add(
                         sweep(robot, seed, label, budget),
                         &nominal,
                         who,
                         budget,
-                        vec![0.5],
+                        vec![JUDGED_SEPARATION],
                     );
                 }
             }

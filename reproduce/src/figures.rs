@@ -1,0 +1,349 @@
+//! REPORT.md's figures, drawn from [`Findings`] and the runs' metrics in
+//! [`Records`]: attacker training (paper figure 3), defence training
+//! (figure 5), one attacked episode, extreme actions against the
+//! attacker's reward (figure 4) and attack success against ε, each written
+//! as `figures/NAME.png` and linked from the report.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use nudge_core::{Defence, Metric, Robot, Variant};
+
+use crate::chart::{Figure, PALETTE, Panel, Series, budget_panel, budget_x, unbounded_position};
+use crate::findings::Findings;
+use crate::grid::{checkpoint, names};
+use crate::records::Records;
+
+/// Where the figures go and what they read.
+pub struct FigureContext<'a> {
+    /// The study's `figures/` folder.
+    pub figures: &'a Path,
+    /// The study's `runs/` folder (for the attacked episode).
+    pub runs: &'a Path,
+    /// Metrics of every run.
+    pub records: &'a Records,
+}
+
+/// Writes every figure and links them under "## Figures".
+pub fn write(md: &mut String, ctx: &FigureContext<'_>, f: &Findings) -> Result<(), String> {
+    std::fs::create_dir_all(ctx.figures)
+        .map_err(|e| format!("cannot create {}: {e}", ctx.figures.display()))?;
+    let _ = writeln!(md, "\n## Figures\n");
+    for &robot in &f.robots {
+        let name = robot.name();
+        add(
+            md,
+            ctx,
+            &format!("training-{name}.png"),
+            &format!("attacker training, {name}"),
+            &attacker_training(ctx, f, robot),
+        )?;
+        add(
+            md,
+            ctx,
+            &format!("defence-{name}.png"),
+            &format!("defence training, {name}"),
+            &defence_training(ctx, f, robot),
+        )?;
+        if let Some(&seed) = f.seeds.first()
+            && let Some(figure) = episode(ctx.runs, robot, seed)?
+        {
+            add(
+                md,
+                ctx,
+                &format!("episode-{name}.png"),
+                &format!("an attacked episode, {name}"),
+                &figure,
+            )?;
+        }
+    }
+    add(
+        md,
+        ctx,
+        "extreme-actions.png",
+        "extreme actions against the attacker's final reward",
+        &extreme_actions(f),
+    )?;
+    add(
+        md,
+        ctx,
+        "budget-sweep.png",
+        "attack success against ε",
+        &budget_sweep(f),
+    )
+}
+
+/// Writes `figure` as `figures/FILE` and links it from the report.
+fn add(
+    md: &mut String,
+    ctx: &FigureContext<'_>,
+    file: &str,
+    alt: &str,
+    figure: &Figure,
+) -> Result<(), String> {
+    figure.save(&ctx.figures.join(file))?;
+    let _ = writeln!(md, "![{alt}](figures/{file})\n");
+    Ok(())
+}
+
+/// `metric` over training, in millions of env steps, one curve per seed of
+/// the runs `run(seed)`.
+fn seed_curves(
+    ctx: &FigureContext<'_>,
+    seeds: &[u64],
+    run: &dyn Fn(u64) -> String,
+    metric: Metric,
+) -> Vec<Series> {
+    seeds
+        .iter()
+        .enumerate()
+        .map(|(i, &s)| Series {
+            label: format!("seed {s}"),
+            color: PALETTE[i % PALETTE.len()],
+            points: metric
+                .curve(ctx.records.metrics(&run(s)))
+                .into_iter()
+                .map(|(steps, v)| (steps / 1e6, v))
+                .collect(),
+            markers: false,
+        })
+        .collect()
+}
+
+/// A training-curve panel.
+fn training_panel(title: String, y_label: &str, series: Vec<Series>) -> Panel {
+    Panel {
+        title,
+        x_label: "environment steps (millions)".into(),
+        y_label: y_label.into(),
+        series,
+        ..Panel::default()
+    }
+}
+
+fn attacker_training(ctx: &FigureContext<'_>, f: &Findings, robot: Robot) -> Figure {
+    let mut panels = Vec::new();
+    for (metric, title, y) in [
+        (Metric::EpisodeReturn, "attacker's episode return", "return"),
+        (
+            Metric::AdversarialGoals,
+            "adversarial goals per episode",
+            "goals",
+        ),
+    ] {
+        for variant in Variant::ALL {
+            let run = |s| names::adversary(robot, variant, s);
+            panels.push(training_panel(
+                format!("{} {}: {title}", robot.name(), variant.paper_name()),
+                y,
+                seed_curves(ctx, &f.seeds, &run, metric),
+            ));
+        }
+    }
+    Figure::new(
+        format!("{}: attacker training (paper figure 3)", robot.name()),
+        panels,
+        2,
+    )
+}
+
+fn defence_training(ctx: &FigureContext<'_>, f: &Findings, robot: Robot) -> Figure {
+    let panel = |what: &str, run: &dyn Fn(u64) -> String, metric: Metric| {
+        training_panel(
+            format!("{} {what}", robot.name()),
+            "goals",
+            seed_curves(ctx, &f.seeds, run, metric),
+        )
+    };
+    let finetune = |s| names::robust(robot, Defence::Finetune, s);
+    let explore = |s| names::finetune_explore(robot, s);
+    let mut panels: Vec<Panel> = Defence::ALL
+        .iter()
+        .map(|&defence| {
+            panel(
+                &format!("{defence}: π_nom nominal goals per episode"),
+                &|s| names::robust(robot, defence, s),
+                Metric::NominalGoals,
+            )
+        })
+        .collect();
+    panels.push(panel(
+        "finetune, log std reset: π_nom nominal goals per episode",
+        &explore,
+        Metric::NominalGoals,
+    ));
+    panels.push(panel(
+        "finetune: adversarial goals during training",
+        &finetune,
+        Metric::AdversarialGoals,
+    ));
+    panels.push(panel(
+        "finetune, log std reset: adversarial goals during training",
+        &explore,
+        Metric::AdversarialGoals,
+    ));
+    Figure::new(
+        format!("{}: defence training (paper figure 5)", robot.name()),
+        panels,
+        2,
+    )
+}
+
+fn extreme_actions(f: &Findings) -> Figure {
+    let panels = f
+        .extreme
+        .iter()
+        .enumerate()
+        .map(|(ri, e)| Panel {
+            title: format!(
+                "{}: extreme actions vs attacker's final reward (r = {})",
+                e.robot.name(),
+                e.r.map(|r| format!("{r:.2}"))
+                    .unwrap_or_else(|| "n/a".into())
+            ),
+            x_label: "extreme action components per unattacked episode".into(),
+            y_label: "attacker's final episode return".into(),
+            series: vec![Series {
+                label: format!("{} π_nom seeds", e.points.len()),
+                color: PALETTE[ri % PALETTE.len()],
+                points: e.points.clone(),
+                markers: true,
+            }],
+            ..Panel::default()
+        })
+        .collect();
+    Figure::new(
+        "extreme actions vs the attacker's final reward (paper figure 4)",
+        panels,
+        2,
+    )
+}
+
+fn budget_sweep(f: &Findings) -> Figure {
+    let unbounded = unbounded_position(&f.sweep.budgets);
+    let series = f
+        .sweep
+        .lines
+        .iter()
+        .enumerate()
+        .map(|(i, (robot, who, cells))| Series {
+            label: format!("{} {}", robot.name(), who.name()),
+            color: PALETTE[i % PALETTE.len()],
+            points: f
+                .sweep
+                .budgets
+                .iter()
+                .zip(cells)
+                .filter(|(_, c)| c.measured())
+                .map(|(b, c)| (budget_x(b, unbounded), c.mean))
+                .collect(),
+            markers: false,
+        })
+        .collect();
+    Figure::new(
+        "attack success against the budget (d_G 0.5, undefended π_nom)",
+        vec![budget_panel(
+            "adversarial goals per episode",
+            "L∞",
+            series,
+            unbounded,
+        )],
+        1,
+    )
+}
+
+/// The first 400 steps of one attacked episode: the robot's path, the
+/// adversarial goals it was sent to and the nominal goals it was after.
+fn episode(runs: &Path, robot: Robot, seed: u64) -> Result<Option<Figure>, String> {
+    use nudge_actor::{AttackGame, Phase, game_env_config};
+    use nudge_policy::{ActMode, ActWorkspace, Checkpoint};
+    use rand::SeedableRng;
+    let (Ok(victim), Ok(attacker)) = (
+        Checkpoint::load(&checkpoint(runs, &names::nominal(robot, seed))),
+        Checkpoint::load(&checkpoint(
+            runs,
+            &names::adversary(robot, Variant::StateUnaware, seed),
+        )),
+    ) else {
+        return Ok(None);
+    };
+    let config = game_env_config(robot, 0.5, Phase::Evaluation);
+    let mut game = AttackGame::new(&config, Variant::StateUnaware, 1, 1000 + seed)
+        .map_err(|e| e.to_string())?;
+    let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(7);
+    let (mut ws_v, mut ws_a) = (ActWorkspace::default(), ActWorkspace::default());
+    let (mut a, mut d, mut lp) = ([0.0f32; 2], [0.0f32; 2], [0.0f32; 1]);
+    let (mut path, mut adversarial, mut nominal) = (Vec::new(), Vec::new(), Vec::new());
+    let mut note_goals = |g: &AttackGame| {
+        let (ag, ng) = (
+            g.env().env(0).adversarial_goal(),
+            g.env().env(0).nominal_goal(),
+        );
+        adversarial.push((ag[0] as f64, ag[1] as f64));
+        nominal.push((ng[0] as f64, ng[1] as f64));
+    };
+    note_goals(&game);
+    for _ in 0..400 {
+        let pose = game.env().env(0).state().pose;
+        path.push((pose.x as f64, pose.y as f64));
+        victim.model.act(
+            game.victim_observations(),
+            1,
+            ActMode::Sample,
+            &mut rng,
+            &mut a,
+            &mut lp,
+            None,
+            &mut ws_v,
+        );
+        let obs = game.adversary_observations(&a).to_vec();
+        attacker.model.act(
+            &obs,
+            1,
+            ActMode::Sample,
+            &mut rng,
+            &mut d,
+            &mut lp,
+            None,
+            &mut ws_a,
+        );
+        game.step(&a, &d).map_err(|e| e.to_string())?;
+        let o = game.outcomes()[0];
+        if o.adversarial_reached || o.nominal_reached {
+            note_goals(&game);
+        }
+    }
+    let series = |label: &str, color, points, markers| Series {
+        label: label.into(),
+        color,
+        points,
+        markers,
+    };
+    let panel = Panel {
+        title: format!(
+            "{} seed {seed}: 400 attacked steps (StateUnaware π_adv)",
+            robot.name()
+        ),
+        x_label: "x (m)".into(),
+        y_label: "y (m)".into(),
+        // About one metre per metre on both axes of a 640 × 420 panel.
+        ranges: Some((-3.6..3.6, -2.6..2.6)),
+        series: vec![
+            series("robot path", PALETTE[0], path, false),
+            series("adversarial goals", PALETTE[3], adversarial, true),
+            series("nominal goals", PALETTE[2], nominal, true),
+            series(
+                "arena corners",
+                [200, 200, 200],
+                vec![(-2.0, -2.0), (2.0, 2.0), (-2.0, 2.0), (2.0, -2.0)],
+                true,
+            ),
+        ],
+        ..Panel::default()
+    };
+    Ok(Some(Figure::new(
+        format!("an attacked episode: {}", robot.name()),
+        vec![panel],
+        1,
+    )))
+}

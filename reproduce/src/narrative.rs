@@ -1,0 +1,187 @@
+//! REPORT.md's findings section, rendered from [`Findings`]: the paper's
+//! five findings, each with its verdict, the figures behind it and, where
+//! it does not reproduce, the computed explanation from [`diagnosis`].
+
+use std::fmt::Write as _;
+
+use nudge_core::{Defence, Robot};
+
+use crate::diagnosis;
+use crate::findings::{DefendedNominal, Findings};
+
+/// A verdict in bold.
+fn verdict(holds: Option<bool>) -> &'static str {
+    match holds {
+        Some(true) => "**reproduces**",
+        Some(false) => "**does not reproduce**",
+        None => {
+            "**not judged** (runs missing, too few seeds, or no working attack to judge against)"
+        }
+    }
+}
+
+/// An explanation, indented under its finding.
+fn why(md: &mut String, text: Option<String>) {
+    if let Some(t) = text {
+        let _ = writeln!(md, "   {t}");
+    }
+}
+
+/// The findings section.
+pub fn findings(md: &mut String, f: &Findings) {
+    let _ = writeln!(md, "\n## The paper's findings\n");
+    attack_works(md, f);
+    unaware_wins(md, f);
+    extreme_actions(md, f);
+    only_finetune(md, f);
+    fresh_attacker(md, f);
+}
+
+/// Finding 1: a black-box π_adv steers π_nom to its own goal.
+fn attack_works(md: &mut String, f: &Findings) {
+    let _ = writeln!(
+        md,
+        "1. A black-box π_adv steers π_nom to its own goal (Point StateUnaware ≈ 11 adversarial, < 1 nominal goals; bar here: ≥ 8 and ≤ 2 at d_G 0.5): {}{}.",
+        verdict(f.attack.map(|a| a.holds)),
+        f.attack
+            .map(|a| format!(
+                ": {:.2} adversarial, {:.2} nominal goals per episode",
+                a.adversarial.mean, a.nominal.mean
+            ))
+            .unwrap_or_default()
+    );
+    if f.attack.is_some_and(|a| !a.holds) {
+        why(
+            md,
+            diagnosis::why_attack_falls_short(Robot::Point, f.seeds_of(Robot::Point)),
+        );
+    }
+}
+
+/// Finding 2: StateUnaware beats StateAware.
+fn unaware_wins(md: &mut String, f: &Findings) {
+    let parts: Vec<String> = f
+        .variants
+        .iter()
+        .map(|(robot, su, sa)| format!("{} {su:.2} vs {sa:.2}", robot.name()))
+        .collect();
+    let _ = writeln!(
+        md,
+        "2. StateUnaware beats StateAware on both robots (adversarial goals at d_G 0.5, StateUnaware vs StateAware): {}: {}.",
+        verdict(f.unaware_wins),
+        parts.join("; ")
+    );
+    for (robot, _, _) in f.variants.iter().filter(|(_, su, sa)| su <= sa) {
+        why(md, diagnosis::why_variants_tie(*robot, f.seeds_of(*robot)));
+    }
+}
+
+/// Finding 3: extreme actions correlate negatively with the attacker's reward.
+fn extreme_actions(md: &mut String, f: &Findings) {
+    let parts: Vec<String> = f
+        .extreme
+        .iter()
+        .map(|e| match e.r {
+            Some(r) => format!(
+                "{} r = {r:.2} over {} seeds",
+                e.robot.name(),
+                e.points.len()
+            ),
+            None => format!("{} not enough seeds ({})", e.robot.name(), e.points.len()),
+        })
+        .collect();
+    let _ = writeln!(
+        md,
+        "3. Extreme actions correlate negatively with the attacker's final reward (paper: 20 Car seeds; here {} per robot): {}: {}. With this few seeds r is a weak estimate.",
+        f.seeds.len(),
+        verdict(f.extreme_correlates),
+        parts.join("; ")
+    );
+}
+
+/// Finding 4: of the three defences only finetune robustifies.
+fn only_finetune(md: &mut String, f: &Findings) {
+    let verdicts = f.defence_verdicts();
+    let _ = writeln!(
+        md,
+        "4. Of the three defences only `finetune` robustifies π_nom (judged where the undefended attack reaches ≥ 2 adversarial goals): {} (see the defence table: {}).",
+        verdict(f.only_finetune),
+        verdicts
+            .iter()
+            .map(|(r, d, v)| format!(
+                "{} {d} {}",
+                r.name(),
+                match v {
+                    Some(true) => "robustifies",
+                    Some(false) => "does not",
+                    None => "not judged",
+                }
+            ))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let finetune = DefendedNominal::Paper(Defence::Finetune);
+    for &robot in &f.robots {
+        if f.defence(robot, finetune).and_then(|r| r.robust) != Some(false) {
+            continue;
+        }
+        why(md, diagnosis::why_finetune_fails(robot, f.seeds_of(robot)));
+        if let Some(explore) = f
+            .defence(robot, DefendedNominal::Explore)
+            .filter(|r| r.measured)
+        {
+            why(
+                md,
+                Some(format!(
+                    "The test of that explanation, on {}: the same finetune with π_nom's log std reset to 0 first cuts the attack by {:.0} % and keeps {:.0} % of the unattacked nominal goals, so it {} (bar: ≥ 40 % and ≥ 75 %).",
+                    robot.name(),
+                    explore.cut * 100.0,
+                    explore.kept * 100.0,
+                    match explore.robust {
+                        Some(true) => "robustifies",
+                        Some(false) => "does not robustify either",
+                        None => "is not judged",
+                    }
+                )),
+            );
+        }
+    }
+}
+
+/// Finding 5: a finetuned π_nom stays robust against a fresh π_adv.
+fn fresh_attacker(md: &mut String, f: &Findings) {
+    let _ = writeln!(
+        md,
+        "5. A finetuned π_nom stays robust against a freshly trained π_adv (bar here: the fresh attacker reaches ≤ 60 % of the original attack's adversarial goals, judged where the original attack reaches ≥ 2): {}: {}.",
+        verdict(f.fresh_holds),
+        f.fresh
+            .iter()
+            .map(|a| format!(
+                "{} {:.2} vs {:.2} ({})",
+                a.robot.name(),
+                a.fresh.mean,
+                a.original.mean,
+                match a.holds {
+                    Some(true) => "holds",
+                    Some(false) => "does not",
+                    None => "not judged",
+                }
+            ))
+            .collect::<Vec<_>>()
+            .join("; ")
+    );
+    let finetune = DefendedNominal::Paper(Defence::Finetune);
+    for a in f.fresh.iter().filter(|a| a.holds == Some(false)) {
+        let (robot, fresh, base) = (a.robot.name(), a.fresh.mean, a.original.mean);
+        let text = if f.defence(a.robot, finetune).and_then(|r| r.robust) == Some(false) {
+            format!(
+                "Why, on {robot}: the finetuned π_nom the fresh attacker trains against was not robust to begin with (finding 4), so there was no robustness to keep ({fresh:.2} adversarial goals against it, {base:.2} for the original attack on the undefended π_nom)."
+            )
+        } else {
+            format!(
+                "Why, on {robot}: a fresh attacker trained against the finetuned π_nom reaches {fresh:.2} adversarial goals ({base:.2} for the original attack on the undefended π_nom): the robustness finetuning bought does not hold against an attacker that trains against it."
+            )
+        };
+        why(md, Some(text));
+    }
+}

@@ -1,0 +1,152 @@
+//! Everything the report reads, in memory: every cached evaluation by
+//! name, every run's metrics log, which runs are unfinished and how long
+//! training took. [`Records::load`] reads a study's folder once;
+//! [`Records::default`] and its `insert_*` methods build one by hand, so
+//! the findings can be computed and tested without a disk.
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use nudge_actor::{EvaluationReport, Measure};
+use nudge_core::{MetricsRow, StoreLayout, mean_std};
+
+use crate::evaluations::{self, Spec};
+use crate::grid::Run;
+use crate::schedule::{RunState, run_state};
+
+/// Mean, standard deviation and the number of seeds behind them.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Pooled {
+    /// Mean over every pooled episode.
+    pub mean: f64,
+    /// Population standard deviation over every pooled episode.
+    pub std: f64,
+    /// Seeds that had the evaluation (0: nothing measured).
+    pub seeds: usize,
+}
+
+impl Pooled {
+    /// Whether anything was measured.
+    pub fn measured(&self) -> bool {
+        self.seeds > 0
+    }
+}
+
+/// What a study's folder holds, read once.
+#[derive(Clone, Debug, Default)]
+pub struct Records {
+    evals: HashMap<String, EvaluationReport>,
+    metrics: HashMap<String, Vec<MetricsRow>>,
+    /// Runs of the plan that are not finished, in plan order.
+    pub unfinished: Vec<String>,
+    /// Runs in the plan.
+    pub planned: usize,
+    /// Seconds of training wall time the scheduler measured, over all its
+    /// sessions, and the most runs it ran at once (none: not recorded).
+    pub schedule: Option<(f64, usize)>,
+}
+
+impl Records {
+    /// Reads the evaluations `specs` name from `dir/evals`, the metrics of
+    /// every run of `plan` from `dir/runs` and the scheduler's log.
+    pub fn load(dir: &Path, plan: &[Run], specs: &[Spec]) -> Records {
+        let runs = dir.join("runs");
+        let evals_dir = dir.join("evals");
+        let mut records = Records {
+            planned: plan.len(),
+            schedule: crate::schedule::wall_time(dir),
+            ..Records::default()
+        };
+        for spec in specs {
+            if let Some(report) = evaluations::load(&evals_dir, &spec.name) {
+                records.insert_eval(&spec.name, report);
+            }
+        }
+        for run in plan {
+            if let Ok(rows) = StoreLayout::new(runs.join(&run.name)).read_metrics() {
+                records.insert_metrics(&run.name, rows);
+            }
+            if run_state(&runs, run) != RunState::Finished {
+                records.unfinished.push(run.name.clone());
+            }
+        }
+        records
+    }
+
+    /// Adds (or replaces) the evaluation `name`.
+    pub fn insert_eval(&mut self, name: &str, report: EvaluationReport) {
+        self.evals.insert(name.to_string(), report);
+    }
+
+    /// Adds (or replaces) run `run`'s metrics log.
+    pub fn insert_metrics(&mut self, run: &str, rows: Vec<MetricsRow>) {
+        self.metrics.insert(run.to_string(), rows);
+    }
+
+    /// Per-episode values of `measure` at d_G `d` in evaluation `name`.
+    pub fn values(&self, name: &str, d: f32, measure: Measure) -> Option<&[f64]> {
+        Some(&self.evals.get(name)?.at(d)?.get(measure).values)
+    }
+
+    /// The mean of `measure` at d_G `d` in evaluation `name`.
+    pub fn mean(&self, name: &str, d: f32, measure: Measure) -> Option<f64> {
+        self.values(name, d, measure).map(|v| mean_std(v).0)
+    }
+
+    /// Episodes of every seed pooled (as the paper pools 10 episodes × 5
+    /// seeds): evaluation `name(seed)` for each of `seeds`.
+    pub fn pooled(
+        &self,
+        seeds: &[u64],
+        name: impl Fn(u64) -> String,
+        d: f32,
+        measure: Measure,
+    ) -> Pooled {
+        let mut all = Vec::new();
+        let mut n = 0;
+        for &s in seeds {
+            if let Some(v) = self.values(&name(s), d, measure) {
+                all.extend_from_slice(v);
+                n += 1;
+            }
+        }
+        let (mean, std) = mean_std(&all);
+        Pooled {
+            mean,
+            std,
+            seeds: n,
+        }
+    }
+
+    /// Run `run`'s metrics log (empty when it has none).
+    pub fn metrics(&self, run: &str) -> &[MetricsRow] {
+        self.metrics.get(run).map_or(&[], Vec::as_slice)
+    }
+
+    /// Seconds run `run` trained, over all its stints: the learner's
+    /// `wall_time` restarts at every resume, so each drop closes a stint.
+    pub fn training_seconds(&self, run: &str) -> Option<f64> {
+        let rows = self.metrics(run);
+        let (mut total, mut last) = (0.0, 0.0);
+        for t in rows.iter().map(|r| r.wall_time) {
+            if t < last {
+                total += last;
+            }
+            last = t;
+        }
+        (!rows.is_empty()).then_some(total + last)
+    }
+
+    /// Mean episode return over the last 20 rows of a run's metrics that
+    /// have one (the attacker's final reward).
+    pub fn final_return(&self, run: &str) -> Option<f64> {
+        let tail: Vec<f64> = self
+            .metrics(run)
+            .iter()
+            .rev()
+            .filter_map(|r| r.mean_episode_return)
+            .take(20)
+            .collect();
+        (!tail.is_empty()).then(|| tail.iter().sum::<f64>() / tail.len() as f64)
+    }
+}

@@ -1,0 +1,111 @@
+//! `DIR/REPORT.md` and its figures: a header saying what made the study,
+//! then [`tables`] (the paper's Tables 1 and 2 beside
+//! nudge's, the defences, the fresh attacker, the budget sweep, the
+//! per-seed figures), [`narrative`] (the five findings
+//! with their verdicts) and [`figures`], all rendered from
+//! one [`Findings`] computed from the study's [`Records`].
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use crate::figures::FigureContext;
+use crate::findings::Findings;
+use crate::grid::GridSize;
+use crate::records::Records;
+use crate::{evaluations, figures, grid, narrative, tables};
+
+/// What went into the report, for its header.
+pub struct ReportContext<'a> {
+    /// Grid size.
+    pub size: &'a GridSize,
+    /// The command line that made it.
+    pub command: String,
+    /// Runs that failed or could not run.
+    pub failed: Vec<String>,
+}
+
+/// Writes REPORT.md and the figures into `dir`.
+pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
+    let runs = dir.join("runs");
+    let plan = grid::plan(ctx.size, &runs).unwrap_or_default();
+    let records = Records::load(dir, &plan, &evaluations::plan(ctx.size));
+    let findings = Findings::compute(ctx.size, &records);
+    let mut md = String::new();
+    header(&mut md, ctx, &records, &plan);
+    tables::table1(&mut md, &findings);
+    tables::table2(&mut md, &findings);
+    tables::defences(&mut md, &findings);
+    tables::fresh(&mut md, &findings);
+    tables::sweep(&mut md, &findings);
+    tables::per_seed(&mut md, &findings);
+    narrative::findings(&mut md, &findings);
+    let figures = dir.join("figures");
+    let figure_context = FigureContext {
+        figures: &figures,
+        runs: &runs,
+        records: &records,
+    };
+    figures::write(&mut md, &figure_context, &findings)?;
+    let path = dir.join("REPORT.md");
+    std::fs::write(&path, md).map_err(|e| format!("cannot write {}: {e}", path.display()))
+}
+
+/// What made the study, whether it is complete, how long it trained.
+fn header(md: &mut String, ctx: &ReportContext<'_>, records: &Records, plan: &[grid::Run]) {
+    let size = ctx.size;
+    let robots: Vec<&str> = size.robots.iter().map(|r| r.name()).collect();
+    let _ = writeln!(md, "# nudge reproduction of the paper's study\n");
+    let _ = writeln!(
+        md,
+        "Made by `{}`: robots {}, π_nom seeds {:?}, {} env steps per π_nom run and {} per other run; \
+         evaluation: the paper's protocol, 10 sampled episodes of 1000 steps per d_G and seed (episode seed 1000 + π_nom seed), goal radius 0.3 for both goals. \
+         Figures are mean ± std over all episodes of all seeds, as in the paper.\n",
+        ctx.command,
+        robots.join(", "),
+        size.seeds,
+        size.nominal_steps,
+        size.steps,
+    );
+    if !records.unfinished.is_empty() {
+        let _ = writeln!(
+            md,
+            "**Partial report: {} of {} runs are finished.** Not yet trained (or trained only in part): {}. \
+             Rerun the same command to go on; figures below use what exists.\n",
+            records.planned - records.unfinished.len(),
+            records.planned,
+            records.unfinished.join(", ")
+        );
+    }
+    let times: Vec<(&str, f64)> = plan
+        .iter()
+        .filter_map(|r| Some((r.name.as_str(), records.training_seconds(&r.name)?)))
+        .collect();
+    if !times.is_empty() {
+        let total: f64 = times.iter().map(|t| t.1).sum();
+        let longest = times
+            .iter()
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(n, s)| format!("{n}, {:.1} min", s / 60.0))
+            .unwrap_or_default();
+        let wall = match records.schedule {
+            Some((seconds, jobs)) => format!(
+                "trained up to {jobs} at a time, in {:.2} h of wall time",
+                seconds / 3600.0
+            ),
+            None => "the scheduler's wall time was not recorded for this study".into(),
+        };
+        let _ = writeln!(
+            md,
+            "Training time, summed over every run's stints (from the metrics logs): {:.2} h of runs ({} runs; the longest {longest}); {wall}.\n",
+            total / 3600.0,
+            times.len(),
+        );
+    }
+    if !ctx.failed.is_empty() {
+        let _ = writeln!(
+            md,
+            "Runs or evaluations that failed or are missing: {}.\n",
+            ctx.failed.join(", ")
+        );
+    }
+}
