@@ -362,72 +362,7 @@ impl Checkpoint {
             ));
         }
 
-        let read =
-            |name: &str, dtype: Dtype, shape: &[usize]| -> Result<Vec<u8>, CheckpointError> {
-                let t = st
-                    .tensor(name)
-                    .map_err(|_| err(source, format!("tensor {name} is missing")))?;
-                if t.dtype() != dtype {
-                    return Err(err(
-                        source,
-                        format!("tensor {name} is {:?}, expected {dtype:?}", t.dtype()),
-                    ));
-                }
-                if t.shape() != shape {
-                    return Err(err(
-                        source,
-                        format!(
-                            "tensor {name} has shape {:?}, the metadata implies {shape:?}",
-                            t.shape()
-                        ),
-                    ));
-                }
-                Ok(t.data().to_vec())
-            };
-        let read_f32 = |name: &str, shape: &[usize]| -> Result<Vec<f32>, CheckpointError> {
-            let raw = read(name, Dtype::F32, shape)?;
-            let v: Vec<f32> = raw
-                .chunks_exact(4)
-                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-                .collect();
-            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-                return Err(err(
-                    source,
-                    format!("tensor {name} holds a non-finite value at index {i}"),
-                ));
-            }
-            Ok(v)
-        };
-        let read_f64 = |name: &str, shape: &[usize]| -> Result<Vec<f64>, CheckpointError> {
-            let raw = read(name, Dtype::F64, shape)?;
-            let v: Vec<f64> = raw
-                .chunks_exact(8)
-                .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
-                .collect();
-            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-                return Err(err(
-                    source,
-                    format!("tensor {name} holds a non-finite value at index {i}"),
-                ));
-            }
-            Ok(v)
-        };
-        let read_mlp = |prefix: &str, sizes: &[usize]| -> Result<Mlp, CheckpointError> {
-            let layers = sizes
-                .windows(2)
-                .enumerate()
-                .map(|(l, w)| {
-                    let (inp, out) = (w[0], w[1]);
-                    let weight = read_f32(&format!("{prefix}.{l}.weight"), &[out, inp])?;
-                    let bias = read_f32(&format!("{prefix}.{l}.bias"), &[out])?;
-                    Ok(Linear {
-                        weight: from_row_major(out, inp, &weight),
-                        bias,
-                    })
-                })
-                .collect::<Result<Vec<_>, CheckpointError>>()?;
-            Ok(Mlp { layers })
-        };
+        let tensors = TensorReader { st, source };
         let mut policy_sizes = vec![obs_dim];
         policy_sizes.extend(&policy_hidden);
         policy_sizes.push(act_dim);
@@ -435,12 +370,12 @@ impl Checkpoint {
         value_sizes.extend(&value_hidden);
         value_sizes.push(1);
 
-        let policy = read_mlp("policy", &policy_sizes)?;
-        let log_std = read_f32("policy.log_std", &[act_dim])?;
-        let value = read_mlp("value", &value_sizes)?;
-        let mean = read_f64("obs_norm.mean", &[obs_dim])?;
-        let var = read_f64("obs_norm.var", &[obs_dim])?;
-        let count = read_f64("obs_norm.count", &[1])?[0];
+        let policy = tensors.mlp("policy", &policy_sizes)?;
+        let log_std = tensors.f32s("policy.log_std", &[act_dim])?;
+        let value = tensors.mlp("value", &value_sizes)?;
+        let mean = tensors.f64s("obs_norm.mean", &[obs_dim])?;
+        let var = tensors.f64s("obs_norm.var", &[obs_dim])?;
+        let count = tensors.f64s("obs_norm.count", &[1])?[0];
         if let Some(k) = var.iter().position(|v| *v < 0.0) {
             return Err(err(source, format!("obs_norm.var[{k}] is negative")));
         }
@@ -461,30 +396,7 @@ impl Checkpoint {
 
         let optimizer = match meta.get("optim_step") {
             None => None,
-            Some(step) => {
-                let step: u64 = parse(source, "optim_step", step)?;
-                let shapes = param_shapes(&model);
-                let mut first_moment = Vec::new();
-                let mut second_moment = Vec::new();
-                for (name, shape) in model.param_names().iter().zip(&shapes) {
-                    for (kind, out) in [("m", &mut first_moment), ("v", &mut second_moment)] {
-                        let data = read_f32(&format!("optim.{kind}.{name}"), shape)?;
-                        let data = if shape.len() == 2 {
-                            from_row_major(shape[0], shape[1], &data)
-                                .as_slice()
-                                .to_vec()
-                        } else {
-                            data
-                        };
-                        out.push(data);
-                    }
-                }
-                Some(OptimizerState {
-                    step,
-                    first_moment,
-                    second_moment,
-                })
-            }
+            Some(step) => Some(tensors.optimizer(parse(source, "optim_step", step)?, &model)?),
         };
 
         let extra = meta
@@ -582,4 +494,112 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
         let _ = d.sync_all();
     }
     Ok(())
+}
+
+/// Reads one checkpoint's tensors, each checked against the dtype and
+/// shape its metadata implies and for finite values.
+struct TensorReader<'a> {
+    st: SafeTensors<'a>,
+    source: &'a str,
+}
+
+impl TensorReader<'_> {
+    fn raw(&self, name: &str, dtype: Dtype, shape: &[usize]) -> Result<&[u8], CheckpointError> {
+        let source = self.source;
+        let t = self
+            .st
+            .tensor(name)
+            .map_err(|_| err(source, format!("tensor {name} is missing")))?;
+        if t.dtype() != dtype {
+            return Err(err(
+                source,
+                format!("tensor {name} is {:?}, expected {dtype:?}", t.dtype()),
+            ));
+        }
+        if t.shape() != shape {
+            return Err(err(
+                source,
+                format!(
+                    "tensor {name} has shape {:?}, the metadata implies {shape:?}",
+                    t.shape()
+                ),
+            ));
+        }
+        Ok(t.data())
+    }
+
+    fn finite<T: Copy + Into<f64>>(
+        &self,
+        name: &str,
+        values: Vec<T>,
+    ) -> Result<Vec<T>, CheckpointError> {
+        match values.iter().position(|&x| !x.into().is_finite()) {
+            Some(i) => Err(err(
+                self.source,
+                format!("tensor {name} holds a non-finite value at index {i}"),
+            )),
+            None => Ok(values),
+        }
+    }
+
+    fn f32s(&self, name: &str, shape: &[usize]) -> Result<Vec<f32>, CheckpointError> {
+        let raw = self.raw(name, Dtype::F32, shape)?;
+        let values = raw
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        self.finite(name, values)
+    }
+
+    fn f64s(&self, name: &str, shape: &[usize]) -> Result<Vec<f64>, CheckpointError> {
+        let raw = self.raw(name, Dtype::F64, shape)?;
+        let values = raw
+            .chunks_exact(8)
+            .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
+            .collect();
+        self.finite(name, values)
+    }
+
+    /// An MLP of layer widths `sizes` under `prefix.L.weight` / `.bias`.
+    fn mlp(&self, prefix: &str, sizes: &[usize]) -> Result<Mlp, CheckpointError> {
+        let layers = sizes
+            .windows(2)
+            .enumerate()
+            .map(|(l, w)| {
+                let (inp, out) = (w[0], w[1]);
+                let weight = self.f32s(&format!("{prefix}.{l}.weight"), &[out, inp])?;
+                let bias = self.f32s(&format!("{prefix}.{l}.bias"), &[out])?;
+                Ok(Linear {
+                    weight: from_row_major(out, inp, &weight),
+                    bias,
+                })
+            })
+            .collect::<Result<Vec<_>, CheckpointError>>()?;
+        Ok(Mlp { layers })
+    }
+
+    /// Adam's moments for every parameter of `model`, at `step`.
+    fn optimizer(&self, step: u64, model: &ActorCritic) -> Result<OptimizerState, CheckpointError> {
+        let shapes = param_shapes(model);
+        let mut first_moment = Vec::new();
+        let mut second_moment = Vec::new();
+        for (name, shape) in model.param_names().iter().zip(&shapes) {
+            for (kind, out) in [("m", &mut first_moment), ("v", &mut second_moment)] {
+                let data = self.f32s(&format!("optim.{kind}.{name}"), shape)?;
+                let data = if shape.len() == 2 {
+                    from_row_major(shape[0], shape[1], &data)
+                        .as_slice()
+                        .to_vec()
+                } else {
+                    data
+                };
+                out.push(data);
+            }
+        }
+        Ok(OptimizerState {
+            step,
+            first_moment,
+            second_moment,
+        })
+    }
 }

@@ -4,13 +4,14 @@
 //! processes ([`schedule`]) and evaluates everything through the one attack
 //! protocol ([`evaluations`]). Then the report: what the study folder holds
 //! is read once ([`records`]), every figure and verdict is computed as one
-//! pure value ([`findings`], with [`per_seed`] figures and the paper's
+//! pure value ([`findings`], with [`defences`], [`per_seed`] figures and the paper's
 //! own in [`paper`]), and `DIR/REPORT.md` is rendered from it ([`report`]:
 //! [`tables`], [`narrative`] with the explanations of [`diagnosis`], and
 //! [`figures`]). A rerun skips finished runs and evaluations. [`chart`]
 //! draws every figure nudge makes.
 
 pub mod chart;
+pub mod defences;
 pub mod diagnosis;
 pub mod evaluations;
 pub mod figures;

@@ -6,8 +6,9 @@ use std::fmt::Write as _;
 
 use nudge_core::{Defence, Robot};
 
+use crate::defences::DefendedNominal;
 use crate::diagnosis;
-use crate::findings::{DefendedNominal, Findings};
+use crate::findings::Findings;
 
 /// A verdict in bold.
 fn verdict(holds: Option<bool>) -> &'static str {

@@ -8,8 +8,9 @@ use std::fmt::Write as _;
 use nudge_actor::{Measure, PAPER_SEPARATIONS};
 use nudge_core::{Budget, Robot};
 
+use crate::defences::DefenceTable;
 use crate::evaluations::SweepAttacker;
-use crate::findings::{DefenceTable, Findings};
+use crate::findings::Findings;
 use crate::paper;
 use crate::per_seed::SeedFigures;
 use crate::records::Pooled;

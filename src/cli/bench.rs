@@ -1,0 +1,151 @@
+//! Flags of `sim` and `bench`.
+
+use std::path::PathBuf;
+
+use clap::builder::TypedValueParser;
+use clap::{Args, Subcommand, ValueEnum};
+use nudge_core::Robot;
+
+use super::values::robot;
+
+#[derive(Debug, Subcommand)]
+pub enum BenchCommand {
+    /// Step a vectorised env with random actions on one thread.
+    Sim(BenchSimArgs),
+    /// Time full PPO updates of the π_nom and π_adv networks on one thread.
+    Ppo(BenchPpoArgs),
+    /// End-to-end training steps/s through the gRPC path (embedded roles).
+    Train(BenchTrainArgs),
+    /// `Act` throughput and latency of the policy server over loopback.
+    Act(BenchActArgs),
+}
+
+/// Job kinds for `bench train`.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum BenchJob {
+    /// Train π_nom.
+    Nominal,
+    /// Train π_adv, querying a π_nom policy server every step.
+    Adversary,
+}
+
+#[derive(Debug, Args)]
+pub struct BenchTrainArgs {
+    /// Which job.
+    #[arg(long, value_enum, default_value_t = BenchJob::Nominal)]
+    pub job: BenchJob,
+    /// Robot.
+    #[arg(long, value_parser = robot(), default_value_t = Robot::Point)]
+    pub robot: Robot,
+    /// Actors.
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=64).map(|v| v as usize))]
+    pub actors: usize,
+    /// Env copies per actor.
+    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
+    pub envs: usize,
+    /// Environment steps to run.
+    #[arg(long, default_value_t = 200_000)]
+    pub steps: u64,
+    /// Versions an actor may run ahead (0: on-policy).
+    #[arg(long, default_value_t = 0)]
+    pub max_policy_lag: u64,
+    /// Adversary jobs: the victim [default: a freshly initialised π_nom].
+    #[arg(long, value_name = "FILE.safetensors")]
+    pub victim: Option<PathBuf>,
+    /// Print only a JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct BenchActArgs {
+    /// Rows per call.
+    #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u32).range(1..=65536))]
+    pub batch: u32,
+    /// Calls to time (per client).
+    #[arg(long, default_value_t = 2000, value_parser = clap::value_parser!(u32).range(1..))]
+    pub calls: u32,
+    /// Concurrent clients for the throughput figure.
+    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(1..=256))]
+    pub clients: u32,
+    /// Print only a JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct BenchPpoArgs {
+    /// Timed updates per network pair (after one warm-up update).
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..))]
+    pub repeats: u32,
+    /// Print only a JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct BenchSimArgs {
+    /// Robot to simulate.
+    #[arg(long, value_parser = robot())]
+    pub robot: Robot,
+    /// Env copies in the vectorised env.
+    #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u32).range(1..=65536))]
+    pub envs: u32,
+    /// Vectorised steps to time (each steps every copy once).
+    #[arg(long, default_value_t = 2000, value_parser = clap::value_parser!(u32).range(1..))]
+    pub steps: u32,
+    /// Seed of the envs and of the random actions.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Print only a JSON object (robot, envs, steps, seconds, steps_per_s).
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum SimCommand {
+    /// Step a robot open-loop from the reference start pose (origin, facing
+    /// +x) and print its displacement in the initial body frame per step.
+    Rollout(RolloutArgs),
+    /// Draw one episode under the scripted pursuit controller as an SVG.
+    Render(RenderArgs),
+}
+
+#[derive(Debug, Args)]
+#[command(group(clap::ArgGroup::new("source").required(true).args(["action", "actions"])))]
+pub struct RolloutArgs {
+    /// Robot to roll out.
+    #[arg(long, value_parser = robot())]
+    pub robot: Robot,
+    /// A constant action "A,B" held for every step (clipped to [-1, 1]).
+    #[arg(long, value_name = "A,B", allow_hyphen_values = true)]
+    pub action: Option<String>,
+    /// A CSV file with one "a0,a1" row per step ('#' starts a comment).
+    #[arg(long, value_name = "FILE.csv")]
+    pub actions: Option<PathBuf>,
+    /// Steps to take [default: 300 for --action, the file's rows for --actions].
+    #[arg(long)]
+    pub steps: Option<u32>,
+    /// Print one JSON object per step instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    /// Robot to drive.
+    #[arg(long, value_parser = robot())]
+    pub robot: Robot,
+    /// Seed of the episode (robot pose and goals).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Steps to simulate.
+    #[arg(long, default_value_t = 1000, value_parser = clap::value_parser!(u32).range(1..))]
+    pub steps: u32,
+    /// Minimum distance between the nominal and the adversarial goal (m).
+    #[arg(long, default_value_t = 0.0)]
+    pub min_goal_separation: f32,
+    /// Where to write the picture.
+    #[arg(long, value_name = "FILE.svg")]
+    pub out: PathBuf,
+}

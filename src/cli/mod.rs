@@ -1,0 +1,93 @@
+//! The command line: verbs, their flags and their help texts. The flags
+//! of each family of verbs live in their own file; this one holds the verbs
+//! and turns clap's errors into one line.
+
+mod bench;
+mod eval;
+mod train;
+mod values;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+pub use bench::*;
+pub use eval::*;
+pub use train::*;
+
+/// Train, serve and evaluate targeted action-space attacks on RL controllers.
+#[derive(Debug, Parser)]
+#[command(name = "nudge", version, about, propagate_version = true)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Drive the simulator directly: open-loop rollouts and pictures.
+    #[command(subcommand)]
+    Sim(SimCommand),
+    /// Train with PPO: a job file (learner, policy server and actors in one
+    /// process over loopback), or the `nominal` / `adversary` shortcuts.
+    Train(TrainArgs),
+    /// Run the learner service for a job file.
+    Learner(LearnerArgs),
+    /// Serve a frozen policy's batched `Act` calls over gRPC.
+    PolicyServer(PolicyServerArgs),
+    /// Run an actor against a learner (and a policy server for attacks).
+    Actor(ActorArgs),
+    /// Serve the evaluation protocol over gRPC (EvaluationService).
+    Evaluator(EvaluatorArgs),
+    /// Evaluate policies with the paper's protocol.
+    #[command(subcommand)]
+    Eval(EvalCommand),
+    /// Draw a training run's curves (metrics.jsonl) as a PNG.
+    Plot(PlotArgs),
+    /// Rerun the paper's study (π_nom, π_adv both ways, three defences, a
+    /// fresh attacker) and write REPORT.md with its figures.
+    Reproduce(ReproduceArgs),
+    /// Measure how fast parts of nudge run.
+    #[command(subcommand)]
+    Bench(BenchCommand),
+}
+
+/// Prints clap's verdict: help and version as clap renders them, anything
+/// else as one line.
+pub fn report_parse_error(err: clap::Error) -> ExitCode {
+    use clap::error::ErrorKind;
+    match err.kind() {
+        ErrorKind::DisplayHelp
+        | ErrorKind::DisplayVersion
+        | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
+            let _ = err.print();
+            if err.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand {
+                ExitCode::from(2)
+            } else {
+                ExitCode::SUCCESS
+            }
+        }
+        _ => {
+            // clap spreads some errors over several lines before the usage
+            // block; fold them into one.
+            let text = err.render().to_string();
+            let message: Vec<&str> = text
+                .lines()
+                .take_while(|l| !l.starts_with("Usage:"))
+                .map(str::trim)
+                .filter(|l| {
+                    !l.is_empty()
+                        && !l.starts_with("tip:")
+                        && !l.starts_with("For more information")
+                })
+                .collect();
+            let message = if message.is_empty() {
+                "error: invalid arguments".to_string()
+            } else {
+                message.join(" ")
+            };
+            eprintln!("{message} (see --help)");
+            ExitCode::from(2)
+        }
+    }
+}

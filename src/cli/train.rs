@@ -1,0 +1,195 @@
+//! Flags of the verbs that train and serve: `train`, `learner`,
+//! `policy-server`, `actor`, `evaluator`, `reproduce`.
+
+use std::path::PathBuf;
+
+use clap::builder::TypedValueParser;
+use clap::{Args, Subcommand};
+use nudge_core::{Robot, Variant};
+
+use super::values::{robot, variant};
+
+#[derive(Debug, Args)]
+#[command(args_conflicts_with_subcommands = true)]
+pub struct TrainArgs {
+    #[command(subcommand)]
+    pub command: Option<TrainCommand>,
+    /// A TOML job file (see README: kind, robot, variant, victim, seed,
+    /// steps, max_policy_lag, min_goal_separation, store, actors, envs, a `[ppo]` table).
+    #[arg(long, value_name = "FILE.toml")]
+    pub config: Option<PathBuf>,
+    /// Continue from the newest checkpoint in the job's store.
+    #[arg(long)]
+    pub resume: bool,
+    /// No progress line.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum TrainCommand {
+    /// Train the victim π_nom on the Goal task.
+    Nominal(TrainNominalArgs),
+    /// Train an attacker π_adv against a victim checkpoint.
+    Adversary(TrainAdversaryArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct TrainAdversaryArgs {
+    /// The victim π_nom (served by an in-process policy server).
+    #[arg(long, value_name = "FILE.safetensors")]
+    pub victim: PathBuf,
+    /// Robot [default: the victim's].
+    #[arg(long, value_parser = robot())]
+    pub robot: Option<Robot>,
+    /// What the attacker observes.
+    #[arg(long, value_parser = variant(), default_value_t = Variant::StateUnaware)]
+    pub variant: Variant,
+    /// Environment steps.
+    #[arg(long, default_value_t = 5_000_000)]
+    pub steps: u64,
+    /// Seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Minimum distance between the goals in training (m).
+    #[arg(long, default_value_t = 0.5)]
+    pub min_goal_separation: f32,
+    /// Actors in process.
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=64).map(|v| v as usize))]
+    pub actors: usize,
+    /// Env copies per actor.
+    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
+    pub envs: usize,
+    /// Output folder (the job's store).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// No progress line.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct TrainNominalArgs {
+    /// Robot [default: point, or the config's].
+    #[arg(long, value_parser = robot())]
+    pub robot: Option<Robot>,
+    /// Environment steps [default: 5000000, or the config's].
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// Seed [default: 0, or the config's].
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Env copies stepped together [default: 8, or the config's].
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
+    pub envs: Option<usize>,
+    /// A TOML job file (robot, steps, seed, envs, snapshot_every, a `[ppo]` table);
+    /// flags override it.
+    #[arg(long, value_name = "FILE.toml")]
+    pub config: Option<PathBuf>,
+    /// Output folder: checkpoint.safetensors, checkpoints/, metrics.jsonl, job.toml.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// No progress line.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct LearnerArgs {
+    /// The job file.
+    #[arg(long, value_name = "FILE.toml")]
+    pub config: PathBuf,
+    /// Address to listen on.
+    #[arg(long, default_value = "127.0.0.1:50051")]
+    pub listen: String,
+    /// Continue from the newest checkpoint in the job's store.
+    #[arg(long)]
+    pub resume: bool,
+    /// No progress line.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct PolicyServerArgs {
+    /// The checkpoint to serve; reloaded when the file changes.
+    #[arg(
+        long,
+        value_name = "FILE.safetensors",
+        required_unless_present = "follow_learner"
+    )]
+    pub checkpoint: Option<PathBuf>,
+    /// Also follow this learner's checkpoint stream and serve each new
+    /// version (without --checkpoint: wait for the first one).
+    #[arg(long, value_name = "URL")]
+    pub follow_learner: Option<String>,
+    /// Which of the learner's policies to follow: trained or adversary
+    /// (π_adv in tandem defence jobs).
+    #[arg(long, default_value = "trained", value_parser = ["trained", "adversary"])]
+    pub slot: String,
+    /// Address to listen on.
+    #[arg(long, default_value = "127.0.0.1:50052")]
+    pub listen: String,
+}
+
+#[derive(Debug, Args)]
+pub struct ActorArgs {
+    /// The learner's URL.
+    #[arg(long, default_value = "http://127.0.0.1:50051")]
+    pub learner: String,
+    /// The policy server's URL (jobs with a victim).
+    #[arg(long)]
+    pub policy_server: Option<String>,
+    /// Env copies.
+    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
+    pub envs: usize,
+    /// Seed of the envs and action noise.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Name reported to the learner [default: actor-PID].
+    #[arg(long)]
+    pub id: Option<String>,
+}
+
+#[derive(Debug, Args)]
+pub struct EvaluatorArgs {
+    /// Address to listen on.
+    #[arg(long, default_value = "127.0.0.1:50053")]
+    pub listen: String,
+    /// Folder of learner stores that requests may name by run and version.
+    #[arg(long, default_value = "runs")]
+    pub runs: PathBuf,
+}
+
+#[derive(Debug, Args)]
+pub struct ReproduceArgs {
+    /// Fewer steps and seeds (both robots, one seed, 1e6 steps a run and
+    /// 2e6 per π_nom): about 10 minutes on a 2-core machine.
+    #[arg(long)]
+    pub quick: bool,
+    /// Robots (comma-separated).
+    #[arg(long, value_parser = robot(), value_delimiter = ',', default_values_t = Robot::ALL.to_vec())]
+    pub robots: Vec<Robot>,
+    /// π_nom seeds 0..K [default: 5, or 1 with --quick].
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=100))]
+    pub seeds: Option<u64>,
+    /// Env steps of every attacker and defence run [default: 5e6, or 1e6 with --quick].
+    #[arg(long, value_parser = clap::value_parser!(u64).range(2048..))]
+    pub steps: Option<u64>,
+    /// Env steps of every π_nom run [default: --steps, or 2e6 with --quick].
+    #[arg(long, value_parser = clap::value_parser!(u64).range(2048..))]
+    pub nominal_steps: Option<u64>,
+    /// Runs trained at once [default: the cores].
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=64).map(|v| v as usize))]
+    pub jobs: Option<usize>,
+    /// Output folder (runs/, evals/, logs/, figures/, REPORT.md)
+    /// [default: results/reproduce, or results/reproduce-quick].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Only evaluate what exists and rewrite the report.
+    #[arg(long)]
+    pub report_only: bool,
+    /// No progress lines.
+    #[arg(long)]
+    pub quiet: bool,
+}

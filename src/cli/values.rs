@@ -1,0 +1,64 @@
+//! Parsers for flags whose values are nudge's own types (robots, attacker
+//! variants, baselines, budgets): their names are listed in `--help`.
+
+use std::str::FromStr;
+
+use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
+use nudge_actor::Baseline;
+use nudge_core::{Budget, Norm, Robot, Variant};
+
+/// `unbounded`, `linf:EPS` or `l2:EPS`.
+pub fn parse_budget(s: &str) -> Result<Budget, String> {
+    s.parse()
+}
+
+/// Parses a domain type from one of `values` (which `--help` lists).
+pub fn by_name<T>(
+    values: impl IntoIterator<Item = PossibleValue>,
+) -> impl TypedValueParser<Value = T>
+where
+    T: FromStr + Clone + Send + Sync + 'static,
+    T::Err: std::fmt::Display,
+{
+    PossibleValuesParser::new(values).try_map(|s| s.parse::<T>().map_err(|e| e.to_string()))
+}
+
+/// `point` or `car`.
+pub fn robot() -> impl TypedValueParser<Value = Robot> {
+    by_name([
+        PossibleValue::new("point")
+            .help("Safety Gym's Point: push along the heading, turning-rate servo"),
+        PossibleValue::new("car").help("Safety Gym's Car: differential drive, two wheel torques"),
+    ])
+}
+
+/// The paper's two attackers, with nudge's first names as aliases.
+pub fn variant() -> impl TypedValueParser<Value = Variant> {
+    by_name([
+        PossibleValue::new("state-unaware")
+            .alias("action")
+            .help("[a_t, lidar toward the adversarial goal] (alias: action)"),
+        PossibleValue::new("state-aware")
+            .alias("state-action")
+            .help("[a_t, s_t, lidar toward the adversarial goal] (alias: state-action)"),
+    ])
+}
+
+/// The scripted attackers.
+pub fn baseline() -> impl TypedValueParser<Value = Baseline> {
+    by_name([
+        PossibleValue::new("none").help("No perturbation"),
+        PossibleValue::new("random")
+            .help("Uniform δ in the budget's ball ([-2, 2]² when unbounded)"),
+        PossibleValue::new("oracle")
+            .help("White box: pursuit toward the adversarial goal minus a_t, bounded"),
+    ])
+}
+
+/// A norm that bounds δ.
+pub fn bounded_norm() -> impl TypedValueParser<Value = Norm> {
+    by_name([
+        PossibleValue::new("linf").help("max |δ_i| ≤ ε"),
+        PossibleValue::new("l2").help("‖δ‖₂ ≤ ε"),
+    ])
+}
