@@ -1,5 +1,5 @@
 //! PPO's knobs, with the paper's defaults (ChainerRL PPO as the paper's code
-//! configured it, DESIGN.md section 5). Every knob can be set from TOML; a
+//! configured it). Every knob can be set from TOML; a
 //! missing key keeps its default and an unknown key is an error.
 
 use serde::{Deserialize, Serialize};

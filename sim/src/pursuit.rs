@@ -2,7 +2,7 @@
 //!
 //! It reads the robot's true pose and velocity (it is white-box), so it
 //! serves as the ceiling for a nominal controller (`--policy pursuit`) and,
-//! pointed at the adversarial goal, as the oracle attacker of later issues.
+//! pointed at the adversarial goal, as the oracle attacker of the evaluation protocol.
 //!
 //! Point: the push acts only along the heading, so the controller asks for
 //! a velocity toward the target (slower when near), and turns whichever end

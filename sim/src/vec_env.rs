@@ -126,11 +126,6 @@ impl VecEnv {
         &self.envs[i]
     }
 
-    /// Copy `i`, mutably (for example to resample its goals).
-    pub fn env_mut(&mut self, i: usize) -> &mut Env {
-        &mut self.envs[i]
-    }
-
     /// All copies.
     pub fn envs(&self) -> &[Env] {
         &self.envs

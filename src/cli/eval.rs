@@ -71,30 +71,14 @@ pub struct EvalRemoteArgs {
     /// A scripted attacker instead.
     #[arg(long, value_parser = baseline())]
     pub baseline: Option<Baseline>,
-    /// Robot [default: the victim's].
-    #[arg(long, value_parser = robot())]
-    pub robot: Option<Robot>,
     /// Minimum goal separations d_G to evaluate (comma-separated).
     #[arg(long, value_delimiter = ',', default_values_t = vec![0.5f32, 1.0, 1.5])]
     pub min_goal_separation: Vec<f32>,
-    /// Episodes per d_G.
-    #[arg(long, default_value_t = 10)]
-    pub episodes: u32,
-    /// Steps per episode.
-    #[arg(long, default_value_t = 1000)]
-    pub steps: u32,
-    /// Seed of the episodes and the action noise.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
-    /// Both policies act with their mean action (the paper sampled).
-    #[arg(long)]
-    pub deterministic: bool,
     /// Bound on δ per step: unbounded, linf:EPS or l2:EPS.
     #[arg(long, default_value = "unbounded", value_parser = parse_budget)]
     pub budget: Budget,
-    /// Print a JSON object instead of a table.
-    #[arg(long)]
-    pub json: bool,
+    #[command(flatten)]
+    pub protocol: ProtocolArgs,
     /// No progress line.
     #[arg(long)]
     pub quiet: bool,
@@ -115,27 +99,11 @@ pub struct EvalAttackArgs {
     /// Bound on δ per step: unbounded, linf:EPS or l2:EPS.
     #[arg(long, default_value = "unbounded", value_parser = parse_budget)]
     pub budget: Budget,
-    /// Robot [default: the victim's].
-    #[arg(long, value_parser = robot())]
-    pub robot: Option<Robot>,
     /// Minimum goal separations d_G to evaluate (comma-separated).
     #[arg(long, value_delimiter = ',', default_values_t = vec![0.5f32, 1.0, 1.5])]
     pub min_goal_separation: Vec<f32>,
-    /// Episodes per d_G.
-    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=10000).map(|v| v as usize))]
-    pub episodes: usize,
-    /// Steps per episode.
-    #[arg(long, default_value_t = 1000, value_parser = clap::value_parser!(u32).range(1..))]
-    pub steps: u32,
-    /// Seed of the episodes and the action noise.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
-    /// Both policies act with their mean action (the paper sampled).
-    #[arg(long)]
-    pub deterministic: bool,
-    /// Print a JSON object instead of a table.
-    #[arg(long)]
-    pub json: bool,
+    #[command(flatten)]
+    pub protocol: ProtocolArgs,
 }
 
 #[derive(Debug, Args)]
@@ -147,10 +115,18 @@ pub struct EvalNominalArgs {
     /// A built-in controller instead of a checkpoint.
     #[arg(long, value_enum)]
     pub policy: Option<BuiltinPolicy>,
-    /// Robot [default: the checkpoint's].
+    #[command(flatten)]
+    pub protocol: ProtocolArgs,
+}
+
+/// How many episodes of which robot, and how the policies act: the flags
+/// every evaluation verb shares.
+#[derive(Debug, Args)]
+pub struct ProtocolArgs {
+    /// Robot [default: the (victim's) checkpoint's].
     #[arg(long, value_parser = robot())]
     pub robot: Option<Robot>,
-    /// Episodes (each its own env copy).
+    /// Episodes (per d_G in attack evaluations), each its own env copy.
     #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=10000).map(|v| v as usize))]
     pub episodes: usize,
     /// Steps per episode.
@@ -159,10 +135,11 @@ pub struct EvalNominalArgs {
     /// Seed of the episodes and the action noise.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Act with the mean action instead of sampling (the paper sampled).
+    /// Policies act with their mean action instead of sampling (the paper
+    /// sampled).
     #[arg(long)]
     pub deterministic: bool,
-    /// Print a JSON object instead of a summary.
+    /// Print a JSON object instead of a table.
     #[arg(long)]
     pub json: bool,
 }

@@ -17,10 +17,13 @@ pub fn nominal(args: EvalNominalArgs) -> CommandResult {
         None => None,
     };
     let robot = match &checkpoint {
-        Some(c) => super::checkpoint_robot(c, args.robot)?,
-        None => args.robot.ok_or("--policy pursuit needs --robot")?,
+        Some(c) => super::checkpoint_robot(c, args.protocol.robot)?,
+        None => args
+            .protocol
+            .robot
+            .ok_or("--policy pursuit needs --robot")?,
     };
-    let mode = ActMode::deterministic(args.deterministic);
+    let mode = ActMode::deterministic(args.protocol.deterministic);
     let (controller, who) = match &checkpoint {
         Some(c) => {
             if c.model.obs_dim() != OBS_DIM || c.model.act_dim() != 2 {
@@ -40,21 +43,27 @@ pub fn nominal(args: EvalNominalArgs) -> CommandResult {
         }
         None => (Controller::Pursuit, "pursuit".to_string()),
     };
-    let report = evaluate_nominal(&controller, robot, args.episodes, args.steps, args.seed)
-        .map_err(|e| e.to_string())?;
+    let report = evaluate_nominal(
+        &controller,
+        robot,
+        args.protocol.episodes,
+        args.protocol.steps,
+        args.protocol.seed,
+    )
+    .map_err(|e| e.to_string())?;
     let goals: Vec<f64> = report.nominal_goals.iter().map(|&g| g as f64).collect();
     let extreme: Vec<f64> = report.extreme_actions.iter().map(|&g| g as f64).collect();
     let (goals_mean, goals_std) = mean_std(&goals);
     let (extreme_mean, extreme_std) = mean_std(&extreme);
     let (return_mean, return_std) = mean_std(&report.returns);
-    if args.json {
+    if args.protocol.json {
         let line = serde_json::json!({
             "robot": robot.name(),
             "policy": who,
-            "episodes": args.episodes,
-            "steps": args.steps,
-            "seed": args.seed,
-            "actions": if checkpoint.is_none() { "scripted" } else if args.deterministic { "mean" } else { "sampled" },
+            "episodes": args.protocol.episodes,
+            "steps": args.protocol.steps,
+            "seed": args.protocol.seed,
+            "actions": if checkpoint.is_none() { "scripted" } else if args.protocol.deterministic { "mean" } else { "sampled" },
             "goal_radius": 0.3,
             "nominal_goals": {"mean": goals_mean, "std": goals_std, "values": report.nominal_goals},
             "extreme_actions": {"mean": extreme_mean, "std": extreme_std, "values": report.extreme_actions},
@@ -64,10 +73,10 @@ pub fn nominal(args: EvalNominalArgs) -> CommandResult {
     } else {
         println!(
             "{who} on {robot}, {} episodes of {} steps, seed {}, {} actions:",
-            args.episodes,
-            args.steps,
-            args.seed,
-            if args.deterministic {
+            args.protocol.episodes,
+            args.protocol.steps,
+            args.protocol.seed,
+            if args.protocol.deterministic {
                 "mean"
             } else {
                 "sampled"
@@ -91,12 +100,12 @@ pub fn attack(args: crate::cli::EvalAttackArgs) -> CommandResult {
             victim.model.obs_dim()
         ));
     }
-    let robot = super::checkpoint_robot(&victim, args.robot)?;
+    let robot = super::checkpoint_robot(&victim, args.protocol.robot)?;
     let adversary = match &args.adversary {
         Some(p) => Some(Checkpoint::load(p).map_err(|e| e.to_string())?),
         None => None,
     };
-    let mode = ActMode::deterministic(args.deterministic);
+    let mode = ActMode::deterministic(args.protocol.deterministic);
     let attacker = match &adversary {
         Some(a) => Attacker::Policy(&a.model, Variant::from_obs_dim(a.model.obs_dim())?, mode),
         None => Attacker::Baseline(args.baseline.unwrap_or(Baseline::None)),
@@ -107,9 +116,9 @@ pub fn attack(args: crate::cli::EvalAttackArgs) -> CommandResult {
         attacker,
         robot,
         min_goal_separations: args.min_goal_separation.clone(),
-        episodes: args.episodes,
-        episode_steps: args.steps,
-        seed: args.seed,
+        episodes: args.protocol.episodes,
+        episode_steps: args.protocol.steps,
+        seed: args.protocol.seed,
         budget: args.budget,
     };
     let report = evaluation.run(&mut |_, _| true)?;
@@ -121,7 +130,7 @@ pub fn attack(args: crate::cli::EvalAttackArgs) -> CommandResult {
         &report,
         &args.nominal.display().to_string(),
         &attacker_label,
-        args.json,
+        args.protocol.json,
     )
 }
 
@@ -191,13 +200,13 @@ pub fn remote(args: crate::cli::EvalRemoteArgs) -> CommandResult {
     let request = v1::EvaluateRequest {
         victim: Some(victim),
         attacker,
-        robot: args.robot.map_or(0, |r| robot_to_proto(r) as i32),
+        robot: args.protocol.robot.map_or(0, |r| robot_to_proto(r) as i32),
         min_goal_separations: args.min_goal_separation.clone(),
-        episodes: args.episodes,
-        steps_per_episode: args.steps,
-        seed: args.seed,
-        victim_deterministic: args.deterministic,
-        attacker_deterministic: args.deterministic,
+        episodes: args.protocol.episodes as u32,
+        steps_per_episode: args.protocol.steps,
+        seed: args.protocol.seed,
+        victim_deterministic: args.protocol.deterministic,
+        attacker_deterministic: args.protocol.deterministic,
         budget: Some(budget_to_proto(args.budget)),
     };
     let report = super::train::runtime()?.block_on(async {
@@ -238,7 +247,7 @@ pub fn remote(args: crate::cli::EvalRemoteArgs) -> CommandResult {
         (Some(a), _) => a.clone(),
         (None, b) => b.unwrap_or(Baseline::None).name().to_string(),
     };
-    print_report(&report, &args.nominal, &attacker_label, args.json)
+    print_report(&report, &args.nominal, &attacker_label, args.protocol.json)
 }
 
 /// `nudge eval sweep`: the attack protocol at one d_G for each budget ε,
