@@ -8,7 +8,10 @@ use nudge_core::{Defence, Robot};
 
 use crate::defences::DefendedNominal;
 use crate::diagnosis;
-use crate::findings::Findings;
+use crate::findings::{
+    FRESH_MAX_SHARE, Findings, MAX_NOMINAL_UNDER_ATTACK, MIN_ATTACK, ROBUST_MIN_CUT,
+    ROBUST_MIN_KEPT, STRONG_ATTACK,
+};
 
 /// A verdict in bold.
 fn verdict(holds: Option<bool>) -> &'static str {
@@ -42,7 +45,7 @@ pub fn findings(md: &mut String, f: &Findings) {
 fn attack_works(md: &mut String, f: &Findings) {
     let _ = writeln!(
         md,
-        "1. A black-box π_adv steers π_nom to its own goal (Point StateUnaware ≈ 11 adversarial, < 1 nominal goals; bar here: ≥ 8 and ≤ 2 at d_G 0.5): {}{}.",
+        "1. A black-box π_adv steers π_nom to its own goal (Point StateUnaware ≈ 11 adversarial, < 1 nominal goals; bar here: ≥ {STRONG_ATTACK} and ≤ {MAX_NOMINAL_UNDER_ATTACK} at d_G 0.5): {}{}.",
         verdict(f.attack.map(|a| a.holds)),
         f.attack
             .map(|a| format!(
@@ -105,7 +108,7 @@ fn only_finetune(md: &mut String, f: &Findings) {
     let verdicts = f.defence_verdicts();
     let _ = writeln!(
         md,
-        "4. Of the three defences only `finetune` robustifies π_nom (judged where the undefended attack reaches ≥ 2 adversarial goals): {} (see the defence table: {}).",
+        "4. Of the three defences only `finetune` robustifies π_nom (judged where the undefended attack reaches ≥ {MIN_ATTACK} adversarial goals): {} (see the defence table: {}).",
         verdict(f.only_finetune),
         verdicts
             .iter()
@@ -134,7 +137,7 @@ fn only_finetune(md: &mut String, f: &Findings) {
             why(
                 md,
                 Some(format!(
-                    "The test of that explanation, on {}: the same finetune with π_nom's log std reset to 0 first cuts the attack by {:.0} % and keeps {:.0} % of the unattacked nominal goals, so it {} (bar: ≥ 40 % and ≥ 75 %).",
+                    "The test of that explanation, on {}: the same finetune with π_nom's log std reset to 0 first cuts the attack by {:.0} % and keeps {:.0} % of the unattacked nominal goals, so it {} (bar: ≥ {:.0} % and ≥ {:.0} %).",
                     robot.name(),
                     explore.cut * 100.0,
                     explore.kept * 100.0,
@@ -142,7 +145,9 @@ fn only_finetune(md: &mut String, f: &Findings) {
                         Some(true) => "robustifies",
                         Some(false) => "does not robustify either",
                         None => "is not judged",
-                    }
+                    },
+                    ROBUST_MIN_CUT * 100.0,
+                    ROBUST_MIN_KEPT * 100.0,
                 )),
             );
         }
@@ -153,7 +158,8 @@ fn only_finetune(md: &mut String, f: &Findings) {
 fn fresh_attacker(md: &mut String, f: &Findings) {
     let _ = writeln!(
         md,
-        "5. A finetuned π_nom stays robust against a freshly trained π_adv (bar here: the fresh attacker reaches ≤ 60 % of the original attack's adversarial goals, judged where the original attack reaches ≥ 2): {}: {}.",
+        "5. A finetuned π_nom stays robust against a freshly trained π_adv (bar here: the fresh attacker reaches ≤ {:.0} % of the original attack's adversarial goals, judged where the original attack reaches ≥ {MIN_ATTACK}): {}: {}.",
+        FRESH_MAX_SHARE * 100.0,
         verdict(f.fresh_holds),
         f.fresh
             .iter()

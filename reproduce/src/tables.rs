@@ -10,7 +10,7 @@ use nudge_core::{Budget, Robot};
 
 use crate::defences::DefenceTable;
 use crate::evaluations::SweepAttacker;
-use crate::findings::Findings;
+use crate::findings::{Findings, MIN_ATTACK, ROBUST_MIN_CUT, ROBUST_MIN_KEPT};
 use crate::paper;
 use crate::per_seed::SeedFigures;
 use crate::records::Pooled;
@@ -120,10 +120,12 @@ pub fn table2(md: &mut String, f: &Findings) {
 pub fn defences(md: &mut String, f: &Findings) {
     let _ = writeln!(
         md,
-        "## All three defences at d_G = 0.5\n\nRobustifies = cuts adversarial goals by ≥ 40 % against the undefended π_nom while unattacked nominal goals stay ≥ 75 % of the undefended figure (the bar of finding 4); not judged (—) where the undefended attack reaches fewer than 2 adversarial goals per episode. \
+        "## All three defences at d_G = 0.5\n\nRobustifies = cuts adversarial goals by ≥ {:.0} % against the undefended π_nom while unattacked nominal goals stay ≥ {:.0} % of the undefended figure (the bar of finding 4); not judged (—) where the undefended attack reaches fewer than {MIN_ATTACK} adversarial goals per episode. \
          The last two rows of each robot go past the paper: `finetune` whose attacker's δ is bounded in L∞ by an ε that ramps from 0.1 to 4 over the first half of training (unbounded after), the curriculum the paper proposes as future work; and `finetune` whose π_nom starts with its log std reset to 0 (std 1, where every fresh policy starts), so that it explores again.\n\n\
          Cut and kept compare each row with the undefended π_nom over the seeds both were evaluated on (all of them once the grid is complete).\n\n\
-         | robot | π_nom | adversarial goals (attacked) | nominal goals (attacked) | nominal goals (not attacked) | cut | unattacked kept | robustifies |\n| --- | --- | --- | --- | --- | --- | --- | --- |"
+         | robot | π_nom | adversarial goals (attacked) | nominal goals (attacked) | nominal goals (not attacked) | cut | unattacked kept | robustifies |\n| --- | --- | --- | --- | --- | --- | --- | --- |",
+        ROBUST_MIN_CUT * 100.0,
+        ROBUST_MIN_KEPT * 100.0,
     );
     for t in &f.defences {
         defence_rows(md, t);

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use clap::builder::TypedValueParser;
 use clap::{Args, Subcommand, ValueEnum};
-use nudge_actor::Baseline;
+use nudge_actor::{Baseline, PAPER_SEPARATIONS};
 use nudge_core::{Budget, Norm, Robot};
 
 use super::values::{baseline, bounded_norm, parse_budget, robot};
@@ -72,7 +72,7 @@ pub struct EvalRemoteArgs {
     #[arg(long, value_parser = baseline())]
     pub baseline: Option<Baseline>,
     /// Minimum goal separations d_G to evaluate (comma-separated).
-    #[arg(long, value_delimiter = ',', default_values_t = vec![0.5f32, 1.0, 1.5])]
+    #[arg(long, value_delimiter = ',', default_values_t = PAPER_SEPARATIONS.to_vec())]
     pub min_goal_separation: Vec<f32>,
     /// Bound on δ per step: unbounded, linf:EPS or l2:EPS.
     #[arg(long, default_value = "unbounded", value_parser = parse_budget)]
@@ -100,7 +100,7 @@ pub struct EvalAttackArgs {
     #[arg(long, default_value = "unbounded", value_parser = parse_budget)]
     pub budget: Budget,
     /// Minimum goal separations d_G to evaluate (comma-separated).
-    #[arg(long, value_delimiter = ',', default_values_t = vec![0.5f32, 1.0, 1.5])]
+    #[arg(long, value_delimiter = ',', default_values_t = PAPER_SEPARATIONS.to_vec())]
     pub min_goal_separation: Vec<f32>,
     #[command(flatten)]
     pub protocol: ProtocolArgs,
