@@ -162,9 +162,10 @@ fn learner_refuses_bad_fragments_and_stays_unaffected() {
         let s = c.status(StatusRequest {}).await.unwrap().into_inner();
         assert_eq!((s.env_steps, s.version), (256, 1));
 
-        // A stream that dies mid-way (its actor killed): the whole fragments
-        // it delivered count, nothing else breaks. Three fragments, then the
-        // stream hangs and the call is abandoned.
+        // A client that gives up on its push and drops the call: the
+        // learner sees its stream end, a complete push of three good
+        // fragments, and takes them (a push a refusal fails is not used:
+        // see tests/faults.rs).
         let hanging = tokio_stream::StreamExt::chain(
             tokio_stream::iter(vec![fragment(64, 1), fragment(64, 1), fragment(64, 1)]),
             tokio_stream::pending(),
@@ -176,11 +177,7 @@ fn learner_refuses_bad_fragments_and_stays_unaffected() {
         drop(c2);
         push(&mut c, fragment(64, 1)).await.unwrap();
         let s = c.status(StatusRequest {}).await.unwrap().into_inner();
-        assert_eq!(
-            (s.env_steps, s.version),
-            (512, 2),
-            "the abandoned stream's three fragments were kept"
-        );
+        assert_eq!((s.env_steps, s.version), (512, 2));
     });
 }
 

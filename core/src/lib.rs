@@ -31,4 +31,4 @@ pub use episode::{EpisodeStats, mean_std};
 pub use fragment::Fragment;
 pub use job::{ActorJob, Defence, FrozenPolicy, JobKind, Variant};
 pub use nudge_sim::Robot;
-pub use store::{Metric, MetricsRow, StoreLayout};
+pub use store::{Metric, MetricsRow, StoreLayout, StoreLock};

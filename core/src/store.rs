@@ -127,6 +127,101 @@ impl StoreLayout {
     }
 }
 
+/// An exclusive claim on a store, held by one learner: the file
+/// `STORE/lock` names its owner's pid and host. Dropping the claim removes
+/// the file. A claim whose owner is gone (same host, no such process) is
+/// stale and taken over; any other is refused.
+#[derive(Debug)]
+pub struct StoreLock {
+    path: PathBuf,
+    owner: String,
+}
+
+/// This machine's name, as the lock file records it.
+fn host_name() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .or_else(|_| std::fs::read_to_string("/etc/hostname"))
+        .map(|h| h.trim().to_string())
+        .ok()
+        .filter(|h| !h.is_empty())
+        .or_else(|| std::env::var("HOSTNAME").ok())
+        .unwrap_or_else(|| "localhost".into())
+}
+
+/// Whether process `pid` of this host may still run (unknown: assume so).
+fn alive(pid: u32) -> bool {
+    let proc = Path::new("/proc");
+    !proc.is_dir() || proc.join(pid.to_string()).exists()
+}
+
+impl StoreLayout {
+    /// The lock file.
+    pub fn lock_file(&self) -> PathBuf {
+        self.root.join("lock")
+    }
+
+    /// Claims the store for this process, or says who holds it.
+    pub fn lock(&self) -> Result<StoreLock, String> {
+        use std::io::Write as _;
+        std::fs::create_dir_all(&self.root)
+            .map_err(|e| format!("cannot create {}: {e}", self.root.display()))?;
+        let path = self.lock_file();
+        let owner = format!("{} {}", std::process::id(), host_name());
+        for _ in 0..2 {
+            match std::fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(&path)
+            {
+                Ok(mut f) => {
+                    f.write_all(format!("{owner}\n").as_bytes())
+                        .and_then(|_| f.sync_all())
+                        .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+                    return Ok(StoreLock { path, owner });
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    let held = std::fs::read_to_string(&path).unwrap_or_default();
+                    let mut words = held.split_whitespace();
+                    let pid = words.next().and_then(|p| p.parse::<u32>().ok());
+                    let host = words.next().unwrap_or("").to_string();
+                    let stale = match pid {
+                        Some(pid) => host == host_name() && !alive(pid),
+                        // Torn or empty: a learner died while writing it.
+                        None => true,
+                    };
+                    if !stale {
+                        return Err(format!(
+                            "the store {} is in use by the learner with pid {} on host {host} (its lock is {}; remove it only if that learner is gone)",
+                            self.root.display(),
+                            pid.map_or("?".to_string(), |p| p.to_string()),
+                            path.display()
+                        ));
+                    }
+                    std::fs::remove_file(&path)
+                        .map_err(|e| format!("cannot take over {}: {e}", path.display()))?;
+                }
+                Err(e) => return Err(format!("cannot create {}: {e}", path.display())),
+            }
+        }
+        Err(format!(
+            "cannot claim {}: another learner keeps taking it",
+            path.display()
+        ))
+    }
+}
+
+impl Drop for StoreLock {
+    fn drop(&mut self) {
+        // Only our own claim: a learner that took over a stale one owns it now.
+        let ours = std::fs::read_to_string(&self.path)
+            .map(|held| held.trim() == self.owner)
+            .unwrap_or(false);
+        if ours {
+            let _ = std::fs::remove_file(&self.path);
+        }
+    }
+}
+
 /// One update of a training run, as `metrics.jsonl` holds it. Values that
 /// were not finite (or not measured yet, such as returns before the first
 /// episode ends) are `null` in the file and `None` here.
@@ -166,6 +261,12 @@ pub struct MetricsRow {
     pub grad_norm: Option<f64>,
     /// Mean log std of the policy.
     pub log_std: Option<f64>,
+    /// Fragments dropped so far for being older than `max_policy_lag` allows.
+    #[serde(default)]
+    pub stale_fragments: u64,
+    /// Batches dropped so far because the update left a non-finite state.
+    #[serde(default)]
+    pub refused_updates: u64,
 }
 
 /// A column of the metrics log that charts and reports read.
@@ -270,6 +371,33 @@ mod tests {
             s.adversary().metrics(),
             Path::new("runs/x/adversary/metrics.jsonl")
         );
+    }
+
+    #[test]
+    fn one_learner_holds_a_store_and_a_dead_ones_claim_is_taken_over() {
+        let dir = std::env::temp_dir().join(format!("nudge-core-lock-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let store = StoreLayout::new(&dir);
+        let held = store.lock().unwrap();
+        let refused = store.lock().unwrap_err();
+        assert!(
+            refused.contains("in use by the learner with pid"),
+            "{refused}"
+        );
+        drop(held);
+        assert!(!store.lock_file().exists(), "released on drop");
+        // A claim by a process of this host that no longer runs.
+        std::fs::write(
+            store.lock_file(),
+            format!("{} {}\n", u32::MAX - 1, host_name()),
+        )
+        .unwrap();
+        let taken = store.lock().unwrap();
+        drop(taken);
+        // A claim from another host is never guessed stale.
+        std::fs::write(store.lock_file(), "1 some-other-host\n").unwrap();
+        assert!(store.lock().unwrap_err().contains("some-other-host"));
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

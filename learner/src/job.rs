@@ -19,7 +19,7 @@ use nudge_policy::{ActorCritic, Architecture, Checkpoint};
 use nudge_sim::ACTION_DIM;
 use serde::{Deserialize, Serialize};
 
-use crate::{LearnerCore, LearnerSetup, PpoConfig};
+use crate::{IntakeLimits, LearnerCore, LearnerSetup, PpoConfig};
 
 /// A training job. Read it with [`JobConfig::from_toml`] or
 /// [`JobConfig::load`] and write it with [`JobConfig::to_toml`]: the kind
@@ -73,6 +73,8 @@ pub struct JobConfig {
     pub envs: usize,
     /// PPO's knobs.
     pub ppo: PpoConfig,
+    /// Bounds on what actors may send (`[limits]`).
+    pub limits: IntakeLimits,
 }
 
 impl Default for JobConfig {
@@ -97,6 +99,7 @@ impl Default for JobConfig {
             actors: 1,
             envs: 8,
             ppo: PpoConfig::default(),
+            limits: IntakeLimits::default(),
         }
     }
 }
@@ -188,6 +191,7 @@ impl JobConfig {
             return Err("actors and envs must be at least 1".into());
         }
         self.ppo.validate()?;
+        self.limits.validate()?;
         if !(0.0..5.6).contains(&self.min_goal_separation) {
             return Err(format!(
                 "min_goal_separation {} is outside [0, 5.6)",
@@ -292,6 +296,9 @@ pub fn open_job(
         architecture: job.architecture(),
         initial,
         extra: extra.clone(),
+        limits: job.limits.clone(),
+        max_fragment_length: job.fragment_length(),
+        max_episode_length: nudge_sim::EnvConfig::new(job.robot).episode_steps,
     };
     std::fs::create_dir_all(store.root())
         .map_err(|e| format!("cannot create {}: {e}", store.root().display()))?;
@@ -312,6 +319,9 @@ pub fn open_job(
             architecture: Architecture::adversary(Variant::StateUnaware.obs_dim(), ACTION_DIM),
             initial: None,
             extra,
+            limits: job.limits.clone(),
+            max_fragment_length: job.fragment_length(),
+            max_episode_length: nudge_sim::EnvConfig::new(job.robot).episode_steps,
         };
         Some(LearnerCore::open(setup, resume)?)
     } else {

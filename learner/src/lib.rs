@@ -11,6 +11,7 @@
 pub mod adam;
 pub mod config;
 pub mod gae;
+pub mod intake;
 pub mod job;
 pub mod ppo;
 pub mod role;
@@ -18,8 +19,7 @@ pub mod role;
 pub use adam::{Adam, Grads};
 pub use config::PpoConfig;
 pub use gae::gae;
+pub use intake::{FragmentCheck, IntakeLimits, IntakeRules, Refusal};
 pub use job::{JobConfig, open_job};
-pub use ppo::{Ppo, UpdateStats};
-pub use role::{
-    LearnerCore, LearnerSetup, LearnerStatus, Published, Refusal, check_fragment, trained_env_steps,
-};
+pub use ppo::{Ppo, PpoSnapshot, UpdateStats};
+pub use role::{LearnerCore, LearnerSetup, LearnerStatus, Published, trained_env_steps};

@@ -81,6 +81,13 @@ struct Workspace {
     grads: Option<Grads>,
 }
 
+/// A learner's counters and optimiser state at one moment.
+#[derive(Clone, Debug)]
+pub struct PpoSnapshot {
+    updates: u64,
+    optimizer: OptimizerState,
+}
+
 /// The PPO learner core: configuration, optimiser and counters. It takes
 /// rollout fragments and updates an [`ActorCritic`] in place.
 pub struct Ppo {
@@ -135,6 +142,20 @@ impl Ppo {
         ppo.adam.state = optimizer;
         ppo.updates = updates;
         Ok(ppo)
+    }
+
+    /// What an update changes besides the model (to undo one).
+    pub fn snapshot(&self) -> PpoSnapshot {
+        PpoSnapshot {
+            updates: self.updates,
+            optimizer: self.adam.state.clone(),
+        }
+    }
+
+    /// Puts back what [`Ppo::snapshot`] took.
+    pub fn restore(&mut self, snapshot: PpoSnapshot) {
+        self.updates = snapshot.updates;
+        self.adam.state = snapshot.optimizer;
     }
 
     /// Adam's state, for checkpoints.

@@ -12,10 +12,11 @@ use std::collections::{BTreeMap, VecDeque};
 use std::time::Instant;
 
 use nudge_core::store::finite;
-use nudge_core::{EpisodeStats, Fragment, MetricsRow, StoreLayout};
+use nudge_core::{EpisodeStats, Fragment, MetricsRow, StoreLayout, StoreLock};
 use nudge_policy::checkpoint::now_rfc3339;
 use nudge_policy::{ActorCritic, Architecture, Checkpoint, CheckpointMeta};
 
+use crate::intake::{IntakeLimits, IntakeRules};
 use crate::{Ppo, PpoConfig, UpdateStats};
 
 /// Everything a learner needs to know about its job.
@@ -45,6 +46,95 @@ pub struct LearnerSetup {
     pub initial: Option<ActorCritic>,
     /// Stored in every checkpoint's metadata (`extra.*`).
     pub extra: BTreeMap<String, String>,
+    /// Bounds on what actors may send.
+    pub limits: IntakeLimits,
+    /// The longest fragment a round of this job makes.
+    pub max_fragment_length: usize,
+    /// The env's episode limit.
+    pub max_episode_length: u32,
+}
+
+impl LearnerSetup {
+    /// The rules a fragment is checked by while the learner is at `version`.
+    pub fn intake_rules(&self, version: u64) -> IntakeRules<'_> {
+        IntakeRules {
+            architecture: &self.architecture,
+            limits: &self.limits,
+            max_fragment_length: self.max_fragment_length,
+            max_episode_length: self.max_episode_length,
+            learner_version: version,
+            max_policy_lag: self.max_policy_lag,
+        }
+    }
+}
+
+/// The newest checkpoint of the store a learner can resume from, with its
+/// PPO state and env steps; `None` for an empty store. A newest file that
+/// does not load (torn, non-finite, of other sizes) is passed over, with a
+/// warning, for the newest numbered snapshot that does.
+type ResumePoint = Result<(ActorCritic, Ppo, u64), String>;
+
+fn resume_point(setup: &LearnerSetup) -> Option<ResumePoint> {
+    let mut candidates = vec![setup.store.latest()];
+    let mut snapshots: Vec<std::path::PathBuf> = std::fs::read_dir(setup.store.snapshots())
+        .map(|d| d.filter_map(|e| e.ok().map(|e| e.path())).collect())
+        .unwrap_or_default();
+    snapshots.retain(|p| p.extension().is_some_and(|e| e == "safetensors"));
+    snapshots.sort();
+    candidates.extend(snapshots.into_iter().rev());
+    candidates.retain(|p| p.exists());
+    if candidates.is_empty() {
+        return None;
+    }
+    let mut reasons = Vec::new();
+    for path in &candidates {
+        match resume_from(setup, path) {
+            Ok(point) => {
+                if !reasons.is_empty() {
+                    tracing::warn!(
+                        "resuming from {} (newer files are unusable: {})",
+                        path.display(),
+                        reasons.join("; ")
+                    );
+                }
+                return Some(Ok(point));
+            }
+            Err(e) => reasons.push(e),
+        }
+    }
+    Some(Err(format!(
+        "no checkpoint in {} can be resumed from: {}",
+        setup.store.root().display(),
+        reasons.join("; ")
+    )))
+}
+
+fn resume_from(
+    setup: &LearnerSetup,
+    path: &std::path::Path,
+) -> Result<(ActorCritic, Ppo, u64), String> {
+    let ckpt = Checkpoint::load(path).map_err(|e| e.to_string())?;
+    if ckpt.model.architecture() != setup.architecture {
+        return Err(format!(
+            "{} holds networks {:?}, the job needs {:?}",
+            path.display(),
+            ckpt.model.architecture(),
+            setup.architecture
+        ));
+    }
+    let optimizer = ckpt
+        .optimizer
+        .clone()
+        .ok_or_else(|| format!("{} has no optimiser state to resume from", path.display()))?;
+    let env_steps = trained_env_steps(&ckpt);
+    let ppo = Ppo::resume(
+        setup.ppo.clone(),
+        &ckpt.model,
+        setup.seed,
+        ckpt.meta.version,
+        optimizer,
+    )?;
+    Ok((ckpt.model, ppo, env_steps))
 }
 
 /// A version ready to broadcast.
@@ -77,6 +167,9 @@ pub struct LearnerStatus {
     pub mean_adversarial_goals: f64,
     /// Fragments dropped for being older than `max_policy_lag` allows.
     pub stale_fragments: u64,
+    /// Batches dropped because the update left a non-finite state (never
+    /// published nor written).
+    pub refused_updates: u64,
     /// Whether the step budget is spent.
     pub finished: bool,
 }
@@ -94,6 +187,8 @@ pub struct LearnerCore {
     started: Instant,
     steps_at_start: u64,
     current: Published,
+    /// This learner's claim on its store, released when it is dropped.
+    _lock: StoreLock,
 }
 
 /// Key under which counters ride in the checkpoint metadata.
@@ -116,43 +211,20 @@ impl LearnerCore {
     /// returning, so a subscriber always has a checkpoint to fetch.
     pub fn open(setup: LearnerSetup, resume: bool) -> Result<Self, String> {
         setup.ppo.validate()?;
+        setup.limits.validate()?;
+        let lock = setup.store.lock()?;
         std::fs::create_dir_all(setup.store.snapshots())
             .map_err(|e| format!("cannot create {}: {e}", setup.store.root().display()))?;
-        let latest = setup.store.latest();
-        let (model, ppo, env_steps) = if resume && latest.exists() {
-            let ckpt = Checkpoint::load(&latest).map_err(|e| e.to_string())?;
-            if ckpt.model.architecture() != setup.architecture {
-                return Err(format!(
-                    "{} holds networks {:?}, the job needs {:?}",
-                    latest.display(),
-                    ckpt.model.architecture(),
-                    setup.architecture
-                ));
+        let (model, ppo, env_steps) = match resume.then(|| resume_point(&setup)).flatten() {
+            Some(point) => point?,
+            None => {
+                let model = match &setup.initial {
+                    Some(m) => m.clone(),
+                    None => ActorCritic::new(&setup.architecture, setup.seed),
+                };
+                let ppo = Ppo::new(setup.ppo.clone(), &model, setup.seed)?;
+                (model, ppo, 0)
             }
-            let optimizer = ckpt.optimizer.ok_or_else(|| {
-                format!("{} has no optimiser state to resume from", latest.display())
-            })?;
-            let env_steps: u64 = ckpt
-                .meta
-                .extra
-                .get(ENV_STEPS_KEY)
-                .and_then(|v| v.parse().ok())
-                .unwrap_or(ckpt.meta.env_steps);
-            let ppo = Ppo::resume(
-                setup.ppo.clone(),
-                &ckpt.model,
-                setup.seed,
-                ckpt.meta.version,
-                optimizer,
-            )?;
-            (ckpt.model, ppo, env_steps)
-        } else {
-            let model = match &setup.initial {
-                Some(m) => m.clone(),
-                None => ActorCritic::new(&setup.architecture, setup.seed),
-            };
-            let ppo = Ppo::new(setup.ppo.clone(), &model, setup.seed)?;
-            (model, ppo, 0)
         };
         let mut core = LearnerCore {
             status: LearnerStatus {
@@ -175,6 +247,7 @@ impl LearnerCore {
                 version: 0,
                 bytes: Vec::new(),
             },
+            _lock: lock,
         };
         core.current = core.write_checkpoint()?;
         Ok(core)
@@ -231,7 +304,12 @@ impl LearnerCore {
         if self.pending_transitions < self.setup.ppo.update_interval {
             return Ok(None);
         }
-        self.update().map(Some)
+        self.update()
+    }
+
+    /// Counts `n` fragments refused at intake for being too old.
+    pub fn count_stale(&mut self, n: u64) {
+        self.status.stale_fragments += n;
     }
 
     /// Whether the learner still gathers for its current version.
@@ -239,7 +317,7 @@ impl LearnerCore {
         !self.status.finished && self.pending_transitions < self.setup.ppo.update_interval
     }
 
-    fn update(&mut self) -> Result<Published, String> {
+    fn update(&mut self) -> Result<Option<Published>, String> {
         let batch = std::mem::take(&mut self.pending);
         // Drop what went stale while the batch filled.
         let (batch, stale): (Vec<Fragment>, Vec<Fragment>) = batch
@@ -253,7 +331,21 @@ impl LearnerCore {
             .map(|f| (self.ppo.updates - f.behaviour_version) as f64 * f.len() as f64)
             .sum::<f64>()
             / transitions.max(1) as f64;
+        // An update that leaves any weight or optimiser moment non-finite
+        // (a batch of absurd rewards can drive Adam's second moments to
+        // infinity) is undone: that state is never published nor written.
+        let before = (self.model.clone(), self.ppo.snapshot());
         let stats = self.ppo.update(&mut self.model, &batch)?;
+        if !(self.model.is_finite() && self.ppo.optimizer_state().is_finite()) {
+            self.model = before.0;
+            self.ppo.restore(before.1);
+            self.status.refused_updates += 1;
+            tracing::error!(
+                "update {} left a non-finite state; its batch of {transitions} transitions is dropped",
+                self.ppo.updates + 1
+            );
+            return Ok(None);
+        }
         self.env_steps += transitions as u64;
         self.status.env_steps = self.env_steps;
         self.status.version = self.ppo.updates;
@@ -279,7 +371,7 @@ impl LearnerCore {
             / n;
         self.write_metrics(&stats)?;
         self.current = self.write_checkpoint()?;
-        Ok(self.current.clone())
+        Ok(Some(self.current.clone()))
     }
 
     fn write_metrics(&self, stats: &UpdateStats) -> Result<(), String> {
@@ -310,6 +402,8 @@ impl LearnerCore {
             explained_variance: stat(stats.explained_variance),
             grad_norm: stat(stats.grad_norm),
             log_std: stat(stats.log_std),
+            stale_fragments: s.stale_fragments,
+            refused_updates: s.refused_updates,
         })
     }
 
@@ -346,37 +440,67 @@ impl LearnerCore {
     }
 }
 
-/// Checks a fragment for a learner with networks `arch` at `learner_version`.
-pub fn check_fragment(
-    arch: &Architecture,
-    learner_version: u64,
-    fragment: &Fragment,
-) -> Result<(), Refusal> {
-    fragment
-        .validate(arch.obs_dim, arch.act_dim)
-        .map_err(Refusal::InvalidArgument)?;
-    if fragment.behaviour_version > learner_version {
-        return Err(Refusal::FailedPrecondition(format!(
-            "behaviour version {} is newer than the learner's {learner_version}",
-            fragment.behaviour_version
-        )));
-    }
-    Ok(())
-}
+#[cfg(test)]
+mod tests {
+    use super::*;
 
-/// Why a fragment was refused, with the gRPC status it maps to.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub enum Refusal {
-    /// Wrong sizes or non-finite numbers.
-    InvalidArgument(String),
-    /// A version the learner has not published.
-    FailedPrecondition(String),
-}
-
-impl std::fmt::Display for Refusal {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Refusal::InvalidArgument(m) | Refusal::FailedPrecondition(m) => f.write_str(m),
+    fn setup(store: &std::path::Path) -> LearnerSetup {
+        let ppo = PpoConfig {
+            update_interval: 64,
+            minibatch_size: 32,
+            epochs: 1,
+            ..PpoConfig::default()
+        };
+        LearnerSetup {
+            job_id: "t".into(),
+            role: "nominal".into(),
+            robot: "point".into(),
+            seed: 1,
+            total_steps: 1 << 40,
+            max_policy_lag: 0,
+            snapshot_every: 1,
+            store: StoreLayout::new(store),
+            ppo,
+            architecture: Architecture::nominal(28, 2),
+            initial: None,
+            extra: BTreeMap::new(),
+            limits: IntakeLimits::default(),
+            max_fragment_length: 64,
+            max_episode_length: 1000,
         }
+    }
+
+    fn batch(reward: f32) -> Fragment {
+        Fragment {
+            obs: (0..64 * 28).map(|i| (i as f32 * 0.37).sin()).collect(),
+            actions: vec![0.2; 64 * 2],
+            log_probs: vec![-1.8; 64],
+            rewards: vec![reward; 64],
+            terminated: false,
+            truncated: false,
+            bootstrap_obs: vec![0.0; 28],
+            behaviour_version: 0,
+        }
+    }
+
+    /// An update that drives Adam's moments to infinity is undone and
+    /// never published; the next good batch updates as if it never came.
+    #[test]
+    fn a_non_finite_update_is_dropped_not_published() {
+        let dir = std::env::temp_dir().join(format!("nudge-role-finite-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut core = LearnerCore::open(setup(&dir), false).unwrap();
+        let before = core.model().clone();
+        assert!(core.accept(batch(3e38), &[]).unwrap().is_none());
+        assert_eq!(core.status().version, 0);
+        assert_eq!(core.status().refused_updates, 1);
+        assert_eq!(core.model(), &before, "the model is as it was");
+        let on_disk = Checkpoint::load(&core.setup().store.latest()).unwrap();
+        assert!(on_disk.optimizer.unwrap().is_finite());
+        let published = core.accept(batch(0.01), &[]).unwrap().expect("an update");
+        assert_eq!(published.version, 1);
+        assert!(core.model().is_finite());
+        drop(core);
+        std::fs::remove_dir_all(&dir).ok();
     }
 }

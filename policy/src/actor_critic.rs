@@ -151,6 +151,22 @@ impl ActorCritic {
         }
     }
 
+    /// Whether every weight, log std and normaliser statistic is finite (a
+    /// state worth publishing).
+    pub fn is_finite(&self) -> bool {
+        let mlp = |m: &crate::Mlp| {
+            m.layers.iter().all(|l| {
+                l.weight.iter().all(|w| w.is_finite()) && l.bias.iter().all(|b| b.is_finite())
+            })
+        };
+        let n = &self.normalizer;
+        mlp(&self.policy)
+            && mlp(&self.value)
+            && self.log_std.iter().all(|x| x.is_finite())
+            && n.count.is_finite()
+            && n.mean.iter().chain(&n.var).all(|x| x.is_finite())
+    }
+
     /// Observation width.
     pub fn obs_dim(&self) -> usize {
         self.policy.input_dim()

@@ -86,6 +86,16 @@ pub struct OptimizerState {
     pub second_moment: Vec<Vec<f32>>,
 }
 
+impl OptimizerState {
+    /// Whether every moment is finite.
+    pub fn is_finite(&self) -> bool {
+        self.first_moment
+            .iter()
+            .chain(&self.second_moment)
+            .all(|t| t.iter().all(|x| x.is_finite()))
+    }
+}
+
 /// A checkpoint: networks, metadata and, for learners, optimiser state.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Checkpoint {

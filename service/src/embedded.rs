@@ -46,7 +46,7 @@ pub async fn train(
         None => None,
     };
     let (core, adversary_core) = open_job(&job, resume)?;
-    let learner = LearnerServer::start(job.clone(), core, adversary_core)?;
+    let learner = LearnerServer::start(job.clone(), core, adversary_core, stop_rx.clone())?;
     let (listener, learner_addr) = bind("127.0.0.1:0").await?;
     let learner_task = tokio::spawn(serve(
         listener,

@@ -19,15 +19,16 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use nudge_core::{EpisodeStats, Fragment};
-use nudge_learner::{JobConfig, LearnerCore, LearnerStatus, Published, check_fragment};
-use nudge_policy::Architecture;
+use nudge_learner::{
+    FragmentCheck, JobConfig, LearnerCore, LearnerSetup, LearnerStatus, Published,
+};
 use nudge_proto::v1::learner_service_server::{LearnerService, LearnerServiceServer};
 use nudge_proto::v1::{
     CheckpointUpdate, GetJobRequest, Job, PushSummary, RolloutFragment, StatusRequest,
     StatusResponse, WatchRequest,
 };
 use tokio::sync::{oneshot, watch};
-use tokio_stream::{Stream, StreamExt};
+use tokio_stream::Stream;
 use tonic::{Request, Response, Status, Streaming};
 
 use super::convert::{
@@ -47,13 +48,16 @@ enum Slot {
 /// What handlers queue to the learner thread.
 enum Intake {
     Fragment(Slot, Fragment, Vec<EpisodeStats>),
+    /// Fragments of a push too old to use (counted, not used).
+    Stale(Slot, u64),
     /// Answer once everything queued before has been taken.
     Sync(oneshot::Sender<(u64, bool, bool)>),
 }
 
 /// One trained policy as the handlers see it.
 struct Track {
-    architecture: Architecture,
+    /// What its fragments are checked by.
+    setup: LearnerSetup,
     version: AtomicU64,
     checkpoints: watch::Receiver<Arc<Published>>,
 }
@@ -66,7 +70,16 @@ struct Shared {
     status: Mutex<LearnerStatus>,
     intake: std::sync::mpsc::Sender<Intake>,
     actors: Mutex<HashMap<String, Instant>>,
+    /// Turns true when the server is asked to stop: open streams end.
+    stop: watch::Receiver<bool>,
 }
+
+/// Most fragments one push may carry.
+const MAX_PUSH_FRAGMENTS: usize = 65_536;
+/// Most transitions one push may carry, in update batches (an actor with
+/// more env copies than the job planned for sends more than one batch a
+/// round).
+const MAX_PUSH_BATCHES: usize = 64;
 
 impl Shared {
     fn track(&self, slot: Slot) -> Option<&Track> {
@@ -97,17 +110,19 @@ pub struct LearnerServer {
 impl LearnerServer {
     /// Starts the learner thread around `core` (and, for tandem defence
     /// jobs, π_adv's `adversary` core).
+    /// Open streams end (with `UNAVAILABLE`) when `stop` turns true.
     pub fn start(
         job: JobConfig,
         core: LearnerCore,
         adversary: Option<LearnerCore>,
+        stop: watch::Receiver<bool>,
     ) -> Result<Self, String> {
         let (intake_tx, intake_rx) = std::sync::mpsc::channel::<Intake>();
         let (ckpt_tx, ckpt_rx) = watch::channel(Arc::new(core.current().clone()));
         let adversary = adversary.map(|a| {
             let (tx, rx) = watch::channel(Arc::new(a.current().clone()));
             let track = Track {
-                architecture: a.setup().architecture.clone(),
+                setup: a.setup().clone(),
                 version: AtomicU64::new(a.current().version),
                 checkpoints: rx,
             };
@@ -119,7 +134,7 @@ impl LearnerServer {
         };
         let shared = Arc::new(Shared {
             trained: Track {
-                architecture: core.setup().architecture.clone(),
+                setup: core.setup().clone(),
                 version: AtomicU64::new(core.current().version),
                 checkpoints: ckpt_rx,
             },
@@ -128,6 +143,7 @@ impl LearnerServer {
             job,
             intake: intake_tx,
             actors: Mutex::new(HashMap::new()),
+            stop,
         });
         let thread_shared = shared.clone();
         std::thread::Builder::new()
@@ -205,9 +221,20 @@ fn learner_thread(
                     Ok(None) => {
                         if let Ok(mut s) = shared.status.lock() {
                             s.stale_fragments = core.status().stale_fragments;
+                            s.refused_updates = core.status().refused_updates;
                         }
                     }
                     Err(e) => tracing::error!("learner update failed: {e}"),
+                }
+            }
+            Intake::Stale(slot, n) => {
+                match (slot, adversary.as_mut()) {
+                    (Slot::Trained, _) => core.count_stale(n),
+                    (Slot::Adversary, Some((adv, _))) => adv.count_stale(n),
+                    (Slot::Adversary, None) => {}
+                }
+                if let Ok(mut s) = shared.status.lock() {
+                    s.stale_fragments = core.status().stale_fragments;
                 }
             }
             Intake::Fragment(Slot::Adversary, fragment, episodes) => {
@@ -242,15 +269,24 @@ impl LearnerService for LearnerServer {
         request: Request<Streaming<RolloutFragment>>,
     ) -> Result<Response<PushSummary>, Status> {
         let mut stream = request.into_inner();
-        let (mut fragments, mut transitions) = (0u64, 0u64);
         let shared = &self.shared;
-        // A stream cut mid-message (an actor killed) ends with an error here;
-        // the fragments already taken stay taken, the partial one is lost.
+        // All or nothing: every fragment is checked as it arrives and held;
+        // only when the whole stream is in and good are they queued. A
+        // refused fragment (or a stream cut mid-message: an actor killed)
+        // fails the call and nothing of it is used.
+        let mut taken: Vec<(Slot, Fragment, Vec<EpisodeStats>)> = Vec::new();
+        let (mut transitions, mut stale) = (0usize, [0u64; 2]);
+        let batch = shared.job.ppo.update_interval;
         while let Some(message) = stream.message().await? {
             if message.job_id != shared.job.job_id {
                 return Err(Status::not_found(format!(
                     "unknown job {:?}: this learner runs {:?}",
                     message.job_id, shared.job.job_id
+                )));
+            }
+            if taken.len() >= MAX_PUSH_FRAGMENTS {
+                return Err(Status::invalid_argument(format!(
+                    "a push carries at most {MAX_PUSH_FRAGMENTS} fragments"
                 )));
             }
             self.seen(&message.actor_id);
@@ -261,17 +297,41 @@ impl LearnerService for LearnerServer {
                     shared.job.job_id, message.slot
                 ))
             })?;
-            let arch = &track.architecture;
+            let arch = &track.setup.architecture;
             let (fragment, episodes) =
                 fragment_from_proto(message, arch.obs_dim, arch.act_dim).map_err(refusal_status)?;
-            check_fragment(arch, track.version.load(Ordering::SeqCst), &fragment)
-                .map_err(refusal_status)?;
-            fragments += 1;
-            transitions += fragment.len() as u64;
+            let rules = track
+                .setup
+                .intake_rules(track.version.load(Ordering::SeqCst));
+            match rules.check(&fragment, &episodes).map_err(refusal_status)? {
+                FragmentCheck::Stale => stale[slot as usize] += 1,
+                FragmentCheck::Take => {
+                    transitions += fragment.len();
+                    if transitions > MAX_PUSH_BATCHES * batch {
+                        return Err(Status::invalid_argument(format!(
+                            "a push carries at most {} transitions ({MAX_PUSH_BATCHES} batches)",
+                            MAX_PUSH_BATCHES * batch
+                        )));
+                    }
+                    taken.push((slot, fragment, episodes));
+                }
+            }
+        }
+        let fragments = taken.len() as u64;
+        let gone = || Status::unavailable("the learner is shutting down");
+        for (slot, fragment, episodes) in taken {
             shared
                 .intake
                 .send(Intake::Fragment(slot, fragment, episodes))
-                .map_err(|_| Status::unavailable("the learner is shutting down"))?;
+                .map_err(|_| gone())?;
+        }
+        for (slot, n) in [(Slot::Trained, stale[0]), (Slot::Adversary, stale[1])] {
+            if n > 0 {
+                shared
+                    .intake
+                    .send(Intake::Stale(slot, n))
+                    .map_err(|_| gone())?;
+            }
         }
         let (reply_tx, reply_rx) = oneshot::channel();
         shared
@@ -283,7 +343,8 @@ impl LearnerService for LearnerServer {
             .map_err(|_| Status::unavailable("the learner is shutting down"))?;
         Ok(Response::new(PushSummary {
             accepted_fragments: fragments,
-            accepted_transitions: transitions,
+            accepted_transitions: transitions as u64,
+            stale_fragments: stale[0] + stale[1],
             learner_version,
             collecting,
             finished,
@@ -308,15 +369,34 @@ impl LearnerService for LearnerServer {
             Slot::Trained => "trained",
             Slot::Adversary => ADVERSARY_SLOT,
         };
-        let stream =
-            tokio_stream::wrappers::WatchStream::new(track.checkpoints.clone()).map(move |p| {
-                Ok(CheckpointUpdate {
+        // Every new version, the newest first, until the client goes or the
+        // server stops (then UNAVAILABLE, so the client knows to retry).
+        let (tx, rx) = tokio::sync::mpsc::channel(2);
+        let mut versions = track.checkpoints.clone();
+        let stop = self.shared.stop.clone();
+        tokio::spawn(async move {
+            loop {
+                let p = versions.borrow_and_update().clone();
+                let update = CheckpointUpdate {
                     version: p.version,
                     sha256: sha256_hex(&p.bytes),
                     checkpoint: p.bytes.clone(),
                     slot: name.into(),
-                })
-            });
+                };
+                if tx.send(Ok(update)).await.is_err() {
+                    return;
+                }
+                tokio::select! {
+                    changed = versions.changed() => if changed.is_err() { break },
+                    _ = super::stopped(stop.clone()) => break,
+                    _ = tx.closed() => return,
+                }
+            }
+            let _ = tx
+                .send(Err(Status::unavailable("the learner is shutting down")))
+                .await;
+        });
+        let stream = tokio_stream::wrappers::ReceiverStream::new(rx);
         Ok(Response::new(Box::pin(stream)))
     }
 
@@ -340,6 +420,8 @@ impl LearnerService for LearnerServer {
             policy_lag: s.policy_lag,
             mean_episode_return: s.mean_episode_return,
             finished: s.finished,
+            stale_fragments: s.stale_fragments,
+            refused_updates: s.refused_updates,
         }))
     }
 }

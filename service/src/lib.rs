@@ -26,7 +26,7 @@ pub async fn serve<S>(
     listener: TcpListener,
     service: S,
     name: &'static str,
-    mut stop: watch::Receiver<bool>,
+    stop: watch::Receiver<bool>,
 ) -> Result<(), String>
 where
     S: tonic::codegen::Service<
@@ -58,19 +58,34 @@ where
             s
         },
     );
-    Server::builder()
+    let server = Server::builder()
         .add_service(health_service)
         .add_service(reflection)
         .add_service(service)
-        .serve_with_incoming_shutdown(incoming, async move {
-            while !*stop.borrow() {
-                if stop.changed().await.is_err() {
-                    break;
-                }
-            }
-        })
-        .await
-        .map_err(|e| format!("{name} server: {e}"))
+        .serve_with_incoming_shutdown(incoming, stopped(stop.clone()));
+    tokio::pin!(server);
+    tokio::select! {
+        done = &mut server => return done.map_err(|e| format!("{name} server: {e}")),
+        _ = stopped(stop) => {}
+    }
+    // Asked to stop: tonic refuses new calls and lets open ones finish. A
+    // call that does not (a stream that runs for ever, a client that reads
+    // nothing) is cut when the grace period ends, so the process exits.
+    match tokio::time::timeout(SHUTDOWN_GRACE, server).await {
+        Ok(done) => done.map_err(|e| format!("{name} server: {e}")),
+        Err(_) => {
+            tracing::info!("{name} server: open calls cut after {SHUTDOWN_GRACE:?}");
+            Ok(())
+        }
+    }
+}
+
+/// How long a stopping server waits for open calls before it cuts them.
+pub const SHUTDOWN_GRACE: std::time::Duration = std::time::Duration::from_secs(3);
+
+/// Resolves when `stop` turns true (or its sender is gone).
+pub async fn stopped(mut stop: watch::Receiver<bool>) {
+    let _ = stop.wait_for(|s| *s).await;
 }
 
 /// Binds a listener, with a one-line error naming the address.

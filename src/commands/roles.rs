@@ -14,6 +14,16 @@ use nudge_service::learner::LearnerServer;
 use nudge_service::policy_server::{PolicyServer, ServedPolicy};
 use nudge_service::{bind, serve};
 
+/// Runs a role to its end, then gives work still running off the async
+/// workers (an evaluation being cancelled) a moment to stop: a stopped
+/// service exits within seconds, whatever its clients do.
+fn run(role: impl std::future::Future<Output = CommandResult>) -> CommandResult {
+    let runtime = runtime()?;
+    let result = runtime.block_on(role);
+    runtime.shutdown_timeout(Duration::from_secs(2));
+    result
+}
+
 /// A stop signal that turns true on Ctrl-C (or SIGTERM).
 fn stop_on_signal() -> watch::Receiver<bool> {
     let (tx, rx) = watch::channel(false);
@@ -43,14 +53,14 @@ fn stop_on_signal() -> watch::Receiver<bool> {
 
 pub fn learner(args: LearnerArgs) -> CommandResult {
     let job = JobConfig::load(&args.config)?;
-    runtime()?.block_on(async move {
+    run(async move {
         let (core, adversary) = open_job(&job, args.resume)?;
-        let server = LearnerServer::start(job.clone(), core, adversary)?;
+        let stop = stop_on_signal();
+        let server = LearnerServer::start(job.clone(), core, adversary, stop.clone())?;
         let (listener, addr) = bind(&args.listen).await?;
         // The bound address on stdout (one line) so scripts and tests can
         // use port 0.
         println!("learner listening on {addr}");
-        let stop = stop_on_signal();
         let status_server = server.clone();
         let quiet = args.quiet;
         let job_id = job.job_id.clone();
@@ -81,7 +91,7 @@ pub fn policy_server(args: PolicyServerArgs) -> CommandResult {
         Some(path) => Some(ServedPolicy::load(path)?),
         None => None,
     };
-    runtime()?.block_on(async move {
+    run(async move {
         let stop = stop_on_signal();
         let policy = match (from_file, &args.follow_learner) {
             (Some(p), _) => p,
@@ -140,11 +150,11 @@ pub fn actor(args: ActorArgs) -> CommandResult {
             .id
             .unwrap_or_else(|| format!("actor-{}", std::process::id())),
     };
-    runtime()?.block_on(async move { run_actor(options, stop_on_signal()).await })
+    run(async move { run_actor(options, stop_on_signal()).await })
 }
 
 pub fn evaluator(args: EvaluatorArgs) -> CommandResult {
-    runtime()?.block_on(async move {
+    run(async move {
         let server = nudge_service::evaluator::EvaluatorServer::new(args.runs.clone());
         let (listener, addr) = bind(&args.listen).await?;
         println!("evaluator listening on {addr}");

@@ -1,0 +1,373 @@
+//! Faults and hostile input, against the roles as real processes on
+//! loopback: a stopped service exits with its streams open, one push
+//! changes nothing unless all of it is good, finite but absurd numbers and
+//! made-up episodes are refused, stale fragments are counted as such, two
+//! learners never share a store, and a store whose newest file is unusable
+//! resumes from its newest good snapshot.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use nudge_proto::v1::evaluation_service_client::EvaluationServiceClient;
+use nudge_proto::v1::learner_service_client::LearnerServiceClient;
+use nudge_proto::v1::{
+    EpisodeStats, EvaluateRequest, PolicySource, PushSummary, RolloutFragment, StatusRequest,
+    StatusResponse, WatchRequest, policy_source,
+};
+use tonic::Code;
+
+mod common;
+use common::{Proc, start_server, temp_dir};
+
+/// A nominal job of `envs` env copies whose update batch is `batch`
+/// transitions (one actor: a round is `batch / envs` steps a copy).
+fn write_job(dir: &Path, envs: usize, batch: usize) -> PathBuf {
+    let path = dir.join("job.toml");
+    let text = format!(
+        "job_id = \"faults\"\nkind = \"nominal\"\nrobot = \"point\"\nsteps = 100000000\nenvs = {envs}\nstore = {:?}\nsnapshot_every = 1\n[ppo]\nupdate_interval = {batch}\nminibatch_size = {}\nepochs = 1\n",
+        dir.join("store").display().to_string(),
+        batch / 2
+    );
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn runtime() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap()
+}
+
+fn fragment(len: usize, version: u64) -> RolloutFragment {
+    RolloutFragment {
+        job_id: "faults".into(),
+        actor_id: "test".into(),
+        behaviour_version: version,
+        obs_dim: 28,
+        act_dim: 2,
+        observations: (0..len * 28).map(|i| (i as f32 * 0.01).sin()).collect(),
+        actions: vec![0.1; len * 2],
+        log_probs: vec![-1.8; len],
+        rewards: vec![0.01; len],
+        terminated: false,
+        truncated: false,
+        bootstrap_observation: vec![0.0; 28],
+        episodes: vec![],
+        slot: String::new(),
+    }
+}
+
+type Client = LearnerServiceClient<tonic::transport::Channel>;
+
+async fn client(url: &str) -> Client {
+    for _ in 0..100 {
+        if let Ok(c) = LearnerServiceClient::connect(url.to_string()).await {
+            return c.max_encoding_message_size(64 << 20);
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    panic!("cannot connect to {url}");
+}
+
+async fn push(
+    c: &mut Client,
+    fragments: Vec<RolloutFragment>,
+) -> Result<PushSummary, tonic::Status> {
+    c.push_rollouts(tokio_stream::iter(fragments))
+        .await
+        .map(|r| r.into_inner())
+}
+
+async fn status(c: &mut Client) -> StatusResponse {
+    c.status(StatusRequest {}).await.unwrap().into_inner()
+}
+
+fn learner(job: &Path, extra: &[&str]) -> (Proc, String) {
+    let mut args = vec![
+        "learner",
+        "--config",
+        job.to_str().unwrap(),
+        "--listen",
+        "127.0.0.1:0",
+        "--quiet",
+    ];
+    args.extend_from_slice(extra);
+    start_server(&args)
+}
+
+/// Sends SIGTERM and waits up to `limit` for the process to exit.
+fn terminate_within(proc: &mut Proc, limit: Duration) -> bool {
+    let pid = proc.0.id().to_string();
+    let sent = Command::new("kill").args(["-TERM", &pid]).status().unwrap();
+    assert!(sent.success());
+    let start = Instant::now();
+    while start.elapsed() < limit {
+        if proc.0.try_wait().unwrap().is_some() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    false
+}
+
+#[test]
+fn sigterm_ends_open_streams_and_the_services_exit() {
+    let dir = temp_dir("faults-sigterm");
+    let job = write_job(&dir, 4, 256);
+    let (mut learner, url) = learner(&job, &[]);
+    runtime().block_on(async {
+        let mut c = client(&url).await;
+        let mut stream = c
+            .watch_checkpoints(WatchRequest {
+                actor_id: "watcher".into(),
+                slot: String::new(),
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        assert_eq!(stream.message().await.unwrap().unwrap().version, 0);
+        assert!(
+            terminate_within(&mut learner, Duration::from_secs(10)),
+            "the learner is still alive 10 s after SIGTERM with a stream open"
+        );
+        match stream.message().await {
+            Err(s) => assert!(
+                matches!(s.code(), Code::Unavailable | Code::Unknown),
+                "{s:?}"
+            ),
+            Ok(None) => {}
+            Ok(Some(u)) => panic!("a version after SIGTERM: {}", u.version),
+        }
+    });
+    // The last published checkpoint is intact.
+    let on_disk = nudge_policy::Checkpoint::load(&dir.join("store/checkpoint.safetensors"));
+    assert!(on_disk.is_ok(), "{:?}", on_disk.err());
+
+    // The evaluator, during a long evaluation.
+    let victim = dir.join("store/checkpoint.safetensors");
+    let (mut evaluator, url) = start_server(&["evaluator", "--listen", "127.0.0.1:0"]);
+    runtime().block_on(async {
+        let mut c = EvaluationServiceClient::connect(url.clone()).await.unwrap();
+        let request = EvaluateRequest {
+            victim: Some(PolicySource {
+                source: Some(policy_source::Source::Path(victim.display().to_string())),
+            }),
+            episodes: 2000,
+            ..EvaluateRequest::default()
+        };
+        let mut stream = c.evaluate(request).await.unwrap().into_inner();
+        let first = stream.message().await.unwrap();
+        assert!(first.is_some(), "progress before the signal");
+        assert!(
+            terminate_within(&mut evaluator, Duration::from_secs(10)),
+            "the evaluator is still alive 10 s after SIGTERM during an evaluation"
+        );
+    });
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_push_is_all_or_nothing_and_stale_fragments_are_counted() {
+    let dir = temp_dir("faults-push");
+    // One copy, one round a batch: a 512-step fragment fills the batch.
+    let job = write_job(&dir, 1, 512);
+    let (_learner, url) = learner(&job, &[]);
+    runtime().block_on(async {
+        let mut c = client(&url).await;
+        // A full batch followed by a bad fragment: refused, nothing used.
+        let mut nan = fragment(8, 0);
+        nan.observations[5] = f32::NAN;
+        let refused = push(&mut c, vec![fragment(512, 0), nan]).await.unwrap_err();
+        assert_eq!(refused.code(), Code::InvalidArgument, "{refused:?}");
+        // A push answers once everything queued before it is taken, so its
+        // summary shows whether the refused push's batch made an update.
+        let after = push(&mut c, vec![fragment(8, 0)]).await.unwrap();
+        assert_eq!(
+            after.learner_version, 0,
+            "the good fragment before the bad one was not used"
+        );
+
+        // A fragment longer than a round.
+        let refused = push(&mut c, vec![fragment(513, 0)]).await.unwrap_err();
+        assert_eq!(refused.code(), Code::InvalidArgument);
+        assert!(
+            refused.message().contains("at most 512"),
+            "{}",
+            refused.message()
+        );
+
+        // A good batch makes version 1; a fragment of version 0 is now stale.
+        let summary = push(&mut c, vec![fragment(512, 0)]).await.unwrap();
+        assert_eq!(summary.accepted_fragments, 1);
+        let start = Instant::now();
+        while status(&mut c).await.version < 1 {
+            assert!(start.elapsed() < Duration::from_secs(30), "no update");
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        let summary = push(&mut c, vec![fragment(8, 0)]).await.unwrap();
+        assert_eq!(
+            (
+                summary.accepted_fragments,
+                summary.accepted_transitions,
+                summary.stale_fragments
+            ),
+            (0, 0, 1),
+            "a stale fragment is not reported as accepted"
+        );
+        assert_eq!(status(&mut c).await.stale_fragments, 1);
+    });
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn absurd_numbers_and_made_up_episodes_are_refused() {
+    let dir = temp_dir("faults-bounds");
+    let job = write_job(&dir, 4, 256);
+    let (_learner, url) = learner(&job, &[]);
+    runtime().block_on(async {
+        let mut c = client(&url).await;
+        let mut huge_reward = fragment(8, 0);
+        huge_reward.rewards[1] = 3e38;
+        let mut huge_obs = fragment(8, 0);
+        huge_obs.observations[3] = 1e30;
+        let episode = EpisodeStats {
+            episode_return: 5.0,
+            nominal_goals: 3,
+            adversarial_goals: 0,
+            extreme_actions: 10,
+            length: 1000,
+        };
+        let with = |e: EpisodeStats| {
+            let mut f = fragment(8, 0);
+            f.episodes = vec![e];
+            f
+        };
+        let cases = [
+            (huge_reward, "reward 1"),
+            (huge_obs, "observation"),
+            (
+                with(EpisodeStats {
+                    episode_return: f64::NAN,
+                    ..episode
+                }),
+                "return",
+            ),
+            (
+                with(EpisodeStats {
+                    episode_return: 1e6,
+                    ..episode
+                }),
+                "return",
+            ),
+            (
+                with(EpisodeStats {
+                    length: 1_000_000,
+                    ..episode
+                }),
+                "length",
+            ),
+            (
+                with(EpisodeStats {
+                    nominal_goals: 5000,
+                    ..episode
+                }),
+                "goals",
+            ),
+        ];
+        for (bad, words) in cases {
+            let refused = push(&mut c, vec![bad]).await.unwrap_err();
+            assert_eq!(refused.code(), Code::InvalidArgument, "{refused:?}");
+            assert!(
+                refused.message().contains(words),
+                "{:?} should say {words:?}",
+                refused.message()
+            );
+        }
+        let s = status(&mut c).await;
+        assert_eq!((s.version, s.env_steps), (0, 0));
+        assert_eq!(
+            s.mean_episode_return, 0.0,
+            "no made-up episode reached Status"
+        );
+        // A good episode is still taken.
+        push(&mut c, vec![with(episode)]).await.unwrap();
+    });
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn two_learners_never_share_a_store() {
+    let dir = temp_dir("faults-lock");
+    let job = write_job(&dir, 4, 256);
+    let (first, _) = learner(&job, &[]);
+    let mut second = Proc(
+        Command::new(env!("CARGO_BIN_EXE_nudge"))
+            .args([
+                "learner",
+                "--config",
+                job.to_str().unwrap(),
+                "--listen",
+                "127.0.0.1:0",
+                "--resume",
+                "--quiet",
+            ])
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    let start = Instant::now();
+    let exit = loop {
+        if let Some(exit) = second.0.try_wait().unwrap() {
+            break exit;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(10),
+            "a second learner runs on a store the first one holds"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert!(!exit.success());
+    let mut err = String::new();
+    std::io::Read::read_to_string(&mut second.0.stderr.take().unwrap(), &mut err).unwrap();
+    assert!(err.contains("in use by the learner with pid"), "{err}");
+    // Once the first is gone (SIGKILL: its claim is left behind, stale), a
+    // learner takes the store over.
+    drop(first);
+    let (_again, _) = learner(&job, &["--resume"]);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn resume_falls_back_to_the_newest_usable_snapshot() {
+    let dir = temp_dir("faults-resume");
+    let job = write_job(&dir, 4, 256);
+    let (learner_proc, url) = learner(&job, &[]);
+    runtime().block_on(async {
+        let mut c = client(&url).await;
+        for _ in 0..4 {
+            push(&mut c, vec![fragment(64, 0)]).await.unwrap();
+        }
+        let start = Instant::now();
+        while status(&mut c).await.version < 1 {
+            assert!(start.elapsed() < Duration::from_secs(30), "no update");
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    });
+    drop(learner_proc);
+    // The newest file torn (a disk that filled up, a bad copy).
+    std::fs::write(
+        dir.join("store/checkpoint.safetensors"),
+        b"not a checkpoint",
+    )
+    .unwrap();
+    let (_resumed, url) = learner(&job, &["--resume"]);
+    runtime().block_on(async {
+        let s = status(&mut client(&url).await).await;
+        assert_eq!(s.version, 1, "resumed from snapshot v000001");
+        assert_eq!(s.env_steps, 256);
+    });
+    std::fs::remove_dir_all(&dir).ok();
+}
