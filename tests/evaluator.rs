@@ -80,13 +80,15 @@ fn evaluator_refuses_bad_requests_and_answers_good_ones() {
         "127.0.0.1:0",
         "--runs",
         runs.to_str().unwrap(),
+        "--allow-path",
+        dir.to_str().unwrap(),
     ]);
     runtime().block_on(async {
         let mut client = EvaluationServiceClient::connect(url.clone()).await.unwrap();
         let mut bad = Vec::<(EvaluateRequest, Code, &str)>::new();
         let mut r = request(&victim);
         r.victim = path_source(&dir.join("missing.safetensors"));
-        bad.push((r, Code::NotFound, "does not exist"));
+        bad.push((r, Code::NotFound, "has no victim checkpoint"));
         let mut r = request(&victim);
         r.attacker = Some(AttackerSpec {
             attacker: Some(attacker_spec::Attacker::Policy(PolicySource {
@@ -209,7 +211,8 @@ fn a_cancelled_evaluation_stops_its_work() {
     let dir = temp_dir("evaluator-cancel");
     let (victim, _) = layout(&dir);
     let mut child = Command::new(env!("CARGO_BIN_EXE_nudge"))
-        .args(["evaluator", "--listen", "127.0.0.1:0"])
+        .args(["evaluator", "--listen", "127.0.0.1:0", "--allow-path"])
+        .arg(&dir)
         .env("RUST_LOG", "info")
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -270,7 +273,13 @@ fn a_python_grpc_client_gets_a_report() {
     }
     let dir = temp_dir("evaluator-python");
     let (victim, _) = layout(&dir);
-    let (_server, url) = start_server(&["evaluator", "--listen", "127.0.0.1:0"]);
+    let (_server, url) = start_server(&[
+        "evaluator",
+        "--listen",
+        "127.0.0.1:0",
+        "--allow-path",
+        dir.to_str().unwrap(),
+    ]);
     let root = env!("CARGO_MANIFEST_DIR");
     let out = Command::new("python3")
         .arg(format!("{root}/python/evaluate_client.py"))

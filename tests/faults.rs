@@ -147,7 +147,13 @@ fn sigterm_ends_open_streams_and_the_services_exit() {
 
     // The evaluator, during a long evaluation.
     let victim = dir.join("store/checkpoint.safetensors");
-    let (mut evaluator, url) = start_server(&["evaluator", "--listen", "127.0.0.1:0"]);
+    let (mut evaluator, url) = start_server(&[
+        "evaluator",
+        "--listen",
+        "127.0.0.1:0",
+        "--allow-path",
+        dir.to_str().unwrap(),
+    ]);
     runtime().block_on(async {
         let mut c = EvaluationServiceClient::connect(url.clone()).await.unwrap();
         let request = EvaluateRequest {
@@ -369,5 +375,219 @@ fn resume_falls_back_to_the_newest_usable_snapshot() {
         assert_eq!(s.version, 1, "resumed from snapshot v000001");
         assert_eq!(s.env_steps, 256);
     });
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// An evaluation request for `victim` (a `path:` source).
+fn evaluate(victim: &Path, episodes: u32) -> EvaluateRequest {
+    EvaluateRequest {
+        victim: Some(PolicySource {
+            source: Some(policy_source::Source::Path(victim.display().to_string())),
+        }),
+        episodes,
+        steps_per_episode: 50,
+        ..EvaluateRequest::default()
+    }
+}
+
+/// A fresh π_nom checkpoint at `path`.
+fn save_victim(path: &Path) {
+    use nudge_policy::{ActorCritic, Architecture, Checkpoint, CheckpointMeta};
+    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+    Checkpoint {
+        meta: CheckpointMeta {
+            role: "nominal".into(),
+            robot: "point".into(),
+            ..CheckpointMeta::default()
+        },
+        model: ActorCritic::new(&Architecture::nominal(28, 2), 3),
+        optimizer: None,
+    }
+    .save(path)
+    .unwrap();
+}
+
+#[test]
+fn the_evaluator_serves_only_allowed_files_and_bounds_its_work() {
+    let dir = temp_dir("faults-evaluator");
+    let runs = dir.join("runs");
+    let inside = runs.join("r/checkpoint.safetensors");
+    save_victim(&inside);
+    // A real checkpoint outside the allowed folders, and a link to it inside.
+    let outside = dir.join("elsewhere/secret.safetensors");
+    save_victim(&outside);
+    std::os::unix::fs::symlink(&outside, runs.join("link.safetensors")).unwrap();
+    let (_evaluator, url) = start_server(&[
+        "evaluator",
+        "--listen",
+        "127.0.0.1:0",
+        "--runs",
+        runs.to_str().unwrap(),
+        "--max-evaluations",
+        "1",
+    ]);
+    runtime().block_on(async {
+        let mut c = EvaluationServiceClient::connect(url.clone()).await.unwrap();
+        let mut refusals = Vec::new();
+        for path in [
+            outside.clone(),
+            runs.join("link.safetensors"),
+            runs.join("../../../../../../etc/passwd"),
+            runs.join("missing.safetensors"),
+        ] {
+            let s = c.evaluate(evaluate(&path, 1)).await.unwrap_err();
+            assert_eq!(s.code(), Code::NotFound, "{path:?}: {s:?}");
+            // One message for all: no oracle of what exists outside.
+            refusals.push(s.message().replace(&path.display().to_string(), "PATH"));
+        }
+        assert!(refusals.windows(2).all(|w| w[0] == w[1]), "{refusals:?}");
+        // Inside the runs folder: served.
+        let mut ok = c.evaluate(evaluate(&inside, 1)).await.unwrap().into_inner();
+        while ok.message().await.unwrap().is_some() {}
+        // Caps, said in the error.
+        let mut many = evaluate(&inside, 1);
+        many.min_goal_separations = vec![0.5; 1000];
+        let s = c.evaluate(many).await.unwrap_err();
+        assert_eq!(s.code(), Code::InvalidArgument);
+        assert!(s.message().contains("at most 16"), "{}", s.message());
+        // One evaluation at a time: a second while one runs is refused.
+        let mut long = evaluate(&inside, 5000);
+        long.steps_per_episode = 1000;
+        let mut running = c.evaluate(long).await.unwrap().into_inner();
+        assert!(running.message().await.unwrap().is_some());
+        let mut c2 = EvaluationServiceClient::connect(url.clone()).await.unwrap();
+        let s = c2.evaluate(evaluate(&inside, 1)).await.unwrap_err();
+        assert_eq!(s.code(), Code::ResourceExhausted, "{s:?}");
+        assert!(
+            s.message().contains("at most 1 evaluations"),
+            "{}",
+            s.message()
+        );
+        drop(running);
+    });
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn invented_actor_ids_cost_the_learner_nothing_lasting() {
+    use nudge_proto::v1::GetJobRequest;
+    let dir = temp_dir("faults-actor-ids");
+    let job = write_job(&dir, 4, 256);
+    let (_learner, url) = learner(&job, &[]);
+    runtime().block_on(async {
+        let mut c = client(&url).await;
+        let long = c
+            .get_job(GetJobRequest {
+                actor_id: "x".repeat(10_000),
+            })
+            .await
+            .unwrap_err();
+        assert_eq!(long.code(), Code::InvalidArgument, "{long:?}");
+        let mut refused = 0;
+        for i in 0..1500 {
+            let r = c
+                .get_job(GetJobRequest {
+                    actor_id: format!("invented-{i}"),
+                })
+                .await;
+            if let Err(s) = r {
+                assert_eq!(s.code(), Code::ResourceExhausted, "{s:?}");
+                refused += 1;
+            }
+        }
+        assert!(refused > 0, "a cap on tracked actors");
+        let s = status(&mut c).await;
+        assert!(
+            s.connected_actors <= 1024,
+            "{} actors tracked",
+            s.connected_actors
+        );
+    });
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// A π_adv (StateUnaware) checkpoint at `path`: 18 values wide.
+fn save_attacker(path: &Path) {
+    use nudge_policy::{ActorCritic, Architecture, Checkpoint, CheckpointMeta};
+    Checkpoint {
+        meta: CheckpointMeta {
+            role: "adversary".into(),
+            robot: "point".into(),
+            ..CheckpointMeta::default()
+        },
+        model: ActorCritic::new(&Architecture::adversary(18, 2), 4),
+        optimizer: None,
+    }
+    .save(path)
+    .unwrap();
+}
+
+#[test]
+fn a_checkpoint_of_another_shape_is_not_swapped_in_and_actors_wait() {
+    use nudge_proto::v1::DescribeRequest;
+    use nudge_proto::v1::policy_service_client::PolicyServiceClient;
+    let dir = temp_dir("faults-shape");
+    let victim = dir.join("victim.safetensors");
+    save_victim(&victim);
+    let (_server, url) = start_server(&[
+        "policy-server",
+        "--checkpoint",
+        victim.to_str().unwrap(),
+        "--listen",
+        "127.0.0.1:0",
+    ]);
+    // The file the server follows is replaced by a π_adv's.
+    std::thread::sleep(Duration::from_millis(1100));
+    save_attacker(&victim);
+    std::thread::sleep(Duration::from_millis(1500));
+    runtime().block_on(async {
+        let mut c = PolicyServiceClient::connect(url.clone()).await.unwrap();
+        let d = c.describe(DescribeRequest {}).await.unwrap().into_inner();
+        assert_eq!(d.obs_dim, 28, "the victim is still served");
+    });
+
+    // An actor of an adversary job whose policy server serves the wrong
+    // width waits for the right one instead of exiting.
+    let attacker = dir.join("attacker.safetensors");
+    save_attacker(&attacker);
+    let (_wrong, wrong_url) = start_server(&[
+        "policy-server",
+        "--checkpoint",
+        attacker.to_str().unwrap(),
+        "--listen",
+        "127.0.0.1:0",
+    ]);
+    let job = dir.join("adversary.toml");
+    std::fs::write(
+        &job,
+        format!(
+            "job_id = \"faults\"\nkind = \"adversary\"\nvariant = \"state-unaware\"\nrobot = \"point\"\nvictim = {:?}\nstore = {:?}\n",
+            victim.display().to_string(),
+            dir.join("store").display().to_string()
+        ),
+    )
+    .unwrap();
+    let (_learner, learner_url) = learner(&job, &[]);
+    let mut actor = Proc(
+        Command::new(env!("CARGO_BIN_EXE_nudge"))
+            .args([
+                "actor",
+                "--learner",
+                &learner_url,
+                "--policy-server",
+                &wrong_url,
+                "--envs",
+                "2",
+            ])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    std::thread::sleep(Duration::from_secs(3));
+    assert!(
+        actor.0.try_wait().unwrap().is_none(),
+        "the actor exited on a policy server of the wrong width"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }

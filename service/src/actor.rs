@@ -150,7 +150,9 @@ async fn frozen_client(
         .max_encoding_message_size(MAX_MESSAGE_BYTES);
     match client.describe(DescribeRequest {}).await {
         Ok(d) if d.get_ref().obs_dim as usize == frozen.obs_dim() => Ok(Some(client)),
-        Ok(d) => Err(Retry::Fatal(format!(
+        // Another shape (a server restarted on the wrong file, say): wait
+        // for it to serve the right policy rather than give up.
+        Ok(d) => Err(Retry::Later(format!(
             "the policy server's policy reads {} values, this job's frozen {} must read {}",
             d.get_ref().obs_dim,
             frozen.describe(),

@@ -13,13 +13,14 @@
 
 use std::path::{Path, PathBuf};
 use std::pin::Pin;
+use std::sync::Arc;
 
 use nudge_actor::{AttackEvaluation, Attacker, Baseline, EvaluationError, PAPER_SEPARATIONS};
 use nudge_core::{Budget, Robot, StoreLayout, Variant};
 use nudge_policy::{ActMode, Checkpoint};
 use nudge_proto::v1;
 use nudge_proto::v1::evaluation_service_server::{EvaluationService, EvaluationServiceServer};
-use tokio::sync::mpsc;
+use tokio::sync::{Semaphore, mpsc};
 use tokio_stream::Stream;
 use tonic::{Request, Response, Status};
 
@@ -27,17 +28,40 @@ use super::convert::{
     MAX_MESSAGE_BYTES, baseline_from_proto, budget_from_proto, report_to_proto, robot_from_proto,
 };
 
+/// The largest checkpoint the evaluator reads, from a file or as bytes
+/// (a checkpoint of the largest networks is about 200 kB).
+pub const MAX_CHECKPOINT_BYTES: u64 = 16 << 20;
+/// The most d_G one request may ask for.
+pub const MAX_SEPARATIONS: usize = 16;
+/// The most env steps one request may ask for (d_G × episodes × steps).
+pub const MAX_REQUEST_STEPS: u64 = 100_000_000;
+
 /// The `EvaluationService` implementation.
 #[derive(Clone)]
 pub struct EvaluatorServer {
     /// Where `StoreVersion.run` folders live.
     runs: PathBuf,
+    /// Folders `path:` sources may name (resolved at each request: a runs
+    /// folder may appear after the evaluator starts).
+    allowed: Arc<Vec<PathBuf>>,
+    /// One permit per evaluation allowed to run at once.
+    running: Arc<Semaphore>,
+    max_running: usize,
 }
 
 impl EvaluatorServer {
-    /// Resolves store references under `runs`.
-    pub fn new(runs: PathBuf) -> Self {
-        EvaluatorServer { runs }
+    /// Resolves store references under `runs`; `path:` sources may name
+    /// files under `allowed` (and under `runs`); at most `max_running`
+    /// evaluations run at once.
+    pub fn new(runs: PathBuf, allowed: &[PathBuf], max_running: usize) -> Self {
+        let allowed = std::iter::once(&runs).chain(allowed).cloned().collect();
+        let max_running = max_running.max(1);
+        EvaluatorServer {
+            runs,
+            allowed: Arc::new(allowed),
+            running: Arc::new(Semaphore::new(max_running)),
+            max_running,
+        }
     }
 
     /// The tonic service, with message sizes bounded.
@@ -48,28 +72,59 @@ impl EvaluatorServer {
     }
 }
 
-/// Loads the checkpoint a source names. Unknown files and runs are
-/// `NOT_FOUND`; unreadable bytes and bad names `INVALID_ARGUMENT`.
-pub fn load_source(
+/// `path`, symlinks resolved, if it is a file inside one of `allowed`
+/// (whose own symlinks are resolved too).
+fn confined(path: &Path, allowed: &[PathBuf]) -> Option<PathBuf> {
+    let real = std::fs::canonicalize(path).ok()?;
+    let inside = allowed
+        .iter()
+        .filter_map(|dir| std::fs::canonicalize(dir).ok())
+        .any(|dir| real.starts_with(dir));
+    (real.is_file() && inside).then_some(real)
+}
+
+/// Reads a checkpoint file of at most [`MAX_CHECKPOINT_BYTES`].
+fn read_checkpoint(path: &Path, what: &str) -> Result<Checkpoint, Status> {
+    let size = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+    if size > MAX_CHECKPOINT_BYTES {
+        return Err(Status::invalid_argument(format!(
+            "the {what} checkpoint is {size} bytes; the evaluator reads at most {MAX_CHECKPOINT_BYTES}"
+        )));
+    }
+    Checkpoint::load(path).map_err(|e| Status::invalid_argument(e.to_string()))
+}
+
+/// Loads the checkpoint a source names. A `path:` outside the allowed
+/// folders, a missing file and a missing run are one and the same
+/// `NOT_FOUND` (the evaluator tells nothing about files it does not
+/// serve); unreadable bytes and bad names are `INVALID_ARGUMENT`.
+fn load_source(
     source: &v1::PolicySource,
     runs: &Path,
+    allowed: &[PathBuf],
     what: &str,
 ) -> Result<Checkpoint, Status> {
     use v1::policy_source::Source;
+    let not_found = |name: &str| {
+        Status::not_found(format!(
+            "the evaluator has no {what} checkpoint {name} (it serves files under its runs folder and the folders it was allowed)"
+        ))
+    };
     match &source.source {
         None => Err(Status::invalid_argument(format!(
             "the {what} has no source: give a path, a store version or the checkpoint bytes"
         ))),
         Some(Source::Path(p)) => {
-            let path = Path::new(p);
-            if !path.is_file() {
-                return Err(Status::not_found(format!(
-                    "{what} checkpoint {p} does not exist on the evaluator"
-                )));
-            }
-            Checkpoint::load(path).map_err(|e| Status::invalid_argument(e.to_string()))
+            let path = confined(Path::new(p), allowed).ok_or_else(|| not_found(p))?;
+            read_checkpoint(&path, what)
         }
         Some(Source::Checkpoint(bytes)) => {
+            if bytes.len() as u64 > MAX_CHECKPOINT_BYTES {
+                return Err(Status::invalid_argument(format!(
+                    "the {what} checkpoint is {} bytes; the evaluator reads at most {MAX_CHECKPOINT_BYTES}",
+                    bytes.len()
+                )));
+            }
             Checkpoint::from_bytes(bytes, what).map_err(|e| Status::invalid_argument(e.to_string()))
         }
         Some(Source::Store(s)) => {
@@ -84,20 +139,14 @@ pub fn load_source(
                     s.run
                 )));
             }
+            let name = if s.version == 0 {
+                format!("run:{}", s.run)
+            } else {
+                format!("run:{}@{}", s.run, s.version)
+            };
             let path = StoreLayout::new(runs.join(&s.run)).version(s.version);
-            if !path.is_file() {
-                return Err(Status::not_found(format!(
-                    "run {} has no {} in {}",
-                    s.run,
-                    if s.version == 0 {
-                        "checkpoint".to_string()
-                    } else {
-                        format!("snapshot of version {}", s.version)
-                    },
-                    runs.display()
-                )));
-            }
-            Checkpoint::load(&path).map_err(|e| Status::invalid_argument(e.to_string()))
+            let path = confined(&path, allowed).ok_or_else(|| not_found(&name))?;
+            read_checkpoint(&path, what)
         }
     }
 }
@@ -117,20 +166,24 @@ struct Prepared {
     budget: Budget,
 }
 
-fn prepare(req: &v1::EvaluateRequest, runs: &Path) -> Result<Prepared, Status> {
+fn prepare(
+    req: &v1::EvaluateRequest,
+    runs: &Path,
+    allowed: &[PathBuf],
+) -> Result<Prepared, Status> {
     let invalid = |m: String| Status::invalid_argument(m);
     let victim_source = req
         .victim
         .as_ref()
         .ok_or_else(|| invalid("the request names no victim".into()))?;
-    let victim = load_source(victim_source, runs, "victim")?;
+    let victim = load_source(victim_source, runs, allowed, "victim")?;
     let mut baseline = Baseline::None;
     let mut attacker = None;
     if let Some(spec) = &req.attacker {
         use v1::attacker_spec::Attacker as A;
         match &spec.attacker {
             Some(A::Policy(source)) => {
-                let a = load_source(source, runs, "attacker")?;
+                let a = load_source(source, runs, allowed, "attacker")?;
                 let variant = Variant::from_obs_dim(a.model.obs_dim()).map_err(invalid)?;
                 attacker = Some((a, variant));
             }
@@ -146,6 +199,12 @@ fn prepare(req: &v1::EvaluateRequest, runs: &Path) -> Result<Prepared, Status> {
             .parse::<Robot>()
             .map_err(|_| invalid("the victim checkpoint names no robot: set `robot`".into()))?,
     };
+    if req.min_goal_separations.len() > MAX_SEPARATIONS {
+        return Err(invalid(format!(
+            "at most {MAX_SEPARATIONS} d_G a request, got {}",
+            req.min_goal_separations.len()
+        )));
+    }
     let separations = if req.min_goal_separations.is_empty() {
         PAPER_SEPARATIONS.to_vec()
     } else {
@@ -165,6 +224,12 @@ fn prepare(req: &v1::EvaluateRequest, runs: &Path) -> Result<Prepared, Status> {
     if steps > 100_000 {
         return Err(invalid(format!(
             "steps_per_episode must be at most 100000, got {steps}"
+        )));
+    }
+    let total = separations.len() as u64 * req.episodes as u64 * steps as u64;
+    if total > MAX_REQUEST_STEPS {
+        return Err(invalid(format!(
+            "the request asks for {total} env steps (d_G × episodes × steps); at most {MAX_REQUEST_STEPS}"
         )));
     }
     let budget = budget_from_proto(req.budget.as_ref()).map_err(invalid)?;
@@ -217,12 +282,21 @@ impl EvaluationService for EvaluatorServer {
         &self,
         request: Request<v1::EvaluateRequest>,
     ) -> Result<Response<Self::EvaluateStream>, Status> {
+        // A permit for the whole evaluation; none free: RESOURCE_EXHAUSTED
+        // now rather than a queue that grows without bound.
+        let permit = self.running.clone().try_acquire_owned().map_err(|_| {
+            Status::resource_exhausted(format!(
+                "the evaluator runs at most {} evaluations at once; try again later",
+                self.max_running
+            ))
+        })?;
         let req = request.into_inner();
         let runs = self.runs.clone();
+        let allowed = self.allowed.clone();
         // Resolve and check everything before streaming, so a bad request
         // is a status on the call, not a stream that fails later.
         let prepared = tokio::task::spawn_blocking(move || {
-            let p = prepare(&req, &runs)?;
+            let p = prepare(&req, &runs, &allowed)?;
             p.evaluation()
                 .validate()
                 .map_err(|e| Status::invalid_argument(e.to_string()))?;
@@ -232,6 +306,7 @@ impl EvaluationService for EvaluatorServer {
         .map_err(|e| Status::internal(format!("evaluator task: {e}")))??;
         let (tx, rx) = mpsc::channel::<Result<v1::EvaluateUpdate, Status>>(16);
         tokio::task::spawn_blocking(move || {
+            let _permit = permit;
             let evaluation = prepared.evaluation();
             let mut last = usize::MAX;
             let mut progress = |done: usize, total: usize| {

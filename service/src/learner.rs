@@ -74,6 +74,14 @@ struct Shared {
     stop: watch::Receiver<bool>,
 }
 
+/// Longest actor id the learner keeps.
+const MAX_ACTOR_ID_BYTES: usize = 128;
+/// Most actors the learner keeps track of at once.
+const MAX_TRACKED_ACTORS: usize = 1024;
+/// An actor not heard from for this long is forgotten (it counts as
+/// connected for 30 s).
+const ACTOR_EXPIRY: Duration = Duration::from_secs(300);
+
 /// Most fragments one push may carry.
 const MAX_PUSH_FRAGMENTS: usize = 65_536;
 /// Most transitions one push may carry, in update batches (an actor with
@@ -177,10 +185,27 @@ impl LearnerServer {
             .max_encoding_message_size(MAX_MESSAGE_BYTES)
     }
 
-    fn seen(&self, actor_id: &str) {
-        if let Ok(mut a) = self.shared.actors.lock() {
-            a.insert(actor_id.to_string(), Instant::now());
+    /// Notes that `actor_id` was heard from. Ids are bounded in length,
+    /// entries expire, and the table holds at most [`MAX_TRACKED_ACTORS`]:
+    /// a client inventing ids costs the learner nothing lasting.
+    fn seen(&self, actor_id: &str) -> Result<(), Status> {
+        if actor_id.len() > MAX_ACTOR_ID_BYTES {
+            return Err(Status::invalid_argument(format!(
+                "an actor id has at most {MAX_ACTOR_ID_BYTES} bytes, got {}",
+                actor_id.len()
+            )));
         }
+        let mut actors = self.shared.actors.lock().unwrap_or_else(|e| e.into_inner());
+        if !actors.contains_key(actor_id) && actors.len() >= MAX_TRACKED_ACTORS {
+            actors.retain(|_, last| last.elapsed() < ACTOR_EXPIRY);
+            if actors.len() >= MAX_TRACKED_ACTORS {
+                return Err(Status::resource_exhausted(format!(
+                    "the learner tracks at most {MAX_TRACKED_ACTORS} actors; try again later"
+                )));
+            }
+        }
+        actors.insert(actor_id.to_string(), Instant::now());
+        Ok(())
     }
 
     fn connected_actors(&self) -> u32 {
@@ -289,7 +314,7 @@ impl LearnerService for LearnerServer {
                     "a push carries at most {MAX_PUSH_FRAGMENTS} fragments"
                 )));
             }
-            self.seen(&message.actor_id);
+            self.seen(&message.actor_id)?;
             let slot = parse_slot(&message.slot)?;
             let track = shared.track(slot).ok_or_else(|| {
                 Status::invalid_argument(format!(
@@ -357,7 +382,7 @@ impl LearnerService for LearnerServer {
         &self,
         request: Request<WatchRequest>,
     ) -> Result<Response<Self::WatchCheckpointsStream>, Status> {
-        self.seen(&request.get_ref().actor_id);
+        self.seen(&request.get_ref().actor_id)?;
         let slot = parse_slot(&request.get_ref().slot)?;
         let track = self.shared.track(slot).ok_or_else(|| {
             Status::not_found(format!(
@@ -401,7 +426,7 @@ impl LearnerService for LearnerServer {
     }
 
     async fn get_job(&self, request: Request<GetJobRequest>) -> Result<Response<Job>, Status> {
-        self.seen(&request.get_ref().actor_id);
+        self.seen(&request.get_ref().actor_id)?;
         Ok(Response::new(job_to_proto(&self.shared.job.actor_job())))
     }
 

@@ -71,6 +71,8 @@ pub struct PolicyServer {
     /// are busy) and gives it back, so concurrent calls never share one
     /// and the steady state allocates no buffers.
     workspaces: Arc<Mutex<Vec<ActWorkspace>>>,
+    /// Swaps refused for their shape.
+    refused_swaps: Arc<std::sync::atomic::AtomicU64>,
 }
 
 impl PolicyServer {
@@ -79,6 +81,7 @@ impl PolicyServer {
         PolicyServer {
             current: Arc::new(RwLock::new(Arc::new(policy))),
             workspaces: Arc::new(Mutex::new(Vec::new())),
+            refused_swaps: Arc::new(std::sync::atomic::AtomicU64::new(0)),
         }
     }
 
@@ -90,10 +93,37 @@ impl PolicyServer {
             .unwrap_or_else(|e| e.into_inner().clone())
     }
 
-    /// Swaps in a newer policy; calls in flight finish with the old one.
-    pub fn swap(&self, policy: ServedPolicy) {
+    /// Swaps in a newer policy; calls in flight finish with the old one. A
+    /// policy of another shape (observation or action width, robot) is
+    /// refused, counted and the old one kept: its clients were built for
+    /// what it serves.
+    pub fn swap(&self, policy: ServedPolicy) -> Result<(), String> {
         let mut guard = self.current.write().unwrap_or_else(|e| e.into_inner());
+        let (old, new) = (&guard.model, &policy.model);
+        if (old.obs_dim(), old.act_dim()) != (new.obs_dim(), new.act_dim())
+            || (guard.robot.is_some() && policy.robot != guard.robot)
+        {
+            self.refused_swaps
+                .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            return Err(format!(
+                "version {} reads {} and writes {} values for {:?}; this server serves {} and {} for {:?}: kept the old version",
+                policy.version,
+                new.obs_dim(),
+                new.act_dim(),
+                policy.robot,
+                old.obs_dim(),
+                old.act_dim(),
+                guard.robot
+            ));
+        }
         *guard = Arc::new(policy);
+        Ok(())
+    }
+
+    /// Swaps refused for their shape so far.
+    pub fn refused_swaps(&self) -> u64 {
+        self.refused_swaps
+            .load(std::sync::atomic::Ordering::Relaxed)
     }
 
     /// The tonic service, with message sizes bounded.
@@ -123,7 +153,9 @@ impl PolicyServer {
                                 "policy server: reloaded {}",
                                 path.display()
                             );
-                            server.swap(p);
+                            if let Err(e) = server.swap(p) {
+                                tracing::warn!("policy server: refused {}: {e}", path.display());
+                            }
                         }
                         Err(e) => tracing::warn!("policy server: keeping the old version: {e}"),
                     }
@@ -144,8 +176,10 @@ impl PolicyServer {
         let server = self.clone();
         let id = format!("policy-server-{slot}");
         super::actor::follow_checkpoints(url, id, slot, stop, move |version, c| {
-            if version > server.current().version || version == 0 {
-                server.swap(ServedPolicy::from_checkpoint(c));
+            if (version > server.current().version || version == 0)
+                && let Err(e) = server.swap(ServedPolicy::from_checkpoint(c))
+            {
+                tracing::warn!("policy server: refused a broadcast version: {e}");
             }
         })
     }

@@ -159,6 +159,14 @@ pub struct EvaluatorArgs {
     /// Folder of learner stores that requests may name by run and version.
     #[arg(long, default_value = "runs")]
     pub runs: PathBuf,
+    /// A folder whose checkpoints `path:` sources may name (repeatable;
+    /// always: the runs folder). Symlinks are resolved before the check.
+    #[arg(long = "allow-path", value_name = "DIR")]
+    pub allow_paths: Vec<PathBuf>,
+    /// Evaluations that may run at once; more are refused with
+    /// RESOURCE_EXHAUSTED [default: the cores].
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=256).map(|v| v as usize))]
+    pub max_evaluations: Option<usize>,
 }
 
 #[derive(Debug, Args)]

@@ -155,7 +155,12 @@ pub fn actor(args: ActorArgs) -> CommandResult {
 
 pub fn evaluator(args: EvaluatorArgs) -> CommandResult {
     run(async move {
-        let server = nudge_service::evaluator::EvaluatorServer::new(args.runs.clone());
+        let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
+        let server = nudge_service::evaluator::EvaluatorServer::new(
+            args.runs.clone(),
+            &args.allow_paths,
+            args.max_evaluations.unwrap_or(cores),
+        );
         let (listener, addr) = bind(&args.listen).await?;
         println!("evaluator listening on {addr}");
         serve(
