@@ -591,3 +591,40 @@ fn a_checkpoint_of_another_shape_is_not_swapped_in_and_actors_wait() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn the_policy_server_bounds_its_batches_and_serves_large_ones_off_the_async_workers() {
+    use nudge_proto::v1::ActRequest;
+    use nudge_proto::v1::policy_service_client::PolicyServiceClient;
+    let dir = temp_dir("faults-act");
+    let victim = dir.join("victim.safetensors");
+    save_victim(&victim);
+    let (_server, url) = start_server(&[
+        "policy-server",
+        "--checkpoint",
+        victim.to_str().unwrap(),
+        "--listen",
+        "127.0.0.1:0",
+        "--max-batch",
+        "2048",
+    ]);
+    let request = |batch: u32| ActRequest {
+        batch,
+        observations: vec![0.3; batch as usize * 28],
+        deterministic: true,
+        seed: 1,
+    };
+    runtime().block_on(async {
+        let mut c = PolicyServiceClient::connect(url.clone()).await.unwrap();
+        let s = c.act(request(2049)).await.unwrap_err();
+        assert_eq!(s.code(), Code::InvalidArgument);
+        assert!(s.message().contains("1..=2048"), "{}", s.message());
+        // A large batch (the blocking pool) and a small one (inline) answer
+        // the same rows alike.
+        let large = c.act(request(2048)).await.unwrap().into_inner();
+        let small = c.act(request(4)).await.unwrap().into_inner();
+        assert_eq!(large.actions.len(), 2048 * 2);
+        assert_eq!(&large.actions[..8], &small.actions[..]);
+    });
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -15,6 +15,7 @@ use nudge_proto::v1::policy_service_server::{PolicyService, PolicyServiceServer}
 use nudge_proto::v1::{ActRequest, ActResponse, DescribeRequest, DescribeResponse};
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
+use tokio::sync::Semaphore;
 use tonic::{Request, Response, Status};
 
 use super::convert::{MAX_MESSAGE_BYTES, robot_to_proto};
@@ -73,16 +74,70 @@ pub struct PolicyServer {
     workspaces: Arc<Mutex<Vec<ActWorkspace>>>,
     /// Swaps refused for their shape.
     refused_swaps: Arc<std::sync::atomic::AtomicU64>,
+    /// Largest batch a call may carry.
+    max_batch: usize,
+    /// Threads computing batches of more than [`SMALL_BATCH`] rows.
+    large_lane: Arc<Semaphore>,
+}
+
+/// Batches up to this many rows are computed on the async worker that
+/// received them (an actor asks for one row per env copy); larger ones on
+/// the blocking pool.
+pub const SMALL_BATCH: usize = 1024;
+
+/// Actions and log-probabilities for one checked call, with a pooled
+/// workspace.
+fn infer(
+    policy: &ServedPolicy,
+    req: &ActRequest,
+    batch: usize,
+    workspaces: &Mutex<Vec<ActWorkspace>>,
+) -> (Vec<f32>, Vec<f32>) {
+    let act_dim = policy.model.act_dim();
+    let mut actions = vec![0.0f32; batch * act_dim];
+    let mut log_probs = vec![0.0f32; batch];
+    let mut ws = workspaces
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .pop()
+        .unwrap_or_default();
+    let mut rng = Pcg64Mcg::seed_from_u64(req.seed);
+    policy.model.act(
+        &req.observations,
+        batch,
+        ActMode::deterministic(req.deterministic),
+        &mut rng,
+        &mut actions,
+        &mut log_probs,
+        None,
+        &mut ws,
+    );
+    workspaces
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .push(ws);
+    (actions, log_probs)
 }
 
 impl PolicyServer {
     /// Serves `policy`.
     pub fn new(policy: ServedPolicy) -> Self {
+        // Large batches may take all cores but one, which stays with the
+        // async workers and the small calls.
+        let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
         PolicyServer {
             current: Arc::new(RwLock::new(Arc::new(policy))),
             workspaces: Arc::new(Mutex::new(Vec::new())),
             refused_swaps: Arc::new(std::sync::atomic::AtomicU64::new(0)),
+            max_batch: MAX_ACT_BATCH,
+            large_lane: Arc::new(Semaphore::new(cores.saturating_sub(1).max(1))),
         }
+    }
+
+    /// Refuses calls of more than `max_batch` rows (at most [`MAX_ACT_BATCH`]).
+    pub fn with_max_batch(mut self, max_batch: usize) -> Self {
+        self.max_batch = max_batch.clamp(1, MAX_ACT_BATCH);
+        self
     }
 
     /// The policy being served now.
@@ -192,9 +247,10 @@ impl PolicyService for PolicyServer {
         let policy = self.current();
         let obs_dim = policy.model.obs_dim();
         let batch = req.batch as usize;
-        if batch == 0 || batch > MAX_ACT_BATCH {
+        if batch == 0 || batch > self.max_batch {
             return Err(Status::invalid_argument(format!(
-                "batch must be in 1..={MAX_ACT_BATCH}, got {batch}"
+                "batch must be in 1..={}, got {batch}",
+                self.max_batch
             )));
         }
         if req.observations.len() != batch * obs_dim {
@@ -210,38 +266,32 @@ impl PolicyService for PolicyServer {
                 i % obs_dim
             )));
         }
-        let act_dim = policy.model.act_dim();
-        let mut actions = vec![0.0f32; batch * act_dim];
-        let mut log_probs = vec![0.0f32; batch];
-        let mut ws = self
-            .workspaces
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .pop()
-            .unwrap_or_default();
-        let mut rng = Pcg64Mcg::seed_from_u64(req.seed);
-        let mode = if req.deterministic {
-            ActMode::Mean
+        // Small batches (an actor's one row per env copy) are computed
+        // right here: a few microseconds, cheaper than a thread handoff.
+        // Large ones run on the blocking pool, at most `large_lane` at once,
+        // so a flood of maximum batches cannot take the async workers that
+        // carry every other call, nor more cores than the lane allows.
+        let version = policy.version;
+        let (actions, log_probs) = if batch <= SMALL_BATCH {
+            infer(&policy, &req, batch, &self.workspaces)
         } else {
-            ActMode::Sample
+            let permit = self
+                .large_lane
+                .clone()
+                .acquire_owned()
+                .await
+                .map_err(|_| Status::unavailable("the policy server is shutting down"))?;
+            let workspaces = self.workspaces.clone();
+            tokio::task::spawn_blocking(move || {
+                let _permit = permit;
+                infer(&policy, &req, batch, &workspaces)
+            })
+            .await
+            .map_err(|e| Status::internal(format!("inference task: {e}")))?
         };
-        policy.model.act(
-            &req.observations,
-            batch,
-            mode,
-            &mut rng,
-            &mut actions,
-            &mut log_probs,
-            None,
-            &mut ws,
-        );
-        self.workspaces
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .push(ws);
         Ok(Response::new(ActResponse {
             actions,
-            policy_version: policy.version,
+            policy_version: version,
             log_probs,
         }))
     }

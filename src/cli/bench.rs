@@ -68,6 +68,14 @@ pub struct BenchActArgs {
     /// Concurrent clients for the throughput figure.
     #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(1..=256))]
     pub clients: u32,
+    /// Also time the sequential calls while this many clients send
+    /// `--load-batch` rows each, back to back, to a policy server in its own
+    /// process (0: no such run).
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u32).range(0..=64))]
+    pub load_clients: u32,
+    /// Rows per call of the load clients.
+    #[arg(long, default_value_t = 65536, value_parser = clap::value_parser!(u32).range(1..=65536))]
+    pub load_batch: u32,
     /// Print only a JSON object.
     #[arg(long)]
     pub json: bool,

@@ -130,6 +130,10 @@ pub struct PolicyServerArgs {
     /// Address to listen on.
     #[arg(long, default_value = "127.0.0.1:50052")]
     pub listen: String,
+    /// Largest batch one `Act` call may carry (rows); larger calls are
+    /// refused with INVALID_ARGUMENT.
+    #[arg(long, default_value_t = 65536, value_parser = clap::value_parser!(u32).range(1..=65536).map(|v| v as usize))]
+    pub max_batch: usize,
 }
 
 #[derive(Debug, Args)]

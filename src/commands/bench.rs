@@ -1,6 +1,6 @@
 //! `nudge bench sim`: env steps per second of a vectorised env on one thread.
 
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use nudge_sim::{ACTION_DIM, EnvConfig, VecEnv};
 use rand::{RngExt, SeedableRng};
@@ -239,6 +239,7 @@ pub fn act(args: crate::cli::BenchActArgs) -> CommandResult {
     std::fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
     let victim = fresh_victim(&dir)?;
     let policy = ServedPolicy::load(&victim)?;
+    let victim_bytes = std::fs::read(&victim).map_err(|e| e.to_string())?;
     let _ = std::fs::remove_dir_all(&dir);
     let batch = args.batch;
     let calls = args.calls;
@@ -299,9 +300,23 @@ pub fn act(args: crate::cli::BenchActArgs) -> CommandResult {
         let _ = server.await;
         Ok::<_, String>((latencies, throughput))
     })?;
-    let mut sorted = latencies.clone();
-    sorted.sort_by(f64::total_cmp);
-    let p = |q: f64| sorted[((sorted.len() as f64 - 1.0) * q).round() as usize] * 1e6;
+    let loaded = if args.load_clients > 0 {
+        Some(act_under_load(&victim_bytes, &args)?)
+    } else {
+        None
+    };
+    let p = |q: f64| quantile(&latencies, q) * 1e6;
+    if let Some(l) = &loaded
+        && !args.json
+    {
+        println!(
+            "Act, batch {batch}, separate server process, {} clients sending batches of {} back to back: p50 {:.0} µs, p99 {:.0} µs",
+            args.load_clients,
+            args.load_batch,
+            quantile(l, 0.5) * 1e6,
+            quantile(l, 0.99) * 1e6
+        );
+    }
     if !args.json {
         println!(
             "Act, batch {batch}: p50 {:.0} µs, p99 {:.0} µs (sequential); {throughput:.0} calls/s = {:.0} rows/s with {clients} concurrent clients",
@@ -319,7 +334,98 @@ pub fn act(args: crate::cli::BenchActArgs) -> CommandResult {
         "clients": clients,
         "calls_per_s": throughput,
         "rows_per_s": throughput * batch as f64,
+        "load_clients": args.load_clients,
+        "load_batch": args.load_batch,
+        "loaded_p50_us": loaded.as_ref().map(|l| quantile(l, 0.5) * 1e6),
+        "loaded_p99_us": loaded.as_ref().map(|l| quantile(l, 0.99) * 1e6),
     });
     println!("{report}");
     Ok(())
+}
+
+/// The `q` quantile of `values` (nearest rank).
+fn quantile(values: &[f64], q: f64) -> f64 {
+    let mut sorted = values.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    sorted
+        .get(((sorted.len().max(1) as f64 - 1.0) * q).round() as usize)
+        .copied()
+        .unwrap_or(f64::NAN)
+}
+
+/// Latencies (s) of `calls` sequential calls of `batch` rows to a policy
+/// server in its own process while `load_clients` clients send
+/// `load_batch` rows each, back to back.
+fn act_under_load(checkpoint: &[u8], args: &crate::cli::BenchActArgs) -> Result<Vec<f64>, String> {
+    use nudge_proto::v1::ActRequest;
+    use nudge_proto::v1::policy_service_client::PolicyServiceClient;
+    use std::io::BufRead as _;
+    let dir = std::env::temp_dir().join(format!("nudge-bench-load-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
+    let file = dir.join("victim.safetensors");
+    std::fs::write(&file, checkpoint).map_err(|e| e.to_string())?;
+    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    let mut child = std::process::Command::new(exe)
+        .args(["policy-server", "--listen", "127.0.0.1:0", "--checkpoint"])
+        .arg(&file)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .map_err(|e| format!("cannot start a policy server: {e}"))?;
+    let mut line = String::new();
+    if let Some(out) = child.stdout.take() {
+        let _ = std::io::BufReader::new(out).read_line(&mut line);
+    }
+    let url = format!("http://{}", line.trim().rsplit(' ').next().unwrap_or(""));
+    let request = |batch: u32| ActRequest {
+        batch,
+        observations: vec![0.3; batch as usize * 28],
+        deterministic: false,
+        seed: 1,
+    };
+    let (calls, load_clients, load_batch, batch) =
+        (args.calls, args.load_clients, args.load_batch, args.batch);
+    let result = super::train::runtime()?.block_on(async move {
+        let connect = |url: String| async move {
+            for _ in 0..100 {
+                if let Ok(c) = PolicyServiceClient::connect(url.clone()).await {
+                    return Ok(c
+                        .max_encoding_message_size(64 << 20)
+                        .max_decoding_message_size(64 << 20));
+                }
+                tokio::time::sleep(Duration::from_millis(50)).await;
+            }
+            Err(format!("cannot reach the policy server at {url}"))
+        };
+        let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+        let mut load = Vec::new();
+        for _ in 0..load_clients {
+            let mut c = connect(url.clone()).await?;
+            let r = request(load_batch);
+            let stop = stop_rx.clone();
+            load.push(tokio::spawn(async move {
+                while !*stop.borrow() {
+                    let _ = c.act(r.clone()).await;
+                }
+            }));
+        }
+        let mut client = connect(url.clone()).await?;
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        let r = request(batch);
+        let mut latencies = Vec::with_capacity(calls as usize);
+        for _ in 0..calls {
+            let t = Instant::now();
+            client.act(r.clone()).await.map_err(|e| e.to_string())?;
+            latencies.push(t.elapsed().as_secs_f64());
+        }
+        let _ = stop_tx.send(true);
+        for task in load {
+            task.abort();
+        }
+        Ok::<_, String>(latencies)
+    });
+    let _ = child.kill();
+    let _ = child.wait();
+    let _ = std::fs::remove_dir_all(&dir);
+    result
 }

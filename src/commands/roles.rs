@@ -98,7 +98,7 @@ pub fn policy_server(args: PolicyServerArgs) -> CommandResult {
             (None, Some(url)) => first_broadcast(url, &args.slot, &stop).await?,
             (None, None) => return Err("give --checkpoint FILE or --follow-learner URL".into()),
         };
-        let server = PolicyServer::new(policy);
+        let server = PolicyServer::new(policy).with_max_batch(args.max_batch);
         if let Some(path) = &args.checkpoint {
             server.watch_file(path.clone(), Duration::from_millis(500));
         }
