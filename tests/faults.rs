@@ -628,3 +628,90 @@ fn the_policy_server_bounds_its_batches_and_serves_large_ones_off_the_async_work
     });
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_push_that_stops_sending_is_ended() {
+    let dir = temp_dir("faults-idle");
+    let job = write_job(&dir, 4, 256);
+    let (_learner, url) = learner(&job, &["--idle-timeout", "1"]);
+    runtime().block_on(async {
+        let mut c = client(&url).await;
+        // One fragment, then nothing, for ever.
+        let hanging = tokio_stream::StreamExt::chain(
+            tokio_stream::iter(vec![fragment(64, 0)]),
+            tokio_stream::pending(),
+        );
+        let ended = tokio::time::timeout(Duration::from_secs(10), c.push_rollouts(hanging))
+            .await
+            .expect("the learner ends the idle push");
+        let s = ended.unwrap_err();
+        assert_eq!(s.code(), Code::DeadlineExceeded, "{s:?}");
+        let after = push(&mut client(&url).await, vec![fragment(8, 0)])
+            .await
+            .unwrap();
+        assert_eq!(after.accepted_fragments, 1, "the learner serves on");
+        assert_eq!(
+            status(&mut c).await.env_steps,
+            0,
+            "the idle push was dropped"
+        );
+    });
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_store_that_refuses_writes_holds_the_job_until_it_takes_them() {
+    let dir = temp_dir("faults-store");
+    let job = write_job(&dir, 4, 256);
+    let (_learner, url) = learner(&job, &[]);
+    let snapshots = dir.join("store/checkpoints");
+    runtime().block_on(async {
+        let mut c = client(&url).await;
+        // The store stops taking snapshots: its folder is now a file.
+        std::fs::remove_dir_all(&snapshots).unwrap();
+        std::fs::write(&snapshots, b"in the way").unwrap();
+        let pusher = {
+            let url = url.clone();
+            tokio::spawn(async move {
+                let mut c = client(&url).await;
+                push(&mut c, vec![fragment(64, 0); 4]).await
+            })
+        };
+        let start = Instant::now();
+        let broken = loop {
+            let s = status(&mut c).await;
+            if !s.store_error.is_empty() {
+                break s;
+            }
+            assert!(
+                start.elapsed() < Duration::from_secs(20),
+                "no store error in Status"
+            );
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        };
+        assert_eq!(
+            broken.version, 0,
+            "nothing published the store did not take"
+        );
+        // The store takes writes again: the update is published, the
+        // waiting push answers, and the job goes on.
+        std::fs::remove_file(&snapshots).unwrap();
+        std::fs::create_dir_all(&snapshots).unwrap();
+        let summary = tokio::time::timeout(Duration::from_secs(20), pusher)
+            .await
+            .expect("the push answers once the store is back")
+            .unwrap()
+            .unwrap();
+        assert_eq!(summary.learner_version, 1);
+        let s = status(&mut c).await;
+        assert_eq!((s.version, s.store_error.as_str()), (1, ""));
+        assert!(snapshots.join("v000001.safetensors").exists());
+        push(&mut c, vec![fragment(64, 1); 4]).await.unwrap();
+        let start = Instant::now();
+        while status(&mut c).await.version < 2 {
+            assert!(start.elapsed() < Duration::from_secs(20), "the job stopped");
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    });
+    std::fs::remove_dir_all(&dir).ok();
+}

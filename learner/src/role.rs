@@ -170,6 +170,8 @@ pub struct LearnerStatus {
     /// Batches dropped because the update left a non-finite state (never
     /// published nor written).
     pub refused_updates: u64,
+    /// Why the store refuses the last update's files, while it does.
+    pub store_error: Option<String>,
     /// Whether the step budget is spent.
     pub finished: bool,
 }
@@ -189,6 +191,15 @@ pub struct LearnerCore {
     current: Published,
     /// This learner's claim on its store, released when it is dropped.
     _lock: StoreLock,
+    /// An update the store has not taken yet.
+    unpublished: Option<Unpublished>,
+}
+
+/// An update made in memory whose files are not written yet.
+#[derive(Clone, Debug)]
+struct Unpublished {
+    stats: UpdateStats,
+    metrics_written: bool,
 }
 
 /// Key under which counters ride in the checkpoint metadata.
@@ -248,6 +259,7 @@ impl LearnerCore {
                 bytes: Vec::new(),
             },
             _lock: lock,
+            unpublished: None,
         };
         core.current = core.write_checkpoint()?;
         Ok(core)
@@ -288,6 +300,9 @@ impl LearnerCore {
     ) -> Result<Option<Published>, String> {
         if self.status.finished {
             return Ok(None);
+        }
+        if self.unpublished.is_some() {
+            return Err("the store has not taken the last update yet".into());
         }
         for e in episodes {
             self.recent.push_back(*e);
@@ -369,9 +384,52 @@ impl LearnerCore {
             .map(|e| e.adversarial_goals as f64)
             .sum::<f64>()
             / n;
-        self.write_metrics(&stats)?;
-        self.current = self.write_checkpoint()?;
-        Ok(Some(self.current.clone()))
+        self.unpublished = Some(Unpublished {
+            stats,
+            metrics_written: false,
+        });
+        self.publish().map(Some)
+    }
+
+    /// Writes the metrics row and the checkpoint of the update that
+    /// [`LearnerCore::accept`] made but could not write (a full or
+    /// read-only disk): what a learner calls, with a pause between tries,
+    /// until the store takes it. `Ok(None)`: nothing was waiting.
+    pub fn retry_publish(&mut self) -> Result<Option<Published>, String> {
+        if self.unpublished.is_none() {
+            return Ok(None);
+        }
+        self.publish().map(Some)
+    }
+
+    /// Whether an update waits to be written (the store refused it).
+    pub fn unpublished(&self) -> bool {
+        self.unpublished.is_some()
+    }
+
+    fn publish(&mut self) -> Result<Published, String> {
+        let Some(pending) = self.unpublished.take() else {
+            return Ok(self.current.clone());
+        };
+        if !pending.metrics_written
+            && let Err(e) = self.write_metrics(&pending.stats)
+        {
+            self.unpublished = Some(pending);
+            return Err(e);
+        }
+        match self.write_checkpoint() {
+            Ok(published) => {
+                self.current = published;
+                Ok(self.current.clone())
+            }
+            Err(e) => {
+                self.unpublished = Some(Unpublished {
+                    metrics_written: true,
+                    ..pending
+                });
+                Err(e)
+            }
+        }
     }
 
     fn write_metrics(&self, stats: &UpdateStats) -> Result<(), String> {

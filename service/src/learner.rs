@@ -72,7 +72,13 @@ struct Shared {
     actors: Mutex<HashMap<String, Instant>>,
     /// Turns true when the server is asked to stop: open streams end.
     stop: watch::Receiver<bool>,
+    /// How long a push may go without a message, in milliseconds.
+    idle_timeout_ms: AtomicU64,
 }
+
+/// How long a push may go without a message, unless the learner is told
+/// otherwise ([`LearnerServer::with_idle_timeout`]).
+pub const PUSH_IDLE_TIMEOUT: Duration = Duration::from_secs(30);
 
 /// Longest actor id the learner keeps.
 const MAX_ACTOR_ID_BYTES: usize = 128;
@@ -152,6 +158,7 @@ impl LearnerServer {
             intake: intake_tx,
             actors: Mutex::new(HashMap::new()),
             stop,
+            idle_timeout_ms: AtomicU64::new(PUSH_IDLE_TIMEOUT.as_millis() as u64),
         });
         let thread_shared = shared.clone();
         std::thread::Builder::new()
@@ -159,6 +166,15 @@ impl LearnerServer {
             .spawn(move || learner_thread(core, ckpt_tx, adversary_core, intake_rx, thread_shared))
             .map_err(|e| format!("cannot start the learner thread: {e}"))?;
         Ok(LearnerServer { shared })
+    }
+
+    /// Ends a push that goes `timeout` without a message (before any call
+    /// is served).
+    pub fn with_idle_timeout(self, timeout: Duration) -> Self {
+        self.shared
+            .idle_timeout_ms
+            .store(timeout.as_millis() as u64, Ordering::Relaxed);
+        self
     }
 
     /// Tandem jobs: π_adv's newest checkpoint (what a policy server starts from).
@@ -249,6 +265,20 @@ fn learner_thread(
                             s.refused_updates = core.status().refused_updates;
                         }
                     }
+                    Err(e) if core.unpublished() => {
+                        // The store refused the update's files: keep trying
+                        // (pushes wait meanwhile), say so in Status, and
+                        // publish once it takes them.
+                        let published = publish_when_stored(&mut core, &shared, e);
+                        shared
+                            .trained
+                            .version
+                            .store(published.version, Ordering::SeqCst);
+                        if let Ok(mut s) = shared.status.lock() {
+                            *s = core.status().clone();
+                        }
+                        let _ = checkpoints.send(published);
+                    }
                     Err(e) => tracing::error!("learner update failed: {e}"),
                 }
             }
@@ -285,6 +315,32 @@ fn learner_thread(
     }
 }
 
+/// Retries writing `core`'s last update, with backoff, until the store
+/// takes it; meanwhile `Status` carries the error.
+fn publish_when_stored(core: &mut LearnerCore, shared: &Shared, first: String) -> Arc<Published> {
+    tracing::error!(
+        "the store refused update {}: {first}; retrying",
+        core.status().version
+    );
+    let mut error = first;
+    let mut pause = Duration::from_millis(100);
+    loop {
+        if let Ok(mut s) = shared.status.lock() {
+            s.store_error = Some(error.clone());
+        }
+        std::thread::sleep(pause);
+        pause = (pause * 2).min(Duration::from_secs(5));
+        match core.retry_publish() {
+            Ok(Some(published)) => {
+                tracing::info!("the store took update {}", published.version);
+                return Arc::new(published);
+            }
+            Ok(None) => return Arc::new(core.current().clone()),
+            Err(e) => error = e,
+        }
+    }
+}
+
 type CheckpointStream = Pin<Box<dyn Stream<Item = Result<CheckpointUpdate, Status>> + Send>>;
 
 #[tonic::async_trait]
@@ -302,7 +358,20 @@ impl LearnerService for LearnerServer {
         let mut taken: Vec<(Slot, Fragment, Vec<EpisodeStats>)> = Vec::new();
         let (mut transitions, mut stale) = (0usize, [0u64; 2]);
         let batch = shared.job.ppo.update_interval;
-        while let Some(message) = stream.message().await? {
+        // A client that stops sending mid-push holds a call and its
+        // fragments: after `idle_timeout` without a message the call ends.
+        let idle = Duration::from_millis(shared.idle_timeout_ms.load(Ordering::Relaxed));
+        loop {
+            let next = tokio::time::timeout(idle, stream.message())
+                .await
+                .map_err(|_| {
+                    Status::deadline_exceeded(format!(
+                        "no message for {idle:?} in the middle of a push; the push is dropped"
+                    ))
+                })?;
+            let Some(message) = next? else {
+                break;
+            };
             if message.job_id != shared.job.job_id {
                 return Err(Status::not_found(format!(
                     "unknown job {:?}: this learner runs {:?}",
@@ -447,6 +516,7 @@ impl LearnerService for LearnerServer {
             finished: s.finished,
             stale_fragments: s.stale_fragments,
             refused_updates: s.refused_updates,
+            store_error: s.store_error.unwrap_or_default(),
         }))
     }
 }

@@ -58,7 +58,11 @@ where
             s
         },
     );
+    // HTTP/2 pings tell a live peer from a stopped one (a paused container
+    // still answers TCP keepalive from its kernel).
     let server = Server::builder()
+        .http2_keepalive_interval(Some(KEEPALIVE))
+        .http2_keepalive_timeout(Some(KEEPALIVE))
         .add_service(health_service)
         .add_service(reflection)
         .add_service(service)
@@ -79,6 +83,9 @@ where
         }
     }
 }
+
+/// Interval and timeout of the servers' HTTP/2 keepalive pings.
+pub const KEEPALIVE: std::time::Duration = std::time::Duration::from_secs(10);
 
 /// How long a stopping server waits for open calls before it cuts them.
 pub const SHUTDOWN_GRACE: std::time::Duration = std::time::Duration::from_secs(3);

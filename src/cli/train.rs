@@ -102,6 +102,10 @@ pub struct LearnerArgs {
     /// Address to listen on.
     #[arg(long, default_value = "127.0.0.1:50051")]
     pub listen: String,
+    /// Seconds a push may go without a message before the learner ends it
+    /// (DEADLINE_EXCEEDED) and drops it.
+    #[arg(long, default_value_t = 30, value_parser = clap::value_parser!(u64).range(1..=3600))]
+    pub idle_timeout: u64,
     /// Continue from the newest checkpoint in the job's store.
     #[arg(long)]
     pub resume: bool,

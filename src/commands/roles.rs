@@ -56,7 +56,8 @@ pub fn learner(args: LearnerArgs) -> CommandResult {
     run(async move {
         let (core, adversary) = open_job(&job, args.resume)?;
         let stop = stop_on_signal();
-        let server = LearnerServer::start(job.clone(), core, adversary, stop.clone())?;
+        let server = LearnerServer::start(job.clone(), core, adversary, stop.clone())?
+            .with_idle_timeout(Duration::from_secs(args.idle_timeout));
         let (listener, addr) = bind(&args.listen).await?;
         // The bound address on stdout (one line) so scripts and tests can
         // use port 0.
