@@ -145,13 +145,7 @@ fn learner_refuses_bad_fragments_and_stays_unaffected() {
         // Too big for the bounded message size (16 MiB).
         let huge = fragment(200_000, 0);
         let status = push(&mut c, huge).await.unwrap_err();
-        assert!(
-            matches!(
-                status.code(),
-                Code::ResourceExhausted | Code::OutOfRange | Code::Internal | Code::Unknown
-            ),
-            "{status:?}"
-        );
+        assert_eq!(status.code(), Code::ResourceExhausted, "{status:?}");
 
         let s = c.status(StatusRequest {}).await.unwrap().into_inner();
         assert_eq!((s.env_steps, s.version), (0, 0), "refusals changed nothing");

@@ -315,6 +315,17 @@ fn learner_thread(
     }
 }
 
+/// A message the wire layer could not read, as gRPC names it: too large
+/// is `RESOURCE_EXHAUSTED` (tonic says `OUT_OF_RANGE`), undecodable bytes
+/// `INVALID_ARGUMENT` (tonic says `INTERNAL`).
+fn wire_status(status: Status) -> Status {
+    match status.code() {
+        tonic::Code::OutOfRange => Status::resource_exhausted(status.message().to_string()),
+        tonic::Code::Internal => Status::invalid_argument(status.message().to_string()),
+        _ => status,
+    }
+}
+
 /// Retries writing `core`'s last update, with backoff, until the store
 /// takes it; meanwhile `Status` carries the error.
 fn publish_when_stored(core: &mut LearnerCore, shared: &Shared, first: String) -> Arc<Published> {
@@ -369,7 +380,7 @@ impl LearnerService for LearnerServer {
                         "no message for {idle:?} in the middle of a push; the push is dropped"
                     ))
                 })?;
-            let Some(message) = next? else {
+            let Some(message) = next.map_err(wire_status)? else {
                 break;
             };
             if message.job_id != shared.job.job_id {
