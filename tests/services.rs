@@ -156,10 +156,9 @@ fn learner_refuses_bad_fragments_and_stays_unaffected() {
         let s = c.status(StatusRequest {}).await.unwrap().into_inner();
         assert_eq!((s.env_steps, s.version), (256, 1));
 
-        // A client that gives up on its push and drops the call: the
-        // learner sees its stream end, a complete push of three good
-        // fragments, and takes them (a push a refusal fails is not used:
-        // see tests/faults.rs).
+        // A client that gives up on its push and drops the call: depending
+        // on how the drop reaches the learner (a reset, or the end of the
+        // stream) it takes the push whole or not at all, never in part.
         let hanging = tokio_stream::StreamExt::chain(
             tokio_stream::iter(vec![fragment(64, 1), fragment(64, 1), fragment(64, 1)]),
             tokio_stream::pending(),
@@ -171,7 +170,12 @@ fn learner_refuses_bad_fragments_and_stays_unaffected() {
         drop(c2);
         push(&mut c, fragment(64, 1)).await.unwrap();
         let s = c.status(StatusRequest {}).await.unwrap().into_inner();
-        assert_eq!((s.env_steps, s.version), (512, 2));
+        assert!(
+            matches!((s.env_steps, s.version), (256, 1) | (512, 2)),
+            "all of the abandoned push or none of it: {} env steps, version {}",
+            s.env_steps,
+            s.version
+        );
     });
 }
 

@@ -137,8 +137,9 @@ pub struct StoreLock {
     owner: String,
 }
 
-/// This machine's name, as the lock file records it.
-fn host_name() -> String {
+/// This machine's name (as the lock file records it, and actors name
+/// themselves by default).
+pub fn host_name() -> String {
     std::fs::read_to_string("/proc/sys/kernel/hostname")
         .or_else(|_| std::fs::read_to_string("/etc/hostname"))
         .map(|h| h.trim().to_string())

@@ -32,8 +32,9 @@ pub struct ActorOptions {
     pub policy_server: Option<String>,
     /// Env copies.
     pub envs: usize,
-    /// Seed of the envs and action noise (mixed with the job's seed).
-    pub seed: u64,
+    /// Seed of the envs and action noise (mixed with the job's seed);
+    /// `None`: the one the learner assigns this actor.
+    pub seed: Option<u64>,
     /// Name reported to the learner.
     pub actor_id: String,
 }
@@ -279,7 +280,7 @@ pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Re
     let mut answerer = Answerer {
         client: None,
         calls: 0,
-        seed: options.seed,
+        seed: options.seed.unwrap_or(0),
     };
     let mut backoff = Duration::from_millis(100);
     loop {
@@ -296,7 +297,11 @@ pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Re
             })
             .await
         {
-            Ok(j) => job_from_proto(j.get_ref())?,
+            Ok(j) => {
+                let seed = options.seed.unwrap_or(j.get_ref().actor_seed);
+                answerer.seed = seed;
+                (job_from_proto(j.get_ref())?, seed)
+            }
             Err(e) => {
                 tracing::warn!("GetJob: {}; retrying", e.message());
                 tokio::time::sleep(backoff).await;
@@ -304,9 +309,19 @@ pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Re
                 continue;
             }
         };
+        let (job, seed) = job;
         if worker.as_ref().is_none_or(|(id, _)| id != &job.job_id) {
-            let w = RolloutWorker::for_job(&job, options.envs, options.seed)
-                .map_err(|e| e.to_string())?;
+            eprintln!(
+                "actor {}: job {}, seed {seed} ({})",
+                options.actor_id,
+                job.job_id,
+                if options.seed.is_some() {
+                    "given"
+                } else {
+                    "assigned by the learner"
+                }
+            );
+            let w = RolloutWorker::for_job(&job, options.envs, seed).map_err(|e| e.to_string())?;
             worker = Some((job.job_id.clone(), w));
         }
         let Some((_, w)) = worker.as_mut() else {

@@ -156,6 +156,8 @@ pub fn job_to_proto(job: &ActorJob) -> v1::Job {
         curriculum_end: curriculum.map_or(0.0, |c| c.end),
         curriculum_steps: curriculum.map_or(0, |c| c.steps),
         batch_transitions: job.budget.batch_transitions as u32,
+        // Per actor: the learner sets it for whoever asks.
+        actor_seed: 0,
     }
 }
 

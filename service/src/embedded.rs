@@ -88,7 +88,7 @@ pub async fn train(
             learner: format!("http://{learner_addr}"),
             policy_server: policy_url.clone(),
             envs: job.envs,
-            seed: k as u64,
+            seed: Some(k as u64),
             actor_id: format!("embedded-{k}"),
         };
         actors.push(tokio::spawn(run_actor(options, stop_rx.clone())));

@@ -306,7 +306,6 @@ impl EvaluationService for EvaluatorServer {
         .map_err(|e| Status::internal(format!("evaluator task: {e}")))??;
         let (tx, rx) = mpsc::channel::<Result<v1::EvaluateUpdate, Status>>(16);
         tokio::task::spawn_blocking(move || {
-            let _permit = permit;
             let evaluation = prepared.evaluation();
             let mut last = usize::MAX;
             let mut progress = |done: usize, total: usize| {
@@ -328,7 +327,11 @@ impl EvaluationService for EvaluatorServer {
                 }
                 true
             };
-            match evaluation.run(&mut progress) {
+            let outcome = evaluation.run(&mut progress);
+            // The permit goes before the answer, so a client that sees the
+            // end of this call finds the evaluator free again.
+            drop(permit);
+            match outcome {
                 Ok(report) => {
                     let _ = tx.blocking_send(Ok(v1::EvaluateUpdate {
                         update: Some(v1::evaluate_update::Update::Report(report_to_proto(

@@ -69,7 +69,10 @@ struct Shared {
     adversary: Option<Track>,
     status: Mutex<LearnerStatus>,
     intake: std::sync::mpsc::Sender<Intake>,
-    actors: Mutex<HashMap<String, Instant>>,
+    /// Actors heard from: when last, and the seed index each was given.
+    actors: Mutex<HashMap<String, (Instant, u64)>>,
+    /// The next actor's seed index.
+    next_actor: AtomicU64,
     /// Turns true when the server is asked to stop: open streams end.
     stop: watch::Receiver<bool>,
     /// How long a push may go without a message, in milliseconds.
@@ -157,6 +160,7 @@ impl LearnerServer {
             job,
             intake: intake_tx,
             actors: Mutex::new(HashMap::new()),
+            next_actor: AtomicU64::new(0),
             stop,
             idle_timeout_ms: AtomicU64::new(PUSH_IDLE_TIMEOUT.as_millis() as u64),
         });
@@ -204,7 +208,7 @@ impl LearnerServer {
     /// Notes that `actor_id` was heard from. Ids are bounded in length,
     /// entries expire, and the table holds at most [`MAX_TRACKED_ACTORS`]:
     /// a client inventing ids costs the learner nothing lasting.
-    fn seen(&self, actor_id: &str) -> Result<(), Status> {
+    fn seen(&self, actor_id: &str) -> Result<u64, Status> {
         if actor_id.len() > MAX_ACTOR_ID_BYTES {
             return Err(Status::invalid_argument(format!(
                 "an actor id has at most {MAX_ACTOR_ID_BYTES} bytes, got {}",
@@ -213,15 +217,19 @@ impl LearnerServer {
         }
         let mut actors = self.shared.actors.lock().unwrap_or_else(|e| e.into_inner());
         if !actors.contains_key(actor_id) && actors.len() >= MAX_TRACKED_ACTORS {
-            actors.retain(|_, last| last.elapsed() < ACTOR_EXPIRY);
+            actors.retain(|_, (last, _)| last.elapsed() < ACTOR_EXPIRY);
             if actors.len() >= MAX_TRACKED_ACTORS {
                 return Err(Status::resource_exhausted(format!(
                     "the learner tracks at most {MAX_TRACKED_ACTORS} actors; try again later"
                 )));
             }
         }
-        actors.insert(actor_id.to_string(), Instant::now());
-        Ok(())
+        let next = &self.shared.next_actor;
+        let entry = actors
+            .entry(actor_id.to_string())
+            .or_insert_with(|| (Instant::now(), next.fetch_add(1, Ordering::Relaxed)));
+        entry.0 = Instant::now();
+        Ok(entry.1)
     }
 
     fn connected_actors(&self) -> u32 {
@@ -230,7 +238,7 @@ impl LearnerServer {
             .lock()
             .map(|a| {
                 a.values()
-                    .filter(|t| t.elapsed() < Duration::from_secs(30))
+                    .filter(|(t, _)| t.elapsed() < Duration::from_secs(30))
                     .count() as u32
             })
             .unwrap_or(0)
@@ -506,8 +514,10 @@ impl LearnerService for LearnerServer {
     }
 
     async fn get_job(&self, request: Request<GetJobRequest>) -> Result<Response<Job>, Status> {
-        self.seen(&request.get_ref().actor_id)?;
-        Ok(Response::new(job_to_proto(&self.shared.job.actor_job())))
+        let index = self.seen(&request.get_ref().actor_id)?;
+        let mut job = job_to_proto(&self.shared.job.actor_job());
+        job.actor_seed = index;
+        Ok(Response::new(job))
     }
 
     async fn status(

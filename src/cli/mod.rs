@@ -39,6 +39,11 @@ pub enum Command {
     Actor(ActorArgs),
     /// Serve the evaluation protocol over gRPC (EvaluationService).
     Evaluator(EvaluatorArgs),
+    /// Ask a server's gRPC health service: exit 0 when it is SERVING, 1
+    /// otherwise (for probes of images without a shell).
+    Health(HealthArgs),
+    /// A learner's progress: version, env steps, actors, refusals.
+    Status(StatusArgs),
     /// Evaluate policies with the paper's protocol.
     #[command(subcommand)]
     Eval(EvalCommand),

@@ -151,10 +151,11 @@ pub struct ActorArgs {
     /// Env copies.
     #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
     pub envs: usize,
-    /// Seed of the envs and action noise.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
-    /// Name reported to the learner [default: actor-PID].
+    /// Seed of the envs and action noise [default: the one the learner
+    /// assigns this actor, distinct for every actor].
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Name reported to the learner [default: $POD_NAME, else HOSTNAME-PID].
     #[arg(long)]
     pub id: Option<String>,
 }
@@ -208,4 +209,24 @@ pub struct ReproduceArgs {
     /// No progress lines.
     #[arg(long)]
     pub quiet: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct HealthArgs {
+    /// The server's URL.
+    #[arg(long, default_value = "http://127.0.0.1:50051")]
+    pub server: String,
+    /// The service to ask about [default: the server as a whole].
+    #[arg(long, default_value = "")]
+    pub service: String,
+}
+
+#[derive(Debug, Args)]
+pub struct StatusArgs {
+    /// The learner's URL.
+    #[arg(long, default_value = "http://127.0.0.1:50051")]
+    pub learner: String,
+    /// Print one JSON object instead of a line.
+    #[arg(long)]
+    pub json: bool,
 }

@@ -45,6 +45,8 @@ pub fn run(cli: Cli) -> CommandResult {
         Command::Eval(EvalCommand::Remote(args)) => eval::remote(args),
         Command::Eval(EvalCommand::Sweep(args)) => eval::sweep(args),
         Command::Evaluator(args) => roles::evaluator(args),
+        Command::Health(args) => roles::health(args),
+        Command::Status(args) => roles::status(args),
         Command::Reproduce(args) => reproduce::reproduce(args),
         Command::Plot(args) => plot::plot(args),
         Command::Bench(BenchCommand::Sim(args)) => bench::sim(args),

@@ -147,9 +147,13 @@ pub fn actor(args: ActorArgs) -> CommandResult {
         policy_server: args.policy_server,
         envs: args.envs,
         seed: args.seed,
-        actor_id: args
-            .id
-            .unwrap_or_else(|| format!("actor-{}", std::process::id())),
+        // Distinct for every replica: a container's PID is always 1, its
+        // host name is not; Kubernetes names the pod.
+        actor_id: args.id.unwrap_or_else(|| {
+            std::env::var("POD_NAME").unwrap_or_else(|_| {
+                format!("{}-{}", nudge_core::store::host_name(), std::process::id())
+            })
+        }),
     };
     run(async move { run_actor(options, stop_on_signal()).await })
 }
@@ -172,4 +176,88 @@ pub fn evaluator(args: EvaluatorArgs) -> CommandResult {
         )
         .await
     })
+}
+
+/// Connects to `url` once, with a one-line error.
+async fn channel(url: &str) -> Result<tonic::transport::Channel, String> {
+    tonic::transport::Endpoint::from_shared(url.to_string())
+        .map_err(|e| format!("bad URL {url:?}: {e}"))?
+        .connect_timeout(Duration::from_secs(5))
+        .timeout(Duration::from_secs(5))
+        .connect()
+        .await
+        .map_err(|e| format!("{url}: unreachable ({e})"))
+}
+
+pub fn health(args: crate::cli::HealthArgs) -> CommandResult {
+    use tonic_health::pb::HealthCheckRequest;
+    use tonic_health::pb::health_check_response::ServingStatus;
+    use tonic_health::pb::health_client::HealthClient;
+    let url = args.server.clone();
+    let status = runtime()?.block_on(async move {
+        let mut client = HealthClient::new(channel(&args.server).await?);
+        let request = HealthCheckRequest {
+            service: args.service.clone(),
+        };
+        client
+            .check(request)
+            .await
+            .map(|r| r.into_inner().status)
+            .map_err(|e| format!("{}: {}", args.server, e.message()))
+    })?;
+    let name = ServingStatus::try_from(status)
+        .map(|s| s.as_str_name())
+        .unwrap_or("UNKNOWN");
+    if status == ServingStatus::Serving as i32 {
+        println!("{url}: {name}");
+        Ok(())
+    } else {
+        Err(format!("{url}: {name}"))
+    }
+}
+
+pub fn status(args: crate::cli::StatusArgs) -> CommandResult {
+    use nudge_proto::v1::StatusRequest;
+    use nudge_proto::v1::learner_service_client::LearnerServiceClient;
+    let s = runtime()?.block_on(async {
+        let mut client = LearnerServiceClient::new(channel(&args.learner).await?);
+        client
+            .status(StatusRequest {})
+            .await
+            .map(|r| r.into_inner())
+            .map_err(|e| format!("{}: {}", args.learner, e.message()))
+    })?;
+    if args.json {
+        println!(
+            "{}",
+            serde_json::json!({
+                "job_id": s.job_id, "version": s.version, "env_steps": s.env_steps,
+                "updates": s.updates, "connected_actors": s.connected_actors,
+                "steps_per_second": s.steps_per_second, "policy_lag": s.policy_lag,
+                "mean_episode_return": s.mean_episode_return, "finished": s.finished,
+                "stale_fragments": s.stale_fragments, "refused_updates": s.refused_updates,
+                "store_error": s.store_error,
+            })
+        );
+    } else {
+        println!(
+            "{}: version {}, {} env steps ({:.0}/s), {} actors, lag {:.2}, return {:.2}, {} stale fragments, {} refused updates{}{}",
+            s.job_id,
+            s.version,
+            s.env_steps,
+            s.steps_per_second,
+            s.connected_actors,
+            s.policy_lag,
+            s.mean_episode_return,
+            s.stale_fragments,
+            s.refused_updates,
+            if s.finished { ", finished" } else { "" },
+            if s.store_error.is_empty() {
+                String::new()
+            } else {
+                format!(", store error: {}", s.store_error)
+            }
+        );
+    }
+    Ok(())
 }
