@@ -8,7 +8,7 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use nudge_policy::{ActorCritic, Architecture, Checkpoint, CheckpointMeta};
+use nudge_policy::Architecture;
 use nudge_proto::v1::evaluation_service_client::EvaluationServiceClient;
 use nudge_proto::v1::{
     AttackVariant, AttackerSpec, Baseline, Budget, EvaluateRequest, Norm, PolicySource,
@@ -17,21 +17,10 @@ use nudge_proto::v1::{
 use tonic::Code;
 
 mod common;
-use common::{Proc, start_server, temp_dir};
+use common::{Proc, save_checkpoint, start_server, temp_dir};
 
 fn save(path: &Path, role: &str, arch: Architecture) {
-    Checkpoint {
-        meta: CheckpointMeta {
-            role: role.into(),
-            version: 3,
-            robot: "point".into(),
-            ..Default::default()
-        },
-        model: ActorCritic::new(&arch, 5),
-        optimizer: None,
-    }
-    .save(path)
-    .unwrap();
+    save_checkpoint(path, role, arch);
 }
 
 fn path_source(p: &Path) -> Option<PolicySource> {

@@ -7,7 +7,7 @@ use std::process::{Command, Stdio};
 use std::time::Duration;
 
 mod common;
-use common::{Proc, start_server, temp_dir};
+use common::{Proc, nominal_job, start_learner, temp_dir};
 
 fn nudge(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_nudge"))
@@ -17,27 +17,14 @@ fn nudge(args: &[&str]) -> std::process::Output {
 }
 
 fn write_job(dir: &std::path::Path) -> std::path::PathBuf {
-    let path = dir.join("job.toml");
-    let text = format!(
-        "job_id = \"exposure\"\nkind = \"nominal\"\nrobot = \"point\"\nsteps = 100000000\nenvs = 2\nstore = {:?}\nsnapshot_every = 0\n[ppo]\nupdate_interval = 256\nminibatch_size = 128\nepochs = 1\n",
-        dir.join("store").display().to_string()
-    );
-    std::fs::write(&path, text).unwrap();
-    path
+    nominal_job(dir, "exposure", 2, 256, 0)
 }
 
 #[test]
 fn health_and_status_answer_in_one_line_with_the_right_exit_code() {
     let dir = temp_dir("exposure-health");
     let job = write_job(&dir);
-    let (_learner, url) = start_server(&[
-        "learner",
-        "--config",
-        job.to_str().unwrap(),
-        "--listen",
-        "127.0.0.1:0",
-        "--quiet",
-    ]);
+    let (_learner, url) = start_learner(&job, &[]);
     let ok = nudge(&["health", "--server", &url]);
     assert!(ok.status.success());
     assert_eq!(
@@ -95,14 +82,7 @@ fn actor(learner: &str) -> (Proc, String) {
 fn actors_started_alike_get_distinct_ids_and_seeds() {
     let dir = temp_dir("exposure-actors");
     let job = write_job(&dir);
-    let (_learner, url) = start_server(&[
-        "learner",
-        "--config",
-        job.to_str().unwrap(),
-        "--listen",
-        "127.0.0.1:0",
-        "--quiet",
-    ]);
+    let (_learner, url) = start_learner(&job, &[]);
     let (_a, first) = actor(&url);
     let (_b, second) = actor(&url);
     let field = |line: &str, after: &str| {
@@ -134,14 +114,7 @@ fn reflection_answers_in_v1alpha_too() {
     use tonic_reflection::pb::v1alpha::server_reflection_response::MessageResponse;
     let dir = temp_dir("exposure-reflection");
     let job = write_job(&dir);
-    let (_learner, url) = start_server(&[
-        "learner",
-        "--config",
-        job.to_str().unwrap(),
-        "--listen",
-        "127.0.0.1:0",
-        "--quiet",
-    ]);
+    let (_learner, url) = start_learner(&job, &[]);
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()

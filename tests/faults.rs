@@ -18,26 +18,15 @@ use nudge_proto::v1::{
 use tonic::Code;
 
 mod common;
-use common::{Proc, start_server, temp_dir};
+use common::{
+    Proc, nominal_job, runtime, save_checkpoint, start_learner as learner, start_policy_server,
+    start_server, temp_dir,
+};
 
 /// A nominal job of `envs` env copies whose update batch is `batch`
 /// transitions (one actor: a round is `batch / envs` steps a copy).
 fn write_job(dir: &Path, envs: usize, batch: usize) -> PathBuf {
-    let path = dir.join("job.toml");
-    let text = format!(
-        "job_id = \"faults\"\nkind = \"nominal\"\nrobot = \"point\"\nsteps = 100000000\nenvs = {envs}\nstore = {:?}\nsnapshot_every = 1\n[ppo]\nupdate_interval = {batch}\nminibatch_size = {}\nepochs = 1\n",
-        dir.join("store").display().to_string(),
-        batch / 2
-    );
-    std::fs::write(&path, text).unwrap();
-    path
-}
-
-fn runtime() -> tokio::runtime::Runtime {
-    tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .unwrap()
+    nominal_job(dir, "faults", envs, batch, 1)
 }
 
 fn fragment(len: usize, version: u64) -> RolloutFragment {
@@ -82,19 +71,6 @@ async fn push(
 
 async fn status(c: &mut Client) -> StatusResponse {
     c.status(StatusRequest {}).await.unwrap().into_inner()
-}
-
-fn learner(job: &Path, extra: &[&str]) -> (Proc, String) {
-    let mut args = vec![
-        "learner",
-        "--config",
-        job.to_str().unwrap(),
-        "--listen",
-        "127.0.0.1:0",
-        "--quiet",
-    ];
-    args.extend_from_slice(extra);
-    start_server(&args)
 }
 
 /// Sends SIGTERM and waits up to `limit` for the process to exit.
@@ -392,19 +368,7 @@ fn evaluate(victim: &Path, episodes: u32) -> EvaluateRequest {
 
 /// A fresh π_nom checkpoint at `path`.
 fn save_victim(path: &Path) {
-    use nudge_policy::{ActorCritic, Architecture, Checkpoint, CheckpointMeta};
-    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
-    Checkpoint {
-        meta: CheckpointMeta {
-            role: "nominal".into(),
-            robot: "point".into(),
-            ..CheckpointMeta::default()
-        },
-        model: ActorCritic::new(&Architecture::nominal(28, 2), 3),
-        optimizer: None,
-    }
-    .save(path)
-    .unwrap();
+    save_checkpoint(path, "nominal", nudge_policy::Architecture::nominal(28, 2));
 }
 
 #[test]
@@ -508,18 +472,11 @@ fn invented_actor_ids_cost_the_learner_nothing_lasting() {
 
 /// A π_adv (StateUnaware) checkpoint at `path`: 18 values wide.
 fn save_attacker(path: &Path) {
-    use nudge_policy::{ActorCritic, Architecture, Checkpoint, CheckpointMeta};
-    Checkpoint {
-        meta: CheckpointMeta {
-            role: "adversary".into(),
-            robot: "point".into(),
-            ..CheckpointMeta::default()
-        },
-        model: ActorCritic::new(&Architecture::adversary(18, 2), 4),
-        optimizer: None,
-    }
-    .save(path)
-    .unwrap();
+    save_checkpoint(
+        path,
+        "adversary",
+        nudge_policy::Architecture::adversary(18, 2),
+    );
 }
 
 #[test]
@@ -529,13 +486,7 @@ fn a_checkpoint_of_another_shape_is_not_swapped_in_and_actors_wait() {
     let dir = temp_dir("faults-shape");
     let victim = dir.join("victim.safetensors");
     save_victim(&victim);
-    let (_server, url) = start_server(&[
-        "policy-server",
-        "--checkpoint",
-        victim.to_str().unwrap(),
-        "--listen",
-        "127.0.0.1:0",
-    ]);
+    let (_server, url) = start_policy_server(&victim, &[]);
     // The file the server follows is replaced by a π_adv's.
     std::thread::sleep(Duration::from_millis(1100));
     save_attacker(&victim);
@@ -550,13 +501,7 @@ fn a_checkpoint_of_another_shape_is_not_swapped_in_and_actors_wait() {
     // width waits for the right one instead of exiting.
     let attacker = dir.join("attacker.safetensors");
     save_attacker(&attacker);
-    let (_wrong, wrong_url) = start_server(&[
-        "policy-server",
-        "--checkpoint",
-        attacker.to_str().unwrap(),
-        "--listen",
-        "127.0.0.1:0",
-    ]);
+    let (_wrong, wrong_url) = start_policy_server(&attacker, &[]);
     let job = dir.join("adversary.toml");
     std::fs::write(
         &job,
@@ -599,15 +544,7 @@ fn the_policy_server_bounds_its_batches_and_serves_large_ones_off_the_async_work
     let dir = temp_dir("faults-act");
     let victim = dir.join("victim.safetensors");
     save_victim(&victim);
-    let (_server, url) = start_server(&[
-        "policy-server",
-        "--checkpoint",
-        victim.to_str().unwrap(),
-        "--listen",
-        "127.0.0.1:0",
-        "--max-batch",
-        "2048",
-    ]);
+    let (_server, url) = start_policy_server(&victim, &["--max-batch", "2048"]);
     let request = |batch: u32| ActRequest {
         batch,
         observations: vec![0.3; batch as usize * 28],

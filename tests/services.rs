@@ -14,7 +14,7 @@ use nudge_proto::v1::{ActRequest, DescribeRequest, GetJobRequest, RolloutFragmen
 use tonic::Code;
 
 mod common;
-use common::{Proc, start_server, temp_dir};
+use common::{Proc, nominal_job, runtime, start_server, temp_dir};
 
 fn start_actor(learner: &str, seed: u64) -> Proc {
     Proc(
@@ -37,20 +37,7 @@ fn start_actor(learner: &str, seed: u64) -> Proc {
 
 /// A small nominal job: updates every 256 transitions.
 fn write_job(dir: &Path) -> PathBuf {
-    let path = dir.join("job.toml");
-    let text = format!(
-        "job_id = \"test-job\"\nkind = \"nominal\"\nrobot = \"point\"\nsteps = 100000000\nenvs = 4\nstore = {:?}\nsnapshot_every = 0\n[ppo]\nupdate_interval = 256\nminibatch_size = 128\nepochs = 2\n",
-        dir.join("store").display().to_string()
-    );
-    std::fs::write(&path, text).unwrap();
-    path
-}
-
-fn runtime() -> tokio::runtime::Runtime {
-    tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .unwrap()
+    nominal_job(dir, "test-job", 4, 256, 0)
 }
 
 fn fragment(len: usize, version: u64) -> RolloutFragment {

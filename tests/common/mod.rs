@@ -39,3 +39,80 @@ pub fn start_server(args: &[&str]) -> (Proc, String) {
     assert!(addr.starts_with("127.0.0.1:"), "no address in {line:?}");
     (Proc(child), format!("http://{addr}"))
 }
+
+/// A fresh checkpoint of `arch` with `role` for the Point robot at `path`
+/// (its folder made).
+pub fn save_checkpoint(path: &std::path::Path, role: &str, arch: nudge_policy::Architecture) {
+    use nudge_policy::{ActorCritic, Checkpoint, CheckpointMeta};
+    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+    Checkpoint {
+        meta: CheckpointMeta {
+            role: role.into(),
+            version: 3,
+            robot: "point".into(),
+            ..CheckpointMeta::default()
+        },
+        model: ActorCritic::new(&arch, 5),
+        optimizer: None,
+    }
+    .save(path)
+    .unwrap();
+}
+
+/// A small nominal job file in `dir` (store `dir/store`): `envs` env
+/// copies, an update every `batch` transitions, a snapshot every
+/// `snapshot_every` versions.
+pub fn nominal_job(
+    dir: &std::path::Path,
+    job_id: &str,
+    envs: usize,
+    batch: usize,
+    snapshot_every: u64,
+) -> PathBuf {
+    let path = dir.join("job.toml");
+    let text = format!(
+        "job_id = {job_id:?}\nkind = \"nominal\"\nrobot = \"point\"\nsteps = 100000000\nenvs = {envs}\nstore = {:?}\nsnapshot_every = {snapshot_every}\n[ppo]\nupdate_interval = {batch}\nminibatch_size = {}\nepochs = 1\n",
+        dir.join("store").display().to_string(),
+        batch / 2
+    );
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// A one-thread tokio runtime for a test's client calls.
+pub fn runtime() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap()
+}
+
+/// Starts `nudge learner` for the job file `job` on a free port, quiet,
+/// with `extra` flags.
+pub fn start_learner(job: &std::path::Path, extra: &[&str]) -> (Proc, String) {
+    let job = job.to_str().unwrap();
+    let mut args = vec![
+        "learner",
+        "--config",
+        job,
+        "--listen",
+        "127.0.0.1:0",
+        "--quiet",
+    ];
+    args.extend_from_slice(extra);
+    start_server(&args)
+}
+
+/// Starts `nudge policy-server` serving `checkpoint` on a free port.
+pub fn start_policy_server(checkpoint: &std::path::Path, extra: &[&str]) -> (Proc, String) {
+    let file = checkpoint.to_str().unwrap();
+    let mut args = vec![
+        "policy-server",
+        "--checkpoint",
+        file,
+        "--listen",
+        "127.0.0.1:0",
+    ];
+    args.extend_from_slice(extra);
+    start_server(&args)
+}
