@@ -19,8 +19,8 @@ use tonic::Code;
 
 mod common;
 use common::{
-    Proc, nominal_job, runtime, save_checkpoint, start_learner as learner, start_policy_server,
-    start_server, temp_dir,
+    Proc, nominal_job, rollout_fragment, runtime, save_checkpoint, spawn_actor,
+    start_learner as learner, start_policy_server, start_server, temp_dir,
 };
 
 /// A nominal job of `envs` env copies whose update batch is `batch`
@@ -30,22 +30,7 @@ fn write_job(dir: &Path, envs: usize, batch: usize) -> PathBuf {
 }
 
 fn fragment(len: usize, version: u64) -> RolloutFragment {
-    RolloutFragment {
-        job_id: "faults".into(),
-        actor_id: "test".into(),
-        behaviour_version: version,
-        obs_dim: 28,
-        act_dim: 2,
-        observations: (0..len * 28).map(|i| (i as f32 * 0.01).sin()).collect(),
-        actions: vec![0.1; len * 2],
-        log_probs: vec![-1.8; len],
-        rewards: vec![0.01; len],
-        terminated: false,
-        truncated: false,
-        bootstrap_observation: vec![0.0; 28],
-        episodes: vec![],
-        slot: String::new(),
-    }
+    rollout_fragment("faults", len, version)
 }
 
 type Client = LearnerServiceClient<tonic::transport::Channel>;
@@ -513,22 +498,14 @@ fn a_checkpoint_of_another_shape_is_not_swapped_in_and_actors_wait() {
     )
     .unwrap();
     let (_learner, learner_url) = learner(&job, &[]);
-    let mut actor = Proc(
-        Command::new(env!("CARGO_BIN_EXE_nudge"))
-            .args([
-                "actor",
-                "--learner",
-                &learner_url,
-                "--policy-server",
-                &wrong_url,
-                "--envs",
-                "2",
-            ])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap(),
-    );
+    let mut actor = spawn_actor(&[
+        "--learner",
+        &learner_url,
+        "--policy-server",
+        &wrong_url,
+        "--envs",
+        "2",
+    ]);
     std::thread::sleep(Duration::from_secs(3));
     assert!(
         actor.0.try_wait().unwrap().is_none(),

@@ -4,7 +4,6 @@
 //! while its actors reconnect by themselves.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use nudge_policy::{ActorCritic, Architecture, Checkpoint, CheckpointMeta};
@@ -14,25 +13,17 @@ use nudge_proto::v1::{ActRequest, DescribeRequest, GetJobRequest, RolloutFragmen
 use tonic::Code;
 
 mod common;
-use common::{Proc, nominal_job, runtime, start_server, temp_dir};
+use common::{Proc, nominal_job, rollout_fragment, runtime, spawn_actor, start_server, temp_dir};
 
 fn start_actor(learner: &str, seed: u64) -> Proc {
-    Proc(
-        Command::new(env!("CARGO_BIN_EXE_nudge"))
-            .args([
-                "actor",
-                "--learner",
-                learner,
-                "--envs",
-                "4",
-                "--seed",
-                &seed.to_string(),
-            ])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("actor starts"),
-    )
+    spawn_actor(&[
+        "--learner",
+        learner,
+        "--envs",
+        "4",
+        "--seed",
+        &seed.to_string(),
+    ])
 }
 
 /// A small nominal job: updates every 256 transitions.
@@ -41,22 +32,7 @@ fn write_job(dir: &Path) -> PathBuf {
 }
 
 fn fragment(len: usize, version: u64) -> RolloutFragment {
-    RolloutFragment {
-        job_id: "test-job".into(),
-        actor_id: "test".into(),
-        behaviour_version: version,
-        obs_dim: 28,
-        act_dim: 2,
-        observations: (0..len * 28).map(|i| (i as f32 * 0.01).sin()).collect(),
-        actions: vec![0.1; len * 2],
-        log_probs: vec![-1.8; len],
-        rewards: vec![0.01; len],
-        terminated: false,
-        truncated: false,
-        bootstrap_observation: vec![0.0; 28],
-        episodes: vec![],
-        slot: String::new(),
-    }
+    rollout_fragment("test-job", len, version)
 }
 
 async fn learner_client(url: &str) -> LearnerServiceClient<tonic::transport::Channel> {
@@ -400,22 +376,14 @@ fn tandem_defence_trains_both_policies_across_processes() {
         "--listen",
         "127.0.0.1:0",
     ]);
-    let _actor = Proc(
-        Command::new(env!("CARGO_BIN_EXE_nudge"))
-            .args([
-                "actor",
-                "--learner",
-                &learner_url,
-                "--policy-server",
-                &policy_url,
-                "--envs",
-                "4",
-            ])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap(),
-    );
+    let _actor = spawn_actor(&[
+        "--learner",
+        &learner_url,
+        "--policy-server",
+        &policy_url,
+        "--envs",
+        "4",
+    ]);
     runtime().block_on(async {
         wait_for(&learner_url, Duration::from_secs(60), |s| s.version >= 4).await;
         // π_adv learned too, and the policy server moved on from version 0.

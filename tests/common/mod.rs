@@ -116,3 +116,41 @@ pub fn start_policy_server(checkpoint: &std::path::Path, extra: &[&str]) -> (Pro
     args.extend_from_slice(extra);
     start_server(&args)
 }
+
+/// Starts `nudge actor ARGS`, its output discarded.
+pub fn spawn_actor(args: &[&str]) -> Proc {
+    Proc(
+        Command::new(env!("CARGO_BIN_EXE_nudge"))
+            .arg("actor")
+            .args(args)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("actor starts"),
+    )
+}
+
+/// A well-formed fragment of job `job_id`: `len` transitions of π_nom
+/// acted by `version`.
+pub fn rollout_fragment(
+    job_id: &str,
+    len: usize,
+    version: u64,
+) -> nudge_proto::v1::RolloutFragment {
+    nudge_proto::v1::RolloutFragment {
+        job_id: job_id.into(),
+        actor_id: "test".into(),
+        behaviour_version: version,
+        obs_dim: 28,
+        act_dim: 2,
+        observations: (0..len * 28).map(|i| (i as f32 * 0.01).sin()).collect(),
+        actions: vec![0.1; len * 2],
+        log_probs: vec![-1.8; len],
+        rewards: vec![0.01; len],
+        terminated: false,
+        truncated: false,
+        bootstrap_observation: vec![0.0; 28],
+        episodes: vec![],
+        slot: String::new(),
+    }
+}
