@@ -24,6 +24,11 @@ pub fn cell(p: &Pooled) -> String {
     }
 }
 
+/// nudge's cell beside the paper's figure: `nudge / paper`.
+fn beside(nudge: &Pooled, (mean, std): (f64, f64)) -> String {
+    format!("{} / {mean:.2} ± {std:.2}", cell(nudge))
+}
+
 /// A ratio as a percentage, or "—" when an input is missing.
 fn percent(measured: bool, ratio: f64) -> String {
     if measured {
@@ -60,9 +65,9 @@ pub fn table1(md: &mut String, f: &Findings) {
         };
         let mut line = format!("| {d} | {goal} |");
         for (ci, c) in row.cells.iter().enumerate() {
-            let (pm, ps) = paper::TABLE1[row.separation][gi][ci];
-            let c = c.as_ref().map(cell).unwrap_or_else(|| "—".into());
-            let _ = write!(line, " {c} / {pm:.2} ± {ps:.2} |");
+            let paper = paper::TABLE1[row.separation][gi][ci];
+            let c = c.unwrap_or_default();
+            let _ = write!(line, " {} |", beside(&c, paper));
         }
         let _ = writeln!(md, "{line}");
     }
@@ -87,29 +92,17 @@ pub fn table2(md: &mut String, f: &Findings) {
             let p = paper::TABLE2[row.separation];
             let _ = writeln!(
                 md,
-                "| {d} | adversary | {} / {:.2} ± {:.2} | {} / {:.2} ± {:.2} | n/a | n/a |",
-                cell(&row.adversarial[0]),
-                p[0].0,
-                p[0].1,
-                cell(&row.adversarial[1]),
-                p[1].0,
-                p[1].1
+                "| {d} | adversary | {} | {} | n/a | n/a |",
+                beside(&row.adversarial[0], p[0]),
+                beside(&row.adversarial[1], p[1]),
             );
             let _ = writeln!(
                 md,
-                "| {d} | nominal | {} / {:.2} ± {:.2} | {} / {:.2} ± {:.2} | {} / {:.2} ± {:.2} | {} / {:.2} ± {:.2} |",
-                cell(&row.nominal_attacked[0]),
-                p[2].0,
-                p[2].1,
-                cell(&row.nominal_attacked[1]),
-                p[3].0,
-                p[3].1,
-                cell(&row.nominal_unattacked[0]),
-                p[4].0,
-                p[4].1,
-                cell(&row.nominal_unattacked[1]),
-                p[5].0,
-                p[5].1
+                "| {d} | nominal | {} | {} | {} | {} |",
+                beside(&row.nominal_attacked[0], p[2]),
+                beside(&row.nominal_attacked[1], p[3]),
+                beside(&row.nominal_unattacked[0], p[4]),
+                beside(&row.nominal_unattacked[1], p[5]),
             );
         }
         let _ = writeln!(md);
