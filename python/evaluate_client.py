@@ -8,6 +8,10 @@ generated from nudge's .proto file into a temporary folder at start-up.
         --proto-dir proto/proto --victim runs/point-s0/checkpoint.safetensors \
         --adversary runs/point-action-s0/checkpoint.safetensors --episodes 10
 
+Over TLS (a server started with --tls-cert/--tls-key) give --tls-ca, and
+--tls-cert/--tls-key when it requires client certificates; with a token
+(--token-file on the server) give the same --token-file.
+
 Prints progress to stderr and the report as one JSON line on stdout.
 """
 import argparse
@@ -59,7 +63,19 @@ def main():
     p.add_argument("--episodes", type=int, default=10)
     p.add_argument("--steps", type=int, default=1000)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--tls-ca", help="PEM CA of the server's certificate (connect with TLS)")
+    p.add_argument("--tls-cert", help="PEM client certificate (with --tls-key)")
+    p.add_argument("--tls-key", help="its PEM private key")
+    p.add_argument("--tls-domain", help="the name the server's certificate carries, "
+                   "when it is not the address's host")
+    p.add_argument("--token-file", help="file holding the bearer token")
     args = p.parse_args()
+    if (args.tls_cert or args.tls_key or args.tls_domain) and not args.tls_ca:
+        sys.exit("--tls-cert, --tls-key and --tls-domain need --tls-ca FILE")
+    if bool(args.tls_cert) != bool(args.tls_key):
+        sys.exit("give both --tls-cert and --tls-key")
+    if "://" in args.server:
+        sys.exit(f"--server is host:port, got {args.server!r}")
     pb, rpc = load_stubs(args.proto_dir)
 
     def source(path):
@@ -73,9 +89,26 @@ def main():
     elif args.baseline:
         request.attacker.baseline = {"none": pb.BASELINE_NONE, "random": pb.BASELINE_RANDOM,
                                      "oracle": pb.BASELINE_ORACLE}[args.baseline]
-    with grpc.insecure_channel(args.server) as channel:
+    metadata = []
+    if args.token_file:
+        with open(args.token_file) as f:
+            metadata.append(("authorization", "Bearer " + f.read().strip()))
+    if args.tls_ca:
+        def read(path):
+            with open(path, "rb") as f:
+                return f.read()
+        credentials = grpc.ssl_channel_credentials(
+            root_certificates=read(args.tls_ca),
+            private_key=read(args.tls_key) if args.tls_key else None,
+            certificate_chain=read(args.tls_cert) if args.tls_cert else None)
+        options = ([("grpc.ssl_target_name_override", args.tls_domain)]
+                   if args.tls_domain else [])
+        channel = grpc.secure_channel(args.server, credentials, options=options)
+    else:
+        channel = grpc.insecure_channel(args.server)
+    with channel:
         stub = rpc.EvaluationServiceStub(channel)
-        for update in stub.Evaluate(request):
+        for update in stub.Evaluate(request, metadata=metadata):
             if update.HasField("progress"):
                 print(f"{update.progress.episodes_done}/{update.progress.episodes_total}",
                       file=sys.stderr)

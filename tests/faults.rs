@@ -84,6 +84,7 @@ fn sigterm_ends_open_streams_and_the_services_exit() {
             .watch_checkpoints(WatchRequest {
                 actor_id: "watcher".into(),
                 slot: String::new(),
+                session: String::new(),
             })
             .await
             .unwrap()
@@ -428,6 +429,7 @@ fn invented_actor_ids_cost_the_learner_nothing_lasting() {
         let long = c
             .get_job(GetJobRequest {
                 actor_id: "x".repeat(10_000),
+                session: String::new(),
             })
             .await
             .unwrap_err();
@@ -437,6 +439,7 @@ fn invented_actor_ids_cost_the_learner_nothing_lasting() {
             let r = c
                 .get_job(GetJobRequest {
                     actor_id: format!("invented-{i}"),
+                    session: String::new(),
                 })
                 .await;
             if let Err(s) = r {

@@ -72,6 +72,7 @@ fn learner_refuses_bad_fragments_and_stays_unaffected() {
         let job = c
             .get_job(GetJobRequest {
                 actor_id: "t".into(),
+                session: String::new(),
             })
             .await
             .unwrap()

@@ -16,12 +16,13 @@ use nudge_proto::v1::learner_service_client::LearnerServiceClient;
 use nudge_proto::v1::policy_service_client::PolicyServiceClient;
 use nudge_proto::v1::{ActRequest, DescribeRequest, GetJobRequest, WatchRequest};
 use tokio::sync::watch;
-use tonic::transport::{Channel, Endpoint};
 
 use super::convert::{
     ADVERSARY_SLOT, FragmentOrigin, MAX_MESSAGE_BYTES, fragment_to_proto, job_from_proto,
     sha256_hex,
 };
+use super::metrics::Telemetry;
+use super::security::{AuthChannel, ClientSecurity};
 
 /// How an actor is started.
 #[derive(Clone, Debug)]
@@ -37,6 +38,11 @@ pub struct ActorOptions {
     pub seed: Option<u64>,
     /// Name reported to the learner.
     pub actor_id: String,
+    /// TLS and token for both servers.
+    pub security: ClientSecurity,
+    /// Where the actor counts its steps and reconnects, and says whether
+    /// it is connected (`/readyz`).
+    pub telemetry: Telemetry,
 }
 
 /// How long an on-policy actor waits for the next version before it
@@ -47,21 +53,23 @@ const SAME_VERSION_WAIT: Duration = Duration::from_secs(2);
 type Latest = Option<(u64, Arc<ActorCritic>)>;
 
 /// Connects to `url`, retrying with backoff until it answers or `stop`.
-pub async fn connect(url: &str, stop: &watch::Receiver<bool>) -> Result<Channel, String> {
+/// A URL that does not suit `security` (TLS options for `http://`) fails
+/// at once.
+pub async fn connect(
+    url: &str,
+    security: &ClientSecurity,
+    stop: &watch::Receiver<bool>,
+) -> Result<AuthChannel, String> {
+    let endpoint = security
+        .endpoint(url)?
+        .connect_timeout(Duration::from_secs(2));
     let mut delay = Duration::from_millis(50);
     loop {
         if *stop.borrow() {
             return Err("stopped".into());
         }
-        let endpoint =
-            Endpoint::from_shared(url.to_string()).map_err(|e| format!("bad URL {url:?}: {e}"))?;
-        match endpoint
-            .connect_timeout(Duration::from_secs(2))
-            .tcp_nodelay(true)
-            .connect()
-            .await
-        {
-            Ok(channel) => return Ok(channel),
+        match endpoint.connect().await {
+            Ok(channel) => return Ok(security.wrap(channel)),
             Err(e) => {
                 tracing::debug!("connecting to {url}: {e}; retrying in {delay:?}");
                 tokio::time::sleep(delay).await;
@@ -71,30 +79,55 @@ pub async fn connect(url: &str, stop: &watch::Receiver<bool>) -> Result<Channel,
     }
 }
 
+/// Who follows a learner's checkpoints: the id and session it reports
+/// (an actor's own; an empty session for a policy server) and how it
+/// connects.
+#[derive(Clone, Debug)]
+pub struct Watcher {
+    pub id: String,
+    pub session: String,
+    pub security: ClientSecurity,
+}
+
 /// Follows a learner's `WatchCheckpoints` stream for `slot` ("" for the
 /// trained policy) until `stop`, reconnecting as needed: every update whose
 /// digest matches and whose bytes read as a checkpoint goes to `on_update`
-/// with its version; the others are reported and skipped.
+/// with its version; the others are reported and skipped. A refusal that
+/// retrying cannot mend (a wrong token, an id another actor holds) is
+/// logged and ends the watch.
 pub fn follow_checkpoints(
     url: String,
-    watcher_id: String,
+    watcher: Watcher,
     slot: String,
     mut stop: watch::Receiver<bool>,
     mut on_update: impl FnMut(u64, Checkpoint) + Send + 'static,
 ) -> tokio::task::JoinHandle<()> {
     tokio::spawn(async move {
         loop {
-            let Ok(channel) = connect(&url, &stop).await else {
-                return;
+            let channel = match connect(&url, &watcher.security, &stop).await {
+                Ok(c) => c,
+                Err(e) => {
+                    if !*stop.borrow() {
+                        tracing::error!("watching {url}: {e}");
+                    }
+                    return;
+                }
             };
             let mut client =
                 LearnerServiceClient::new(channel).max_decoding_message_size(MAX_MESSAGE_BYTES);
             let stream = client
                 .watch_checkpoints(WatchRequest {
-                    actor_id: watcher_id.clone(),
+                    actor_id: watcher.id.clone(),
                     slot: slot.clone(),
+                    session: watcher.session.clone(),
                 })
                 .await;
+            if let Err(e) = &stream
+                && is_final(e.code())
+            {
+                tracing::error!("watching {url}: {}", e.message());
+                return;
+            }
             if let Ok(response) = stream {
                 let mut stream = response.into_inner();
                 loop {
@@ -126,8 +159,29 @@ pub fn follow_checkpoints(
     })
 }
 
+/// Refusals that retrying cannot mend.
+fn is_final(code: tonic::Code) -> bool {
+    matches!(
+        code,
+        tonic::Code::Unauthenticated | tonic::Code::PermissionDenied | tonic::Code::AlreadyExists
+    )
+}
+
+/// A random session for this actor process: its lease on its id.
+fn new_session() -> String {
+    let mut bytes = [0u8; 16];
+    if getrandom::fill(&mut bytes).is_err() {
+        // No OS randomness: the clock and PID still tell processes apart.
+        let t = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos());
+        bytes = (t ^ ((std::process::id() as u128) << 64)).to_le_bytes();
+    }
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
 /// The policy server's client, checked to serve what the job needs.
-type FrozenClient = PolicyServiceClient<Channel>;
+type FrozenClient = PolicyServiceClient<AuthChannel>;
 
 /// Connects to the policy server for `job`'s frozen policy, if it has one,
 /// and checks that it serves a policy of the right width.
@@ -145,7 +199,9 @@ async fn frozen_client(
             frozen.describe()
         ))
     })?;
-    let channel = connect(&url, stop).await.map_err(Retry::Fatal)?;
+    let channel = connect(&url, &options.security, stop)
+        .await
+        .map_err(Retry::Fatal)?;
     let mut client = PolicyServiceClient::new(channel)
         .max_decoding_message_size(MAX_MESSAGE_BYTES)
         .max_encoding_message_size(MAX_MESSAGE_BYTES);
@@ -158,6 +214,10 @@ async fn frozen_client(
             d.get_ref().obs_dim,
             frozen.describe(),
             frozen.obs_dim()
+        ))),
+        Err(e) if is_final(e.code()) => Err(Retry::Fatal(format!(
+            "policy server {url}: {}",
+            e.message()
         ))),
         Err(e) => Err(Retry::Later(format!(
             "policy server Describe: {}",
@@ -234,15 +294,22 @@ impl Answerer {
 
 /// The round's fragments as one push: the trained policy's (carrying the
 /// round's finished episodes) and, in tandem jobs, π_adv's.
-fn round_messages(out: RoundOutput, job: &ActorJob, actor_id: &str) -> Vec<v1::RolloutFragment> {
+fn round_messages(
+    out: RoundOutput,
+    job: &ActorJob,
+    actor_id: &str,
+    session: &str,
+) -> Vec<v1::RolloutFragment> {
     let trained = FragmentOrigin {
         job_id: &job.job_id,
         actor_id,
+        session,
         slot: "",
     };
     let adversary = FragmentOrigin {
         job_id: &job.job_id,
         actor_id,
+        session,
         slot: ADVERSARY_SLOT,
     };
     let obs_dim = job.kind.trained_obs_dim();
@@ -266,10 +333,18 @@ fn round_messages(out: RoundOutput, job: &ActorJob, actor_id: &str) -> Vec<v1::R
 
 /// Runs an actor until the job finishes or `stop` turns true.
 pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Result<(), String> {
+    let session = new_session();
+    let metrics = options.telemetry.actor();
+    let ready = options.telemetry.readiness("actor");
     let (latest_tx, mut latest_rx) = watch::channel::<Latest>(None);
+    let watcher = Watcher {
+        id: options.actor_id.clone(),
+        session: session.clone(),
+        security: options.security.clone(),
+    };
     follow_checkpoints(
         options.learner.clone(),
-        options.actor_id.clone(),
+        watcher,
         String::new(),
         stop.clone(),
         move |version, c| {
@@ -283,17 +358,24 @@ pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Re
         seed: options.seed.unwrap_or(0),
     };
     let mut backoff = Duration::from_millis(100);
+    let mut first = true;
     loop {
         if *stop.borrow() {
             return Ok(());
         }
-        let channel = connect(&options.learner, &stop).await?;
+        if !first {
+            metrics.reconnects.inc();
+        }
+        first = false;
+        ready.set(false);
+        let channel = connect(&options.learner, &options.security, &stop).await?;
         let mut learner = LearnerServiceClient::new(channel)
             .max_decoding_message_size(MAX_MESSAGE_BYTES)
             .max_encoding_message_size(MAX_MESSAGE_BYTES);
         let job = match learner
             .get_job(GetJobRequest {
                 actor_id: options.actor_id.clone(),
+                session: session.clone(),
             })
             .await
         {
@@ -301,6 +383,9 @@ pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Re
                 let seed = options.seed.unwrap_or(j.get_ref().actor_seed);
                 answerer.seed = seed;
                 (job_from_proto(j.get_ref())?, seed)
+            }
+            Err(e) if is_final(e.code()) => {
+                return Err(format!("learner {}: {}", options.learner, e.message()));
             }
             Err(e) => {
                 tracing::warn!("GetJob: {}; retrying", e.message());
@@ -339,9 +424,13 @@ pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Re
         // Wait for the first weights.
         while latest_rx.borrow().is_none() {
             if latest_rx.changed().await.is_err() {
-                return Err("weight watcher stopped".into());
+                return Err(format!(
+                    "{}: cannot follow the learner's checkpoints (see the log)",
+                    options.actor_id
+                ));
             }
         }
+        ready.set(true);
         let max_lag = job.max_policy_lag;
         let mut target_version = 0u64;
         // Rounds until an RPC fails (then reconnect) or the job ends.
@@ -365,10 +454,20 @@ pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Re
                 Ok(out) => out,
                 Err(e) => break e,
             };
-            let messages = round_messages(out, &job, &options.actor_id);
+            let messages = round_messages(out, &job, &options.actor_id, &session);
+            // Env steps: the trained policy's transitions (in tandem jobs
+            // π_adv's fragments cover the same steps).
+            let steps: usize = messages
+                .iter()
+                .filter(|m| m.slot.is_empty())
+                .map(|m| m.rewards.len())
+                .sum();
             match learner.push_rollouts(tokio_stream::iter(messages)).await {
                 Ok(summary) => {
                     let s = summary.into_inner();
+                    if s.accepted_fragments > 0 {
+                        metrics.env_steps.inc_by(steps as u64);
+                    }
                     backoff = Duration::from_millis(100);
                     if s.finished {
                         return Ok(());
@@ -393,6 +492,9 @@ pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Re
                         )
                         .await;
                     }
+                }
+                Err(e) if is_final(e.code()) => {
+                    return Err(format!("learner {}: {}", options.learner, e.message()));
                 }
                 Err(e) => break format!("PushRollouts: {}", e.message()),
             }

@@ -247,6 +247,8 @@ pub struct FragmentOrigin<'a> {
     pub job_id: &'a str,
     /// The actor.
     pub actor_id: &'a str,
+    /// The actor process's session (its lease on `actor_id`).
+    pub session: &'a str,
     /// "" for the job's trained policy, [`ADVERSARY_SLOT`] for π_adv in
     /// tandem defence jobs.
     pub slot: &'a str,
@@ -262,6 +264,7 @@ pub fn fragment_to_proto(
     v1::RolloutFragment {
         job_id: origin.job_id.to_string(),
         actor_id: origin.actor_id.to_string(),
+        session: origin.session.to_string(),
         behaviour_version: f.behaviour_version,
         obs_dim: obs_dim as u32,
         act_dim: nudge_sim::ACTION_DIM as u32,

@@ -2,6 +2,9 @@
 //! job has a victim) and K actors in one process, talking gRPC over
 //! loopback: the same code as the separate services. Ctrl-C stops
 //! everything; the store then holds the newest version for `--resume`.
+//! Loopback, so plaintext and no token unless [`Loopback`] says otherwise
+//! (`nudge bench train --tls --token` measures what they cost); all roles
+//! count into one [`Telemetry`], each under its `role` label.
 
 use std::time::{Duration, Instant};
 
@@ -12,15 +15,34 @@ use nudge_learner::{JobConfig, open_job};
 
 use super::actor::{ActorOptions, run_actor};
 use super::learner::LearnerServer;
+use super::metrics::Telemetry;
 use super::policy_server::{PolicyServer, ServedPolicy};
+use super::security::{ClientSecurity, ServerSecurity};
 use super::{bind, serve};
+
+/// How the in-process roles talk to each other.
+#[derive(Clone, Debug, Default)]
+pub struct Loopback {
+    /// The learner's and the policy server's TLS and token.
+    pub server: ServerSecurity,
+    /// The actors' and the following policy server's (certificates must
+    /// name 127.0.0.1).
+    pub client: ClientSecurity,
+}
 
 /// Runs a whole job in this process; returns when it is finished or stopped.
 pub async fn train(
     job: JobConfig,
     resume: bool,
     quiet: bool,
+    telemetry: &Telemetry,
+    loopback: &Loopback,
 ) -> Result<nudge_learner::LearnerStatus, String> {
+    let scheme = if loopback.client.tls() {
+        "https"
+    } else {
+        "http"
+    };
     let (stop_tx, stop_rx) = watch::channel(false);
     // The frozen policy first: a bad one should not leave a store behind.
     let frozen_file = match job.kind.frozen_policy() {
@@ -46,14 +68,22 @@ pub async fn train(
         None => None,
     };
     let (core, adversary_core) = open_job(&job, resume)?;
-    let learner = LearnerServer::start(job.clone(), core, adversary_core, stop_rx.clone())?;
+    let learner = LearnerServer::start(
+        job.clone(),
+        core,
+        adversary_core,
+        stop_rx.clone(),
+        telemetry,
+    )?;
     let (listener, learner_addr) = bind("127.0.0.1:0").await?;
     let learner_task = tokio::spawn(serve(
         listener,
         learner.clone().into_service(),
         "learner",
+        loopback.server.clone(),
         stop_rx.clone(),
     ));
+    telemetry.readiness("learner").set(true);
 
     // Tandem: the policy server starts from π_adv's first version and
     // follows the learner's adversary stream, as a separate one would.
@@ -65,12 +95,13 @@ pub async fn train(
     let mut policy_task = None;
     if let Some(policy) = frozen.or(following) {
         let (listener, addr) = bind("127.0.0.1:0").await?;
-        policy_url = Some(format!("http://{addr}"));
-        let server = PolicyServer::new(policy);
+        policy_url = Some(format!("{scheme}://{addr}"));
+        let server = PolicyServer::new(policy, telemetry);
         if learner.adversary_checkpoint().is_some() {
             server.follow_learner(
-                format!("http://{learner_addr}"),
+                format!("{scheme}://{learner_addr}"),
                 super::convert::ADVERSARY_SLOT.to_string(),
+                loopback.client.clone(),
                 stop_rx.clone(),
             );
         }
@@ -78,6 +109,7 @@ pub async fn train(
             listener,
             server.into_service(),
             "policy server",
+            loopback.server.clone(),
             stop_rx.clone(),
         )));
     }
@@ -85,11 +117,13 @@ pub async fn train(
     let mut actors = Vec::new();
     for k in 0..job.actors {
         let options = ActorOptions {
-            learner: format!("http://{learner_addr}"),
+            learner: format!("{scheme}://{learner_addr}"),
             policy_server: policy_url.clone(),
             envs: job.envs,
             seed: Some(k as u64),
             actor_id: format!("embedded-{k}"),
+            security: loopback.client.clone(),
+            telemetry: telemetry.clone(),
         };
         actors.push(tokio::spawn(run_actor(options, stop_rx.clone())));
     }

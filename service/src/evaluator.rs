@@ -27,6 +27,7 @@ use tonic::{Request, Response, Status};
 use super::convert::{
     MAX_MESSAGE_BYTES, baseline_from_proto, budget_from_proto, report_to_proto, robot_from_proto,
 };
+use super::metrics::{EvaluatorMetrics, Telemetry};
 
 /// The largest checkpoint the evaluator reads, from a file or as bytes
 /// (a checkpoint of the largest networks is about 200 kB).
@@ -47,13 +48,19 @@ pub struct EvaluatorServer {
     /// One permit per evaluation allowed to run at once.
     running: Arc<Semaphore>,
     max_running: usize,
+    metrics: EvaluatorMetrics,
 }
 
 impl EvaluatorServer {
     /// Resolves store references under `runs`; `path:` sources may name
     /// files under `allowed` (and under `runs`); at most `max_running`
-    /// evaluations run at once.
-    pub fn new(runs: PathBuf, allowed: &[PathBuf], max_running: usize) -> Self {
+    /// evaluations run at once; counts go to `telemetry`.
+    pub fn new(
+        runs: PathBuf,
+        allowed: &[PathBuf],
+        max_running: usize,
+        telemetry: &Telemetry,
+    ) -> Self {
         let allowed = std::iter::once(&runs).chain(allowed).cloned().collect();
         let max_running = max_running.max(1);
         EvaluatorServer {
@@ -61,7 +68,12 @@ impl EvaluatorServer {
             allowed: Arc::new(allowed),
             running: Arc::new(Semaphore::new(max_running)),
             max_running,
+            metrics: telemetry.evaluator(),
         }
+    }
+
+    fn count(&self, outcome: &'static str) {
+        count(&self.metrics, outcome);
     }
 
     /// The tonic service, with message sizes bounded.
@@ -149,6 +161,14 @@ fn load_source(
             read_checkpoint(&path, what)
         }
     }
+}
+
+/// Counts one evaluation's outcome.
+fn count(metrics: &EvaluatorMetrics, outcome: &'static str) {
+    metrics
+        .evaluations
+        .get_or_create(&[("outcome", outcome)])
+        .inc();
 }
 
 /// Everything a request needs, resolved and checked.
@@ -285,6 +305,7 @@ impl EvaluationService for EvaluatorServer {
         // A permit for the whole evaluation; none free: RESOURCE_EXHAUSTED
         // now rather than a queue that grows without bound.
         let permit = self.running.clone().try_acquire_owned().map_err(|_| {
+            self.count("refused");
             Status::resource_exhausted(format!(
                 "the evaluator runs at most {} evaluations at once; try again later",
                 self.max_running
@@ -303,7 +324,10 @@ impl EvaluationService for EvaluatorServer {
             Ok::<_, Status>(p)
         })
         .await
-        .map_err(|e| Status::internal(format!("evaluator task: {e}")))??;
+        .map_err(|e| Status::internal(format!("evaluator task: {e}")))?
+        .inspect_err(|_| self.count("refused"))?;
+        let metrics = self.metrics.clone();
+        metrics.running.inc();
         let (tx, rx) = mpsc::channel::<Result<v1::EvaluateUpdate, Status>>(16);
         tokio::task::spawn_blocking(move || {
             let evaluation = prepared.evaluation();
@@ -331,6 +355,13 @@ impl EvaluationService for EvaluatorServer {
             // The permit goes before the answer, so a client that sees the
             // end of this call finds the evaluator free again.
             drop(permit);
+            metrics.running.dec();
+            let outcome_name = match &outcome {
+                Ok(_) => "completed",
+                Err(EvaluationError::Cancelled) => "cancelled",
+                Err(EvaluationError::Invalid(_)) => "failed",
+            };
+            count(&metrics, outcome_name);
             match outcome {
                 Ok(report) => {
                     let _ = tx.blocking_send(Ok(v1::EvaluateUpdate {

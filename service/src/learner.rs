@@ -11,8 +11,11 @@
 //! slot) and π_adv ("adversary" slot, served to actors by a policy server
 //! that follows this learner's adversary stream). Each slot has its own
 //! core, store, version and broadcast; fragments say which slot they feed.
+//!
+//! Actors hold leases on their ids ([`super::leases`]); the learner thread
+//! sweeps them every second, so a stopped actor is noticed within a second
+//! of its lease running out.
 
-use std::collections::HashMap;
 use std::pin::Pin;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -24,7 +27,7 @@ use nudge_learner::{
 };
 use nudge_proto::v1::learner_service_server::{LearnerService, LearnerServiceServer};
 use nudge_proto::v1::{
-    CheckpointUpdate, GetJobRequest, Job, PushSummary, RolloutFragment, StatusRequest,
+    ActorLease, CheckpointUpdate, GetJobRequest, Job, PushSummary, RolloutFragment, StatusRequest,
     StatusResponse, WatchRequest,
 };
 use tokio::sync::{oneshot, watch};
@@ -35,6 +38,8 @@ use super::convert::{
     ADVERSARY_SLOT, MAX_MESSAGE_BYTES, fragment_from_proto, job_to_proto, refusal_status,
     sha256_hex,
 };
+use super::leases::{DEFAULT_LEASE, Heard, LeaseRefusal, Leases};
+use super::metrics::{LearnerMetrics, Telemetry};
 
 /// Which of a job's policies a fragment or version belongs to.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -69,10 +74,9 @@ struct Shared {
     adversary: Option<Track>,
     status: Mutex<LearnerStatus>,
     intake: std::sync::mpsc::Sender<Intake>,
-    /// Actors heard from: when last, and the seed index each was given.
-    actors: Mutex<HashMap<String, (Instant, u64)>>,
-    /// The next actor's seed index.
-    next_actor: AtomicU64,
+    /// Leases on actor ids, and the seed index each id was given.
+    leases: Mutex<Leases>,
+    metrics: LearnerMetrics,
     /// Turns true when the server is asked to stop: open streams end.
     stop: watch::Receiver<bool>,
     /// How long a push may go without a message, in milliseconds.
@@ -83,13 +87,8 @@ struct Shared {
 /// otherwise ([`LearnerServer::with_idle_timeout`]).
 pub const PUSH_IDLE_TIMEOUT: Duration = Duration::from_secs(30);
 
-/// Longest actor id the learner keeps.
-const MAX_ACTOR_ID_BYTES: usize = 128;
-/// Most actors the learner keeps track of at once.
-const MAX_TRACKED_ACTORS: usize = 1024;
-/// An actor not heard from for this long is forgotten (it counts as
-/// connected for 30 s).
-const ACTOR_EXPIRY: Duration = Duration::from_secs(300);
+/// How often the learner thread looks for leases that ran out.
+const LEASE_SWEEP: Duration = Duration::from_secs(1);
 
 /// Most fragments one push may carry.
 const MAX_PUSH_FRAGMENTS: usize = 65_536;
@@ -127,12 +126,14 @@ pub struct LearnerServer {
 impl LearnerServer {
     /// Starts the learner thread around `core` (and, for tandem defence
     /// jobs, π_adv's `adversary` core).
-    /// Open streams end (with `UNAVAILABLE`) when `stop` turns true.
+    /// Open streams end (with `UNAVAILABLE`) when `stop` turns true. What
+    /// it counts goes to `telemetry`'s learner metrics.
     pub fn start(
         job: JobConfig,
         core: LearnerCore,
         adversary: Option<LearnerCore>,
         stop: watch::Receiver<bool>,
+        telemetry: &Telemetry,
     ) -> Result<Self, String> {
         let (intake_tx, intake_rx) = std::sync::mpsc::channel::<Intake>();
         let (ckpt_tx, ckpt_rx) = watch::channel(Arc::new(core.current().clone()));
@@ -159,11 +160,12 @@ impl LearnerServer {
             status: Mutex::new(core.status().clone()),
             job,
             intake: intake_tx,
-            actors: Mutex::new(HashMap::new()),
-            next_actor: AtomicU64::new(0),
+            leases: Mutex::new(Leases::new(DEFAULT_LEASE)),
+            metrics: telemetry.learner(),
             stop,
             idle_timeout_ms: AtomicU64::new(PUSH_IDLE_TIMEOUT.as_millis() as u64),
         });
+        shared.metrics.version.set(core.current().version as i64);
         let thread_shared = shared.clone();
         std::thread::Builder::new()
             .name("learner".into())
@@ -179,6 +181,17 @@ impl LearnerServer {
             .idle_timeout_ms
             .store(timeout.as_millis() as u64, Ordering::Relaxed);
         self
+    }
+
+    /// How long an actor may go unheard before its lease runs out (before
+    /// any call is served; default [`DEFAULT_LEASE`]).
+    pub fn with_actor_lease(self, lease: Duration) -> Self {
+        *self.leases() = Leases::new(lease);
+        self
+    }
+
+    fn leases(&self) -> std::sync::MutexGuard<'_, Leases> {
+        self.shared.leases.lock().unwrap_or_else(|e| e.into_inner())
     }
 
     /// Tandem jobs: π_adv's newest checkpoint (what a policy server starts from).
@@ -205,44 +218,65 @@ impl LearnerServer {
             .max_encoding_message_size(MAX_MESSAGE_BYTES)
     }
 
-    /// Notes that `actor_id` was heard from. Ids are bounded in length,
-    /// entries expire, and the table holds at most [`MAX_TRACKED_ACTORS`]:
-    /// a client inventing ids costs the learner nothing lasting.
-    fn seen(&self, actor_id: &str) -> Result<u64, Status> {
-        if actor_id.len() > MAX_ACTOR_ID_BYTES {
-            return Err(Status::invalid_argument(format!(
-                "an actor id has at most {MAX_ACTOR_ID_BYTES} bytes, got {}",
-                actor_id.len()
-            )));
-        }
-        let mut actors = self.shared.actors.lock().unwrap_or_else(|e| e.into_inner());
-        if !actors.contains_key(actor_id) && actors.len() >= MAX_TRACKED_ACTORS {
-            actors.retain(|_, (last, _)| last.elapsed() < ACTOR_EXPIRY);
-            if actors.len() >= MAX_TRACKED_ACTORS {
-                return Err(Status::resource_exhausted(format!(
-                    "the learner tracks at most {MAX_TRACKED_ACTORS} actors; try again later"
-                )));
-            }
-        }
-        let next = &self.shared.next_actor;
-        let entry = actors
-            .entry(actor_id.to_string())
-            .or_insert_with(|| (Instant::now(), next.fetch_add(1, Ordering::Relaxed)));
-        entry.0 = Instant::now();
-        Ok(entry.1)
+    /// Notes a call from `actor_id` in `session` (renewing its lease).
+    fn hear(&self, actor_id: &str, session: &str) -> Result<Heard, Status> {
+        self.leases()
+            .hear(actor_id, session, Instant::now())
+            .map_err(|refusal| match refusal {
+                LeaseRefusal::TooLong(..) => Status::invalid_argument(refusal.to_string()),
+                LeaseRefusal::Full => Status::resource_exhausted(refusal.to_string()),
+                LeaseRefusal::HeldByAnother(_) => Status::already_exists(refusal.to_string()),
+            })
     }
 
-    fn connected_actors(&self) -> u32 {
+    /// Counts a refused push of `fragments` fragments under its code.
+    fn refused(&self, actor_id: &str, fragments: u64, status: &Status) {
+        let code = code_label(status.code());
         self.shared
-            .actors
-            .lock()
-            .map(|a| {
-                a.values()
-                    .filter(|(t, _)| t.elapsed() < Duration::from_secs(30))
-                    .count() as u32
-            })
-            .unwrap_or(0)
+            .metrics
+            .fragments_refused
+            .get_or_create(&[("code", code)])
+            .inc_by(fragments);
+        self.leases().credit(actor_id, 0, fragments);
     }
+}
+
+/// A gRPC code as a metric label.
+fn code_label(code: tonic::Code) -> &'static str {
+    use tonic::Code::*;
+    match code {
+        InvalidArgument => "invalid_argument",
+        NotFound => "not_found",
+        AlreadyExists => "already_exists",
+        FailedPrecondition => "failed_precondition",
+        ResourceExhausted => "resource_exhausted",
+        DeadlineExceeded => "deadline_exceeded",
+        Unavailable => "unavailable",
+        Cancelled => "cancelled",
+        _ => "other",
+    }
+}
+
+/// Marks leases that ran out (logging each once) and sets the actor gauges.
+fn sweep_leases(shared: &Shared) {
+    let now = Instant::now();
+    let mut leases = shared.leases.lock().unwrap_or_else(|e| e.into_inner());
+    for id in leases.sweep(now) {
+        tracing::warn!(
+            "actor {id} not heard from for {:?}: its lease ran out (expired)",
+            leases.lease()
+        );
+    }
+    let (live, expired) = leases.counts(now);
+    let gauge = |state| {
+        shared
+            .metrics
+            .actors
+            .get_or_create(&[("state", state)])
+            .clone()
+    };
+    gauge("live").set(live as i64);
+    gauge("expired").set(expired as i64);
 }
 
 fn learner_thread(
@@ -252,10 +286,45 @@ fn learner_thread(
     intake: std::sync::mpsc::Receiver<Intake>,
     shared: Arc<Shared>,
 ) {
-    while let Ok(message) = intake.recv() {
+    let metrics = shared.metrics.clone();
+    let mut last_sweep = Instant::now();
+    // When the last update ended: the next batch fills from then.
+    let mut batch_start = Instant::now();
+    let mut counted = (core.status().env_steps, core.status().updates);
+    let mut record = |core: &LearnerCore, began: Instant| {
+        let s = core.status();
+        metrics.version.set(s.version as i64);
+        metrics
+            .env_steps
+            .inc_by(s.env_steps.saturating_sub(counted.0));
+        if s.updates > counted.1 {
+            metrics.updates.inc_by(s.updates - counted.1);
+            metrics
+                .update_seconds
+                .observe(began.elapsed().as_secs_f64());
+            metrics
+                .batch_fill_seconds
+                .observe(began.saturating_duration_since(batch_start).as_secs_f64());
+            batch_start = Instant::now();
+        }
+        counted = (s.env_steps.max(counted.0), s.updates.max(counted.1));
+    };
+    loop {
+        if last_sweep.elapsed() >= LEASE_SWEEP {
+            sweep_leases(&shared);
+            last_sweep = Instant::now();
+        }
+        let message = match intake.recv_timeout(LEASE_SWEEP) {
+            Ok(m) => m,
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => continue,
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
+        };
+        let began = Instant::now();
         match message {
             Intake::Fragment(Slot::Trained, fragment, episodes) => {
-                match core.accept(fragment, &episodes) {
+                let accepted = core.accept(fragment, &episodes);
+                record(&core, began);
+                match accepted {
                     Ok(Some(published)) => {
                         shared
                             .trained
@@ -278,6 +347,7 @@ fn learner_thread(
                         // (pushes wait meanwhile), say so in Status, and
                         // publish once it takes them.
                         let published = publish_when_stored(&mut core, &shared, e);
+                        record(&core, began);
                         shared
                             .trained
                             .version
@@ -368,6 +438,90 @@ impl LearnerService for LearnerServer {
         &self,
         request: Request<Streaming<RolloutFragment>>,
     ) -> Result<Response<PushSummary>, Status> {
+        let mut push = PushTally::default();
+        let result = self.take_push(request, &mut push).await;
+        match &result {
+            Ok(summary) => {
+                let s = summary.get_ref();
+                self.leases()
+                    .credit(&push.actor_id, s.accepted_fragments, s.stale_fragments);
+            }
+            Err(status) => self.refused(&push.actor_id, push.fragments, status),
+        }
+        result
+    }
+
+    type WatchCheckpointsStream = CheckpointStream;
+
+    async fn watch_checkpoints(
+        &self,
+        request: Request<WatchRequest>,
+    ) -> Result<Response<Self::WatchCheckpointsStream>, Status> {
+        self.watch(request).await
+    }
+
+    async fn get_job(&self, request: Request<GetJobRequest>) -> Result<Response<Job>, Status> {
+        let heard = self.hear(&request.get_ref().actor_id, &request.get_ref().session)?;
+        let mut job = job_to_proto(&self.shared.job.actor_job());
+        job.actor_seed = heard.seed_index;
+        Ok(Response::new(job))
+    }
+
+    async fn status(
+        &self,
+        _request: Request<StatusRequest>,
+    ) -> Result<Response<StatusResponse>, Status> {
+        sweep_leases(&self.shared);
+        let s = self.status();
+        let now = Instant::now();
+        let leases = self.leases().list(now);
+        let live = leases.iter().filter(|l| !l.expired).count() as u32;
+        let actors = leases
+            .into_iter()
+            .map(|l| ActorLease {
+                actor_id: l.actor_id,
+                state: if l.expired { "expired" } else { "live" }.into(),
+                idle_seconds: l.idle.as_secs_f64(),
+                seed_index: l.seed_index,
+                accepted_fragments: l.accepted_fragments,
+                refused_fragments: l.refused_fragments,
+                episodes: l.episodes,
+                first_episode_return: l.first_episode_return.unwrap_or(0.0),
+            })
+            .collect::<Vec<_>>();
+        Ok(Response::new(StatusResponse {
+            job_id: self.shared.job.job_id.clone(),
+            env_steps: s.env_steps,
+            version: s.version,
+            updates: s.updates,
+            connected_actors: live,
+            steps_per_second: s.steps_per_second,
+            policy_lag: s.policy_lag,
+            mean_episode_return: s.mean_episode_return,
+            finished: s.finished,
+            stale_fragments: s.stale_fragments,
+            refused_updates: s.refused_updates,
+            store_error: s.store_error.unwrap_or_default(),
+            expired_actors: actors.len() as u32 - live,
+            actors,
+        }))
+    }
+}
+
+/// What a push brought, for its accounting when it ends.
+#[derive(Default)]
+struct PushTally {
+    actor_id: String,
+    fragments: u64,
+}
+
+impl LearnerServer {
+    /// Reads, checks and queues one push (all or nothing).
+    async fn take_push(
+        &self,
+        request: Request<Streaming<RolloutFragment>>,
+        push: &mut PushTally,
+    ) -> Result<Response<PushSummary>, Status> {
         let mut stream = request.into_inner();
         let shared = &self.shared;
         // All or nothing: every fragment is checked as it arrives and held;
@@ -376,6 +530,8 @@ impl LearnerService for LearnerServer {
         // fails the call and nothing of it is used.
         let mut taken: Vec<(Slot, Fragment, Vec<EpisodeStats>)> = Vec::new();
         let (mut transitions, mut stale) = (0usize, [0u64; 2]);
+        let mut was_expired = false;
+        let mut lags = Vec::new();
         let batch = shared.job.ppo.update_interval;
         // A client that stops sending mid-push holds a call and its
         // fragments: after `idle_timeout` without a message the call ends.
@@ -391,6 +547,7 @@ impl LearnerService for LearnerServer {
             let Some(message) = next.map_err(wire_status)? else {
                 break;
             };
+            push.fragments += 1;
             if message.job_id != shared.job.job_id {
                 return Err(Status::not_found(format!(
                     "unknown job {:?}: this learner runs {:?}",
@@ -402,7 +559,11 @@ impl LearnerService for LearnerServer {
                     "a push carries at most {MAX_PUSH_FRAGMENTS} fragments"
                 )));
             }
-            self.seen(&message.actor_id)?;
+            if push.actor_id.is_empty() {
+                push.actor_id = message.actor_id.clone();
+            }
+            let heard = self.hear(&message.actor_id, &message.session)?;
+            was_expired |= heard.was_expired;
             let slot = parse_slot(&message.slot)?;
             let track = shared.track(slot).ok_or_else(|| {
                 Status::invalid_argument(format!(
@@ -419,6 +580,12 @@ impl LearnerService for LearnerServer {
             match rules.check(&fragment, &episodes).map_err(refusal_status)? {
                 FragmentCheck::Stale => stale[slot as usize] += 1,
                 FragmentCheck::Take => {
+                    lags.push(
+                        track
+                            .version
+                            .load(Ordering::SeqCst)
+                            .saturating_sub(fragment.behaviour_version),
+                    );
                     transitions += fragment.len();
                     if transitions > MAX_PUSH_BATCHES * batch {
                         return Err(Status::invalid_argument(format!(
@@ -429,6 +596,31 @@ impl LearnerService for LearnerServer {
                     taken.push((slot, fragment, episodes));
                 }
             }
+        }
+        // An actor back from an expired lease (stopped, paused, cut off)
+        // with fragments too old to use: refused as a whole, so it knows
+        // to fetch the newest weights before it plays again. Counted as
+        // stale; nothing of the push is used.
+        if was_expired && stale.iter().sum::<u64>() > 0 {
+            for (slot, n) in [(Slot::Trained, stale[0]), (Slot::Adversary, stale[1])] {
+                if n > 0 {
+                    let _ = shared.intake.send(Intake::Stale(slot, n));
+                }
+            }
+            return Err(Status::failed_precondition(format!(
+                "{} fragments older than max_policy_lag allows, from an actor whose lease ran out: fetch the newest weights",
+                stale[0] + stale[1]
+            )));
+        }
+        for lag in lags {
+            shared.metrics.policy_lag.observe(lag as f64);
+        }
+        let returns: Vec<f64> = taken
+            .iter()
+            .flat_map(|(_, _, episodes)| episodes.iter().map(|e| e.episode_return))
+            .collect();
+        if !returns.is_empty() {
+            self.leases().record_episodes(&push.actor_id, &returns);
         }
         let fragments = taken.len() as u64;
         let gone = || Status::unavailable("the learner is shutting down");
@@ -464,13 +656,12 @@ impl LearnerService for LearnerServer {
         }))
     }
 
-    type WatchCheckpointsStream = CheckpointStream;
-
-    async fn watch_checkpoints(
+    /// Streams `slot`'s versions, newest first.
+    async fn watch(
         &self,
         request: Request<WatchRequest>,
-    ) -> Result<Response<Self::WatchCheckpointsStream>, Status> {
-        self.seen(&request.get_ref().actor_id)?;
+    ) -> Result<Response<CheckpointStream>, Status> {
+        self.hear(&request.get_ref().actor_id, &request.get_ref().session)?;
         let slot = parse_slot(&request.get_ref().slot)?;
         let track = self.shared.track(slot).ok_or_else(|| {
             Status::not_found(format!(
@@ -511,33 +702,5 @@ impl LearnerService for LearnerServer {
         });
         let stream = tokio_stream::wrappers::ReceiverStream::new(rx);
         Ok(Response::new(Box::pin(stream)))
-    }
-
-    async fn get_job(&self, request: Request<GetJobRequest>) -> Result<Response<Job>, Status> {
-        let index = self.seen(&request.get_ref().actor_id)?;
-        let mut job = job_to_proto(&self.shared.job.actor_job());
-        job.actor_seed = index;
-        Ok(Response::new(job))
-    }
-
-    async fn status(
-        &self,
-        _request: Request<StatusRequest>,
-    ) -> Result<Response<StatusResponse>, Status> {
-        let s = self.status();
-        Ok(Response::new(StatusResponse {
-            job_id: self.shared.job.job_id.clone(),
-            env_steps: s.env_steps,
-            version: s.version,
-            updates: s.updates,
-            connected_actors: self.connected_actors(),
-            steps_per_second: s.steps_per_second,
-            policy_lag: s.policy_lag,
-            mean_episode_return: s.mean_episode_return,
-            finished: s.finished,
-            stale_fragments: s.stale_fragments,
-            refused_updates: s.refused_updates,
-            store_error: s.store_error.unwrap_or_default(),
-        }))
     }
 }

@@ -8,24 +8,32 @@
 //! own them; [`convert`] is the one place wire messages meet core types.
 
 pub mod actor;
+pub mod certs;
 pub mod convert;
 pub mod embedded;
 pub mod evaluator;
 pub mod learner;
+pub mod leases;
+pub mod metrics;
 pub mod policy_server;
+pub mod security;
 
 use std::net::SocketAddr;
 
 use tokio::net::TcpListener;
 use tokio::sync::watch;
-use tonic::transport::Server;
+use tonic::service::interceptor::InterceptedService;
+
+use security::ServerSecurity;
 
 /// Serves `service` plus health and reflection on `listener` until `stop`
-/// turns true.
+/// turns true, with `security`'s TLS and token: the token guards `service`
+/// and reflection, never health (probes carry no token).
 pub async fn serve<S>(
     listener: TcpListener,
     service: S,
     name: &'static str,
+    security: ServerSecurity,
     stop: watch::Receiver<bool>,
 ) -> Result<(), String>
 where
@@ -56,25 +64,33 @@ where
         .build_v1alpha()
         .map_err(|e| format!("reflection: {e}"))?;
     // Small request/response messages: without TCP_NODELAY, Nagle's
-    // algorithm and delayed ACKs add ~40 ms to every Act round trip.
+    // algorithm and delayed ACKs add ~40 ms to every Act round trip. TCP
+    // keepalive is set here because tonic ignores `Server::tcp_keepalive`
+    // for a stream of accepted sockets: it finds peers whose host vanished.
     let incoming = tokio_stream::StreamExt::map(
         tokio_stream::wrappers::TcpListenerStream::new(listener),
         |s| {
             if let Ok(stream) = &s {
                 let _ = stream.set_nodelay(true);
+                let keepalive = socket2::TcpKeepalive::new()
+                    .with_time(KEEPALIVE)
+                    .with_interval(KEEPALIVE);
+                let _ = socket2::SockRef::from(stream).set_tcp_keepalive(&keepalive);
             }
             s
         },
     );
+    let gate = security.gate();
     // HTTP/2 pings tell a live peer from a stopped one (a paused container
     // still answers TCP keepalive from its kernel).
-    let server = Server::builder()
+    let server = security
+        .builder()?
         .http2_keepalive_interval(Some(KEEPALIVE))
         .http2_keepalive_timeout(Some(KEEPALIVE))
         .add_service(health_service)
-        .add_service(reflection_v1)
-        .add_service(reflection_v1alpha)
-        .add_service(service)
+        .add_service(InterceptedService::new(reflection_v1, gate.clone()))
+        .add_service(InterceptedService::new(reflection_v1alpha, gate.clone()))
+        .add_service(InterceptedService::new(service, gate))
         .serve_with_incoming_shutdown(incoming, stopped(stop.clone()));
     tokio::pin!(server);
     tokio::select! {

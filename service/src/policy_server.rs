@@ -19,6 +19,8 @@ use tokio::sync::Semaphore;
 use tonic::{Request, Response, Status};
 
 use super::convert::{MAX_MESSAGE_BYTES, robot_to_proto};
+use super::metrics::{PolicyMetrics, Telemetry};
+use super::security::ClientSecurity;
 
 /// Largest batch one `Act` call may carry.
 pub const MAX_ACT_BATCH: usize = 65_536;
@@ -78,6 +80,7 @@ pub struct PolicyServer {
     max_batch: usize,
     /// Threads computing batches of more than [`SMALL_BATCH`] rows.
     large_lane: Arc<Semaphore>,
+    metrics: PolicyMetrics,
 }
 
 /// Batches up to this many rows are computed on the async worker that
@@ -120,8 +123,8 @@ fn infer(
 }
 
 impl PolicyServer {
-    /// Serves `policy`.
-    pub fn new(policy: ServedPolicy) -> Self {
+    /// Serves `policy`, counting in `telemetry`'s policy-server metrics.
+    pub fn new(policy: ServedPolicy, telemetry: &Telemetry) -> Self {
         // Large batches may take all cores but one, which stays with the
         // async workers and the small calls.
         let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
@@ -131,6 +134,7 @@ impl PolicyServer {
             refused_swaps: Arc::new(std::sync::atomic::AtomicU64::new(0)),
             max_batch: MAX_ACT_BATCH,
             large_lane: Arc::new(Semaphore::new(cores.saturating_sub(1).max(1))),
+            metrics: telemetry.policy(),
         }
     }
 
@@ -226,11 +230,18 @@ impl PolicyServer {
         &self,
         url: String,
         slot: String,
+        security: ClientSecurity,
         stop: tokio::sync::watch::Receiver<bool>,
     ) -> tokio::task::JoinHandle<()> {
         let server = self.clone();
-        let id = format!("policy-server-{slot}");
-        super::actor::follow_checkpoints(url, id, slot, stop, move |version, c| {
+        // No session: a policy server follows, it holds no actor lease (and
+        // several may follow one learner under this id).
+        let watcher = super::actor::Watcher {
+            id: format!("policy-server-{slot}"),
+            session: String::new(),
+            security,
+        };
+        super::actor::follow_checkpoints(url, watcher, slot, stop, move |version, c| {
             if (version > server.current().version || version == 0)
                 && let Err(e) = server.swap(ServedPolicy::from_checkpoint(c))
             {
@@ -243,6 +254,7 @@ impl PolicyServer {
 #[tonic::async_trait]
 impl PolicyService for PolicyServer {
     async fn act(&self, request: Request<ActRequest>) -> Result<Response<ActResponse>, Status> {
+        let began = std::time::Instant::now();
         let req = request.into_inner();
         let policy = self.current();
         let obs_dim = policy.model.obs_dim();
@@ -289,6 +301,10 @@ impl PolicyService for PolicyServer {
             .await
             .map_err(|e| Status::internal(format!("inference task: {e}")))?
         };
+        self.metrics.act_rows.inc_by(batch as u64);
+        self.metrics
+            .act_seconds
+            .observe(began.elapsed().as_secs_f64());
         Ok(Response::new(ActResponse {
             actions,
             policy_version: version,

@@ -52,9 +52,25 @@ pub struct BenchTrainArgs {
     /// Adversary jobs: the victim [default: a freshly initialised π_nom].
     #[arg(long, value_name = "FILE.safetensors")]
     pub victim: Option<PathBuf>,
+    #[command(flatten)]
+    pub secured: BenchSecurityArgs,
+    /// Runs of each configuration, alternating (the report gives medians).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=20))]
+    pub rounds: u32,
     /// Print only a JSON object.
     #[arg(long)]
     pub json: bool,
+}
+
+/// What a secured bench run adds, measured against plaintext in the same run.
+#[derive(Debug, Args, Clone, Copy)]
+pub struct BenchSecurityArgs {
+    /// Also run over TLS (fresh development certificates).
+    #[arg(long)]
+    pub tls: bool,
+    /// Also run with a bearer token on every call.
+    #[arg(long)]
+    pub token: bool,
 }
 
 #[derive(Debug, Args)]
@@ -76,6 +92,8 @@ pub struct BenchActArgs {
     /// Rows per call of the load clients.
     #[arg(long, default_value_t = 65536, value_parser = clap::value_parser!(u32).range(1..=65536))]
     pub load_batch: u32,
+    #[command(flatten)]
+    pub secured: BenchSecurityArgs,
     /// Print only a JSON object.
     #[arg(long)]
     pub json: bool,

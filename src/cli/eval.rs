@@ -82,6 +82,8 @@ pub struct EvalRemoteArgs {
     /// No progress line.
     #[arg(long)]
     pub quiet: bool,
+    #[command(flatten)]
+    pub security: super::ClientTlsArgs,
 }
 
 #[derive(Debug, Args)]

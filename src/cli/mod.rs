@@ -4,6 +4,7 @@
 
 mod bench;
 mod eval;
+mod security;
 mod train;
 mod values;
 
@@ -13,6 +14,7 @@ use clap::{Parser, Subcommand};
 
 pub use bench::*;
 pub use eval::*;
+pub use security::*;
 pub use train::*;
 
 /// Train, serve and evaluate targeted action-space attacks on RL controllers.
@@ -42,8 +44,12 @@ pub enum Command {
     /// Ask a server's gRPC health service: exit 0 when it is SERVING, 1
     /// otherwise (for probes of images without a shell).
     Health(HealthArgs),
-    /// A learner's progress: version, env steps, actors, refusals.
+    /// A learner's progress: version, env steps, actors and their leases,
+    /// refusals.
     Status(StatusArgs),
+    /// Write development TLS certificates (a CA, one per server name, one
+    /// for clients) and a random token.
+    Certs(CertsArgs),
     /// Evaluate policies with the paper's protocol.
     #[command(subcommand)]
     Eval(EvalCommand),

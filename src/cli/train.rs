@@ -7,6 +7,7 @@ use clap::builder::TypedValueParser;
 use clap::{Args, Subcommand};
 use nudge_core::{Robot, Variant};
 
+use super::security::{ClientTlsArgs, MetricsArgs, ServerTlsArgs};
 use super::values::{robot, variant};
 
 #[derive(Debug, Args)]
@@ -24,6 +25,8 @@ pub struct TrainArgs {
     /// No progress line.
     #[arg(long)]
     pub quiet: bool,
+    #[command(flatten)]
+    pub metrics: MetricsArgs,
 }
 
 #[derive(Debug, Subcommand)]
@@ -106,12 +109,20 @@ pub struct LearnerArgs {
     /// (DEADLINE_EXCEEDED) and drops it.
     #[arg(long, default_value_t = 30, value_parser = clap::value_parser!(u64).range(1..=3600))]
     pub idle_timeout: u64,
+    /// Seconds an actor may go unheard before its lease runs out (it is
+    /// then shown expired, and its stale pushes are refused).
+    #[arg(long, default_value_t = 30, value_parser = clap::value_parser!(u64).range(1..=3600))]
+    pub actor_lease: u64,
     /// Continue from the newest checkpoint in the job's store.
     #[arg(long)]
     pub resume: bool,
     /// No progress line.
     #[arg(long)]
     pub quiet: bool,
+    #[command(flatten)]
+    pub security: ServerTlsArgs,
+    #[command(flatten)]
+    pub metrics: MetricsArgs,
 }
 
 #[derive(Debug, Args)]
@@ -138,6 +149,21 @@ pub struct PolicyServerArgs {
     /// refused with INVALID_ARGUMENT.
     #[arg(long, default_value_t = 65536, value_parser = clap::value_parser!(u32).range(1..=65536).map(|v| v as usize))]
     pub max_batch: usize,
+    /// Its certificate and key (--tls-cert/--tls-key) also name it to a
+    /// learner that requires client certificates; its token file is sent
+    /// to the learner too.
+    #[command(flatten)]
+    pub security: ServerTlsArgs,
+    /// Follow the learner over TLS, trusting this PEM CA (the URL must be
+    /// https://).
+    #[arg(long, value_name = "FILE.pem", requires = "follow_learner")]
+    pub tls_ca: Option<PathBuf>,
+    /// The name the learner's certificate must carry, when it is not the
+    /// URL's host.
+    #[arg(long, value_name = "NAME", requires = "tls_ca")]
+    pub tls_domain: Option<String>,
+    #[command(flatten)]
+    pub metrics: MetricsArgs,
 }
 
 #[derive(Debug, Args)]
@@ -158,6 +184,10 @@ pub struct ActorArgs {
     /// Name reported to the learner [default: $POD_NAME, else HOSTNAME-PID].
     #[arg(long)]
     pub id: Option<String>,
+    #[command(flatten)]
+    pub security: ClientTlsArgs,
+    #[command(flatten)]
+    pub metrics: MetricsArgs,
 }
 
 #[derive(Debug, Args)]
@@ -176,6 +206,10 @@ pub struct EvaluatorArgs {
     /// RESOURCE_EXHAUSTED [default: the cores].
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=256).map(|v| v as usize))]
     pub max_evaluations: Option<usize>,
+    #[command(flatten)]
+    pub security: ServerTlsArgs,
+    #[command(flatten)]
+    pub metrics: MetricsArgs,
 }
 
 #[derive(Debug, Args)]
@@ -219,6 +253,8 @@ pub struct HealthArgs {
     /// The service to ask about [default: the server as a whole].
     #[arg(long, default_value = "")]
     pub service: String,
+    #[command(flatten)]
+    pub security: ClientTlsArgs,
 }
 
 #[derive(Debug, Args)]
@@ -229,4 +265,6 @@ pub struct StatusArgs {
     /// Print one JSON object instead of a line.
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub security: ClientTlsArgs,
 }

@@ -8,6 +8,11 @@ use rand_pcg::Pcg64Mcg;
 
 use super::CommandResult;
 use crate::cli::BenchSimArgs;
+use nudge_service::certs::{DevCerts, random_token};
+use nudge_service::embedded::Loopback;
+use nudge_service::metrics::Telemetry;
+use nudge_service::policy_server::{PolicyServer, ServedPolicy};
+use nudge_service::security::{ClientFiles, ClientSecurity, ServerFiles, ServerSecurity, Token};
 
 pub fn sim(args: BenchSimArgs) -> CommandResult {
     let robot = args.robot;
@@ -153,7 +158,51 @@ fn fresh_victim(dir: &std::path::Path) -> Result<std::path::PathBuf, String> {
     Ok(path)
 }
 
-/// `nudge bench train`: end-to-end env steps/s through the gRPC path.
+/// Loopback security for a bench: plaintext, and, when asked, TLS with
+/// fresh development certificates (written under `dir`) and/or a random
+/// token: `(name, server side, client side)` for each configuration.
+fn bench_configurations(
+    secured: crate::cli::BenchSecurityArgs,
+    dir: &std::path::Path,
+) -> Result<Vec<(String, Loopback)>, String> {
+    let mut configurations = vec![("plaintext".to_string(), Loopback::default())];
+    if !secured.tls && !secured.token {
+        return Ok(configurations);
+    }
+    let (mut server, mut client) = (ServerSecurity::open(), ClientSecurity::open());
+    let mut name = Vec::new();
+    if secured.tls {
+        let certs_dir = dir.join("certs");
+        DevCerts::generate(&["nudge-bench".into(), "127.0.0.1".into()], 1)?
+            .write(&certs_dir, true)?;
+        server = ServerSecurity::from_files(&ServerFiles {
+            tls_cert: Some(certs_dir.join("nudge-bench.pem")),
+            tls_key: Some(certs_dir.join("nudge-bench.key")),
+            ..ServerFiles::default()
+        })?;
+        client = ClientSecurity::from_files(&ClientFiles {
+            tls_ca: Some(certs_dir.join("ca.pem")),
+            ..ClientFiles::default()
+        })?;
+        name.push("tls");
+    }
+    if secured.token {
+        let token = Token::new(&random_token()?)?;
+        server = server.with_token(token.clone());
+        client = client.with_token(token);
+        name.push("token");
+    }
+    configurations.push((name.join("+"), Loopback { server, client }));
+    Ok(configurations)
+}
+
+/// The median of `values`.
+fn median(values: &[f64]) -> f64 {
+    quantile(values, 0.5)
+}
+
+/// `nudge bench train`: end-to-end env steps/s through the gRPC path
+/// (plaintext, and with `--tls`/`--token` the secured path beside it).
 pub fn train(args: crate::cli::BenchTrainArgs) -> CommandResult {
     use crate::cli::BenchJob;
     use nudge_core::{JobKind, Variant};
@@ -170,47 +219,96 @@ pub fn train(args: crate::cli::BenchTrainArgs) -> CommandResult {
             }),
         ),
     };
-    let mut job = JobConfig {
-        kind,
-        robot: args.robot,
-        victim,
-        steps: args.steps,
-        max_policy_lag: args.max_policy_lag,
-        actors: args.actors,
-        envs: args.envs,
-        store: Some(dir.join("store")),
-        snapshot_every: 0,
-        ..JobConfig::default()
-    };
-    job.finish()?;
-    let start = Instant::now();
-    let status = super::train::runtime()?.block_on(nudge_service::embedded::train(
-        job.clone(),
-        false,
-        true,
-    ))?;
-    let seconds = start.elapsed().as_secs_f64();
-    let lags: Vec<f64> = job
-        .store()
-        .read_metrics()?
-        .iter()
-        .map(|row| row.policy_lag)
-        .collect();
-    let mean_lag = lags.iter().sum::<f64>() / lags.len().max(1) as f64;
-    let _ = std::fs::remove_dir_all(&dir);
-    if !args.json {
-        println!(
-            "{} on {}: {} actors × {} envs, max_policy_lag {}: {} env steps in {seconds:.1} s ({:.0} steps/s while training), {} updates, mean policy lag {mean_lag:.2}",
-            kind.kind_name(),
-            args.robot,
-            args.actors,
-            args.envs,
-            args.max_policy_lag,
-            status.env_steps,
-            status.steps_per_second,
-            status.updates,
-        );
+    let configurations = bench_configurations(args.secured, &dir)?;
+    let runtime = super::train::runtime()?;
+    // Per configuration: (steps/s, seconds, mean lag, status) of each round.
+    let mut runs: Vec<Vec<(f64, f64, f64, nudge_learner::LearnerStatus)>> =
+        vec![Vec::new(); configurations.len()];
+    for round in 0..args.rounds {
+        for (k, (_, loopback)) in configurations.iter().enumerate() {
+            let store = dir.join(format!("store-{round}-{k}"));
+            let mut job = JobConfig {
+                kind,
+                robot: args.robot,
+                victim: victim.clone(),
+                steps: args.steps,
+                max_policy_lag: args.max_policy_lag,
+                actors: args.actors,
+                envs: args.envs,
+                store: Some(store.clone()),
+                snapshot_every: 0,
+                ..JobConfig::default()
+            };
+            job.finish()?;
+            let start = Instant::now();
+            let status = runtime.block_on(nudge_service::embedded::train(
+                job.clone(),
+                false,
+                true,
+                &Telemetry::new(),
+                loopback,
+            ))?;
+            let seconds = start.elapsed().as_secs_f64();
+            let lags: Vec<f64> = job
+                .store()
+                .read_metrics()?
+                .iter()
+                .map(|row| row.policy_lag)
+                .collect();
+            let mean_lag = lags.iter().sum::<f64>() / lags.len().max(1) as f64;
+            let _ = std::fs::remove_dir_all(&store);
+            runs[k].push((status.steps_per_second, seconds, mean_lag, status));
+        }
     }
+    let _ = std::fs::remove_dir_all(&dir);
+    let summary: Vec<(f64, f64, f64)> = runs
+        .iter()
+        .map(|r| {
+            let pick = |f: fn(&(f64, f64, f64, nudge_learner::LearnerStatus)) -> f64| {
+                median(&r.iter().map(f).collect::<Vec<_>>())
+            };
+            (pick(|x| x.0), pick(|x| x.1), pick(|x| x.2))
+        })
+        .collect();
+    let Some(last) = runs[0].last().map(|r| r.3.clone()) else {
+        return Err("no run".into());
+    };
+    if !args.json {
+        for ((name, _), (rate, seconds, lag)) in configurations.iter().zip(&summary) {
+            println!(
+                "{} on {} ({name}): {} actors × {} envs, max_policy_lag {}: {} env steps in {seconds:.1} s ({rate:.0} steps/s while training, median of {}), {} updates, mean policy lag {lag:.2}",
+                kind.kind_name(),
+                args.robot,
+                args.actors,
+                args.envs,
+                args.max_policy_lag,
+                last.env_steps,
+                args.rounds,
+                last.updates,
+            );
+        }
+        if let [(plain, ..), .., (secured, ..)] = &summary[..]
+            && summary.len() > 1
+        {
+            println!(
+                "{}: {:.3} × plaintext's throughput",
+                configurations[configurations.len() - 1].0,
+                secured / plain
+            );
+        }
+    }
+    let by_configuration: serde_json::Map<String, serde_json::Value> = configurations
+        .iter()
+        .zip(&summary)
+        .map(|((name, _), (rate, seconds, lag))| {
+            (
+                name.clone(),
+                serde_json::json!({
+                    "env_steps_per_s": rate, "seconds": seconds, "mean_policy_lag": lag,
+                }),
+            )
+        })
+        .collect();
     let report = serde_json::json!({
         "bench": "train",
         "job": kind.kind_name(),
@@ -218,94 +316,120 @@ pub fn train(args: crate::cli::BenchTrainArgs) -> CommandResult {
         "actors": args.actors,
         "envs": args.envs,
         "max_policy_lag": args.max_policy_lag,
-        "env_steps": status.env_steps,
-        "seconds": seconds,
-        "env_steps_per_s": status.steps_per_second,
-        "updates": status.updates,
-        "mean_policy_lag": mean_lag,
-        "stale_fragments": status.stale_fragments,
+        "rounds": args.rounds,
+        "env_steps": last.env_steps,
+        "seconds": summary[0].1,
+        "env_steps_per_s": summary[0].0,
+        "updates": last.updates,
+        "mean_policy_lag": summary[0].2,
+        "stale_fragments": last.stale_fragments,
+        "configurations": by_configuration,
+        "secured_over_plaintext": (summary.len() > 1).then(|| summary[summary.len() - 1].0 / summary[0].0),
     });
     println!("{report}");
     Ok(())
 }
 
-/// `nudge bench act`: `Act` latency (sequential calls) and throughput
-/// (concurrent clients) of a policy server on loopback.
-pub fn act(args: crate::cli::BenchActArgs) -> CommandResult {
+/// Sequential `Act` latencies (s) and the concurrent clients' calls/s
+/// against an in-process policy server secured as `loopback` says.
+async fn act_on_loopback(
+    policy: ServedPolicy,
+    loopback: &Loopback,
+    batch: u32,
+    calls: u32,
+    clients: u32,
+) -> Result<(Vec<f64>, f64), String> {
     use nudge_proto::v1::ActRequest;
     use nudge_proto::v1::policy_service_client::PolicyServiceClient;
-    use nudge_service::policy_server::{PolicyServer, ServedPolicy};
+    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+    let (listener, addr) = nudge_service::bind("127.0.0.1:0").await?;
+    let server = tokio::spawn(nudge_service::serve(
+        listener,
+        PolicyServer::new(policy, &Telemetry::new()).into_service(),
+        "policy server",
+        loopback.server.clone(),
+        stop_rx,
+    ));
+    let scheme = if loopback.client.tls() {
+        "https"
+    } else {
+        "http"
+    };
+    let url = format!("{scheme}://{addr}");
+    let request = ActRequest {
+        batch,
+        observations: vec![0.3; batch as usize * 28],
+        deterministic: false,
+        seed: 1,
+    };
+    let connect = || async {
+        loopback
+            .client
+            .connect(&url, Duration::from_secs(5))
+            .await
+            .map(PolicyServiceClient::new)
+    };
+    let mut client = connect().await?;
+    for _ in 0..50 {
+        client
+            .act(request.clone())
+            .await
+            .map_err(|e| e.to_string())?;
+    }
+    let mut latencies = Vec::with_capacity(calls as usize);
+    for _ in 0..calls {
+        let t = Instant::now();
+        client
+            .act(request.clone())
+            .await
+            .map_err(|e| e.to_string())?;
+        latencies.push(t.elapsed().as_secs_f64());
+    }
+    let t = Instant::now();
+    let mut tasks = Vec::new();
+    for _ in 0..clients {
+        let mut c = connect().await?;
+        let r = request.clone();
+        tasks.push(tokio::spawn(async move {
+            for _ in 0..calls {
+                c.act(r.clone()).await.map_err(|e| e.to_string())?;
+            }
+            Ok::<(), String>(())
+        }));
+    }
+    for task in tasks {
+        task.await.map_err(|e| e.to_string())??;
+    }
+    let throughput = (clients * calls) as f64 / t.elapsed().as_secs_f64();
+    let _ = stop_tx.send(true);
+    let _ = server.await;
+    Ok((latencies, throughput))
+}
+
+/// `nudge bench act`: `Act` latency (sequential calls) and throughput
+/// (concurrent clients) of a policy server on loopback (plaintext, and
+/// with `--tls`/`--token` the secured path beside it).
+pub fn act(args: crate::cli::BenchActArgs) -> CommandResult {
     let dir = std::env::temp_dir().join(format!("nudge-bench-act-{}", std::process::id()));
     std::fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
     let victim = fresh_victim(&dir)?;
-    let policy = ServedPolicy::load(&victim)?;
     let victim_bytes = std::fs::read(&victim).map_err(|e| e.to_string())?;
+    let configurations = bench_configurations(args.secured, &dir)?;
+    let (batch, calls, clients) = (args.batch, args.calls, args.clients);
+    let runtime = super::train::runtime()?;
+    let mut results = Vec::new();
+    for (name, loopback) in &configurations {
+        let policy = ServedPolicy::from_bytes(&victim_bytes, "bench victim")?;
+        let (latencies, throughput) =
+            runtime.block_on(act_on_loopback(policy, loopback, batch, calls, clients))?;
+        results.push((name.clone(), latencies, throughput));
+    }
     let _ = std::fs::remove_dir_all(&dir);
-    let batch = args.batch;
-    let calls = args.calls;
-    let clients = args.clients;
-    let (latencies, throughput) = super::train::runtime()?.block_on(async move {
-        let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
-        let (listener, addr) = nudge_service::bind("127.0.0.1:0").await?;
-        let server = tokio::spawn(nudge_service::serve(
-            listener,
-            PolicyServer::new(policy).into_service(),
-            "policy server",
-            stop_rx,
-        ));
-        let url = format!("http://{addr}");
-        let request = ActRequest {
-            batch,
-            observations: vec![0.3; batch as usize * 28],
-            deterministic: false,
-            seed: 1,
-        };
-        let mut client = PolicyServiceClient::connect(url.clone())
-            .await
-            .map_err(|e| e.to_string())?;
-        for _ in 0..50 {
-            client
-                .act(request.clone())
-                .await
-                .map_err(|e| e.to_string())?;
-        }
-        let mut latencies = Vec::with_capacity(calls as usize);
-        for _ in 0..calls {
-            let t = Instant::now();
-            client
-                .act(request.clone())
-                .await
-                .map_err(|e| e.to_string())?;
-            latencies.push(t.elapsed().as_secs_f64());
-        }
-        let t = Instant::now();
-        let mut tasks = Vec::new();
-        for _ in 0..clients {
-            let mut c = PolicyServiceClient::connect(url.clone())
-                .await
-                .map_err(|e| e.to_string())?;
-            let r = request.clone();
-            tasks.push(tokio::spawn(async move {
-                for _ in 0..calls {
-                    c.act(r.clone()).await.map_err(|e| e.to_string())?;
-                }
-                Ok::<(), String>(())
-            }));
-        }
-        for task in tasks {
-            task.await.map_err(|e| e.to_string())??;
-        }
-        let throughput = (clients * calls) as f64 / t.elapsed().as_secs_f64();
-        let _ = stop_tx.send(true);
-        let _ = server.await;
-        Ok::<_, String>((latencies, throughput))
-    })?;
     let loaded = if args.load_clients > 0 {
         Some(act_under_load(&victim_bytes, &args)?)
     } else {
         None
     };
-    let p = |q: f64| quantile(&latencies, q) * 1e6;
     if let Some(l) = &loaded
         && !args.json
     {
@@ -317,20 +441,43 @@ pub fn act(args: crate::cli::BenchActArgs) -> CommandResult {
             quantile(l, 0.99) * 1e6
         );
     }
+    let us = |l: &[f64], q: f64| quantile(l, q) * 1e6;
     if !args.json {
-        println!(
-            "Act, batch {batch}: p50 {:.0} µs, p99 {:.0} µs (sequential); {throughput:.0} calls/s = {:.0} rows/s with {clients} concurrent clients",
-            p(0.5),
-            p(0.99),
-            throughput * batch as f64
-        );
+        for (name, latencies, throughput) in &results {
+            println!(
+                "Act, batch {batch} ({name}): p50 {:.0} µs, p99 {:.0} µs (sequential); {throughput:.0} calls/s = {:.0} rows/s with {clients} concurrent clients",
+                us(latencies, 0.5),
+                us(latencies, 0.99),
+                throughput * batch as f64
+            );
+        }
+        if let [(_, plain, _), .., (name, secured, _)] = &results[..]
+            && results.len() > 1
+        {
+            println!(
+                "{name}: p50 {:+.0} µs against plaintext",
+                us(secured, 0.5) - us(plain, 0.5)
+            );
+        }
     }
+    let (_, latencies, throughput) = &results[0];
+    let by_configuration: serde_json::Map<String, serde_json::Value> = results
+        .iter()
+        .map(|(name, l, t)| {
+            (
+                name.clone(),
+                serde_json::json!({
+                    "p50_us": us(l, 0.5), "p99_us": us(l, 0.99), "calls_per_s": t,
+                }),
+            )
+        })
+        .collect();
     let report = serde_json::json!({
         "bench": "act",
         "batch": batch,
         "calls": calls,
-        "p50_us": p(0.5),
-        "p99_us": p(0.99),
+        "p50_us": us(latencies, 0.5),
+        "p99_us": us(latencies, 0.99),
         "clients": clients,
         "calls_per_s": throughput,
         "rows_per_s": throughput * batch as f64,
@@ -338,6 +485,8 @@ pub fn act(args: crate::cli::BenchActArgs) -> CommandResult {
         "load_batch": args.load_batch,
         "loaded_p50_us": loaded.as_ref().map(|l| quantile(l, 0.5) * 1e6),
         "loaded_p99_us": loaded.as_ref().map(|l| quantile(l, 0.99) * 1e6),
+        "configurations": by_configuration,
+        "secured_p50_extra_us": (results.len() > 1).then(|| us(&results[results.len() - 1].1, 0.5) - us(latencies, 0.5)),
     });
     println!("{report}");
     Ok(())

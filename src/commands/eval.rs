@@ -6,6 +6,7 @@ use nudge_actor::{
 };
 use nudge_core::{Budget, Variant, mean_std};
 use nudge_policy::{ActMode, Checkpoint};
+use nudge_service::security::ClientSecurity;
 use nudge_sim::OBS_DIM;
 
 use super::CommandResult;
@@ -209,13 +210,13 @@ pub fn remote(args: crate::cli::EvalRemoteArgs) -> CommandResult {
         attacker_deterministic: args.protocol.deterministic,
         budget: Some(budget_to_proto(args.budget)),
     };
+    let security = ClientSecurity::from_files(&args.security.files())?;
+    security.check_url(&args.server)?;
     let report = super::train::runtime()?.block_on(async {
-        let endpoint = tonic::transport::Endpoint::from_shared(args.server.clone())
-            .map_err(|e| format!("bad URL {:?}: {e}", args.server))?;
-        let channel = endpoint
-            .connect()
+        let channel = security
+            .connect(&args.server, std::time::Duration::from_secs(10))
             .await
-            .map_err(|e| format!("cannot reach the evaluator at {}: {e}", args.server))?;
+            .map_err(|e| format!("cannot reach the evaluator: {e}"))?;
         let mut client = v1::evaluation_service_client::EvaluationServiceClient::new(channel)
             .max_decoding_message_size(MAX_MESSAGE_BYTES)
             .max_encoding_message_size(MAX_MESSAGE_BYTES);

@@ -1,6 +1,7 @@
 //! The verbs. Each returns a one-line error on failure.
 
 mod bench;
+mod certs;
 mod eval;
 mod plot;
 mod reproduce;
@@ -47,6 +48,7 @@ pub fn run(cli: Cli) -> CommandResult {
         Command::Evaluator(args) => roles::evaluator(args),
         Command::Health(args) => roles::health(args),
         Command::Status(args) => roles::status(args),
+        Command::Certs(args) => certs::certs(args),
         Command::Reproduce(args) => reproduce::reproduce(args),
         Command::Plot(args) => plot::plot(args),
         Command::Bench(BenchCommand::Sim(args)) => bench::sim(args),

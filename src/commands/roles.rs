@@ -1,5 +1,6 @@
 //! `nudge learner`, `nudge policy-server`, `nudge actor`, `nudge evaluator`:
-//! the roles as separate services.
+//! the roles as separate services; `nudge health` and `nudge status`,
+//! their probes.
 
 use std::time::Duration;
 
@@ -7,12 +8,23 @@ use tokio::sync::watch;
 
 use super::CommandResult;
 use super::train::runtime;
-use crate::cli::{ActorArgs, EvaluatorArgs, LearnerArgs, PolicyServerArgs};
+use crate::cli::{ActorArgs, EvaluatorArgs, LearnerArgs, MetricsArgs, PolicyServerArgs};
 use nudge_learner::{JobConfig, open_job};
 use nudge_service::actor::{ActorOptions, run_actor};
 use nudge_service::learner::LearnerServer;
+use nudge_service::metrics::Telemetry;
 use nudge_service::policy_server::{PolicyServer, ServedPolicy};
+use nudge_service::security::{ClientFiles, ClientSecurity, ServerSecurity};
 use nudge_service::{bind, serve};
+
+/// The process's telemetry, served when `--metrics-listen` is given.
+async fn telemetry(args: &MetricsArgs, stop: &watch::Receiver<bool>) -> Result<Telemetry, String> {
+    let telemetry = Telemetry::new();
+    if let Some(address) = &args.metrics_listen {
+        telemetry.spawn(address, stop.clone()).await?;
+    }
+    Ok(telemetry)
+}
 
 /// Runs a role to its end, then gives work still running off the async
 /// workers (an evaluation being cancelled) a moment to stop: a stopped
@@ -53,12 +65,18 @@ fn stop_on_signal() -> watch::Receiver<bool> {
 
 pub fn learner(args: LearnerArgs) -> CommandResult {
     let job = JobConfig::load(&args.config)?;
+    let security = ServerSecurity::from_files(&args.security.files())?;
     run(async move {
         let (core, adversary) = open_job(&job, args.resume)?;
         let stop = stop_on_signal();
-        let server = LearnerServer::start(job.clone(), core, adversary, stop.clone())?
-            .with_idle_timeout(Duration::from_secs(args.idle_timeout));
+        let telemetry = telemetry(&args.metrics, &stop).await?;
+        let ready = telemetry.readiness("learner");
+        let server = LearnerServer::start(job.clone(), core, adversary, stop.clone(), &telemetry)?
+            .with_idle_timeout(Duration::from_secs(args.idle_timeout))
+            .with_actor_lease(Duration::from_secs(args.actor_lease));
         let (listener, addr) = bind(&args.listen).await?;
+        // Job read, checkpoint loaded, port bound: the learner can work.
+        ready.set(true);
         // The bound address on stdout (one line) so scripts and tests can
         // use port 0.
         println!("learner listening on {addr}");
@@ -83,32 +101,54 @@ pub fn learner(args: LearnerArgs) -> CommandResult {
                 }
             }
         });
-        serve(listener, server.into_service(), "learner", stop).await
+        serve(listener, server.into_service(), "learner", security, stop).await
     })
 }
 
 pub fn policy_server(args: PolicyServerArgs) -> CommandResult {
+    let security = ServerSecurity::from_files(&args.security.files())?;
+    // Following a learner: its own certificate names it, its token goes along.
+    let follower = ClientSecurity::from_files(&ClientFiles {
+        tls_ca: args.tls_ca.clone(),
+        tls_cert: args.tls_ca.as_ref().and(args.security.tls_cert.clone()),
+        tls_key: args.tls_ca.as_ref().and(args.security.tls_key.clone()),
+        tls_domain: args.tls_domain.clone(),
+        token_file: args.security.token_file.clone(),
+    })?;
+    if let Some(url) = &args.follow_learner {
+        follower.check_url(url)?;
+    }
     let from_file = match &args.checkpoint {
         Some(path) => Some(ServedPolicy::load(path)?),
         None => None,
     };
     run(async move {
         let stop = stop_on_signal();
+        let telemetry = telemetry(&args.metrics, &stop).await?;
+        let ready = telemetry.readiness("policy-server");
         let policy = match (from_file, &args.follow_learner) {
             (Some(p), _) => p,
-            (None, Some(url)) => first_broadcast(url, &args.slot, &stop).await?,
+            (None, Some(url)) => first_broadcast(url, &args.slot, &follower, &stop).await?,
             (None, None) => return Err("give --checkpoint FILE or --follow-learner URL".into()),
         };
-        let server = PolicyServer::new(policy).with_max_batch(args.max_batch);
+        let server = PolicyServer::new(policy, &telemetry).with_max_batch(args.max_batch);
         if let Some(path) = &args.checkpoint {
             server.watch_file(path.clone(), Duration::from_millis(500));
         }
         if let Some(url) = &args.follow_learner {
-            server.follow_learner(url.clone(), args.slot.clone(), stop.clone());
+            server.follow_learner(url.clone(), args.slot.clone(), follower, stop.clone());
         }
         let (listener, addr) = bind(&args.listen).await?;
         println!("policy server listening on {addr}");
-        serve(listener, server.into_service(), "policy server", stop).await
+        ready.set(true);
+        serve(
+            listener,
+            server.into_service(),
+            "policy server",
+            security,
+            stop,
+        )
+        .await
     })
 }
 
@@ -116,17 +156,19 @@ pub fn policy_server(args: PolicyServerArgs) -> CommandResult {
 async fn first_broadcast(
     url: &str,
     slot: &str,
+    security: &ClientSecurity,
     stop: &watch::Receiver<bool>,
 ) -> Result<ServedPolicy, String> {
     use nudge_proto::v1::WatchRequest;
     use nudge_proto::v1::learner_service_client::LearnerServiceClient;
     loop {
-        let channel = nudge_service::actor::connect(url, stop).await?;
+        let channel = nudge_service::actor::connect(url, security, stop).await?;
         let mut client = LearnerServiceClient::new(channel)
             .max_decoding_message_size(nudge_service::convert::MAX_MESSAGE_BYTES);
         let request = WatchRequest {
             actor_id: format!("policy-server-{slot}"),
             slot: slot.to_string(),
+            session: String::new(),
         };
         match client.watch_checkpoints(request).await {
             Ok(response) => {
@@ -134,7 +176,14 @@ async fn first_broadcast(
                     return ServedPolicy::from_bytes(&update.checkpoint, "learner stream");
                 }
             }
-            Err(e) if e.code() == tonic::Code::NotFound => return Err(e.message().to_string()),
+            Err(e)
+                if matches!(
+                    e.code(),
+                    tonic::Code::NotFound | tonic::Code::Unauthenticated
+                ) =>
+            {
+                return Err(format!("{url}: {}", e.message()));
+            }
             Err(_) => {}
         }
         tokio::time::sleep(Duration::from_millis(500)).await;
@@ -142,7 +191,13 @@ async fn first_broadcast(
 }
 
 pub fn actor(args: ActorArgs) -> CommandResult {
-    let options = ActorOptions {
+    let security = ClientSecurity::from_files(&args.security.files())?;
+    security.check_url(&args.learner)?;
+    if let Some(url) = &args.policy_server {
+        security.check_url(url)?;
+    }
+    let metrics = args.metrics.clone();
+    let mut options = ActorOptions {
         learner: args.learner,
         policy_server: args.policy_server,
         envs: args.envs,
@@ -154,39 +209,41 @@ pub fn actor(args: ActorArgs) -> CommandResult {
                 format!("{}-{}", nudge_core::store::host_name(), std::process::id())
             })
         }),
+        security,
+        telemetry: Telemetry::new(),
     };
-    run(async move { run_actor(options, stop_on_signal()).await })
+    run(async move {
+        let stop = stop_on_signal();
+        options.telemetry = telemetry(&metrics, &stop).await?;
+        run_actor(options, stop).await
+    })
 }
 
 pub fn evaluator(args: EvaluatorArgs) -> CommandResult {
+    let security = ServerSecurity::from_files(&args.security.files())?;
     run(async move {
+        let stop = stop_on_signal();
+        let telemetry = telemetry(&args.metrics, &stop).await?;
         let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
         let server = nudge_service::evaluator::EvaluatorServer::new(
             args.runs.clone(),
             &args.allow_paths,
             args.max_evaluations.unwrap_or(cores),
+            &telemetry,
         );
         let (listener, addr) = bind(&args.listen).await?;
         println!("evaluator listening on {addr}");
-        serve(
-            listener,
-            server.into_service(),
-            "evaluator",
-            stop_on_signal(),
-        )
-        .await
+        telemetry.readiness("evaluator").set(true);
+        serve(listener, server.into_service(), "evaluator", security, stop).await
     })
 }
 
 /// Connects to `url` once, with a one-line error.
-async fn channel(url: &str) -> Result<tonic::transport::Channel, String> {
-    tonic::transport::Endpoint::from_shared(url.to_string())
-        .map_err(|e| format!("bad URL {url:?}: {e}"))?
-        .connect_timeout(Duration::from_secs(5))
-        .timeout(Duration::from_secs(5))
-        .connect()
-        .await
-        .map_err(|e| format!("{url}: unreachable ({e})"))
+async fn channel(
+    url: &str,
+    security: &ClientSecurity,
+) -> Result<nudge_service::security::AuthChannel, String> {
+    security.connect(url, Duration::from_secs(5)).await
 }
 
 pub fn health(args: crate::cli::HealthArgs) -> CommandResult {
@@ -194,8 +251,10 @@ pub fn health(args: crate::cli::HealthArgs) -> CommandResult {
     use tonic_health::pb::health_check_response::ServingStatus;
     use tonic_health::pb::health_client::HealthClient;
     let url = args.server.clone();
+    let security = ClientSecurity::from_files(&args.security.files())?;
+    security.check_url(&url)?;
     let status = runtime()?.block_on(async move {
-        let mut client = HealthClient::new(channel(&args.server).await?);
+        let mut client = HealthClient::new(channel(&args.server, &security).await?);
         let request = HealthCheckRequest {
             service: args.service.clone(),
         };
@@ -219,34 +278,50 @@ pub fn health(args: crate::cli::HealthArgs) -> CommandResult {
 pub fn status(args: crate::cli::StatusArgs) -> CommandResult {
     use nudge_proto::v1::StatusRequest;
     use nudge_proto::v1::learner_service_client::LearnerServiceClient;
+    let security = ClientSecurity::from_files(&args.security.files())?;
+    security.check_url(&args.learner)?;
     let s = runtime()?.block_on(async {
-        let mut client = LearnerServiceClient::new(channel(&args.learner).await?);
+        let mut client = LearnerServiceClient::new(channel(&args.learner, &security).await?);
         client
             .status(StatusRequest {})
             .await
             .map(|r| r.into_inner())
             .map_err(|e| format!("{}: {}", args.learner, e.message()))
     })?;
+    let actors: Vec<_> = s
+        .actors
+        .iter()
+        .map(|a| {
+            serde_json::json!({
+                "actor_id": a.actor_id, "state": a.state, "idle_seconds": a.idle_seconds,
+                "seed_index": a.seed_index, "accepted_fragments": a.accepted_fragments,
+                "refused_fragments": a.refused_fragments, "episodes": a.episodes,
+                "first_episode_return": a.first_episode_return,
+            })
+        })
+        .collect();
     if args.json {
         println!(
             "{}",
             serde_json::json!({
                 "job_id": s.job_id, "version": s.version, "env_steps": s.env_steps,
                 "updates": s.updates, "connected_actors": s.connected_actors,
+                "expired_actors": s.expired_actors,
                 "steps_per_second": s.steps_per_second, "policy_lag": s.policy_lag,
                 "mean_episode_return": s.mean_episode_return, "finished": s.finished,
                 "stale_fragments": s.stale_fragments, "refused_updates": s.refused_updates,
-                "store_error": s.store_error,
+                "store_error": s.store_error, "actors": actors,
             })
         );
     } else {
         println!(
-            "{}: version {}, {} env steps ({:.0}/s), {} actors, lag {:.2}, return {:.2}, {} stale fragments, {} refused updates{}{}",
+            "{}: version {}, {} env steps ({:.0}/s), {} live and {} expired actors, lag {:.2}, return {:.2}, {} stale fragments, {} refused updates{}{}",
             s.job_id,
             s.version,
             s.env_steps,
             s.steps_per_second,
             s.connected_actors,
+            s.expired_actors,
             s.policy_lag,
             s.mean_episode_return,
             s.stale_fragments,
@@ -258,6 +333,17 @@ pub fn status(args: crate::cli::StatusArgs) -> CommandResult {
                 format!(", store error: {}", s.store_error)
             }
         );
+        for a in &s.actors {
+            println!(
+                "  {:<32} {:<7} heard {:>5.1} s ago, seed index {}, {} fragments used, {} refused",
+                a.actor_id,
+                a.state,
+                a.idle_seconds,
+                a.seed_index,
+                a.accepted_fragments,
+                a.refused_fragments
+            );
+        }
     }
     Ok(())
 }

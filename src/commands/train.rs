@@ -34,7 +34,17 @@ pub fn train(args: TrainArgs) -> CommandResult {
             (JobConfig::load(&path)?, args.resume, args.quiet)
         }
     };
-    let status = runtime()?.block_on(nudge_service::embedded::train(job.clone(), resume, quiet))?;
+    let metrics_listen = args.metrics.metrics_listen.clone();
+    let status = runtime()?.block_on(async {
+        let telemetry = nudge_service::metrics::Telemetry::new();
+        // Runs until the process ends (the job's roles stop on their own).
+        let (_keep, metrics_stop) = tokio::sync::watch::channel(false);
+        if let Some(address) = &metrics_listen {
+            telemetry.spawn(address, metrics_stop).await?;
+        }
+        nudge_service::embedded::train(job.clone(), resume, quiet, &telemetry, &Default::default())
+            .await
+    })?;
     if quiet {
         println!(
             "{}: {} env steps, version {}; checkpoint {}",

@@ -152,5 +152,6 @@ pub fn rollout_fragment(
         bootstrap_observation: vec![0.0; 28],
         episodes: vec![],
         slot: String::new(),
+        session: String::new(),
     }
 }

@@ -1,0 +1,335 @@
+//! The learner's leases on actor ids: who is live, who went quiet, and
+//! which process an id belongs to.
+//!
+//! Every message from an actor renews its lease. An actor not heard from
+//! for the lease's length (stopped, paused, cut off: TCP keepalive cannot
+//! tell, its kernel still answers) is *expired*: logged once, counted, and
+//! shown as such in `Status`; its later pushes with fragments older than
+//! the job allows are refused, so it learns to fetch new weights.
+//!
+//! An id is leased to one *session* (a random value each actor process
+//! picks at start): while the lease is live, a call under the same id from
+//! another session is refused, which is how two actors given one name are
+//! told apart from one actor reconnecting. Calls without a session (a
+//! policy server following the learner, a hand-made client) renew the id
+//! but never claim it.
+//!
+//! The table is bounded: ids have at most [`MAX_ACTOR_ID_BYTES`], at most
+//! [`MAX_TRACKED_ACTORS`] are held, and ids quiet for [`FORGET_AFTER`] (or
+//! ten leases, if longer) are forgotten, so a client inventing ids costs
+//! the learner nothing lasting. Transport-free: the service maps refusals
+//! to gRPC codes.
+
+use std::collections::HashMap;
+use std::time::{Duration, Instant};
+
+/// Longest actor id the learner keeps.
+pub const MAX_ACTOR_ID_BYTES: usize = 128;
+/// Longest session the learner keeps.
+pub const MAX_SESSION_BYTES: usize = 64;
+/// Most actors the learner keeps track of at once.
+pub const MAX_TRACKED_ACTORS: usize = 1024;
+/// An actor quiet for this long is forgotten.
+pub const FORGET_AFTER: Duration = Duration::from_secs(300);
+/// The lease unless the learner is told otherwise (`--actor-lease`).
+pub const DEFAULT_LEASE: Duration = Duration::from_secs(30);
+
+/// Why a call under an actor id was refused.
+#[derive(Clone, Debug, PartialEq)]
+pub enum LeaseRefusal {
+    /// The id or session is longer than the learner keeps.
+    TooLong(&'static str, usize, usize),
+    /// The table is full of live actors.
+    Full,
+    /// Another live process holds the id.
+    HeldByAnother(String),
+}
+
+impl std::fmt::Display for LeaseRefusal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            LeaseRefusal::TooLong(what, max, got) => {
+                write!(f, "an {what} has at most {max} bytes, got {got}")
+            }
+            LeaseRefusal::Full => write!(
+                f,
+                "the learner tracks at most {MAX_TRACKED_ACTORS} actors; try again later"
+            ),
+            LeaseRefusal::HeldByAnother(id) => write!(
+                f,
+                "actor id {id:?} is held by another live actor; give each actor its own --id"
+            ),
+        }
+    }
+}
+
+/// What the learner knows of one actor id.
+#[derive(Clone, Debug)]
+struct Lease {
+    session: String,
+    last_heard: Instant,
+    seed_index: u64,
+    /// Marked expired by a sweep (so it is logged once).
+    expired: bool,
+    accepted_fragments: u64,
+    refused_fragments: u64,
+    episodes: u64,
+    first_episode_return: Option<f64>,
+}
+
+/// A call's effect on its id's lease.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Heard {
+    /// The seed index assigned to the id (first come, first numbered).
+    pub seed_index: u64,
+    /// The lease had run out before this call.
+    pub was_expired: bool,
+}
+
+/// One lease as `Status` shows it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LeaseView {
+    pub actor_id: String,
+    pub expired: bool,
+    pub idle: Duration,
+    pub seed_index: u64,
+    pub accepted_fragments: u64,
+    pub refused_fragments: u64,
+    pub episodes: u64,
+    pub first_episode_return: Option<f64>,
+}
+
+/// The leases.
+#[derive(Debug)]
+pub struct Leases {
+    lease: Duration,
+    table: HashMap<String, Lease>,
+    next_seed_index: u64,
+}
+
+impl Leases {
+    /// No leases yet; each lasts `lease`.
+    pub fn new(lease: Duration) -> Self {
+        Leases {
+            lease,
+            table: HashMap::new(),
+            next_seed_index: 0,
+        }
+    }
+
+    /// The lease's length.
+    pub fn lease(&self) -> Duration {
+        self.lease
+    }
+
+    fn forget_after(&self) -> Duration {
+        FORGET_AFTER.max(self.lease * 10)
+    }
+
+    /// A call from `actor_id` in `session` ("" for none) at `now`.
+    pub fn hear(
+        &mut self,
+        actor_id: &str,
+        session: &str,
+        now: Instant,
+    ) -> Result<Heard, LeaseRefusal> {
+        if actor_id.len() > MAX_ACTOR_ID_BYTES {
+            return Err(LeaseRefusal::TooLong(
+                "actor id",
+                MAX_ACTOR_ID_BYTES,
+                actor_id.len(),
+            ));
+        }
+        if session.len() > MAX_SESSION_BYTES {
+            return Err(LeaseRefusal::TooLong(
+                "actor session",
+                MAX_SESSION_BYTES,
+                session.len(),
+            ));
+        }
+        if !self.table.contains_key(actor_id) && self.table.len() >= MAX_TRACKED_ACTORS {
+            let forget = self.forget_after();
+            self.table
+                .retain(|_, l| now.saturating_duration_since(l.last_heard) < forget);
+            if self.table.len() >= MAX_TRACKED_ACTORS {
+                return Err(LeaseRefusal::Full);
+            }
+        }
+        let lease = self.lease;
+        let next = &mut self.next_seed_index;
+        let entry = self.table.entry(actor_id.to_string()).or_insert_with(|| {
+            let seed_index = *next;
+            *next += 1;
+            Lease {
+                session: String::new(),
+                last_heard: now,
+                seed_index,
+                expired: false,
+                accepted_fragments: 0,
+                refused_fragments: 0,
+                episodes: 0,
+                first_episode_return: None,
+            }
+        });
+        let was_expired = entry.expired || now.saturating_duration_since(entry.last_heard) >= lease;
+        if !session.is_empty() {
+            if !was_expired && !entry.session.is_empty() && entry.session != session {
+                return Err(LeaseRefusal::HeldByAnother(actor_id.to_string()));
+            }
+            if entry.session != session {
+                entry.session = session.to_string();
+            }
+        }
+        if entry.expired {
+            tracing::info!("actor {actor_id} is back after its lease ran out");
+        }
+        entry.expired = false;
+        entry.last_heard = now;
+        Ok(Heard {
+            seed_index: entry.seed_index,
+            was_expired,
+        })
+    }
+
+    /// Marks leases that ran out by `now` (each logged once) and forgets
+    /// ids long quiet; returns the ids that expired in this sweep.
+    pub fn sweep(&mut self, now: Instant) -> Vec<String> {
+        let (lease, forget) = (self.lease, self.forget_after());
+        self.table
+            .retain(|_, l| now.saturating_duration_since(l.last_heard) < forget);
+        let mut expired = Vec::new();
+        for (id, l) in self.table.iter_mut() {
+            if !l.expired && now.saturating_duration_since(l.last_heard) >= lease {
+                l.expired = true;
+                expired.push(id.clone());
+            }
+        }
+        expired.sort();
+        expired
+    }
+
+    /// Adds to an id's tally of fragments used and refused.
+    pub fn credit(&mut self, actor_id: &str, accepted: u64, refused: u64) {
+        if let Some(l) = self.table.get_mut(actor_id) {
+            l.accepted_fragments += accepted;
+            l.refused_fragments += refused;
+        }
+    }
+
+    /// Notes the returns of episodes an id's used fragments finished.
+    pub fn record_episodes(&mut self, actor_id: &str, returns: &[f64]) {
+        if let Some(l) = self.table.get_mut(actor_id) {
+            l.episodes += returns.len() as u64;
+            if l.first_episode_return.is_none() {
+                l.first_episode_return = returns.first().copied();
+            }
+        }
+    }
+
+    /// (live, expired) at `now`.
+    pub fn counts(&self, now: Instant) -> (usize, usize) {
+        let expired = self
+            .table
+            .values()
+            .filter(|l| l.expired || now.saturating_duration_since(l.last_heard) >= self.lease)
+            .count();
+        (self.table.len() - expired, expired)
+    }
+
+    /// Every lease, by id.
+    pub fn list(&self, now: Instant) -> Vec<LeaseView> {
+        let mut all: Vec<LeaseView> = self
+            .table
+            .iter()
+            .map(|(id, l)| {
+                let idle = now.saturating_duration_since(l.last_heard);
+                LeaseView {
+                    actor_id: id.clone(),
+                    expired: l.expired || idle >= self.lease,
+                    idle,
+                    seed_index: l.seed_index,
+                    accepted_fragments: l.accepted_fragments,
+                    refused_fragments: l.refused_fragments,
+                    episodes: l.episodes,
+                    first_episode_return: l.first_episode_return,
+                }
+            })
+            .collect();
+        all.sort_by(|a, b| a.actor_id.cmp(&b.actor_id));
+        all
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const LEASE: Duration = Duration::from_secs(30);
+
+    #[test]
+    fn ids_get_distinct_seed_indices_and_keep_them() {
+        let mut leases = Leases::new(LEASE);
+        let t = Instant::now();
+        let a = leases.hear("a", "s1", t).unwrap();
+        let b = leases.hear("b", "s2", t).unwrap();
+        assert_ne!(a.seed_index, b.seed_index);
+        assert_eq!(leases.hear("a", "s1", t).unwrap().seed_index, a.seed_index);
+    }
+
+    #[test]
+    fn a_second_live_session_is_refused_until_the_lease_runs_out() {
+        let mut leases = Leases::new(LEASE);
+        let t = Instant::now();
+        leases.hear("a", "first", t).unwrap();
+        // The same process, and session-less callers, are fine.
+        leases.hear("a", "first", t + LEASE / 2).unwrap();
+        leases.hear("a", "", t + LEASE / 2).unwrap();
+        assert_eq!(
+            leases.hear("a", "second", t + LEASE / 2),
+            Err(LeaseRefusal::HeldByAnother("a".into()))
+        );
+        // Once the first goes quiet for a lease, the id may be taken.
+        let later = t + LEASE / 2 + LEASE;
+        let heard = leases.hear("a", "second", later).unwrap();
+        assert!(heard.was_expired);
+        assert!(leases.hear("a", "first", later).is_err());
+    }
+
+    #[test]
+    fn expiry_is_reported_once_and_renewed_by_any_call() {
+        let mut leases = Leases::new(LEASE);
+        let t = Instant::now();
+        leases.hear("a", "s", t).unwrap();
+        leases.hear("b", "s2", t).unwrap();
+        assert!(leases.sweep(t + LEASE / 2).is_empty());
+        leases.hear("b", "s2", t + LEASE / 2).unwrap();
+        let now = t + LEASE + Duration::from_secs(1);
+        assert_eq!(leases.sweep(now), vec!["a".to_string()]);
+        assert!(leases.sweep(now).is_empty(), "logged once");
+        assert_eq!(leases.counts(now), (1, 1));
+        let view = leases.list(now);
+        assert!(view[0].expired && !view[1].expired);
+        let back = leases.hear("a", "s", now).unwrap();
+        assert!(back.was_expired);
+        assert_eq!(leases.counts(now), (2, 0));
+        assert!(!leases.hear("a", "s", now).unwrap().was_expired);
+    }
+
+    #[test]
+    fn the_table_is_bounded() {
+        let mut leases = Leases::new(LEASE);
+        let t = Instant::now();
+        assert!(matches!(
+            leases.hear(&"x".repeat(MAX_ACTOR_ID_BYTES + 1), "", t),
+            Err(LeaseRefusal::TooLong(..))
+        ));
+        for i in 0..MAX_TRACKED_ACTORS {
+            leases.hear(&format!("actor-{i}"), "", t).unwrap();
+        }
+        assert_eq!(leases.hear("one-more", "", t), Err(LeaseRefusal::Full));
+        // Long-quiet ids are forgotten to make room.
+        let later = t + FORGET_AFTER + Duration::from_secs(1);
+        assert!(leases.hear("one-more", "", later).is_ok());
+        assert_eq!(leases.list(later).len(), 1);
+    }
+}

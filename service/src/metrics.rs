@@ -1,0 +1,428 @@
+//! What the roles count, in Prometheus's text format, and the plain HTTP
+//! port that serves it (`--metrics-listen`): `/metrics`, `/livez` and
+//! `/readyz`.
+//!
+//! One [`Telemetry`] per process holds one registry; every role in the
+//! process registers its metrics under its own `role` label (so `nudge
+//! train`, with learner, policy server and actors in one process, serves
+//! them all from one port). A role's handles are made once and shared:
+//! two actors in one process add to the same counters. Counting is always
+//! on (atomic adds); only serving needs the flag.
+//!
+//! Names follow Prometheus's conventions: the `nudge_` prefix, base units
+//! (`_seconds`), counters ending in `_total` (the encoder adds it).
+
+use std::borrow::Cow;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, OnceLock};
+
+use prometheus_client::encoding::text::encode;
+use prometheus_client::metrics::counter::Counter;
+use prometheus_client::metrics::family::Family;
+use prometheus_client::metrics::gauge::Gauge;
+use prometheus_client::metrics::histogram::{Histogram, exponential_buckets};
+use prometheus_client::registry::Registry;
+use tokio::net::TcpListener;
+use tokio::sync::watch;
+
+/// A label set of one pair (`code`, `state`, `outcome`).
+pub type Label = [(&'static str, &'static str); 1];
+
+/// The learner's metrics.
+#[derive(Clone, Debug)]
+pub struct LearnerMetrics {
+    /// Newest published version.
+    pub version: Gauge,
+    /// Environment steps in accepted fragments.
+    pub env_steps: Counter,
+    /// PPO updates made.
+    pub updates: Counter,
+    /// Time of one update (PPO epochs and the checkpoint write).
+    pub update_seconds: Histogram,
+    /// Time from the end of one update to the batch of the next being full.
+    pub batch_fill_seconds: Histogram,
+    /// Learner version minus behaviour version of each fragment taken.
+    pub policy_lag: Histogram,
+    /// Fragments of refused pushes, by gRPC code (`failed_precondition`
+    /// for stale fragments from an actor whose lease ran out).
+    pub fragments_refused: Family<Label, Counter>,
+    /// Actors by lease state (`live`, `expired`).
+    pub actors: Family<Label, Gauge>,
+}
+
+/// An actor's metrics (all actors of a process together).
+#[derive(Clone, Debug)]
+pub struct ActorMetrics {
+    /// Environment steps in fragments the learner took.
+    pub env_steps: Counter,
+    /// Times the actor lost its servers and connected again.
+    pub reconnects: Counter,
+}
+
+/// A policy server's metrics.
+#[derive(Clone, Debug)]
+pub struct PolicyMetrics {
+    /// Time to answer one `Act` call.
+    pub act_seconds: Histogram,
+    /// Rows answered.
+    pub act_rows: Counter,
+}
+
+/// The evaluator's metrics.
+#[derive(Clone, Debug)]
+pub struct EvaluatorMetrics {
+    /// Evaluations by outcome (`completed`, `failed`, `cancelled`,
+    /// `refused`).
+    pub evaluations: Family<Label, Counter>,
+    /// Evaluations running now.
+    pub running: Gauge,
+}
+
+/// Whether a role can do its work (`/readyz`).
+#[derive(Clone, Debug)]
+pub struct Readiness {
+    role: &'static str,
+    ready: Arc<AtomicBool>,
+}
+
+impl Readiness {
+    /// Marks the role ready or not.
+    pub fn set(&self, ready: bool) {
+        self.ready.store(ready, Ordering::Relaxed);
+    }
+
+    /// Whether it is.
+    pub fn get(&self) -> bool {
+        self.ready.load(Ordering::Relaxed)
+    }
+}
+
+/// A process's registry and the readiness of its roles (cheap to clone).
+#[derive(Clone, Default)]
+pub struct Telemetry {
+    inner: Arc<Inner>,
+}
+
+impl std::fmt::Debug for Telemetry {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Telemetry")
+    }
+}
+
+#[derive(Default)]
+struct Inner {
+    registry: Mutex<Registry>,
+    learner: OnceLock<LearnerMetrics>,
+    actor: OnceLock<ActorMetrics>,
+    policy: OnceLock<PolicyMetrics>,
+    evaluator: OnceLock<EvaluatorMetrics>,
+    readiness: Mutex<Vec<Readiness>>,
+}
+
+/// Buckets from 100 µs to about 100 s.
+fn seconds_buckets() -> Histogram {
+    Histogram::new(exponential_buckets(1e-4, 4.0, 11))
+}
+
+impl Telemetry {
+    /// An empty registry.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    fn register(&self, role: &'static str, add: impl FnOnce(&mut Registry)) {
+        let mut registry = self
+            .inner
+            .registry
+            .lock()
+            .unwrap_or_else(|e| e.into_inner());
+        let sub = registry.sub_registry_with_label((Cow::Borrowed("role"), Cow::Borrowed(role)));
+        add(sub);
+    }
+
+    /// The learner's handles (registered on first use).
+    pub fn learner(&self) -> LearnerMetrics {
+        self.inner
+            .learner
+            .get_or_init(|| {
+                let m = LearnerMetrics {
+                    version: Gauge::default(),
+                    env_steps: Counter::default(),
+                    updates: Counter::default(),
+                    update_seconds: seconds_buckets(),
+                    batch_fill_seconds: seconds_buckets(),
+                    policy_lag: Histogram::new([0.0, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0]),
+                    fragments_refused: Family::default(),
+                    actors: Family::default(),
+                };
+                for state in ["live", "expired"] {
+                    let _ = m.actors.get_or_create(&[("state", state)]);
+                }
+                self.register("learner", |r| {
+                    r.register(
+                        "nudge_learner_version",
+                        "Newest published policy version",
+                        m.version.clone(),
+                    );
+                    r.register(
+                        "nudge_env_steps",
+                        "Environment steps in fragments the learner took",
+                        m.env_steps.clone(),
+                    );
+                    r.register("nudge_updates", "PPO updates made", m.updates.clone());
+                    r.register(
+                        "nudge_update_seconds",
+                        "Time of one update: PPO epochs and the checkpoint write",
+                        m.update_seconds.clone(),
+                    );
+                    r.register(
+                        "nudge_batch_fill_seconds",
+                        "Time from the end of one update until the next batch is full",
+                        m.batch_fill_seconds.clone(),
+                    );
+                    r.register(
+                        "nudge_policy_lag",
+                        "Learner version minus behaviour version of each fragment taken",
+                        m.policy_lag.clone(),
+                    );
+                    r.register(
+                        "nudge_fragments_refused",
+                        "Fragments of refused pushes, by gRPC code",
+                        m.fragments_refused.clone(),
+                    );
+                    r.register(
+                        "nudge_actors",
+                        "Actors the learner holds a lease for, by state",
+                        m.actors.clone(),
+                    );
+                });
+                m
+            })
+            .clone()
+    }
+
+    /// The actors' handles.
+    pub fn actor(&self) -> ActorMetrics {
+        self.inner
+            .actor
+            .get_or_init(|| {
+                let m = ActorMetrics {
+                    env_steps: Counter::default(),
+                    reconnects: Counter::default(),
+                };
+                self.register("actor", |r| {
+                    r.register(
+                        "nudge_actor_env_steps",
+                        "Environment steps in fragments the learner took",
+                        m.env_steps.clone(),
+                    );
+                    r.register(
+                        "nudge_actor_reconnects",
+                        "Times the actor lost a server and connected again",
+                        m.reconnects.clone(),
+                    );
+                });
+                m
+            })
+            .clone()
+    }
+
+    /// The policy server's handles.
+    pub fn policy(&self) -> PolicyMetrics {
+        self.inner
+            .policy
+            .get_or_init(|| {
+                let m = PolicyMetrics {
+                    act_seconds: Histogram::new(exponential_buckets(1e-5, 3.0, 12)),
+                    act_rows: Counter::default(),
+                };
+                self.register("policy-server", |r| {
+                    r.register(
+                        "nudge_act_seconds",
+                        "Time to answer one Act call",
+                        m.act_seconds.clone(),
+                    );
+                    r.register("nudge_act_rows", "Rows answered", m.act_rows.clone());
+                });
+                m
+            })
+            .clone()
+    }
+
+    /// The evaluator's handles.
+    pub fn evaluator(&self) -> EvaluatorMetrics {
+        self.inner
+            .evaluator
+            .get_or_init(|| {
+                let m = EvaluatorMetrics {
+                    evaluations: Family::default(),
+                    running: Gauge::default(),
+                };
+                self.register("evaluator", |r| {
+                    r.register(
+                        "nudge_evaluations",
+                        "Evaluations by outcome",
+                        m.evaluations.clone(),
+                    );
+                    r.register(
+                        "nudge_evaluations_running",
+                        "Evaluations running now",
+                        m.running.clone(),
+                    );
+                });
+                m
+            })
+            .clone()
+    }
+
+    /// A readiness flag for `role`, not ready until set; `/readyz` is 200
+    /// only when every flag is set.
+    pub fn readiness(&self, role: &'static str) -> Readiness {
+        let flag = Readiness {
+            role,
+            ready: Arc::new(AtomicBool::new(false)),
+        };
+        self.inner
+            .readiness
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .push(flag.clone());
+        flag
+    }
+
+    /// The registry in Prometheus's text (OpenMetrics) format.
+    pub fn render(&self) -> String {
+        let registry = self
+            .inner
+            .registry
+            .lock()
+            .unwrap_or_else(|e| e.into_inner());
+        let mut text = String::new();
+        // Writing to a String cannot fail.
+        let _ = encode(&mut text, &registry);
+        text
+    }
+
+    /// The roles not ready (empty: ready).
+    pub fn not_ready(&self) -> Vec<&'static str> {
+        self.inner
+            .readiness
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .iter()
+            .filter(|r| !r.get())
+            .map(|r| r.role)
+            .collect()
+    }
+
+    /// Serves `/metrics`, `/livez` and `/readyz` on `listener` until `stop`.
+    pub async fn serve(
+        self,
+        listener: TcpListener,
+        stop: watch::Receiver<bool>,
+    ) -> Result<(), String> {
+        use axum::http::{StatusCode, header};
+        use axum::routing::get;
+        let metrics = self.clone();
+        let ready = self.clone();
+        let app = axum::Router::new()
+            .route(
+                "/metrics",
+                get(move || {
+                    let text = metrics.render();
+                    async move {
+                        (
+                            [(
+                                header::CONTENT_TYPE,
+                                "application/openmetrics-text; version=1.0.0; charset=utf-8",
+                            )],
+                            text,
+                        )
+                    }
+                }),
+            )
+            .route("/livez", get(|| async { "live\n" }))
+            .route(
+                "/readyz",
+                get(move || {
+                    let waiting = ready.not_ready();
+                    async move {
+                        if waiting.is_empty() {
+                            (StatusCode::OK, "ready\n".to_string())
+                        } else {
+                            (
+                                StatusCode::SERVICE_UNAVAILABLE,
+                                format!("not ready: {}\n", waiting.join(", ")),
+                            )
+                        }
+                    }
+                }),
+            );
+        axum::serve(listener, app)
+            .with_graceful_shutdown(super::stopped(stop))
+            .await
+            .map_err(|e| format!("metrics server: {e}"))
+    }
+
+    /// Binds `address` and serves there in the background; prints the
+    /// bound address (one line, so scripts can use port 0).
+    pub async fn spawn(
+        &self,
+        address: &str,
+        stop: watch::Receiver<bool>,
+    ) -> Result<std::net::SocketAddr, String> {
+        let (listener, addr) = super::bind(address).await?;
+        println!("metrics on http://{addr}/metrics");
+        let telemetry = self.clone();
+        tokio::spawn(async move {
+            if let Err(e) = telemetry.serve(listener, stop).await {
+                tracing::error!("{e}");
+            }
+        });
+        Ok(addr)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn roles_share_one_registry_under_their_labels() {
+        let t = Telemetry::new();
+        t.learner().env_steps.inc_by(5);
+        t.actor().env_steps.inc_by(3);
+        // A second actor in the process adds to the same counter.
+        t.actor().env_steps.inc_by(4);
+        t.learner()
+            .fragments_refused
+            .get_or_create(&[("code", "failed_precondition")])
+            .inc();
+        let text = t.render();
+        assert!(
+            text.contains("nudge_env_steps_total{role=\"learner\"} 5"),
+            "{text}"
+        );
+        assert!(
+            text.contains("nudge_actor_env_steps_total{role=\"actor\"} 7"),
+            "{text}"
+        );
+        assert!(text.contains("nudge_actors{role=\"learner\",state=\"expired\"} 0"));
+        assert!(text.contains("code=\"failed_precondition\""));
+        assert!(text.trim_end().ends_with("# EOF"));
+    }
+
+    #[test]
+    fn ready_only_when_every_role_is() {
+        let t = Telemetry::new();
+        assert!(t.not_ready().is_empty());
+        let learner = t.readiness("learner");
+        let actor = t.readiness("actor");
+        assert_eq!(t.not_ready(), vec!["learner", "actor"]);
+        learner.set(true);
+        actor.set(true);
+        assert!(t.not_ready().is_empty());
+        actor.set(false);
+        assert_eq!(t.not_ready(), vec!["actor"]);
+    }
+}

@@ -1,0 +1,466 @@
+//! Who may talk to a nudge server, and how a client proves it: TLS
+//! (optionally mutual, with client certificates) and a bearer token.
+//!
+//! Both are read from files named on the command line, never from argv
+//! itself, and neither is ever printed: [`Token`]'s `Debug` says
+//! "redacted". A server with a token answers every `nudge.v1` call (and
+//! reflection) without the right `authorization: Bearer <token>` header
+//! with `UNAUTHENTICATED` before the call reaches its handler, so a refused
+//! call changes nothing. The gRPC health service stays open: probes carry
+//! no token.
+//!
+//! The token check hashes the presented token and compares SHA-256
+//! digests byte by byte without an early exit, so the time it takes says
+//! nothing about how much of a guess was right.
+
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Once};
+use std::time::Duration;
+
+use sha2::{Digest, Sha256};
+use tonic::metadata::{Ascii, MetadataValue};
+use tonic::service::Interceptor;
+use tonic::service::interceptor::InterceptedService;
+use tonic::transport::{
+    Certificate, Channel, ClientTlsConfig, Endpoint, Identity, Server, ServerTlsConfig,
+};
+use tonic::{Request, Status};
+
+use super::KEEPALIVE;
+
+/// Installs rustls's ring provider as the process default, once. tonic
+/// names ring itself, but a dependency that enables another provider would
+/// otherwise leave rustls unable to choose, and the first handshake would
+/// panic.
+pub fn install_crypto_provider() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        // Err: a provider is installed already (ours, by an earlier call).
+        // rustls deprecates ring's provider for lacking post-quantum key
+        // exchange (only aws-lc has it); ring builds with nothing but a C
+        // compiler, which is why nudge uses it.
+        #[allow(deprecated)]
+        let provider = rustls::crypto::ring::default_provider();
+        let _ = provider.install_default();
+    });
+}
+
+/// Longest token file the servers and clients read.
+const MAX_TOKEN_BYTES: u64 = 4096;
+
+/// A shared secret: its header value for clients, its digest for servers.
+#[derive(Clone)]
+pub struct Token {
+    header: MetadataValue<Ascii>,
+    digest: [u8; 32],
+}
+
+impl std::fmt::Debug for Token {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Token(redacted)")
+    }
+}
+
+impl Token {
+    /// Reads a token file: printable ASCII without spaces, surrounding
+    /// whitespace (a trailing newline) ignored. The error names the file,
+    /// never its content.
+    pub fn from_file(path: &Path) -> Result<Self, String> {
+        let shown = path.display();
+        let size = std::fs::metadata(path)
+            .map_err(|e| format!("token file {shown}: {e}"))?
+            .len();
+        if size > MAX_TOKEN_BYTES {
+            return Err(format!(
+                "token file {shown}: {size} bytes; a token has at most {MAX_TOKEN_BYTES}"
+            ));
+        }
+        let text = std::fs::read(path).map_err(|e| format!("token file {shown}: {e}"))?;
+        let text = String::from_utf8(text)
+            .map_err(|_| format!("token file {shown}: not text (printable ASCII expected)"))?;
+        Self::new(text.trim()).map_err(|e| format!("token file {shown}: {e}"))
+    }
+
+    /// A token from its text.
+    pub fn new(token: &str) -> Result<Self, String> {
+        if token.is_empty() {
+            return Err("the token is empty".into());
+        }
+        if !token.bytes().all(|b| b.is_ascii_graphic()) {
+            return Err("a token is printable ASCII without spaces".into());
+        }
+        let header = format!("Bearer {token}")
+            .parse()
+            .map_err(|_| "the token cannot be sent as a header".to_string())?;
+        Ok(Token {
+            header,
+            digest: Sha256::digest(token.as_bytes()).into(),
+        })
+    }
+
+    /// Whether an `authorization` header value carries this token.
+    fn admits(&self, presented: Option<&[u8]>) -> bool {
+        let token = presented
+            .and_then(|h| h.strip_prefix(b"Bearer "))
+            .unwrap_or(b"");
+        let digest: [u8; 32] = Sha256::digest(token).into();
+        // No early exit: every byte is compared whatever the first differ.
+        let difference = digest
+            .iter()
+            .zip(self.digest.iter())
+            .fold(0u8, |acc, (a, b)| acc | (a ^ b));
+        difference == 0 && !token.is_empty()
+    }
+}
+
+/// The server side's check of the bearer token (lets everything through
+/// when no token is set).
+#[derive(Clone, Debug, Default)]
+pub struct TokenGate {
+    token: Option<Arc<Token>>,
+}
+
+impl Interceptor for TokenGate {
+    fn call(&mut self, request: Request<()>) -> Result<Request<()>, Status> {
+        let Some(token) = &self.token else {
+            return Ok(request);
+        };
+        let presented = request
+            .metadata()
+            .get("authorization")
+            .map(|v| v.as_bytes());
+        if token.admits(presented) {
+            Ok(request)
+        } else {
+            // One message whether the header is missing or wrong: a
+            // client learns nothing about the token from the refusal.
+            Err(Status::unauthenticated(
+                "this server needs a bearer token (authorization: Bearer <token>; --token-file)",
+            ))
+        }
+    }
+}
+
+/// A server's TLS identity and token, from the files its flags name.
+#[derive(Clone, Debug, Default)]
+pub struct ServerSecurity {
+    tls: Option<ServerTlsConfig>,
+    token: Option<Arc<Token>>,
+}
+
+/// The files a server's security comes from (its command-line flags).
+#[derive(Clone, Debug, Default)]
+pub struct ServerFiles {
+    /// PEM certificate chain (`--tls-cert`).
+    pub tls_cert: Option<PathBuf>,
+    /// PEM private key (`--tls-key`).
+    pub tls_key: Option<PathBuf>,
+    /// PEM CA whose client certificates are required (`--tls-client-ca`).
+    pub tls_client_ca: Option<PathBuf>,
+    /// The bearer token (`--token-file`).
+    pub token_file: Option<PathBuf>,
+}
+
+fn read_pem(path: &Path, flag: &str) -> Result<Vec<u8>, String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("{flag} {}: {e}", path.display()))?;
+    if !bytes.starts_with(b"-----BEGIN") && !String::from_utf8_lossy(&bytes).contains("-----BEGIN")
+    {
+        return Err(format!("{flag} {}: not a PEM file", path.display()));
+    }
+    Ok(bytes)
+}
+
+impl ServerSecurity {
+    /// Plaintext, no token.
+    pub fn open() -> Self {
+        Self::default()
+    }
+
+    /// Reads the files; every mistake is a one-line error naming the flag.
+    pub fn from_files(files: &ServerFiles) -> Result<Self, String> {
+        install_crypto_provider();
+        let tls = match (&files.tls_cert, &files.tls_key) {
+            (Some(cert), Some(key)) => {
+                let identity =
+                    Identity::from_pem(read_pem(cert, "--tls-cert")?, read_pem(key, "--tls-key")?);
+                let mut config = ServerTlsConfig::new().identity(identity);
+                if let Some(ca) = &files.tls_client_ca {
+                    config = config
+                        .client_ca_root(Certificate::from_pem(read_pem(ca, "--tls-client-ca")?));
+                }
+                // Build it once now, so a bad certificate or key fails at
+                // start-up with its flag's name, not at the first handshake.
+                Server::builder()
+                    .tls_config(config.clone())
+                    .map_err(|e| format!("--tls-cert/--tls-key: {}", source_chain(&e)))?;
+                Some(config)
+            }
+            (None, None) if files.tls_client_ca.is_some() => {
+                return Err("--tls-client-ca needs --tls-cert and --tls-key".into());
+            }
+            (None, None) => None,
+            _ => return Err("give both --tls-cert and --tls-key".into()),
+        };
+        let token = match &files.token_file {
+            Some(path) => Some(Arc::new(Token::from_file(path)?)),
+            None => None,
+        };
+        Ok(ServerSecurity { tls, token })
+    }
+
+    /// Adds a token to these settings.
+    pub fn with_token(mut self, token: Token) -> Self {
+        self.token = Some(Arc::new(token));
+        self
+    }
+
+    /// Whether the server speaks TLS.
+    pub fn tls(&self) -> bool {
+        self.tls.is_some()
+    }
+
+    /// The check in front of the server's `nudge.v1` services.
+    pub fn gate(&self) -> TokenGate {
+        TokenGate {
+            token: self.token.clone(),
+        }
+    }
+
+    /// A server builder with TLS, when set.
+    pub(crate) fn builder(&self) -> Result<Server, String> {
+        match &self.tls {
+            Some(config) => Server::builder()
+                .tls_config(config.clone())
+                .map_err(|e| format!("TLS: {}", source_chain(&e))),
+            None => Ok(Server::builder()),
+        }
+    }
+}
+
+/// The client side: adds the bearer token (if any) to every call.
+#[derive(Clone, Debug, Default)]
+pub struct Bearer {
+    token: Option<Arc<Token>>,
+}
+
+impl Interceptor for Bearer {
+    fn call(&mut self, mut request: Request<()>) -> Result<Request<()>, Status> {
+        if let Some(token) = &self.token {
+            request
+                .metadata_mut()
+                .insert("authorization", token.header.clone());
+        }
+        Ok(request)
+    }
+}
+
+/// A channel whose calls carry the client's token.
+pub type AuthChannel = InterceptedService<Channel, Bearer>;
+
+/// The files a client's security comes from (its command-line flags).
+#[derive(Clone, Debug, Default)]
+pub struct ClientFiles {
+    /// PEM CA that signed the servers' certificates (`--tls-ca`).
+    pub tls_ca: Option<PathBuf>,
+    /// PEM client certificate, for servers that require one (`--tls-cert`).
+    pub tls_cert: Option<PathBuf>,
+    /// Its private key (`--tls-key`).
+    pub tls_key: Option<PathBuf>,
+    /// The name the servers' certificates must carry, when it is not the
+    /// URL's host (`--tls-domain`).
+    pub tls_domain: Option<String>,
+    /// The bearer token (`--token-file`).
+    pub token_file: Option<PathBuf>,
+}
+
+/// How a client reaches servers: TLS settings, token, keepalive.
+#[derive(Clone, Debug, Default)]
+pub struct ClientSecurity {
+    tls: Option<ClientTlsConfig>,
+    token: Option<Arc<Token>>,
+}
+
+impl ClientSecurity {
+    /// Plaintext, no token.
+    pub fn open() -> Self {
+        Self::default()
+    }
+
+    /// Reads the files; every mistake is a one-line error naming the flag.
+    pub fn from_files(files: &ClientFiles) -> Result<Self, String> {
+        install_crypto_provider();
+        let wants_tls =
+            files.tls_cert.is_some() || files.tls_key.is_some() || files.tls_domain.is_some();
+        let tls = match &files.tls_ca {
+            Some(ca) => {
+                let mut config = ClientTlsConfig::new()
+                    .ca_certificate(Certificate::from_pem(read_pem(ca, "--tls-ca")?));
+                match (&files.tls_cert, &files.tls_key) {
+                    (Some(cert), Some(key)) => {
+                        config = config.identity(Identity::from_pem(
+                            read_pem(cert, "--tls-cert")?,
+                            read_pem(key, "--tls-key")?,
+                        ));
+                    }
+                    (None, None) => {}
+                    _ => return Err("give both --tls-cert and --tls-key".into()),
+                }
+                if let Some(domain) = &files.tls_domain {
+                    config = config.domain_name(domain.clone());
+                }
+                Some(config)
+            }
+            None if wants_tls => {
+                return Err("--tls-cert, --tls-key and --tls-domain need --tls-ca FILE".into());
+            }
+            None => None,
+        };
+        let token = match &files.token_file {
+            Some(path) => Some(Arc::new(Token::from_file(path)?)),
+            None => None,
+        };
+        Ok(ClientSecurity { tls, token })
+    }
+
+    /// Adds a token to these settings.
+    pub fn with_token(mut self, token: Token) -> Self {
+        self.token = Some(Arc::new(token));
+        self
+    }
+
+    /// Whether connections use TLS.
+    pub fn tls(&self) -> bool {
+        self.tls.is_some()
+    }
+
+    /// Checks that `url` suits these settings: `https://` with TLS,
+    /// `http://` without. tonic would otherwise connect in plaintext to an
+    /// `http://` URL without a word, TLS flags or not.
+    pub fn check_url(&self, url: &str) -> Result<(), String> {
+        let scheme = url.split("://").next().unwrap_or("");
+        match (scheme, self.tls.is_some()) {
+            ("http", true) => Err(format!(
+                "{url}: TLS options given for an http:// URL (plaintext); use https://"
+            )),
+            ("https", false) => Err(format!("{url}: an https:// URL needs --tls-ca FILE")),
+            ("http" | "https", _) => Ok(()),
+            _ => Err(format!(
+                "{url}: expected an http:// or https:// URL (http://host:port)"
+            )),
+        }
+    }
+
+    /// An endpoint for `url` with TLS (when set), HTTP/2 keepalive pings
+    /// (also while idle: a stopped server is noticed) and TCP keepalive.
+    pub fn endpoint(&self, url: &str) -> Result<Endpoint, String> {
+        self.check_url(url)?;
+        let mut endpoint = Endpoint::from_shared(url.to_string())
+            .map_err(|e| format!("bad URL {url:?}: {e}"))?
+            .tcp_nodelay(true)
+            .tcp_keepalive(Some(KEEPALIVE))
+            .http2_keep_alive_interval(KEEPALIVE)
+            .keep_alive_timeout(KEEPALIVE)
+            .keep_alive_while_idle(true);
+        if let Some(tls) = &self.tls {
+            endpoint = endpoint
+                .tls_config(tls.clone())
+                .map_err(|e| format!("{url}: TLS: {}", source_chain(&e)))?;
+        }
+        Ok(endpoint)
+    }
+
+    /// Connects once, within `timeout`.
+    pub async fn connect(&self, url: &str, timeout: Duration) -> Result<AuthChannel, String> {
+        let channel = self
+            .endpoint(url)?
+            .connect_timeout(timeout)
+            .connect()
+            .await
+            .map_err(|e| format!("{url}: unreachable ({})", source_chain(&e)))?;
+        Ok(self.wrap(channel))
+    }
+
+    /// `channel` with this client's token on every call.
+    pub fn wrap(&self, channel: Channel) -> AuthChannel {
+        InterceptedService::new(
+            channel,
+            Bearer {
+                token: self.token.clone(),
+            },
+        )
+    }
+}
+
+/// An error and its causes on one line (tonic's transport errors say
+/// "transport error" and keep the reason in their sources).
+pub fn source_chain(error: &dyn std::error::Error) -> String {
+    let mut text = error.to_string();
+    let mut source = error.source();
+    while let Some(s) = source {
+        let more = s.to_string();
+        if !text.contains(&more) {
+            text.push_str(": ");
+            text.push_str(&more);
+        }
+        source = s.source();
+    }
+    text
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_gate_admits_only_the_token() {
+        let token = Token::new("s3cret-token").unwrap();
+        let mut gate = TokenGate {
+            token: Some(Arc::new(token)),
+        };
+        let with = |value: Option<&str>| {
+            let mut r = Request::new(());
+            if let Some(v) = value {
+                r.metadata_mut().insert("authorization", v.parse().unwrap());
+            }
+            r
+        };
+        assert!(gate.call(with(Some("Bearer s3cret-token"))).is_ok());
+        for bad in [
+            None,
+            Some("Bearer s3cret-toke"),
+            Some("Bearer s3cret-token2"),
+            Some("s3cret-token"),
+            Some("Bearer "),
+            Some("Basic s3cret-token"),
+        ] {
+            let refused = gate.call(with(bad)).unwrap_err();
+            assert_eq!(refused.code(), tonic::Code::Unauthenticated, "{bad:?}");
+        }
+        // No token set: everything passes.
+        assert!(TokenGate::default().call(with(None)).is_ok());
+    }
+
+    #[test]
+    fn tokens_are_never_printed_and_must_be_plain() {
+        let token = Token::new("abc").unwrap();
+        assert_eq!(format!("{token:?}"), "Token(redacted)");
+        assert!(Token::new("").is_err());
+        assert!(Token::new("has space").is_err());
+        assert!(Token::new("é").is_err());
+    }
+
+    #[test]
+    fn urls_must_match_the_tls_settings() {
+        let plain = ClientSecurity::open();
+        assert!(plain.check_url("http://127.0.0.1:1").is_ok());
+        assert!(plain.check_url("https://127.0.0.1:1").is_err());
+        assert!(plain.check_url("127.0.0.1:1").is_err());
+        let tls = ClientSecurity {
+            tls: Some(ClientTlsConfig::new()),
+            token: None,
+        };
+        let e = tls.check_url("http://127.0.0.1:1").unwrap_err();
+        assert!(e.contains("https://"), "{e}");
+        assert!(tls.check_url("https://learner:50051").is_ok());
+    }
+}

@@ -1,0 +1,105 @@
+//! Flags that secure and observe the services: TLS, tokens, metrics, and
+//! `nudge certs`. Secrets are named by file, never given on the command
+//! line (argv is visible to every user of the machine).
+
+use std::path::PathBuf;
+
+use clap::Args;
+use nudge_service::security::{ClientFiles, ServerFiles};
+
+/// A server's TLS identity and token.
+#[derive(Debug, Args, Clone, Default)]
+pub struct ServerTlsArgs {
+    /// Serve TLS with this PEM certificate (chain) [with --tls-key].
+    #[arg(long, value_name = "FILE.pem")]
+    pub tls_cert: Option<PathBuf>,
+    /// The certificate's PEM private key.
+    #[arg(long, value_name = "FILE.key", requires = "tls_cert")]
+    pub tls_key: Option<PathBuf>,
+    /// Require client certificates signed by this PEM CA (mutual TLS).
+    #[arg(long, value_name = "FILE.pem", requires = "tls_cert")]
+    pub tls_client_ca: Option<PathBuf>,
+    /// Require `authorization: Bearer <token>` on every nudge call (and
+    /// reflection; health stays open); the token is this file's content.
+    #[arg(long, value_name = "FILE")]
+    pub token_file: Option<PathBuf>,
+}
+
+impl ServerTlsArgs {
+    /// The files, for `ServerSecurity::from_files`.
+    pub fn files(&self) -> ServerFiles {
+        ServerFiles {
+            tls_cert: self.tls_cert.clone(),
+            tls_key: self.tls_key.clone(),
+            tls_client_ca: self.tls_client_ca.clone(),
+            token_file: self.token_file.clone(),
+        }
+    }
+}
+
+/// How a client reaches TLS servers and proves who it is.
+#[derive(Debug, Args, Clone, Default)]
+pub struct ClientTlsArgs {
+    /// Connect with TLS, trusting servers signed by this PEM CA (URLs must
+    /// then be https://).
+    #[arg(long, value_name = "FILE.pem")]
+    pub tls_ca: Option<PathBuf>,
+    /// A PEM client certificate, for servers that require one [with --tls-key].
+    #[arg(long, value_name = "FILE.pem", requires = "tls_ca")]
+    pub tls_cert: Option<PathBuf>,
+    /// The client certificate's PEM private key.
+    #[arg(long, value_name = "FILE.key", requires = "tls_cert")]
+    pub tls_key: Option<PathBuf>,
+    /// The name the servers' certificates must carry, when it is not the
+    /// URL's host.
+    #[arg(long, value_name = "NAME", requires = "tls_ca")]
+    pub tls_domain: Option<String>,
+    /// Send `authorization: Bearer <token>`; the token is this file's content.
+    #[arg(long, value_name = "FILE")]
+    pub token_file: Option<PathBuf>,
+}
+
+impl ClientTlsArgs {
+    /// The files, for `ClientSecurity::from_files`.
+    pub fn files(&self) -> ClientFiles {
+        ClientFiles {
+            tls_ca: self.tls_ca.clone(),
+            tls_cert: self.tls_cert.clone(),
+            tls_key: self.tls_key.clone(),
+            tls_domain: self.tls_domain.clone(),
+            token_file: self.token_file.clone(),
+        }
+    }
+}
+
+/// Where a role serves its Prometheus metrics.
+#[derive(Debug, Args, Clone, Default)]
+pub struct MetricsArgs {
+    /// Serve /metrics (Prometheus text), /livez and /readyz over plain
+    /// HTTP on this address (e.g. 0.0.0.0:9090) [default: off].
+    #[arg(long, value_name = "ADDR")]
+    pub metrics_listen: Option<String>,
+}
+
+#[derive(Debug, Args)]
+pub struct CertsArgs {
+    /// Folder for ca.pem, HOST.pem/HOST.key per server name, client.pem/
+    /// client.key and a random token (keys and token mode 0600).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Server names, comma-separated. Each name gets a certificate; IP
+    /// addresses and `localhost` are added to every certificate instead,
+    /// so any server is reachable as 127.0.0.1.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "learner,policy-server,evaluator,localhost,127.0.0.1"
+    )]
+    pub hosts: Vec<String>,
+    /// Days the certificates are valid.
+    #[arg(long, default_value_t = 365, value_parser = clap::value_parser!(u32).range(1..=3650))]
+    pub days: u32,
+    /// Replace files already in DIR.
+    #[arg(long)]
+    pub force: bool,
+}
