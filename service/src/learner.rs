@@ -279,6 +279,54 @@ fn sweep_leases(shared: &Shared) {
     gauge("expired").set(expired as i64);
 }
 
+/// Turns the core's counters into the learner's metrics after each
+/// fragment: steps and updates as they grow, and how long each update and
+/// each batch took.
+struct UpdateClock {
+    metrics: LearnerMetrics,
+    /// Env steps and updates already counted.
+    counted: (u64, u64),
+    /// When the last update ended (or the first fragment came): the next
+    /// batch fills from then.
+    batch_start: Option<Instant>,
+}
+
+impl UpdateClock {
+    fn new(metrics: LearnerMetrics, core: &LearnerCore) -> Self {
+        let s = core.status();
+        UpdateClock {
+            metrics,
+            counted: (s.env_steps, s.updates),
+            batch_start: None,
+        }
+    }
+
+    fn fragment(&mut self, at: Instant) {
+        self.batch_start.get_or_insert(at);
+    }
+
+    /// After `core` took a fragment handed to it at `began`.
+    fn record(&mut self, core: &LearnerCore, began: Instant) {
+        let s = core.status();
+        let m = &self.metrics;
+        m.version.set(s.version as i64);
+        m.env_steps
+            .inc_by(s.env_steps.saturating_sub(self.counted.0));
+        if s.updates > self.counted.1 {
+            m.updates.inc_by(s.updates - self.counted.1);
+            m.update_seconds.observe(began.elapsed().as_secs_f64());
+            let filled_from = self.batch_start.unwrap_or(began);
+            m.batch_fill_seconds
+                .observe(began.saturating_duration_since(filled_from).as_secs_f64());
+            self.batch_start = Some(Instant::now());
+        }
+        self.counted = (
+            s.env_steps.max(self.counted.0),
+            s.updates.max(self.counted.1),
+        );
+    }
+}
+
 fn learner_thread(
     mut core: LearnerCore,
     checkpoints: watch::Sender<Arc<Published>>,
@@ -286,29 +334,8 @@ fn learner_thread(
     intake: std::sync::mpsc::Receiver<Intake>,
     shared: Arc<Shared>,
 ) {
-    let metrics = shared.metrics.clone();
+    let mut clock = UpdateClock::new(shared.metrics.clone(), &core);
     let mut last_sweep = Instant::now();
-    // When the last update ended: the next batch fills from then.
-    let mut batch_start = Instant::now();
-    let mut counted = (core.status().env_steps, core.status().updates);
-    let mut record = |core: &LearnerCore, began: Instant| {
-        let s = core.status();
-        metrics.version.set(s.version as i64);
-        metrics
-            .env_steps
-            .inc_by(s.env_steps.saturating_sub(counted.0));
-        if s.updates > counted.1 {
-            metrics.updates.inc_by(s.updates - counted.1);
-            metrics
-                .update_seconds
-                .observe(began.elapsed().as_secs_f64());
-            metrics
-                .batch_fill_seconds
-                .observe(began.saturating_duration_since(batch_start).as_secs_f64());
-            batch_start = Instant::now();
-        }
-        counted = (s.env_steps.max(counted.0), s.updates.max(counted.1));
-    };
     loop {
         if last_sweep.elapsed() >= LEASE_SWEEP {
             sweep_leases(&shared);
@@ -320,10 +347,13 @@ fn learner_thread(
             Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
         };
         let began = Instant::now();
+        if matches!(message, Intake::Fragment(..)) {
+            clock.fragment(began);
+        }
         match message {
             Intake::Fragment(Slot::Trained, fragment, episodes) => {
                 let accepted = core.accept(fragment, &episodes);
-                record(&core, began);
+                clock.record(&core, began);
                 match accepted {
                     Ok(Some(published)) => {
                         shared
@@ -347,7 +377,7 @@ fn learner_thread(
                         // (pushes wait meanwhile), say so in Status, and
                         // publish once it takes them.
                         let published = publish_when_stored(&mut core, &shared, e);
-                        record(&core, began);
+                        clock.record(&core, began);
                         shared
                             .trained
                             .version
@@ -606,6 +636,11 @@ impl LearnerServer {
                 if n > 0 {
                     let _ = shared.intake.send(Intake::Stale(slot, n));
                 }
+            }
+            // Counted before the answer, so Status agrees with it.
+            let (reply_tx, reply_rx) = oneshot::channel();
+            if shared.intake.send(Intake::Sync(reply_tx)).is_ok() {
+                let _ = reply_rx.await;
             }
             return Err(Status::failed_precondition(format!(
                 "{} fragments older than max_policy_lag allows, from an actor whose lease ran out: fetch the newest weights",

@@ -391,6 +391,23 @@ impl ClientSecurity {
     }
 }
 
+/// A failed call's message on one line, with the transport's reasons
+/// when it has them (tonic says only "transport error" for a refused
+/// handshake).
+pub fn call_error(status: &Status) -> String {
+    let mut text = status.message().to_string();
+    let mut source = std::error::Error::source(status);
+    while let Some(s) = source {
+        let more = s.to_string();
+        if !text.contains(&more) {
+            text.push_str(": ");
+            text.push_str(&more);
+        }
+        source = s.source();
+    }
+    text
+}
+
 /// An error and its causes on one line (tonic's transport errors say
 /// "transport error" and keep the reason in their sources).
 pub fn source_chain(error: &dyn std::error::Error) -> String {

@@ -223,7 +223,7 @@ pub fn remote(args: crate::cli::EvalRemoteArgs) -> CommandResult {
         let mut stream = client
             .evaluate(request)
             .await
-            .map_err(|e| format!("Evaluate: {}", e.message()))?
+            .map_err(|e| format!("Evaluate: {}", nudge_service::security::call_error(&e)))?
             .into_inner();
         loop {
             match stream.message().await {

@@ -26,18 +26,105 @@ pub fn temp_dir(name: &str) -> PathBuf {
 
 /// Starts `nudge ARGS` and waits for its "listening on ADDR" line.
 pub fn start_server(args: &[&str]) -> (Proc, String) {
+    let server = start_service(args);
+    (server.process, server.url)
+}
+
+/// A server process, its URL (`http://`; `https://` when started with
+/// `--tls-cert`) and its metrics URL (with `--metrics-listen`).
+pub struct Service {
+    pub process: Proc,
+    pub url: String,
+    pub metrics: Option<String>,
+}
+
+/// Starts `nudge ARGS` and reads its address lines ("metrics on URL",
+/// "... listening on ADDR"); the rest of its output is drained.
+pub fn start_service(args: &[&str]) -> Service {
     let mut child = Command::new(env!("CARGO_BIN_EXE_nudge"))
         .args(args)
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
         .spawn()
         .expect("nudge starts");
-    let stdout = child.stdout.take().unwrap();
-    let mut line = String::new();
-    BufReader::new(stdout).read_line(&mut line).unwrap();
-    let addr = line.trim().rsplit(' ').next().unwrap_or("").to_string();
-    assert!(addr.starts_with("127.0.0.1:"), "no address in {line:?}");
-    (Proc(child), format!("http://{addr}"))
+    let mut stdout = BufReader::new(child.stdout.take().unwrap());
+    let mut metrics = None;
+    let addr = loop {
+        let mut line = String::new();
+        if stdout.read_line(&mut line).unwrap_or(0) == 0 {
+            panic!("nudge {args:?} ended before it said where it listens");
+        }
+        if let Some(url) = line.trim().strip_prefix("metrics on ") {
+            metrics = Some(url.trim_end_matches("/metrics").to_string());
+        } else if line.contains("listening on ") {
+            break line.trim().rsplit(' ').next().unwrap_or("").to_string();
+        }
+    };
+    // Keep reading, so a later line never meets a closed pipe.
+    std::thread::spawn(move || {
+        let mut sink = String::new();
+        while stdout.read_line(&mut sink).unwrap_or(0) > 0 {
+            sink.clear();
+        }
+    });
+    assert!(addr.starts_with("127.0.0.1:"), "no address: {addr:?}");
+    let scheme = if args.contains(&"--tls-cert") {
+        "https"
+    } else {
+        "http"
+    };
+    Service {
+        process: Proc(child),
+        url: format!("{scheme}://{addr}"),
+        metrics,
+    }
+}
+
+/// `nudge ARGS`, run to its end.
+pub fn nudge(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_nudge"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+/// Development certificates and a token in `dir` (`nudge certs`).
+pub fn dev_certs(dir: &std::path::Path) -> PathBuf {
+    let out = dir.join("certs");
+    let done = nudge(&["certs", "--out", out.to_str().unwrap()]);
+    assert!(
+        done.status.success(),
+        "{}",
+        String::from_utf8_lossy(&done.stderr)
+    );
+    out
+}
+
+/// A GET of `url` over plain HTTP/1.1: (status code, body).
+pub fn http_get(url: &str) -> Result<(u16, String), String> {
+    use std::io::{Read, Write};
+    let rest = url.strip_prefix("http://").ok_or("not http://")?;
+    let (host, path) = rest.split_once('/').unwrap_or((rest, ""));
+    let mut stream = std::net::TcpStream::connect(host).map_err(|e| e.to_string())?;
+    stream
+        .set_read_timeout(Some(std::time::Duration::from_secs(5)))
+        .ok();
+    write!(
+        stream,
+        "GET /{path} HTTP/1.1\r\nHost: {host}\r\nConnection: close\r\n\r\n"
+    )
+    .map_err(|e| e.to_string())?;
+    let mut response = String::new();
+    stream
+        .read_to_string(&mut response)
+        .map_err(|e| e.to_string())?;
+    let (head, body) = response.split_once("\r\n\r\n").ok_or("no body")?;
+    let code = head
+        .split(' ')
+        .nth(1)
+        .and_then(|c| c.parse().ok())
+        .ok_or("no status")?;
+    Ok((code, body.to_string()))
 }
 
 /// A fresh checkpoint of `arch` with `role` for the Point robot at `path`

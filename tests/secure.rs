@@ -1,0 +1,324 @@
+//! TLS and tokens on real processes over loopback: what a client without
+//! the right credentials gets (and that it changes nothing), and that the
+//! right ones train a job to its end.
+
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+mod common;
+use common::{
+    dev_certs, nudge, rollout_fragment, runtime, save_checkpoint, start_service, temp_dir,
+};
+use nudge_proto::v1::evaluation_service_client::EvaluationServiceClient;
+use nudge_proto::v1::learner_service_client::LearnerServiceClient;
+use nudge_proto::v1::policy_service_client::PolicyServiceClient;
+use nudge_proto::v1::{
+    ActRequest, EvaluateRequest, GetJobRequest, StatusRequest, StatusResponse, WatchRequest,
+};
+use tonic::Code;
+use tonic::metadata::MetadataValue;
+use tonic::transport::Channel;
+
+/// A nominal job that ends after `steps` env steps (updates every 256).
+fn short_job(dir: &std::path::Path, job_id: &str, steps: u64) -> std::path::PathBuf {
+    let path = dir.join("job.toml");
+    let text = format!(
+        "job_id = {job_id:?}\nkind = \"nominal\"\nrobot = \"point\"\nsteps = {steps}\nenvs = 4\nstore = {:?}\n[ppo]\nupdate_interval = 256\nminibatch_size = 128\nepochs = 1\n",
+        dir.join("store").display().to_string()
+    );
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// Runs `nudge actor ARGS` to its end (at most `limit`): its exit status
+/// and stderr.
+fn run_actor(args: &[&str], limit: Duration) -> (Option<i32>, String) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_nudge"))
+        .arg("actor")
+        .args(args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let deadline = Instant::now() + limit;
+    loop {
+        if let Ok(Some(status)) = child.try_wait() {
+            let mut err = String::new();
+            if let Some(mut e) = child.stderr.take() {
+                use std::io::Read;
+                let _ = e.read_to_string(&mut err);
+            }
+            return (status.code(), err);
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            let _ = child.wait();
+            return (None, "timed out".into());
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// Adds `authorization: Bearer TOKEN` (when given) to a request.
+fn with_token<T>(message: T, token: Option<&str>) -> tonic::Request<T> {
+    let mut request = tonic::Request::new(message);
+    if let Some(t) = token {
+        let value: MetadataValue<_> = format!("Bearer {t}").parse().unwrap();
+        request.metadata_mut().insert("authorization", value);
+    }
+    request
+}
+
+async fn channel(url: &str) -> Channel {
+    tonic::transport::Endpoint::from_shared(url.to_string())
+        .unwrap()
+        .connect()
+        .await
+        .unwrap()
+}
+
+/// What must not change when a call is refused.
+fn unchanged(s: &StatusResponse) -> (u64, u64, u64, u64, usize) {
+    (
+        s.version,
+        s.env_steps,
+        s.updates,
+        s.stale_fragments,
+        s.actors.len(),
+    )
+}
+
+#[test]
+fn a_token_guards_every_call_and_a_refusal_changes_nothing() {
+    let dir = temp_dir("secure-token");
+    let certs = dev_certs(&dir);
+    let token_file = certs.join("token");
+    let token = std::fs::read_to_string(&token_file)
+        .unwrap()
+        .trim()
+        .to_string();
+    let job = short_job(&dir, "guarded", 2048);
+    let tf = token_file.to_str().unwrap();
+    let learner = start_service(&[
+        "learner",
+        "--config",
+        job.to_str().unwrap(),
+        "--listen",
+        "127.0.0.1:0",
+        "--quiet",
+        "--token-file",
+        tf,
+    ]);
+    let checkpoint = dir.join("victim.safetensors");
+    save_checkpoint(
+        &checkpoint,
+        "nominal",
+        nudge_policy::Architecture::nominal(28, 2),
+    );
+    let policy = start_service(&[
+        "policy-server",
+        "--checkpoint",
+        checkpoint.to_str().unwrap(),
+        "--listen",
+        "127.0.0.1:0",
+        "--token-file",
+        tf,
+    ]);
+    let evaluator = start_service(&[
+        "evaluator",
+        "--listen",
+        "127.0.0.1:0",
+        "--allow-path",
+        dir.to_str().unwrap(),
+        "--token-file",
+        tf,
+    ]);
+    let wrong = "0".repeat(64);
+    runtime().block_on(async {
+        let mut l = LearnerServiceClient::new(channel(&learner.url).await);
+        let before = l
+            .status(with_token(StatusRequest {}, Some(&token)))
+            .await
+            .unwrap()
+            .into_inner();
+        for presented in [None, Some(wrong.as_str())] {
+            let what = format!("{presented:?}");
+            let push = l
+                .push_rollouts(with_token(
+                    tokio_stream::iter(vec![rollout_fragment("guarded", 64, 0)]),
+                    presented,
+                ))
+                .await
+                .unwrap_err();
+            assert_eq!(push.code(), Code::Unauthenticated, "push {what}");
+            let watch = l
+                .watch_checkpoints(with_token(
+                    WatchRequest {
+                        actor_id: "intruder".into(),
+                        slot: String::new(),
+                        session: "s".into(),
+                    },
+                    presented,
+                ))
+                .await
+                .unwrap_err();
+            assert_eq!(watch.code(), Code::Unauthenticated, "watch {what}");
+            let job = l
+                .get_job(with_token(
+                    GetJobRequest {
+                        actor_id: "intruder".into(),
+                        session: "s".into(),
+                    },
+                    presented,
+                ))
+                .await
+                .unwrap_err();
+            assert_eq!(job.code(), Code::Unauthenticated, "get_job {what}");
+            let status = l
+                .status(with_token(StatusRequest {}, presented))
+                .await
+                .unwrap_err();
+            assert_eq!(status.code(), Code::Unauthenticated, "status {what}");
+            let mut p = PolicyServiceClient::new(channel(&policy.url).await);
+            let act = p
+                .act(with_token(
+                    ActRequest {
+                        batch: 1,
+                        observations: vec![0.0; 28],
+                        deterministic: true,
+                        seed: 0,
+                    },
+                    presented,
+                ))
+                .await
+                .unwrap_err();
+            assert_eq!(act.code(), Code::Unauthenticated, "act {what}");
+            let mut e = EvaluationServiceClient::new(channel(&evaluator.url).await);
+            let evaluate = e
+                .evaluate(with_token(EvaluateRequest::default(), presented))
+                .await
+                .unwrap_err();
+            assert_eq!(evaluate.code(), Code::Unauthenticated, "evaluate {what}");
+        }
+        let after = l
+            .status(with_token(StatusRequest {}, Some(&token)))
+            .await
+            .unwrap()
+            .into_inner();
+        assert_eq!(unchanged(&before), unchanged(&after));
+        assert!(after.actors.is_empty(), "{:?}", after.actors);
+        // With the token, the policy server answers.
+        let mut p = PolicyServiceClient::new(channel(&policy.url).await);
+        let answer = p
+            .act(with_token(
+                ActRequest {
+                    batch: 1,
+                    observations: vec![0.0; 28],
+                    deterministic: true,
+                    seed: 0,
+                },
+                Some(&token),
+            ))
+            .await
+            .unwrap();
+        assert_eq!(answer.get_ref().actions.len(), 2);
+    });
+    // Probes carry no token: health stays open.
+    for url in [&learner.url, &policy.url, &evaluator.url] {
+        let health = nudge(&["health", "--server", url]);
+        assert!(health.status.success(), "{url}");
+    }
+    // `nudge status` without the token: one line, exit 1.
+    let refused = nudge(&["status", "--learner", &learner.url]);
+    assert_eq!(refused.status.code(), Some(1));
+    let text = String::from_utf8_lossy(&refused.stderr);
+    assert!(text.contains("bearer token"), "{text}");
+    assert!(!text.contains(&token), "the token leaked into an error");
+    // An actor without it stops at once with that line; with it, it
+    // trains the job to its end.
+    let (code, err) = run_actor(
+        &["--learner", &learner.url, "--envs", "4"],
+        Duration::from_secs(30),
+    );
+    assert_eq!(code, Some(1), "{err}");
+    assert!(err.contains("bearer token"), "{err}");
+    let (code, err) = run_actor(
+        &["--learner", &learner.url, "--envs", "4", "--token-file", tf],
+        Duration::from_secs(120),
+    );
+    assert_eq!(code, Some(0), "{err}");
+    let status = nudge(&[
+        "status",
+        "--learner",
+        &learner.url,
+        "--json",
+        "--token-file",
+        tf,
+    ]);
+    let s: serde_json::Value = serde_json::from_slice(&status.stdout).unwrap();
+    assert_eq!(s["finished"], true, "{s}");
+    assert!(s["env_steps"].as_u64().unwrap() >= 2048, "{s}");
+    drop((learner, policy, evaluator));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn tls_refuses_plaintext_and_strangers_and_trains_with_a_client_certificate() {
+    let dir = temp_dir("secure-tls");
+    let certs = dev_certs(&dir);
+    let file = |name: &str| certs.join(name).to_str().unwrap().to_string();
+    let (ca, cert, key) = (file("ca.pem"), file("client.pem"), file("client.key"));
+    let job = short_job(&dir, "tls", 2048);
+    let learner = start_service(&[
+        "learner",
+        "--config",
+        job.to_str().unwrap(),
+        "--listen",
+        "127.0.0.1:0",
+        "--quiet",
+        "--tls-cert",
+        &file("learner.pem"),
+        "--tls-key",
+        &file("learner.key"),
+        "--tls-client-ca",
+        &ca,
+    ]);
+    let https = learner.url.clone();
+    let plain = https.replace("https://", "http://");
+    // A plaintext client to the TLS port fails.
+    let status = nudge(&["status", "--learner", &plain]);
+    assert_eq!(status.status.code(), Some(1));
+    // TLS without a client certificate: the handshake is refused.
+    let stranger = nudge(&["status", "--learner", &https, "--tls-ca", &ca]);
+    assert_eq!(stranger.status.code(), Some(1));
+    let text = String::from_utf8_lossy(&stranger.stderr);
+    assert_eq!(text.lines().count(), 1, "{text}");
+    // TLS flags with an http:// URL: refused by the CLI before it connects.
+    let (code, err) = run_actor(
+        &["--learner", &plain, "--tls-ca", &ca],
+        Duration::from_secs(10),
+    );
+    assert_eq!(code, Some(1), "{err}");
+    assert!(err.contains("https://"), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    // https:// without --tls-ca: refused too.
+    let (code, err) = run_actor(&["--learner", &https], Duration::from_secs(10));
+    assert_eq!(code, Some(1), "{err}");
+    assert!(err.contains("--tls-ca"), "{err}");
+    // With the client certificate: health, status, and a job to its end.
+    let client = ["--tls-ca", &ca, "--tls-cert", &cert, "--tls-key", &key];
+    let mut health = vec!["health", "--server", &https];
+    health.extend(client);
+    assert!(nudge(&health).status.success());
+    let mut args = vec!["--learner", &https, "--envs", "4"];
+    args.extend(client);
+    let (code, err) = run_actor(&args, Duration::from_secs(120));
+    assert_eq!(code, Some(0), "{err}");
+    let mut status = vec!["status", "--learner", &https, "--json"];
+    status.extend(client);
+    let out = nudge(&status);
+    let s: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(s["finished"], true, "{s}");
+    drop(learner);
+    std::fs::remove_dir_all(&dir).ok();
+}
