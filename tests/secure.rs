@@ -322,3 +322,106 @@ fn tls_refuses_plaintext_and_strangers_and_trains_with_a_client_certificate() {
     drop(learner);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn evaluations_over_tls_with_a_token_from_nudge_and_from_python() {
+    let dir = temp_dir("secure-evaluator");
+    let certs = dev_certs(&dir);
+    let file = |name: &str| certs.join(name).to_str().unwrap().to_string();
+    let victim = dir.join("victim.safetensors");
+    save_checkpoint(&victim, "nominal", nudge_policy::Architecture::nominal(28, 2));
+    let evaluator = start_service(&[
+        "evaluator",
+        "--listen",
+        "127.0.0.1:0",
+        "--allow-path",
+        dir.to_str().unwrap(),
+        "--tls-cert",
+        &file("evaluator.pem"),
+        "--tls-key",
+        &file("evaluator.key"),
+        "--token-file",
+        &file("token"),
+    ]);
+    let remote = |extra: &[&str]| {
+        let mut args = vec![
+            "eval",
+            "remote",
+            "--server",
+            &evaluator.url,
+            "--nominal",
+            victim.to_str().unwrap(),
+            "--baseline",
+            "oracle",
+            "--episodes",
+            "1",
+            "--steps",
+            "50",
+            "--min-goal-separation",
+            "0.5",
+            "--quiet",
+            "--json",
+            "--tls-ca",
+        ];
+        let ca = file("ca.pem");
+        args.push(&ca);
+        args.extend_from_slice(extra);
+        nudge(&args)
+    };
+    let refused = remote(&[]);
+    assert_eq!(refused.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("bearer token"));
+    let token = file("token");
+    let done = remote(&["--token-file", &token]);
+    assert!(
+        done.status.success(),
+        "{}",
+        String::from_utf8_lossy(&done.stderr)
+    );
+    let probe = Command::new("python3")
+        .args(["-c", "import grpc, grpc_tools"])
+        .output();
+    if !probe.map(|o| o.status.success()).unwrap_or(false) {
+        eprintln!("skipped the Python client: python3 -m pip install grpcio grpcio-tools");
+        std::fs::remove_dir_all(&dir).ok();
+        return;
+    }
+    let root = env!("CARGO_MANIFEST_DIR");
+    let python = |extra: &[&str]| {
+        Command::new("python3")
+            .arg(format!("{root}/python/evaluate_client.py"))
+            .args([
+                "--server",
+                evaluator.url.trim_start_matches("https://"),
+                "--proto-dir",
+                &format!("{root}/proto/proto"),
+                "--victim",
+                victim.to_str().unwrap(),
+                "--baseline",
+                "oracle",
+                "--episodes",
+                "1",
+                "--steps",
+                "50",
+                "--tls-ca",
+                &file("ca.pem"),
+            ])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let refused = python(&[]);
+    assert!(!refused.status.success());
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("UNAUTHENTICATED"));
+    let out = python(&["--token-file", &token]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let report: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    assert_eq!(report["attacker"], "oracle");
+    drop(evaluator);
+    std::fs::remove_dir_all(&dir).ok();
+}

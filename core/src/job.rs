@@ -267,7 +267,13 @@ impl JobKind {
     /// The kind a job file's `kind` and `variant` name (`variant` is
     /// ignored for nominal jobs and required otherwise).
     pub fn from_names(kind: &str, variant: Option<&str>) -> Result<JobKind, String> {
-        let variant = || variant.ok_or_else(|| format!("a {kind} job needs `variant`"));
+        let variant = || {
+            variant.ok_or_else(|| match kind {
+                "adversary" => "an adversary job needs `variant` (state-unaware or state-aware)"
+                    .to_string(),
+                _ => format!("a {kind} job needs `variant` (tandem, scratch or finetune)"),
+            })
+        };
         match kind {
             "nominal" => Ok(JobKind::Nominal),
             "adversary" => Ok(JobKind::Adversary(variant()?.parse()?)),

@@ -465,9 +465,7 @@ pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Re
             match learner.push_rollouts(tokio_stream::iter(messages)).await {
                 Ok(summary) => {
                     let s = summary.into_inner();
-                    if s.accepted_fragments > 0 {
-                        metrics.env_steps.inc_by(steps as u64);
-                    }
+                    metrics.env_steps.inc_by(steps as u64);
                     backoff = Duration::from_millis(100);
                     if s.finished {
                         return Ok(());

@@ -337,6 +337,10 @@ fn learner_thread(
     let mut clock = UpdateClock::new(shared.metrics.clone(), &core);
     let mut last_sweep = Instant::now();
     loop {
+        // Stopped: the server is going; calls still queued get UNAVAILABLE.
+        if *shared.stop.borrow() {
+            break;
+        }
         if last_sweep.elapsed() >= LEASE_SWEEP {
             sweep_leases(&shared);
             last_sweep = Instant::now();

@@ -53,7 +53,7 @@ pub struct LearnerMetrics {
 /// An actor's metrics (all actors of a process together).
 #[derive(Clone, Debug)]
 pub struct ActorMetrics {
-    /// Environment steps in fragments the learner took.
+    /// Environment steps played and delivered to the learner.
     pub env_steps: Counter,
     /// Times the actor lost its servers and connected again.
     pub reconnects: Counter,
@@ -213,7 +213,7 @@ impl Telemetry {
                 self.register("actor", |r| {
                     r.register(
                         "nudge_actor_env_steps",
-                        "Environment steps in fragments the learner took",
+                        "Environment steps played and delivered to the learner",
                         m.env_steps.clone(),
                     );
                     r.register(
