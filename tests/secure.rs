@@ -329,7 +329,11 @@ fn evaluations_over_tls_with_a_token_from_nudge_and_from_python() {
     let certs = dev_certs(&dir);
     let file = |name: &str| certs.join(name).to_str().unwrap().to_string();
     let victim = dir.join("victim.safetensors");
-    save_checkpoint(&victim, "nominal", nudge_policy::Architecture::nominal(28, 2));
+    save_checkpoint(
+        &victim,
+        "nominal",
+        nudge_policy::Architecture::nominal(28, 2),
+    );
     let evaluator = start_service(&[
         "evaluator",
         "--listen",

@@ -269,8 +269,9 @@ impl JobKind {
     pub fn from_names(kind: &str, variant: Option<&str>) -> Result<JobKind, String> {
         let variant = || {
             variant.ok_or_else(|| match kind {
-                "adversary" => "an adversary job needs `variant` (state-unaware or state-aware)"
-                    .to_string(),
+                "adversary" => {
+                    "an adversary job needs `variant` (state-unaware or state-aware)".to_string()
+                }
                 _ => format!("a {kind} job needs `variant` (tandem, scratch or finetune)"),
             })
         };
