@@ -190,7 +190,7 @@ pub struct LearnerCore {
     steps_at_start: u64,
     current: Published,
     /// This learner's claim on its store, released when it is dropped.
-    _lock: StoreLock,
+    lock: StoreLock,
     /// An update the store has not taken yet.
     unpublished: Option<Unpublished>,
 }
@@ -258,7 +258,7 @@ impl LearnerCore {
                 version: 0,
                 bytes: Vec::new(),
             },
-            _lock: lock,
+            lock,
             unpublished: None,
         };
         core.current = core.write_checkpoint()?;
@@ -400,6 +400,13 @@ impl LearnerCore {
             return Ok(None);
         }
         self.publish().map(Some)
+    }
+
+    /// Refreshes the claim on the store (call every
+    /// [`nudge_core::store::LOCK_REFRESH`]); false when another learner
+    /// has taken the store over, after which this one must stop.
+    pub fn refresh_lock(&self) -> bool {
+        self.lock.refresh()
     }
 
     /// Whether an update waits to be written (the store refused it).

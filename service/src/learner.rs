@@ -81,6 +81,8 @@ struct Shared {
     stop: watch::Receiver<bool>,
     /// How long a push may go without a message, in milliseconds.
     idle_timeout_ms: AtomicU64,
+    /// The learner thread, until it is waited for.
+    thread: Mutex<Option<std::thread::JoinHandle<()>>>,
 }
 
 /// How long a push may go without a message, unless the learner is told
@@ -164,14 +166,34 @@ impl LearnerServer {
             metrics: telemetry.learner(),
             stop,
             idle_timeout_ms: AtomicU64::new(PUSH_IDLE_TIMEOUT.as_millis() as u64),
+            thread: Mutex::new(None),
         });
         shared.metrics.version.set(core.current().version as i64);
         let thread_shared = shared.clone();
-        std::thread::Builder::new()
+        let thread = std::thread::Builder::new()
             .name("learner".into())
             .spawn(move || learner_thread(core, ckpt_tx, adversary_core, intake_rx, thread_shared))
             .map_err(|e| format!("cannot start the learner thread: {e}"))?;
+        if let Ok(mut t) = shared.thread.lock() {
+            *t = Some(thread);
+        }
         Ok(LearnerServer { shared })
+    }
+
+    /// After the stop signal: waits (at most `limit`) for the learner
+    /// thread to end, which releases the store's lock, so a learner started
+    /// next (a recreated container) takes the store at once.
+    pub fn wait_stopped(&self, limit: Duration) {
+        let thread = self.shared.thread.lock().ok().and_then(|mut t| t.take());
+        if let Some(thread) = thread {
+            let deadline = Instant::now() + limit;
+            while !thread.is_finished() && Instant::now() < deadline {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            if thread.is_finished() {
+                let _ = thread.join();
+            }
+        }
     }
 
     /// Ends a push that goes `timeout` without a message (before any call
@@ -336,6 +358,7 @@ fn learner_thread(
 ) {
     let mut clock = UpdateClock::new(shared.metrics.clone(), &core);
     let mut last_sweep = Instant::now();
+    let mut last_refresh = Instant::now();
     loop {
         // Stopped: the server is going; calls still queued get UNAVAILABLE.
         if *shared.stop.borrow() {
@@ -344,6 +367,20 @@ fn learner_thread(
         if last_sweep.elapsed() >= LEASE_SWEEP {
             sweep_leases(&shared);
             last_sweep = Instant::now();
+        }
+        if last_refresh.elapsed() >= nudge_core::store::LOCK_REFRESH {
+            last_refresh = Instant::now();
+            let kept =
+                core.refresh_lock() && adversary.as_ref().is_none_or(|(a, _)| a.refresh_lock());
+            if !kept {
+                // Another learner took the store over (this one was
+                // stopped or cut off for longer than the lock lasts): two
+                // writers would corrupt it, so this one stops taking work.
+                tracing::error!(
+                    "another learner has taken over the store; this learner stops taking fragments"
+                );
+                break;
+            }
         }
         let message = match intake.recv_timeout(LEASE_SWEEP) {
             Ok(m) => m,
@@ -700,7 +737,20 @@ impl LearnerServer {
         &self,
         request: Request<WatchRequest>,
     ) -> Result<Response<CheckpointStream>, Status> {
-        self.hear(&request.get_ref().actor_id, &request.get_ref().session)?;
+        // A watcher without a session (a policy server following this
+        // learner) holds no lease and is not an actor; an actor's watch
+        // renews its lease like any call.
+        let watch = request.get_ref();
+        if watch.session.is_empty() {
+            if watch.actor_id.len() > super::leases::MAX_ACTOR_ID_BYTES {
+                return Err(Status::invalid_argument(format!(
+                    "an actor id has at most {} bytes",
+                    super::leases::MAX_ACTOR_ID_BYTES
+                )));
+            }
+        } else {
+            self.hear(&watch.actor_id, &watch.session)?;
+        }
         let slot = parse_slot(&request.get_ref().slot)?;
         let track = self.shared.track(slot).ok_or_else(|| {
             Status::not_found(format!(

@@ -101,7 +101,20 @@ pub fn learner(args: LearnerArgs) -> CommandResult {
                 }
             }
         });
-        serve(listener, server.into_service(), "learner", security, stop).await
+        let served = serve(
+            listener,
+            server.clone().into_service(),
+            "learner",
+            security,
+            stop,
+        )
+        .await;
+        // The learner thread takes the stop within a second and releases
+        // the store's lock; a process that exited first would leave it.
+        let waiting = server.clone();
+        let _ =
+            tokio::task::spawn_blocking(move || waiting.wait_stopped(Duration::from_secs(5))).await;
+        served
     })
 }
 

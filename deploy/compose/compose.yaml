@@ -1,0 +1,129 @@
+# nudge as a local cluster: the learner, a policy server, scalable actors
+# and the evaluator, each in its own container on one private network,
+# all from the image deploy/image/build.sh makes (nothing is pulled).
+#
+#   docker-compose -f deploy/compose/compose.yaml up -d --scale actor=4
+#
+# Works with docker-compose v1 and `docker compose` v2 (no container_name,
+# no deploy.replicas: scale with --scale). Settings come from the
+# environment (or an .env file beside this one):
+#   NUDGE_IMAGE   image                          [nudge:latest]
+#   NUDGE_JOB     job file in jobs/, no .toml    [nominal]
+#   NUDGE_ENVS    env copies per actor           [4]
+#   NUDGE_BIND    host address of the ports      [127.0.0.1]
+#   NUDGE_ACTOR_LEASE  seconds an actor may go unheard [30]
+#   NUDGE_*_PORT  host ports (see `ports:` below)
+# The TLS and token variant is compose.tls.yaml, an overlay of this file.
+
+x-nudge: &nudge
+  image: ${NUDGE_IMAGE:-nudge:latest}
+  # SIGTERM first: servers finish open calls, actors exit 0.
+  stop_grace_period: 15s
+  environment:
+    RUST_LOG: ${RUST_LOG:-warn}
+
+services:
+  learner:
+    <<: *nudge
+    # Always --resume: a restarted or recreated learner continues from the
+    # newest checkpoint on the volume (a fresh store starts at version 0).
+    command:
+      - learner
+      - --config
+      - /jobs/${NUDGE_JOB:-nominal}.toml
+      - --listen
+      - 0.0.0.0:50051
+      - --metrics-listen
+      - 0.0.0.0:9090
+      - --resume
+      - --quiet
+      - --actor-lease
+      - "${NUDGE_ACTOR_LEASE:-30}"
+    volumes:
+      - ./jobs:/jobs:ro
+      - store:/data
+    ports:
+      - ${NUDGE_BIND:-127.0.0.1}:${NUDGE_LEARNER_PORT:-50051}:50051
+      - ${NUDGE_BIND:-127.0.0.1}:${NUDGE_LEARNER_METRICS_PORT:-9091}:9090
+    healthcheck:
+      test: ["CMD", "/nudge", "health", "--server", "http://127.0.0.1:50051"]
+      interval: 5s
+      timeout: 5s
+      retries: 3
+      start_period: 30s
+    restart: unless-stopped
+
+  policy-server:
+    <<: *nudge
+    # Serves the learner's newest policy (swapped in as it trains), for
+    # evaluations and for jobs whose actors need a frozen one. For an
+    # adversary job, serve its victim instead:
+    # NUDGE_POLICY_SOURCE_FLAG=--checkpoint NUDGE_POLICY_SOURCE=/data/victim.safetensors
+    command:
+      - policy-server
+      - ${NUDGE_POLICY_SOURCE_FLAG:---follow-learner}
+      - ${NUDGE_POLICY_SOURCE:-http://learner:50051}
+      - --listen
+      - 0.0.0.0:50052
+      - --metrics-listen
+      - 0.0.0.0:9090
+    volumes:
+      - store:/data:ro
+    ports:
+      - ${NUDGE_BIND:-127.0.0.1}:${NUDGE_POLICY_PORT:-50052}:50052
+      - ${NUDGE_BIND:-127.0.0.1}:${NUDGE_POLICY_METRICS_PORT:-9092}:9090
+    healthcheck:
+      test: ["CMD", "/nudge", "health", "--server", "http://127.0.0.1:50052"]
+      interval: 5s
+      timeout: 5s
+      retries: 3
+      start_period: 30s
+    restart: unless-stopped
+
+  actor:
+    <<: *nudge
+    # Scalable. Each container's id is its host name and PID (distinct for
+    # every replica); the learner assigns each id its own seed. Actors exit
+    # 0 when the job is finished, so they restart only after a failure.
+    command:
+      - actor
+      - --learner
+      - http://learner:50051
+      - --policy-server
+      - http://policy-server:50052
+      - --envs
+      - "${NUDGE_ENVS:-4}"
+      - --metrics-listen
+      - 0.0.0.0:9090
+    depends_on:
+      - learner
+    restart: on-failure
+
+  evaluator:
+    <<: *nudge
+    # Evaluates the runs on the volume: `nudge eval remote --server
+    # http://127.0.0.1:50053 --nominal run:nominal ...` from the host.
+    command:
+      - evaluator
+      - --listen
+      - 0.0.0.0:50053
+      - --runs
+      - /data/runs
+      - --metrics-listen
+      - 0.0.0.0:9090
+    volumes:
+      - store:/data:ro
+    ports:
+      - ${NUDGE_BIND:-127.0.0.1}:${NUDGE_EVALUATOR_PORT:-50053}:50053
+      - ${NUDGE_BIND:-127.0.0.1}:${NUDGE_EVALUATOR_METRICS_PORT:-9093}:9090
+    healthcheck:
+      test: ["CMD", "/nudge", "health", "--server", "http://127.0.0.1:50053"]
+      interval: 5s
+      timeout: 5s
+      retries: 3
+      start_period: 30s
+    restart: unless-stopped
+
+volumes:
+  # The learner's store: checkpoints, snapshots, metrics.jsonl.
+  store:
