@@ -75,6 +75,7 @@ struct Cluster {
     env: Vec<(String, String)>,
     learner_port: u16,
     learner_metrics: u16,
+    policy_port: u16,
     /// Client flags for `nudge status` (TLS and token).
     client_flags: Vec<String>,
     scheme: &'static str,
@@ -82,7 +83,7 @@ struct Cluster {
 
 impl Cluster {
     fn new(project: &str, image: &str, job: &str) -> Self {
-        let (learner_port, learner_metrics) = (free_port(), free_port());
+        let (learner_port, learner_metrics, policy_port) = (free_port(), free_port(), free_port());
         let env = vec![
             ("NUDGE_IMAGE".into(), image.into()),
             ("NUDGE_JOB".into(), job.into()),
@@ -93,7 +94,7 @@ impl Cluster {
                 "NUDGE_LEARNER_METRICS_PORT".into(),
                 learner_metrics.to_string(),
             ),
-            ("NUDGE_POLICY_PORT".into(), free_port().to_string()),
+            ("NUDGE_POLICY_PORT".into(), policy_port.to_string()),
             ("NUDGE_POLICY_METRICS_PORT".into(), free_port().to_string()),
             ("NUDGE_EVALUATOR_PORT".into(), free_port().to_string()),
             (
@@ -107,6 +108,7 @@ impl Cluster {
             env,
             learner_port,
             learner_metrics,
+            policy_port,
             client_flags: Vec::new(),
             scheme: "http",
         }
@@ -191,6 +193,18 @@ impl Cluster {
                     Some((k.to_string(), v.parse().ok()?))
                 })
                 .collect()
+        })
+    }
+
+    /// The version the policy server serves (it follows the learner).
+    fn policy_version(&self) -> Option<u64> {
+        use nudge_proto::v1::DescribeRequest;
+        use nudge_proto::v1::policy_service_client::PolicyServiceClient;
+        let url = format!("http://127.0.0.1:{}", self.policy_port);
+        common::runtime().block_on(async move {
+            let mut client = PolicyServiceClient::connect(url).await.ok()?;
+            let d = client.describe(DescribeRequest {}).await.ok()?;
+            Some(d.into_inner().version)
         })
     }
 
@@ -328,6 +342,14 @@ fn the_compose_cluster_survives_its_faults() {
         Duration::from_secs(90),
         || cluster.status().filter(|s| live(s) == 2 && version(s) >= 2),
     );
+    // The processes run as the image's user.
+    let top = docker_ok(&["top", &learner, "-eo", "pid,uid,comm"]);
+    assert!(
+        top.lines()
+            .skip(1)
+            .all(|l| l.split_whitespace().nth(1) == Some("65532")),
+        "{top}"
+    );
     let ids: Vec<String> = leases(&s).into_iter().map(|l| l.0).collect();
     assert_ne!(ids[0], ids[1]);
     let actors = cluster.containers("actor");
@@ -395,6 +417,11 @@ fn the_compose_cluster_survives_its_faults() {
         .iter()
         .map(|a| inspect(a, "{{.State.StartedAt}}"))
         .collect();
+    let policy_server = cluster
+        .containers("policy-server")
+        .pop()
+        .expect("a policy server");
+    let policy_started = inspect(&policy_server, "{{.State.StartedAt}}");
     let host_pid = inspect(&learner, "{{.State.Pid}}");
     assert!(run("kill", &["-KILL", &host_pid]).status.success());
     let s = wait_for("the learner is back", Duration::from_secs(60), || {
@@ -455,6 +482,18 @@ fn the_compose_cluster_survives_its_faults() {
         .map(|a| inspect(a, "{{.State.StartedAt}}"))
         .collect();
     assert_eq!(actor_starts, now_starts, "an actor was restarted");
+    // The policy server followed the learner across both and serves its
+    // newer versions, without a restart either.
+    let served = version(&s);
+    wait_for(
+        "the policy server follows the new learner",
+        Duration::from_secs(60),
+        || cluster.policy_version().filter(|v| *v >= served),
+    );
+    assert_eq!(
+        inspect(&policy_server, "{{.State.StartedAt}}"),
+        policy_started
+    );
 
     step("disconnect an actor for 30 s");
     let network = cluster.network();
