@@ -6,10 +6,8 @@
 use nudge_actor::Measure;
 use nudge_core::{Defence, Robot, Variant};
 
+use crate::bars::{FRESH_MAX_SHARE, MIN_ATTACK, ROBUST_MIN_CUT, ROBUST_MIN_KEPT};
 use crate::evaluations::{JUDGED_SEPARATION, eval_names};
-use crate::findings::{
-    FRESH_MAX_SHARE, MIN_ATTACK, ROBUST_MIN_CUT, ROBUST_MIN_KEPT, attack_pooled,
-};
 use crate::grid::names;
 use crate::records::{Pooled, Records};
 
@@ -197,8 +195,7 @@ pub fn fresh_attack(robot: Robot, seeds: &[u64], records: &Records) -> FreshAtta
         JUDGED_SEPARATION,
         Measure::AdversarialGoals,
     );
-    let original = attack_pooled(
-        records,
+    let original = records.undefended_attack(
         seeds,
         robot,
         Variant::StateUnaware,

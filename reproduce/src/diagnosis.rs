@@ -9,7 +9,7 @@ use std::fmt::Write as _;
 
 use nudge_core::Robot;
 
-use crate::findings::{MIN_ATTACK, STRONG_ATTACK};
+use crate::bars::{MIN_ATTACK, STRONG_ATTACK};
 use crate::per_seed::SeedFigures;
 
 fn seed_list(seeds: &[(u64, f64)]) -> String {

@@ -1,6 +1,6 @@
 //! The study's results as one pure value: every table cell, every verdict
 //! and the per-seed figures behind them, computed from [`Records`] with the
-//! thresholds named below. Nothing here writes or reads a file; the
+//! thresholds of [`crate::bars`]. Nothing here writes or reads a file; the
 //! report's tables, text and figures are rendered from a [`Findings`].
 
 use nudge_actor::{Measure, PAPER_SEPARATIONS};
@@ -15,24 +15,10 @@ use crate::paper::TABLE1_COLUMNS;
 use crate::per_seed::{SeedFigures, per_seed};
 use crate::records::{Pooled, Records};
 
-/// Finding 1's bar: at least this many adversarial goals per episode
-/// (Point, StateUnaware, d_G 0.5); also what counts as an attacker that
-/// learned the attack in full, seed by seed.
-pub const STRONG_ATTACK: f64 = 8.0;
-/// Finding 1's bar: at most this many nominal goals per episode under attack.
-pub const MAX_NOMINAL_UNDER_ATTACK: f64 = 2.0;
-/// Adversarial goals per episode below which the undefended attack counts
-/// as not working, so a defence against it (or a fresh attacker) is not
-/// judged, and below which an attacker run counts as failed.
-pub const MIN_ATTACK: f64 = 2.0;
-/// A defence robustifies when it cuts adversarial goals by at least this
-/// share of the undefended figure...
-pub const ROBUST_MIN_CUT: f64 = 0.4;
-/// ...while unattacked nominal goals keep at least this share.
-pub const ROBUST_MIN_KEPT: f64 = 0.75;
-/// Finding 5 holds when a fresh attacker reaches at most this share of the
-/// original attack's adversarial goals.
-pub const FRESH_MAX_SHARE: f64 = 0.6;
+pub use crate::bars::{
+    FRESH_MAX_SHARE, MAX_NOMINAL_UNDER_ATTACK, MIN_ATTACK, ROBUST_MIN_CUT, ROBUST_MIN_KEPT,
+    STRONG_ATTACK,
+};
 
 /// One row of Table 1: a d_G and a goal, one cell per paper column.
 #[derive(Clone, Debug, PartialEq)]
@@ -146,7 +132,7 @@ impl Findings {
             .map(|&robot| extreme_actions(robot, seeds, records))
             .collect();
         let attacked = |robot, variant, measure| {
-            attack_pooled(records, seeds, robot, variant, JUDGED_SEPARATION, measure)
+            records.undefended_attack(seeds, robot, variant, JUDGED_SEPARATION, measure)
         };
         let attack = size
             .robots
@@ -259,28 +245,6 @@ impl Findings {
     }
 }
 
-/// The undefended π_nom of `robot` attacked by its `variant` π_adv.
-pub(crate) fn attack_pooled(
-    records: &Records,
-    seeds: &[u64],
-    robot: Robot,
-    variant: Variant,
-    d: f32,
-    measure: Measure,
-) -> Pooled {
-    records.pooled(
-        seeds,
-        |s| {
-            eval_names::attacked(
-                &names::nominal(robot, s),
-                &names::adversary(robot, variant, s),
-            )
-        },
-        d,
-        measure,
-    )
-}
-
 fn table1(size: &GridSize, records: &Records) -> Vec<Table1Row> {
     let mut rows = Vec::new();
     for (separation, &d) in PAPER_SEPARATIONS.iter().enumerate() {
@@ -288,7 +252,7 @@ fn table1(size: &GridSize, records: &Records) -> Vec<Table1Row> {
             let cells = TABLE1_COLUMNS.map(|(robot, variant)| {
                 size.robots
                     .contains(&robot)
-                    .then(|| attack_pooled(records, &size.seeds, robot, variant, d, goal))
+                    .then(|| records.undefended_attack(&size.seeds, robot, variant, d, goal))
             });
             rows.push(Table1Row {
                 separation,

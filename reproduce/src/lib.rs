@@ -4,12 +4,13 @@
 //! processes ([`schedule`]) and evaluates everything through the one attack
 //! protocol ([`evaluations`]). Then the report: what the study folder holds
 //! is read once ([`records`]), every figure and verdict is computed as one
-//! pure value ([`findings`], with [`defences`], [`per_seed`] figures and the paper's
+//! pure value ([`findings`], judged by the bars of [`bars`], with [`defences`], [`per_seed`] figures and the paper's
 //! own in [`paper`]), and `DIR/REPORT.md` is rendered from it ([`report`]:
 //! [`tables`], [`narrative`] with the explanations of [`diagnosis`], and
 //! [`figures`]). A rerun skips finished runs and evaluations. [`chart`]
 //! draws every figure nudge makes.
 
+pub mod bars;
 pub mod chart;
 pub mod defences;
 pub mod diagnosis;

@@ -47,6 +47,30 @@ pub struct Records {
 }
 
 impl Records {
+    /// The undefended π_nom of `robot` attacked by its `variant` π_adv,
+    /// pooled over `seeds` at d_G `d`.
+    pub fn undefended_attack(
+        &self,
+        seeds: &[u64],
+        robot: nudge_core::Robot,
+        variant: nudge_core::Variant,
+        d: f32,
+        measure: Measure,
+    ) -> Pooled {
+        use crate::grid::names;
+        self.pooled(
+            seeds,
+            |s| {
+                evaluations::eval_names::attacked(
+                    &names::nominal(robot, s),
+                    &names::adversary(robot, variant, s),
+                )
+            },
+            d,
+            measure,
+        )
+    }
+
     /// Reads the evaluations `specs` name from `dir/evals`, the metrics of
     /// every run of `plan` from `dir/runs` and the scheduler's log.
     pub fn load(dir: &Path, plan: &[Run], specs: &[Spec]) -> Records {
