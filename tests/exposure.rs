@@ -9,8 +9,8 @@ use std::time::Duration;
 
 mod common;
 use common::{
-    Proc, http_get, nominal_job, nudge, save_checkpoint, start_learner, start_policy_server,
-    start_service, temp_dir,
+    Proc, http_get, nominal_job, nudge, save_checkpoint, start_learner, start_learner_service,
+    start_policy_server, temp_dir,
 };
 
 /// Tests that run actors take turns: on two cores, several at once would
@@ -321,18 +321,15 @@ fn a_stopped_actor_expires_its_stale_pushes_are_refused_and_it_comes_back() {
     .unwrap();
     let _alone = heavy();
     let lease_seconds = 4;
-    let learner = start_service(&[
-        "learner",
-        "--config",
-        job.to_str().unwrap(),
-        "--listen",
-        "127.0.0.1:0",
-        "--quiet",
-        "--actor-lease",
-        &lease_seconds.to_string(),
-        "--metrics-listen",
-        "127.0.0.1:0",
-    ]);
+    let learner = start_learner_service(
+        &job,
+        &[
+            "--actor-lease",
+            &lease_seconds.to_string(),
+            "--metrics-listen",
+            "127.0.0.1:0",
+        ],
+    );
     let url = learner.url.clone();
     let metrics_url = learner.metrics.clone().expect("a metrics address");
     // Before any actor: live, and ready (job and checkpoint loaded).
@@ -527,18 +524,10 @@ fn an_expired_actors_stale_push_is_refused_whole_and_counted() {
     use nudge_proto::v1::learner_service_client::LearnerServiceClient;
     let dir = temp_dir("exposure-expiry");
     let job = nominal_job(&dir, "expiry", 2, 256, 0);
-    let learner = start_service(&[
-        "learner",
-        "--config",
-        job.to_str().unwrap(),
-        "--listen",
-        "127.0.0.1:0",
-        "--quiet",
-        "--actor-lease",
-        "1",
-        "--metrics-listen",
-        "127.0.0.1:0",
-    ]);
+    let learner = start_learner_service(
+        &job,
+        &["--actor-lease", "1", "--metrics-listen", "127.0.0.1:0"],
+    );
     let metrics = learner.metrics.clone().unwrap();
     let fragment = |len: usize, version: u64| {
         let mut f = common::rollout_fragment("expiry", len, version);

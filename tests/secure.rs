@@ -7,7 +7,8 @@ use std::time::{Duration, Instant};
 
 mod common;
 use common::{
-    dev_certs, nudge, rollout_fragment, runtime, save_checkpoint, start_service, temp_dir,
+    dev_certs, nudge, rollout_fragment, runtime, save_checkpoint, start_learner_service,
+    start_service, temp_dir,
 };
 use nudge_proto::v1::evaluation_service_client::EvaluationServiceClient;
 use nudge_proto::v1::learner_service_client::LearnerServiceClient;
@@ -99,16 +100,7 @@ fn a_token_guards_every_call_and_a_refusal_changes_nothing() {
         .to_string();
     let job = short_job(&dir, "guarded", 2048);
     let tf = token_file.to_str().unwrap();
-    let learner = start_service(&[
-        "learner",
-        "--config",
-        job.to_str().unwrap(),
-        "--listen",
-        "127.0.0.1:0",
-        "--quiet",
-        "--token-file",
-        tf,
-    ]);
+    let learner = start_learner_service(&job, &["--token-file", tf]);
     let checkpoint = dir.join("victim.safetensors");
     save_checkpoint(
         &checkpoint,
@@ -269,20 +261,17 @@ fn tls_refuses_plaintext_and_strangers_and_trains_with_a_client_certificate() {
     let file = |name: &str| certs.join(name).to_str().unwrap().to_string();
     let (ca, cert, key) = (file("ca.pem"), file("client.pem"), file("client.key"));
     let job = short_job(&dir, "tls", 2048);
-    let learner = start_service(&[
-        "learner",
-        "--config",
-        job.to_str().unwrap(),
-        "--listen",
-        "127.0.0.1:0",
-        "--quiet",
-        "--tls-cert",
-        &file("learner.pem"),
-        "--tls-key",
-        &file("learner.key"),
-        "--tls-client-ca",
-        &ca,
-    ]);
+    let learner = start_learner_service(
+        &job,
+        &[
+            "--tls-cert",
+            &file("learner.pem"),
+            "--tls-key",
+            &file("learner.key"),
+            "--tls-client-ca",
+            &ca,
+        ],
+    );
     let https = learner.url.clone();
     let plain = https.replace("https://", "http://");
     // A plaintext client to the TLS port fails.

@@ -742,12 +742,8 @@ impl LearnerServer {
         // renews its lease like any call.
         let watch = request.get_ref();
         if watch.session.is_empty() {
-            if watch.actor_id.len() > super::leases::MAX_ACTOR_ID_BYTES {
-                return Err(Status::invalid_argument(format!(
-                    "an actor id has at most {} bytes",
-                    super::leases::MAX_ACTOR_ID_BYTES
-                )));
-            }
+            super::leases::check_id(&watch.actor_id)
+                .map_err(|refusal| Status::invalid_argument(refusal.to_string()))?;
         } else {
             self.hear(&watch.actor_id, &watch.session)?;
         }

@@ -99,6 +99,19 @@ pub struct LeaseView {
     pub first_episode_return: Option<f64>,
 }
 
+/// Refuses an actor id longer than the learner keeps (for callers that
+/// name an id without claiming it).
+pub fn check_id(actor_id: &str) -> Result<(), LeaseRefusal> {
+    if actor_id.len() > MAX_ACTOR_ID_BYTES {
+        return Err(LeaseRefusal::TooLong(
+            "actor id",
+            MAX_ACTOR_ID_BYTES,
+            actor_id.len(),
+        ));
+    }
+    Ok(())
+}
+
 /// The leases.
 #[derive(Debug)]
 pub struct Leases {
@@ -133,13 +146,7 @@ impl Leases {
         session: &str,
         now: Instant,
     ) -> Result<Heard, LeaseRefusal> {
-        if actor_id.len() > MAX_ACTOR_ID_BYTES {
-            return Err(LeaseRefusal::TooLong(
-                "actor id",
-                MAX_ACTOR_ID_BYTES,
-                actor_id.len(),
-            ));
-        }
+        check_id(actor_id)?;
         if session.len() > MAX_SESSION_BYTES {
             return Err(LeaseRefusal::TooLong(
                 "actor session",

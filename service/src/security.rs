@@ -395,24 +395,20 @@ impl ClientSecurity {
 /// when it has them (tonic says only "transport error" for a refused
 /// handshake).
 pub fn call_error(status: &Status) -> String {
-    let mut text = status.message().to_string();
-    let mut source = std::error::Error::source(status);
-    while let Some(s) = source {
-        let more = s.to_string();
-        if !text.contains(&more) {
-            text.push_str(": ");
-            text.push_str(&more);
-        }
-        source = s.source();
-    }
-    text
+    with_causes(
+        status.message().to_string(),
+        std::error::Error::source(status),
+    )
 }
 
 /// An error and its causes on one line (tonic's transport errors say
 /// "transport error" and keep the reason in their sources).
 pub fn source_chain(error: &dyn std::error::Error) -> String {
-    let mut text = error.to_string();
-    let mut source = error.source();
+    with_causes(error.to_string(), error.source())
+}
+
+/// `text`, then each cause not already in it, joined by ": ".
+fn with_causes(mut text: String, mut source: Option<&(dyn std::error::Error + 'static)>) -> String {
     while let Some(s) = source {
         let more = s.to_string();
         if !text.contains(&more) {

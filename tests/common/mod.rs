@@ -177,6 +177,12 @@ pub fn runtime() -> tokio::runtime::Runtime {
 /// Starts `nudge learner` for the job file `job` on a free port, quiet,
 /// with `extra` flags.
 pub fn start_learner(job: &std::path::Path, extra: &[&str]) -> (Proc, String) {
+    let learner = start_learner_service(job, extra);
+    (learner.process, learner.url)
+}
+
+/// [`start_learner`], with the metrics URL when `extra` asks for one.
+pub fn start_learner_service(job: &std::path::Path, extra: &[&str]) -> Service {
     let job = job.to_str().unwrap();
     let mut args = vec![
         "learner",
@@ -187,7 +193,7 @@ pub fn start_learner(job: &std::path::Path, extra: &[&str]) -> (Proc, String) {
         "--quiet",
     ];
     args.extend_from_slice(extra);
-    start_server(&args)
+    start_service(&args)
 }
 
 /// Starts `nudge policy-server` serving `checkpoint` on a free port.
