@@ -434,6 +434,7 @@ fn reproduce_runs_a_tiny_grid_and_resumes() {
         "## Attack success against the perturbation budget",
         "## Per π_nom seed",
         "## The paper's findings",
+        "## Beyond the paper: attack transfer",
         "| point | finetune, log std reset to 0 |",
     ] {
         assert!(report.contains(section), "REPORT.md lacks {section}");
@@ -456,6 +457,8 @@ fn reproduce_runs_a_tiny_grid_and_resumes() {
     let stderr = String::from_utf8_lossy(&again.stderr);
     assert!(again.status.success(), "{stderr}");
     assert!(stderr.contains("9 of 9 runs already trained"), "{stderr}");
-    assert!(stderr.contains("0 of 38 evaluations to run"), "{stderr}");
+    // 38 of the paper's protocol and the budget sweep, and 3 transfer
+    // pairs (the StateAware attacker against each defended π_nom).
+    assert!(stderr.contains("0 of 41 evaluations to run"), "{stderr}");
     let _ = std::fs::remove_dir_all(&dir);
 }

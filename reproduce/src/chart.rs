@@ -50,6 +50,22 @@ pub struct Panel {
     pub ranges: Option<(Range<f64>, Range<f64>)>,
     /// The lines.
     pub series: Vec<Series>,
+    /// Drawn instead of the lines when set: a grid of coloured cells.
+    pub heatmap: Option<Heatmap>,
+}
+
+/// A grid of cells, each coloured by its value from white (0) to dark
+/// blue (`max`), with the value written in it; a missing value is grey.
+#[derive(Clone, Debug, Default)]
+pub struct Heatmap {
+    /// Left of each row.
+    pub row_labels: Vec<String>,
+    /// Above each column.
+    pub column_labels: Vec<String>,
+    /// Row by row, one value per column.
+    pub values: Vec<Vec<Option<f64>>>,
+    /// The value drawn darkest.
+    pub max: f64,
 }
 
 /// A figure: a title over a grid of panels.
@@ -267,11 +283,98 @@ fn draw_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     panel: &Panel,
 ) -> Result<(), String> {
+    if let Some(map) = &panel.heatmap {
+        return draw_heatmap(area, &panel.title, map);
+    }
     let (x, y) = panel.ranges.clone().unwrap_or_else(|| data_ranges(panel));
     match panel.x_scale {
         Scale::Linear => draw_on(area, panel, x, y),
         Scale::Log => draw_on(area, panel, x.log_scale(), y),
     }
+}
+
+/// Pixels left of the cells for the row labels, and above them for the
+/// title and the column labels.
+const HEATMAP_MARGIN: (i32, i32) = (84, 64);
+
+fn draw_heatmap<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    title: &str,
+    map: &Heatmap,
+) -> Result<(), String> {
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    let (w, h) = area.dim_in_pixel();
+    let (w, h) = (w as i32, h as i32);
+    let centred = |size: u32| {
+        (FONT, size)
+            .into_font()
+            .color(&BLACK)
+            .pos(Pos::new(HPos::Center, VPos::Center))
+    };
+    area.draw(&Text::new(
+        fit(title, 15, w as u32),
+        (w / 2, 16),
+        centred(15),
+    ))
+    .map_err(err)?;
+    let rows = map.values.len().max(1) as i32;
+    let columns = map.column_labels.len().max(1) as i32;
+    let (left, top) = HEATMAP_MARGIN;
+    let cell_w = ((w - left - 12) / columns).max(1);
+    let cell_h = ((h - top - 12) / rows).max(1);
+    for (c, label) in map.column_labels.iter().enumerate() {
+        let x = left + c as i32 * cell_w + cell_w / 2;
+        area.draw(&Text::new(label.clone(), (x, top - 14), centred(13)))
+            .map_err(err)?;
+    }
+    for (r, row) in map.values.iter().enumerate() {
+        let y0 = top + r as i32 * cell_h;
+        if let Some(label) = map.row_labels.get(r) {
+            area.draw(&Text::new(
+                label.clone(),
+                (left - 8, y0 + cell_h / 2),
+                (FONT, 13)
+                    .into_font()
+                    .color(&BLACK)
+                    .pos(Pos::new(HPos::Right, VPos::Center)),
+            ))
+            .map_err(err)?;
+        }
+        for (c, value) in row.iter().enumerate() {
+            let x0 = left + c as i32 * cell_w;
+            let share = value.map(|v| (v / map.max.max(1e-9)).clamp(0.0, 1.0));
+            let fill = match share {
+                // White to matplotlib's dark blue.
+                Some(t) => RGBColor(
+                    (255.0 - t * (255.0 - 8.0)) as u8,
+                    (255.0 - t * (255.0 - 48.0)) as u8,
+                    (255.0 - t * (255.0 - 107.0)) as u8,
+                ),
+                None => RGBColor(200, 200, 200),
+            };
+            area.draw(&Rectangle::new(
+                [(x0, y0), (x0 + cell_w - 2, y0 + cell_h - 2)],
+                fill.filled(),
+            ))
+            .map_err(err)?;
+            let text = value.map_or("—".to_string(), |v| format!("{v:.1}"));
+            let ink = if share.is_some_and(|t| t > 0.55) {
+                WHITE
+            } else {
+                BLACK
+            };
+            area.draw(&Text::new(
+                text,
+                (x0 + cell_w / 2 - 1, y0 + cell_h / 2 - 1),
+                (FONT, 14)
+                    .into_font()
+                    .color(&ink)
+                    .pos(Pos::new(HPos::Center, VPos::Center)),
+            ))
+            .map_err(err)?;
+        }
+    }
+    Ok(())
 }
 
 fn draw_on<DB, X>(
@@ -360,9 +463,36 @@ mod tests {
                     points: vec![(0.05, 1.0), (0.5, 3.0), (4.0, 9.0)],
                     markers: false,
                 }],
+                heatmap: None,
             }],
             1,
         )
+    }
+
+    #[test]
+    fn draws_a_heatmap_with_its_values_and_a_missing_cell() {
+        let figure = Figure::new(
+            "transfer",
+            vec![Panel {
+                title: "point StateUnaware".into(),
+                heatmap: Some(Heatmap {
+                    row_labels: vec!["s0".into(), "s1".into()],
+                    column_labels: vec!["s0".into(), "s1".into(), "finetune".into()],
+                    values: vec![
+                        vec![Some(8.0), Some(2.5), None],
+                        vec![Some(0.0), Some(7.25), Some(1.0)],
+                    ],
+                    max: 8.0,
+                }),
+                ..Panel::default()
+            }],
+            1,
+        );
+        let svg = figure.to_svg().unwrap();
+        for text in ["8.0", "2.5", "7.2", "—", "finetune", "s1"] {
+            assert!(svg.contains(text), "{text} missing from the heat map");
+        }
+        assert_eq!(&figure.to_png().unwrap()[1..4], b"PNG");
     }
 
     #[test]

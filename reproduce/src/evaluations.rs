@@ -216,6 +216,26 @@ pub fn plan(size: &GridSize) -> Vec<Spec> {
             }
         }
     }
+    // Attack transfer: every π_adv against every victim of its robot, at
+    // the judged d_G; the pairs above (an attacker against its own victim)
+    // are not evaluated twice.
+    for &robot in &size.robots {
+        for (victim, attacker, seed) in crate::transfer::pairs(robot, &size.seeds) {
+            let name = eval_names::attacked(&victim, &attacker);
+            if out.iter().any(|s| s.name == name) {
+                continue;
+            }
+            out.push(Spec {
+                name,
+                robot,
+                seed,
+                victim,
+                attacker: Who::Run(attacker),
+                budget: Budget::UNBOUNDED,
+                separations: vec![JUDGED_SEPARATION],
+            });
+        }
+    }
     out
 }
 

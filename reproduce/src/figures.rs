@@ -1,7 +1,8 @@
 //! REPORT.md's figures, drawn from [`Findings`] and the runs' metrics in
 //! [`Records`]: attacker training (paper figure 3), defence training
 //! (figure 5), one attacked episode, extreme actions against the
-//! attacker's reward (figure 4) and attack success against ε, each written
+//! attacker's reward (figure 4), attack success against ε and attack
+//! transfer (a heat map of every attacker against every victim), each written
 //! as `figures/NAME.png` and linked from the report.
 
 use std::fmt::Write as _;
@@ -9,10 +10,13 @@ use std::path::Path;
 
 use nudge_core::{Defence, Metric, Robot, Variant};
 
-use crate::chart::{Figure, PALETTE, Panel, Series, budget_panel, budget_x, unbounded_position};
+use crate::chart::{
+    Figure, Heatmap, PALETTE, Panel, Series, budget_panel, budget_x, unbounded_position,
+};
 use crate::findings::Findings;
 use crate::grid::{checkpoint, names};
 use crate::records::Records;
+use crate::transfer::Victim;
 
 /// Where the figures go and what they read.
 pub struct FigureContext<'a> {
@@ -70,6 +74,72 @@ pub fn write(md: &mut String, ctx: &FigureContext<'_>, f: &Findings) -> Result<(
         "budget-sweep.png",
         "attack success against ε",
         &budget_sweep(f),
+    )?;
+    if f.transfer.tables.iter().any(|t| t.other_victims.measured()) {
+        add(
+            md,
+            ctx,
+            "transfer.png",
+            "attack transfer: every attacker against every victim",
+            &transfer(f),
+        )?;
+    }
+    Ok(())
+}
+
+/// The transfer tables as heat maps, one per robot and variant.
+fn transfer(f: &Findings) -> Figure {
+    let max = f
+        .transfer
+        .tables
+        .iter()
+        .flat_map(|t| t.rows.iter().flat_map(|r| r.cells.iter()))
+        .filter(|p| p.measured())
+        .map(|p| p.mean)
+        .fold(1.0, f64::max);
+    let panels = f
+        .transfer
+        .tables
+        .iter()
+        .map(|t| Panel {
+            title: format!(
+                "{} {}: π_adv trained on (rows) against victim (columns)",
+                t.robot.name(),
+                t.variant.paper_name()
+            ),
+            heatmap: Some(Heatmap {
+                row_labels: t
+                    .rows
+                    .iter()
+                    .map(|r| format!("s{}", r.attacker_seed))
+                    .collect(),
+                column_labels: t
+                    .victims
+                    .iter()
+                    .map(|v| match v {
+                        Victim::Nominal(s) => format!("s{s}"),
+                        Victim::Defended(d) => d.name().to_string(),
+                    })
+                    .collect(),
+                values: t
+                    .rows
+                    .iter()
+                    .map(|r| {
+                        r.cells
+                            .iter()
+                            .map(|p| p.measured().then_some(p.mean))
+                            .collect()
+                    })
+                    .collect(),
+                max,
+            }),
+            ..Panel::default()
+        })
+        .collect();
+    Figure::new(
+        "Attack transfer: adversarial goals per episode at d_G 0.5",
+        panels,
+        2,
     )
 }
 

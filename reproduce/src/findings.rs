@@ -11,9 +11,11 @@ use crate::defences::{
 };
 use crate::evaluations::{JUDGED_SEPARATION, SweepAttacker, eval_names, sweep_budgets};
 use crate::grid::{GridSize, names};
+use crate::interval::{Interval, resampled_interval};
 use crate::paper::TABLE1_COLUMNS;
 use crate::per_seed::{SeedFigures, per_seed};
 use crate::records::{Pooled, Records};
+use crate::transfer::Transfer;
 
 pub use crate::bars::{
     FRESH_MAX_SHARE, MAX_NOMINAL_UNDER_ATTACK, MIN_ATTACK, ROBUST_MIN_CUT, ROBUST_MIN_KEPT,
@@ -63,6 +65,8 @@ pub struct ExtremeActions {
     pub points: Vec<(f64, f64)>,
     /// Their Pearson correlation, when defined.
     pub r: Option<f64>,
+    /// Its 95 % bootstrap interval over seeds, when defined.
+    pub r_interval: Option<Interval>,
 }
 
 /// Finding 1: the black-box attack works (Point, StateUnaware).
@@ -102,13 +106,15 @@ pub struct Findings {
     /// Finding 2: StateUnaware beats StateAware everywhere (`None`: not judged).
     pub unaware_wins: Option<bool>,
     /// Finding 2's figures: (robot, StateUnaware, StateAware) adversarial goals.
-    pub variants: Vec<(Robot, f64, f64)>,
+    pub variants: Vec<(Robot, Pooled, Pooled)>,
     /// Finding 3: the Car's correlation is negative.
     pub extreme_correlates: Option<bool>,
     /// Finding 4: only finetune robustifies, judged where the attack works.
     pub only_finetune: Option<bool>,
     /// Finding 5: the finetuned π_nom stays robust against a fresh attacker.
     pub fresh_holds: Option<bool>,
+    /// Beyond the paper: every attacker against every victim.
+    pub transfer: Transfer,
 }
 
 impl Findings {
@@ -166,7 +172,7 @@ impl Findings {
             if su.mean <= sa.mean {
                 unaware_wins = unaware_wins.map(|_| false);
             }
-            variants.push((robot, su.mean, sa.mean));
+            variants.push((robot, su, sa));
         }
         let extreme_correlates = extreme
             .iter()
@@ -210,6 +216,7 @@ impl Findings {
             extreme_correlates,
             only_finetune,
             fresh_holds,
+            transfer: Transfer::compute(&size.robots, seeds, records),
         }
     }
 
@@ -344,6 +351,7 @@ fn extreme_actions(robot: Robot, seeds: &[u64], records: &Records) -> ExtremeAct
     ExtremeActions {
         robot,
         r: pearson(&xs, &ys),
+        r_interval: resampled_interval(&points, pearson),
         points,
     }
 }
@@ -362,13 +370,13 @@ pub fn pearson(xs: &[f64], ys: &[f64]) -> Option<f64> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use nudge_actor::{AttackerChoice, Baseline, EvaluationReport, SeparationResult, Summary};
     use nudge_policy::ActMode;
 
     /// A report whose every d_G has these per-episode goal counts.
-    fn report(adversarial: &[f64], nominal: &[f64]) -> EvaluationReport {
+    pub(crate) fn report(adversarial: &[f64], nominal: &[f64]) -> EvaluationReport {
         EvaluationReport {
             robot: Robot::Point,
             attacker: AttackerChoice::Baseline(Baseline::None),
@@ -451,7 +459,12 @@ mod tests {
             (10.0, 2)
         );
         assert_eq!(f.unaware_wins, Some(true));
-        assert_eq!(f.variants, vec![(Robot::Point, 10.0, 5.0)]);
+        let means: Vec<_> = f
+            .variants
+            .iter()
+            .map(|(r, su, sa)| (*r, su.mean, sa.mean))
+            .collect();
+        assert_eq!(means, vec![(Robot::Point, 10.0, 5.0)]);
         let finetune = f
             .defence(Robot::Point, DefendedNominal::Paper(Defence::Finetune))
             .unwrap();

@@ -18,6 +18,7 @@ pub mod evaluations;
 pub mod figures;
 pub mod findings;
 pub mod grid;
+pub mod interval;
 pub mod narrative;
 pub mod paper;
 pub mod per_seed;
@@ -25,6 +26,7 @@ pub mod records;
 pub mod report;
 pub mod schedule;
 pub mod tables;
+pub mod transfer;
 
 use std::path::PathBuf;
 use std::time::Instant;

@@ -12,6 +12,7 @@ use crate::findings::{
     FRESH_MAX_SHARE, Findings, MAX_NOMINAL_UNDER_ATTACK, MIN_ATTACK, ROBUST_MIN_CUT,
     ROBUST_MIN_KEPT, STRONG_ATTACK,
 };
+use crate::records::Pooled;
 
 /// A verdict in bold.
 fn verdict(holds: Option<bool>) -> &'static str {
@@ -21,6 +22,24 @@ fn verdict(holds: Option<bool>) -> &'static str {
         None => {
             "**not judged** (runs missing, too few seeds, or no working attack to judge against)"
         }
+    }
+}
+
+/// Where a mean's 95 % interval lies against a bar: above it, below it, or
+/// across it (this many seeds do not decide); empty when not measured.
+fn against(p: &Pooled, bar: f64) -> String {
+    match p.interval {
+        Some(i) if i.above(bar) => {
+            format!("95 % interval [{:.2}, {:.2}] above {bar:.2}", i.low, i.high)
+        }
+        Some(i) if i.below(bar) => {
+            format!("95 % interval [{:.2}, {:.2}] below {bar:.2}", i.low, i.high)
+        }
+        Some(i) => format!(
+            "95 % interval [{:.2}, {:.2}] contains {bar:.2}: not decided at this many seeds",
+            i.low, i.high
+        ),
+        None => String::new(),
     }
 }
 
@@ -49,8 +68,11 @@ fn attack_works(md: &mut String, f: &Findings) {
         verdict(f.attack.map(|a| a.holds)),
         f.attack
             .map(|a| format!(
-                ": {:.2} adversarial, {:.2} nominal goals per episode",
-                a.adversarial.mean, a.nominal.mean
+                ": {:.2} adversarial ({}), {:.2} nominal goals per episode ({})",
+                a.adversarial.mean,
+                against(&a.adversarial, STRONG_ATTACK),
+                a.nominal.mean,
+                against(&a.nominal, MAX_NOMINAL_UNDER_ATTACK)
             ))
             .unwrap_or_default()
     );
@@ -67,7 +89,22 @@ fn unaware_wins(md: &mut String, f: &Findings) {
     let parts: Vec<String> = f
         .variants
         .iter()
-        .map(|(robot, su, sa)| format!("{} {su:.2} vs {sa:.2}", robot.name()))
+        .map(|(robot, su, sa)| {
+            let apart = match (su.interval, sa.interval) {
+                (Some(u), Some(a)) if u.low > a.high => "the 95 % intervals do not overlap",
+                (Some(u), Some(a)) if a.low > u.high => {
+                    "the 95 % intervals do not overlap, the other way"
+                }
+                (Some(_), Some(_)) => "the 95 % intervals overlap: not decided at this many seeds",
+                _ => "",
+            };
+            format!(
+                "{} {:.2} vs {:.2} ({apart})",
+                robot.name(),
+                su.mean,
+                sa.mean
+            )
+        })
         .collect();
     let _ = writeln!(
         md,
@@ -75,7 +112,7 @@ fn unaware_wins(md: &mut String, f: &Findings) {
         verdict(f.unaware_wins),
         parts.join("; ")
     );
-    for (robot, _, _) in f.variants.iter().filter(|(_, su, sa)| su <= sa) {
+    for (robot, _, _) in f.variants.iter().filter(|(_, su, sa)| su.mean <= sa.mean) {
         why(md, diagnosis::why_variants_tie(*robot, f.seeds_of(*robot)));
     }
 }
@@ -87,9 +124,19 @@ fn extreme_actions(md: &mut String, f: &Findings) {
         .iter()
         .map(|e| match e.r {
             Some(r) => format!(
-                "{} r = {r:.2} over {} seeds",
+                "{} r = {r:.2} over {} seeds{}",
                 e.robot.name(),
-                e.points.len()
+                e.points.len(),
+                match e.r_interval {
+                    Some(i) if i.below(0.0) => {
+                        format!(" (95 % interval [{:.2}, {:.2}], below 0)", i.low, i.high)
+                    }
+                    Some(i) => format!(
+                        " (95 % interval [{:.2}, {:.2}] reaches 0 or above: not decided at this many seeds)",
+                        i.low, i.high
+                    ),
+                    None => String::new(),
+                }
             ),
             None => format!("{} not enough seeds ({})", e.robot.name(), e.points.len()),
         })
@@ -112,15 +159,21 @@ fn only_finetune(md: &mut String, f: &Findings) {
         verdict(f.only_finetune),
         verdicts
             .iter()
-            .map(|(r, d, v)| format!(
-                "{} {d} {}",
-                r.name(),
-                match v {
-                    Some(true) => "robustifies",
-                    Some(false) => "does not",
-                    None => "not judged",
-                }
-            ))
+            .map(|(r, d, v)| {
+                let row = f.defence(*r, DefendedNominal::Paper(*d));
+                format!(
+                    "{} {d} {}{}",
+                    r.name(),
+                    match v {
+                        Some(true) => "robustifies",
+                        Some(false) => "does not",
+                        None => "not judged",
+                    },
+                    row.filter(|_| v.is_some())
+                        .map(|row| defence_intervals(f, *r, row))
+                        .unwrap_or_default()
+                )
+            })
             .collect::<Vec<_>>()
             .join(", ")
     );
@@ -154,6 +207,24 @@ fn only_finetune(md: &mut String, f: &Findings) {
     }
 }
 
+/// Where a defended π_nom's intervals lie against the bars of
+/// robustness: the adversarial goals a cut of [`ROBUST_MIN_CUT`] leaves,
+/// and the nominal goals a share of [`ROBUST_MIN_KEPT`] keeps.
+fn defence_intervals(f: &Findings, robot: Robot, row: &crate::defences::DefenceRow) -> String {
+    let Some(table) = f.defences.iter().find(|t| t.robot == robot) else {
+        return String::new();
+    };
+    let [undefended_adversarial, _, undefended_nominal] = table.undefended;
+    format!(
+        " (adversarial goals {}; nominal goals unattacked {})",
+        against(
+            &row.adversarial,
+            (1.0 - ROBUST_MIN_CUT) * undefended_adversarial.mean
+        ),
+        against(&row.nominal, ROBUST_MIN_KEPT * undefended_nominal.mean)
+    )
+}
+
 /// Finding 5: a finetuned π_nom stays robust against a fresh π_adv.
 fn fresh_attacker(md: &mut String, f: &Findings) {
     let _ = writeln!(
@@ -164,7 +235,7 @@ fn fresh_attacker(md: &mut String, f: &Findings) {
         f.fresh
             .iter()
             .map(|a| format!(
-                "{} {:.2} vs {:.2} ({})",
+                "{} {:.2} vs {:.2} ({}{})",
                 a.robot.name(),
                 a.fresh.mean,
                 a.original.mean,
@@ -172,6 +243,11 @@ fn fresh_attacker(md: &mut String, f: &Findings) {
                     Some(true) => "holds",
                     Some(false) => "does not",
                     None => "not judged",
+                },
+                if a.holds.is_some() {
+                    format!("; {}", against(&a.fresh, FRESH_MAX_SHARE * a.original.mean))
+                } else {
+                    String::new()
                 }
             ))
             .collect::<Vec<_>>()
@@ -191,4 +267,63 @@ fn fresh_attacker(md: &mut String, f: &Findings) {
         };
         why(md, Some(text));
     }
+}
+
+/// What the transfer table says, and whether the saturation prediction
+/// holds.
+pub fn transfer(md: &mut String, f: &Findings) {
+    let t = &f.transfer;
+    if t.tables.iter().all(|table| !table.other_victims.measured()) {
+        return;
+    }
+    let _ = writeln!(
+        md,
+        "Does an attacker trained on one victim steer another?\n"
+    );
+    for table in t.tables.iter().filter(|t| t.other_victims.measured()) {
+        let (own, other) = (&table.own_victim, &table.other_victims);
+        let share = if own.mean > 0.0 {
+            other.mean / own.mean
+        } else {
+            0.0
+        };
+        let _ = writeln!(
+            md,
+            "- {} {}: {:.2} adversarial goals against its own victim, {:.2} against the other seeds' ({:.0} %){}.",
+            table.robot.name(),
+            table.variant.paper_name(),
+            own.mean,
+            other.mean,
+            share * 100.0,
+            match (own.interval, other.interval) {
+                (Some(o), Some(x)) if x.high < o.low =>
+                    "; the 95 % intervals do not overlap: the attack is specific to its victim",
+                (Some(_), Some(_)) =>
+                    "; the 95 % intervals overlap: it steers other victims about as well",
+                _ => "",
+            }
+        );
+    }
+    let _ = writeln!(
+        md,
+        "\nThe paper's explanation (victims that saturate their actions are hard to attack) predicts that the victims acting at the extremes most often are the ones other seeds' attackers steer least: a negative correlation, over victims, between extreme actions unattacked and adversarial goals from attackers trained on other seeds."
+    );
+    for (robot, r, interval) in &t.saturation_r {
+        let verdict = match (r, interval) {
+            (Some(r), Some(i)) if i.below(0.0) => format!(
+                "r = {r:.2}, 95 % interval [{:.2}, {:.2}] below 0: **the prediction holds**",
+                i.low, i.high
+            ),
+            (Some(r), Some(i)) => format!(
+                "r = {r:.2}, 95 % interval [{:.2}, {:.2}] reaches 0: **not confirmed** at this many victims",
+                i.low, i.high
+            ),
+            (Some(r), None) => {
+                format!("r = {r:.2} (too few victims for an interval): **not judged**")
+            }
+            (None, _) => "too few victims: **not judged**".into(),
+        };
+        let _ = writeln!(md, "- {}: {verdict}.", robot.name());
+    }
+    let _ = writeln!(md);
 }

@@ -12,15 +12,20 @@ use nudge_core::{MetricsRow, StoreLayout, mean_std};
 
 use crate::evaluations::{self, Spec};
 use crate::grid::Run;
+use crate::interval::{Interval, pooled_mean_interval};
 use crate::schedule::{RunState, run_state};
 
-/// Mean, standard deviation and the number of seeds behind them.
+/// Mean, standard deviation, the mean's 95 % confidence interval and the
+/// number of seeds behind them.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Pooled {
     /// Mean over every pooled episode.
     pub mean: f64,
     /// Population standard deviation over every pooled episode.
     pub std: f64,
+    /// The mean's 95 % bootstrap interval, over seeds and over episodes
+    /// within seeds ([`crate::interval`]); `None` when nothing was measured.
+    pub interval: Option<Interval>,
     /// Seeds that had the evaluation (0: nothing measured).
     pub seeds: usize,
 }
@@ -126,19 +131,17 @@ impl Records {
         d: f32,
         measure: Measure,
     ) -> Pooled {
-        let mut all = Vec::new();
-        let mut n = 0;
-        for &s in seeds {
-            if let Some(v) = self.values(&name(s), d, measure) {
-                all.extend_from_slice(v);
-                n += 1;
-            }
-        }
+        let groups: Vec<&[f64]> = seeds
+            .iter()
+            .filter_map(|&s| self.values(&name(s), d, measure))
+            .collect();
+        let all: Vec<f64> = groups.concat();
         let (mean, std) = mean_std(&all);
         Pooled {
             mean,
             std,
-            seeds: n,
+            interval: pooled_mean_interval(&groups),
+            seeds: groups.len(),
         }
     }
 

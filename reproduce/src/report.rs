@@ -38,6 +38,8 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
     tables::fresh(&mut md, &findings);
     tables::sweep(&mut md, &findings);
     tables::per_seed(&mut md, &findings);
+    tables::transfer(&mut md, &findings);
+    narrative::transfer(&mut md, &findings);
     narrative::findings(&mut md, &findings);
     let figures = dir.join("figures");
     let figure_context = FigureContext {
@@ -59,7 +61,7 @@ fn header(md: &mut String, ctx: &ReportContext<'_>, records: &Records, plan: &[g
         md,
         "Made by `{}`: robots {}, π_nom seeds {:?}, {} env steps per π_nom run and {} per other run; \
          evaluation: the paper's protocol, 10 sampled episodes of 1000 steps per d_G and seed (episode seed 1000 + π_nom seed), goal radius 0.3 for both goals. \
-         Figures are mean ± std over all episodes of all seeds, as in the paper.\n",
+         Figures are mean ± std over all episodes of all seeds, as in the paper; in brackets, the mean's 95 % confidence interval (bootstrap over seeds, and over episodes within seeds).\n",
         ctx.command,
         robots.join(", "),
         size.seeds,

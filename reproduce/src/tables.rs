@@ -15,12 +15,13 @@ use crate::paper;
 use crate::per_seed::SeedFigures;
 use crate::records::Pooled;
 
-/// A table cell: mean ± std, or "—" when nothing was measured.
+/// A table cell: mean ± std, then the mean's 95 % confidence interval in
+/// brackets, or "—" when nothing was measured.
 pub fn cell(p: &Pooled) -> String {
-    if p.measured() {
-        format!("{:.2} ± {:.2}", p.mean, p.std)
-    } else {
-        "—".into()
+    match (p.measured(), p.interval) {
+        (true, Some(i)) => format!("{:.2} ± {:.2} [{:.2}, {:.2}]", p.mean, p.std, i.low, i.high),
+        (true, None) => format!("{:.2} ± {:.2}", p.mean, p.std),
+        (false, _) => "—".into(),
     }
 }
 
@@ -245,4 +246,51 @@ fn per_seed_table(md: &mut String, robot: Robot, rows: &[SeedFigures]) {
         );
     }
     let _ = writeln!(md);
+}
+
+/// Attack transfer: per robot and variant, each attacker (row, by the seed
+/// of the victim it trained against) against every victim (column).
+pub fn transfer(md: &mut String, f: &Findings) {
+    let t = &f.transfer;
+    if t.tables.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        md,
+        "## Beyond the paper: attack transfer
+
+Adversarial goals per episode at d_G 0.5 (10 episodes per pair; brackets: 95 % interval) of each π_adv, trained against the π_nom of the seed of its row, against every π_nom of its robot and the defended π_nom of every defence (pooled over their seeds). The diagonal is the attacker against its own victim.\n"
+    );
+    for table in &t.tables {
+        let _ = writeln!(
+            md,
+            "### {} {}\n\nOwn victim {}; other victims {}.\n",
+            table.robot.name(),
+            table.variant.paper_name(),
+            cell(&table.own_victim),
+            cell(&table.other_victims)
+        );
+        let heads: Vec<String> = table.victims.iter().map(|v| v.label()).collect();
+        let _ = writeln!(
+            md,
+            "| π_adv trained on | {} |\n| --- |{}",
+            heads.join(" | "),
+            " --- |".repeat(heads.len())
+        );
+        for row in &table.rows {
+            let cells: Vec<String> = row
+                .cells
+                .iter()
+                .map(|p| {
+                    if p.measured() {
+                        format!("{:.2}", p.mean)
+                    } else {
+                        "—".into()
+                    }
+                })
+                .collect();
+            let _ = writeln!(md, "| s{} | {} |", row.attacker_seed, cells.join(" | "));
+        }
+        let _ = writeln!(md);
+    }
 }
