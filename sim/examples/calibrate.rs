@@ -1,122 +1,47 @@
-//! Fits the robots' physical constants to Safety-Gymnasium's open-loop
-//! rollouts by Nelder–Mead, and prints the fitted constants and the worst
-//! error against the calibration tolerance.
+//! Fits the robots' physical constants to Safety Gym's three reference sets
+//! (constant commands, changing commands, closed-loop replays) with one
+//! objective, [`nudge_sim::calibration::objective`], by Nelder–Mead, and
+//! prints the per-case table.
 //!
-//! `cargo run --release -p nudge-sim --example calibrate [point|car] [restarts]`
+//! ```text
+//! cargo run --release -p nudge-sim --example calibrate -- table [point|car]
+//! cargo run --release -p nudge-sim --example calibrate -- fit point|car [rounds]
+//! cargo run --release -p nudge-sim --example calibrate -- show point|car CASE
+//! ```
 //!
-//! The loss weighs each checked value by the test's tolerance,
-//! `max(20 % of the reference, 0.05)`, at steps 10, 20, 50, 100, 150, 200 and
-//! 300; the fitted numbers are then copied into `src/robot.rs` by hand.
+//! `table` prints, for the constants in `src/robot.rs`, the worst check of
+//! every case (error against tolerance). `fit` starts from those constants,
+//! prints the objective and the worst ratio of each set after every round,
+//! and at the end the fitted constants, which are copied into
+//! `src/robot.rs` by hand. `show` prints every check of the cases whose name
+//! contains CASE.
 
-use std::collections::BTreeMap;
+use std::path::Path;
 
-use nudge_sim::open_loop::open_loop_rollout;
+use nudge_sim::calibration::{Reference, Set, all_checks, table, weighted_objective, worst};
 use nudge_sim::{CarParams, PointParams, Robot, RobotParams};
 
-#[derive(serde::Deserialize)]
-struct Row {
-    step: u32,
-    forward: f32,
-    left: f32,
-    yaw: f32,
-}
-
-#[derive(serde::Deserialize)]
-struct Reference {
-    rollouts: BTreeMap<String, Vec<Row>>,
-}
-
-struct Case {
-    action: [f32; 2],
-    rows: Vec<Row>,
-}
-
-/// The reference rollouts of `robot`, without duplicates: Safety Gym's
-/// actuators saturate, so several actions give identical rows (for the car
-/// `[0.5, 0]` and `[1, 0]`, `[0.02, -0.02]` and `[1, -1]`), and the fitted
-/// saturation keeps them identical here too.
-fn cases(robot: Robot) -> Vec<Case> {
-    let mut unique: Vec<Case> = Vec::new();
-    for case in all_cases(robot) {
-        let same = unique.iter().any(|u| {
-            u.rows.len() == case.rows.len()
-                && u.rows
-                    .iter()
-                    .zip(&case.rows)
-                    .all(|(a, b)| a.forward == b.forward && a.left == b.left && a.yaw == b.yaw)
-        });
-        if !same {
-            unique.push(case);
+fn reference(robot: Robot) -> Reference {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    match Reference::load(&dir, robot) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("calibrate: {e}");
+            std::process::exit(1);
         }
     }
-    unique
 }
 
-fn all_cases(robot: Robot) -> Vec<Case> {
-    let text = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/data/safety_gym_open_loop.json"
-    ))
-    .expect("calibration data");
-    let reference: Reference = serde_json::from_str(&text).expect("calibration json");
-    reference
-        .rollouts
-        .into_iter()
-        .filter_map(|(key, rows)| {
-            let (name, action) = key.split_once(' ')?;
-            if !name.eq_ignore_ascii_case(robot.name()) {
-                return None;
-            }
-            let nums: Vec<f32> = action
-                .trim_matches(|c| c == '[' || c == ']')
-                .split(',')
-                .map(|v| v.trim().parse().expect("action number"))
-                .collect();
-            Some(Case {
-                action: [nums[0], nums[1]],
-                rows,
-            })
-        })
-        .collect()
-}
-
-/// Per-case ratios |error| / tolerance at the checked steps.
-fn ratios(params: RobotParams, cases: &[Case], steps: &[u32]) -> Vec<f32> {
-    let mut out = Vec::new();
-    for case in cases {
-        let actions = vec![case.action; 300];
-        let rollout = open_loop_rollout(params, &actions);
-        for row in case.rows.iter().filter(|r| steps.contains(&r.step)) {
-            let got = rollout[row.step as usize - 1];
-            for (mine, theirs) in [
-                (got.forward, row.forward),
-                (got.left, row.left),
-                (got.yaw, row.yaw),
-            ] {
-                let tol = (0.2 * theirs.abs()).max(0.05);
-                let r = (mine - theirs).abs() / tol;
-                out.push(if r.is_finite() { r } else { 1e6 });
-            }
-        }
-    }
-    out
-}
-
-fn loss(params: RobotParams, cases: &[Case]) -> f64 {
-    let r = ratios(params, cases, &[10, 20, 50, 100, 150, 200, 300]);
-    r.iter()
-        .map(|&x| {
-            let x = x as f64;
-            x * x + 100.0 * (x - 0.8).max(0.0).powi(2)
-        })
-        .sum()
-}
-
-/// Parameter vector <-> constants. Positive constants are fitted in log space.
-trait Fit: Sized + Copy {
+/// Parameter vector <-> constants. Positive constants are fitted in log
+/// space; bounded ones are clamped where they are decoded.
+trait Fit: Sized + Copy + std::fmt::Debug {
     fn encode(&self) -> Vec<f64>;
     fn decode(v: &[f64]) -> Self;
     fn wrap(self) -> RobotParams;
+}
+
+fn ln(v: f32) -> f64 {
+    f64::from(v.max(1e-7)).ln()
 }
 
 impl Fit for PointParams {
@@ -125,12 +50,20 @@ impl Fit for PointParams {
             self.drive_saturation,
             self.drive_force,
             self.linear_damping,
-            self.turn_gain,
+            self.turn_gear,
+            self.turn_kv,
+            self.turn_force_limit,
+            self.turn_damping,
             self.turn_friction,
-            self.turn_lag,
+            self.turn_inertia,
         ]
-        .iter()
-        .map(|&v| (v as f64).ln())
+        .into_iter()
+        .map(ln)
+        .chain([
+            f64::from(self.com_offset) * 10.0,
+            ln(self.turn_friction_slope),
+            ln(self.turn_friction_max),
+        ])
         .collect()
     }
     fn decode(v: &[f64]) -> Self {
@@ -139,9 +72,15 @@ impl Fit for PointParams {
             drive_saturation: e(0).min(1.0),
             drive_force: e(1),
             linear_damping: e(2),
-            turn_gain: e(3),
-            turn_friction: e(4),
-            turn_lag: e(5),
+            turn_gear: e(3),
+            turn_kv: e(4),
+            turn_force_limit: e(5),
+            turn_damping: e(6),
+            turn_friction: e(7),
+            turn_inertia: e(8).max(1e-7),
+            com_offset: (v[9] as f32 / 10.0).clamp(-0.1, 0.1),
+            turn_friction_slope: v[10].exp() as f32,
+            turn_friction_max: v[11].exp() as f32,
             ..PointParams::default()
         }
     }
@@ -261,65 +200,177 @@ fn nelder_mead(f: &dyn Fn(&[f64]) -> f64, x0: &[f64], step: f64, iters: usize) -
     (simplex[best].clone(), values[best])
 }
 
-fn fit<P: Fit + std::fmt::Debug>(start: P, cases: &[Case], restarts: usize) -> P {
-    let objective = |v: &[f64]| loss(P::decode(v).wrap(), cases);
+fn summary(params: RobotParams, reference: &Reference) -> String {
+    let checks = all_checks(params, reference);
+    Set::ALL
+        .iter()
+        .filter_map(|&set| worst(&checks, set).map(|c| format!("{} {:.2}", set.name(), c.ratio())))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+fn fit<P: Fit>(start: P, reference: &Reference, rounds: usize) -> RobotParams {
+    // CALIBRATE_FIX=name=value,... holds those constants fixed.
+    let fixed: Vec<String> = std::env::var("CALIBRATE_FIX")
+        .map(|f| f.split(',').map(str::to_string).collect())
+        .unwrap_or_default();
+    // CALIBRATE_WEIGHTS=c,s,r weighs the constant, sequence and replay sets.
+    let weights: [f64; 3] = std::env::var("CALIBRATE_WEIGHTS")
+        .ok()
+        .and_then(|w| {
+            let v: Vec<f64> = w.split(',').filter_map(|x| x.trim().parse().ok()).collect();
+            <[f64; 3]>::try_from(v).ok()
+        })
+        .unwrap_or([1.0; 3]);
+    let objective = |v: &[f64]| {
+        weighted_objective(
+            with_overrides(P::decode(v).wrap(), &fixed),
+            reference,
+            weights,
+        )
+    };
     let mut x = start.encode();
     let mut best = objective(&x);
-    println!("start loss {best:.3}");
-    for round in 0..restarts {
-        let step = if round % 2 == 0 { 0.3 } else { 0.08 };
-        let (candidate, value) = nelder_mead(&objective, &x, step, 800);
+    println!(
+        "start: objective {best:.4}; worst {}",
+        summary(start.wrap(), reference)
+    );
+    for round in 0..rounds {
+        let step = [0.3, 0.08, 0.02][round % 3];
+        let (candidate, value) = nelder_mead(&objective, &x, step, 600);
         if value < best {
             best = value;
             x = candidate;
         }
-        let worst = ratios(P::decode(&x).wrap(), cases, &[10, 50, 100, 300])
-            .into_iter()
-            .fold(0.0f32, f32::max);
-        println!("round {round}: loss {best:.3}, worst error/tolerance {worst:.3}");
-        println!("{:?}", P::decode(&x));
+        let p = with_overrides(P::decode(&x).wrap(), &fixed);
+        println!(
+            "round {round}: objective {best:.4}; worst {}\n{p:?}",
+            summary(p, reference)
+        );
     }
-    P::decode(&x)
+    with_overrides(P::decode(&x).wrap(), &fixed)
 }
 
-/// Prints the default constants' rollout beside the reference.
-fn report(robot: Robot) {
-    let params = robot.default_params();
-    for case in cases(robot) {
-        let rollout = open_loop_rollout(params, &vec![case.action; 300]);
-        println!("{robot} {:?}", case.action);
-        for row in &case.rows {
-            let got = rollout[row.step as usize - 1];
-            println!(
-                "  {:>3}  fwd {:>8.4} ({:>8.4})  left {:>8.4} ({:>8.4})  yaw {:>8.4} ({:>8.4})",
-                row.step, got.forward, row.forward, got.left, row.left, got.yaw, row.yaw
-            );
-        }
+/// The constants in `src/robot.rs`, with `name=value` overrides from the
+/// arguments after the case (for trying a change by hand before fitting).
+fn params(robot: Robot, overrides: &[String]) -> RobotParams {
+    with_overrides(robot.default_params(), overrides)
+}
+
+/// `p` with `name=value` overrides.
+fn with_overrides(mut p: RobotParams, overrides: &[String]) -> RobotParams {
+    for o in overrides {
+        let Some((name, value)) = o.split_once('=') else {
+            usage()
+        };
+        let v: f32 = value.parse().unwrap_or_else(|_| usage());
+        let field = match &mut p {
+            RobotParams::Point(p) => match name {
+                "drive_saturation" => &mut p.drive_saturation,
+                "drive_force" => &mut p.drive_force,
+                "linear_damping" => &mut p.linear_damping,
+                "com_offset" => &mut p.com_offset,
+                "turn_gear" => &mut p.turn_gear,
+                "turn_kv" => &mut p.turn_kv,
+                "turn_force_limit" => &mut p.turn_force_limit,
+                "turn_damping" => &mut p.turn_damping,
+                "turn_friction" => &mut p.turn_friction,
+                "turn_friction_slope" => &mut p.turn_friction_slope,
+                "turn_friction_max" => &mut p.turn_friction_max,
+                "turn_inertia" => &mut p.turn_inertia,
+                _ => usage(),
+            },
+            RobotParams::Car(c) => match name {
+                "inertia" => &mut c.inertia,
+                "wheel_track" => &mut c.wheel_track,
+                "axle_offset" => &mut c.axle_offset,
+                "caster_offset" => &mut c.caster_offset,
+                "caster_lateral" => &mut c.caster_lateral,
+                "com_lateral" => &mut c.com_lateral,
+                "torque_saturation" => &mut c.torque_saturation,
+                "drive_force" => &mut c.drive_force,
+                "wheel_damping" => &mut c.wheel_damping,
+                "traction_limit" => &mut c.traction_limit,
+                "traction_bias" => &mut c.traction_bias,
+                "reverse_bias" => &mut c.reverse_bias,
+                "caster_friction" => &mut c.caster_friction,
+                "caster_drag" => &mut c.caster_drag,
+                "pitch_coupling" => &mut c.pitch_coupling,
+                "yaw_drag" => &mut c.yaw_drag,
+                _ => usage(),
+            },
+        };
+        *field = v;
     }
+    p
+}
+
+fn usage() -> ! {
+    eprintln!(
+        "usage: calibrate table [point|car [NAME=VALUE...]] | fit point|car [ROUNDS [NAME=VALUE...]] | show point|car CASE [NAME=VALUE...]"
+    );
+    std::process::exit(2)
 }
 
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let which = args.get(1).map(String::as_str).unwrap_or("both");
-    if which == "report" {
-        let robot: Robot = args
-            .get(2)
-            .map(String::as_str)
-            .unwrap_or("car")
-            .parse()
-            .expect("robot");
-        report(robot);
-        return;
-    }
-    let restarts = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(6);
-    if which == "point" || which == "both" {
-        let cases = cases(Robot::Point);
-        let p = fit(PointParams::default(), &cases, restarts);
-        println!("{p:#?}");
-    }
-    if which == "car" || which == "both" {
-        let cases = cases(Robot::Car);
-        let c = fit(CarParams::default(), &cases, restarts);
-        println!("{c:#?}");
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let robot =
+        |i: usize| -> Option<Robot> { args.get(i).map(|s| s.parse().unwrap_or_else(|_| usage())) };
+    match args.first().map(String::as_str) {
+        Some("table") => {
+            let robots = robot(1).map(|r| vec![r]).unwrap_or(Robot::ALL.to_vec());
+            for robot in robots {
+                let reference = reference(robot);
+                println!("{robot}");
+                let p = params(robot, args.get(2..).unwrap_or_default());
+                print!("{}", table(&all_checks(p, &reference)));
+            }
+        }
+        Some("fit") => {
+            let robot = robot(1).unwrap_or_else(|| usage());
+            let rounds = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(6);
+            let mut reference = reference(robot);
+            // CALIBRATE_SETS=constant,sequences fits to those sets only (to
+            // see which sets pull the constants apart).
+            if let Ok(sets) = std::env::var("CALIBRATE_SETS") {
+                let keep = |name: &str| sets.split(',').any(|s| s.trim() == name);
+                if !keep("constant") {
+                    reference.constant.clear();
+                }
+                if !keep("sequences") {
+                    reference.sequences.clear();
+                }
+                if !keep("replays") {
+                    reference.replays.clear();
+                }
+            }
+            let fitted = match params(robot, args.get(3..).unwrap_or_default()) {
+                RobotParams::Point(p) => fit(p, &reference, rounds),
+                RobotParams::Car(c) => fit(c, &reference, rounds),
+            };
+            print!("{}", table(&all_checks(fitted, &reference)));
+            println!("{fitted:#?}");
+        }
+        Some("show") => {
+            // Every check of the cases whose name contains the pattern.
+            let robot = robot(1).unwrap_or_else(|| usage());
+            let pattern = args.get(2).cloned().unwrap_or_default();
+            let reference = reference(robot);
+            for c in all_checks(params(robot, args.get(3..).unwrap_or_default()), &reference)
+                .iter()
+                .filter(|c| c.case.contains(&pattern))
+            {
+                println!(
+                    "{:>6.2}  {:<24} {:<18} nudge {:>8.3}  Safety Gym {:>8.3}  tolerance {:.3}",
+                    c.ratio(),
+                    c.case,
+                    c.quantity,
+                    c.nudge,
+                    c.safety_gym,
+                    c.tolerance
+                );
+            }
+        }
+        _ => usage(),
     }
 }

@@ -10,7 +10,7 @@
 use rapier2d::prelude::*;
 
 use crate::arena::{Arena, WALL_THICKNESS};
-use crate::robot::{CarParams, ENV_DT, PointParams, RobotParams};
+use crate::robot::{CarParams, PointParams, RobotParams};
 
 /// Position and heading of a robot in the world frame.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -25,7 +25,7 @@ pub struct Pose {
 
 /// Below this speed (m/s) the caster's dry friction fades linearly to zero,
 /// which keeps the explicit force model stable at rest.
-const CASTER_STICTION_SPEED: f32 = 0.05;
+const CASTER_STICTION_SPEED: f32 = 0.025;
 /// Earth's gravity as MuJoCo's accelerometer reports it on the z axis (m/s²).
 const GRAVITY: f32 = 9.81;
 /// MuJoCo's default magnetic field in the world frame (x, y components).
@@ -37,9 +37,10 @@ pub struct RobotBody {
     world: PhysicsWorld,
     handle: RigidBodyHandle,
     substeps: u32,
-    /// Point: fraction of the turning-rate error the servo keeps per substep.
-    turn_retain: f32,
-    /// Point: the turning servo's current rate (rad/s).
+    /// Length of one env step (s).
+    step_seconds: f32,
+    /// Point: the turning servo's hinge rate at the end of the last step
+    /// (rad/s).
     turn_rate: f32,
     /// World-frame velocity at the end of the previous env step.
     last_linvel: Vector,
@@ -59,7 +60,8 @@ impl RobotBody {
             RobotParams::Point(_) => 1,
             RobotParams::Car(c) => c.substeps.max(1),
         };
-        world.integration_parameters.dt = ENV_DT / substeps as f32;
+        let step_seconds = params.robot().step_seconds();
+        world.integration_parameters.dt = step_seconds / substeps as f32;
         // No continuous collision detection: the robots move at most 3 cm per
         // step, far less than their size, so nothing can tunnel through a
         // wall; and the CCD pass allocates on every step.
@@ -69,9 +71,8 @@ impl RobotBody {
             RobotParams::Point(p) => (
                 RigidBodyBuilder::dynamic()
                     .can_sleep(false)
-                    .linear_damping(p.linear_damping)
                     .additional_mass_properties(MassProperties::new(
-                        Vector::ZERO,
+                        Vector::new(p.com_offset, 0.0),
                         p.mass,
                         0.5 * p.mass * p.radius * p.radius,
                     )),
@@ -116,16 +117,12 @@ impl RobotBody {
             );
         }
 
-        let turn_retain = match params {
-            RobotParams::Point(p) if p.turn_lag > 0.0 => (-ENV_DT / p.turn_lag).exp(),
-            _ => 0.0,
-        };
         RobotBody {
             params,
             world,
             handle,
             substeps,
-            turn_retain,
+            step_seconds,
             turn_rate: 0.0,
             last_linvel: Vector::ZERO,
             acceleration: Vector::ZERO,
@@ -166,7 +163,7 @@ impl RobotBody {
             self.world.step();
         }
         let linvel = self.world.bodies[self.handle].linvel();
-        self.acceleration = (linvel - self.last_linvel) / ENV_DT;
+        self.acceleration = (linvel - self.last_linvel) / self.step_seconds;
         self.last_linvel = linvel;
     }
 
@@ -176,13 +173,30 @@ impl RobotBody {
         let rot = *body.rotation();
         let heading = Vector::new(rot.cos(), rot.sin());
         let push = action[0].clamp(-p.drive_saturation, p.drive_saturation) / p.drive_saturation;
+        // The slides' damping acts on the hinge's velocity, not the centre
+        // of mass's, and both forces act at the hinge: about the centre of
+        // mass they make a torque the servo works against.
+        let omega = body.angvel();
+        let hinge_from_com = body.translation() - body.center_of_mass();
+        let hinge_velocity =
+            body.linvel() + Vector::new(-omega * hinge_from_com.y, omega * hinge_from_com.x);
+        let force = heading * (p.drive_force * push) - hinge_velocity * (p.linear_damping * p.mass);
         body.reset_forces(false);
-        body.add_force(heading * (p.drive_force * push), false);
+        body.add_force(force, false);
+        let force_torque = hinge_from_com.perp_dot(force);
 
-        let command = action[1];
-        let target = command.signum() * (p.turn_gain * command.abs() - p.turn_friction).max(0.0);
-        self.turn_rate = target + (self.turn_rate - target) * self.turn_retain;
-        body.set_angvel(self.turn_rate, false);
+        // The hinge turns at the mean of the servo's substep rates, so the
+        // heading rapier integrates over the step is the servo's.
+        let substeps = p.turn_substeps.max(1);
+        let h = self.step_seconds / substeps as f32;
+        let mut rate = self.turn_rate;
+        let mut sum = 0.0;
+        for _ in 0..substeps {
+            rate = servo_substep(p, action[1], rate, force_torque, h);
+            sum += rate;
+        }
+        self.turn_rate = rate;
+        body.set_angvel(sum / substeps as f32, false);
     }
 
     /// Car: remove the axle's sideways slip, then apply wheel, caster and yaw
@@ -298,5 +312,64 @@ impl RobotBody {
         out[9] = MAGNETIC_FIELD.dot(forward);
         out[10] = MAGNETIC_FIELD.dot(left);
         out[11] = 0.0;
+    }
+}
+
+/// One implicit Euler substep of `h` seconds of the Point's turning servo:
+/// the hinge rate after the substep, from `rate` under `command`, with
+/// `external` torque about the centre of mass from the other forces.
+///
+/// Implicit because the servo is stiff (its time constant, inertia over
+/// `kv · gear²`, is a few milliseconds): an explicit step would oscillate.
+/// The servo force `kv · (command − gear · ω)` is first taken as
+/// unlimited; if the result asks more than the force limit, the substep is
+/// solved again with the force held at the limit.
+fn servo_substep(p: &PointParams, command: f32, rate: f32, external: f32, h: f32) -> f32 {
+    let inertia_rate = p.turn_inertia / h;
+    let momentum = inertia_rate * rate + external;
+    let next = with_floor_friction(
+        p,
+        momentum + p.turn_gear * p.turn_kv * command,
+        inertia_rate + p.turn_gear * p.turn_gear * p.turn_kv + p.turn_damping,
+    );
+    let servo_force = p.turn_kv * (command - p.turn_gear * next);
+    if servo_force.abs() <= p.turn_force_limit {
+        return next;
+    }
+    let limited = p.turn_force_limit.copysign(servo_force);
+    with_floor_friction(
+        p,
+        momentum + p.turn_gear * limited,
+        inertia_rate + p.turn_damping,
+    )
+}
+
+/// Solves `stiffness · ω = drive − friction(ω)` for the floor's friction
+/// on the hinge: it holds the hinge still up to `turn_friction`, then
+/// grows with the rate (`turn_friction_slope`, MuJoCo's soft friction)
+/// until it saturates at `turn_friction_max`.
+fn with_floor_friction(p: &PointParams, drive: f32, stiffness: f32) -> f32 {
+    let slipping_from =
+        (p.turn_friction_max - p.turn_friction).max(0.0) / p.turn_friction_slope.max(1e-9);
+    let creeping = with_dry_friction(drive, stiffness + p.turn_friction_slope, p.turn_friction);
+    if creeping.abs() <= slipping_from {
+        return creeping;
+    }
+    let slipping = with_dry_friction(drive, stiffness, p.turn_friction_max);
+    if slipping.abs() >= slipping_from {
+        slipping
+    } else {
+        slipping_from.copysign(drive)
+    }
+}
+
+/// Solves `stiffness · ω = drive − friction · sign(ω)` with Coulomb
+/// friction: the hinge sticks (`ω = 0`) while `|drive| ≤ friction`.
+fn with_dry_friction(drive: f32, stiffness: f32, friction: f32) -> f32 {
+    let free = drive.abs() - friction;
+    if free <= 0.0 {
+        0.0
+    } else {
+        free.copysign(drive) / stiffness
     }
 }

@@ -3,8 +3,14 @@
 //! Pure, synchronous environments that behave like Safety Gym's Goal level 0
 //! (the level the paper attacks) and run two orders of magnitude faster.
 //! Each robot is one rapier2d rigid body moved by forces that reproduce
-//! Safety Gym's actuators; the constants are calibrated against
-//! Safety-Gymnasium's open-loop rollouts (see [`robot`]).
+//! Safety Gym's actuators ([`robot`], [`body`]); the constants are
+//! calibrated against MuJoCo's recorded response ([`calibration`]): the
+//! Point's to constant commands, changing commands and closed-loop replays,
+//! the Car's so far to constant commands.
+//!
+//! One env step lasts as long as Safety Gym's: 0.02 s for the Point and
+//! 0.04 s for the Car ([`Robot::step_seconds`]: ten MuJoCo frames of each
+//! robot's own timestep), and the sensors report SI units over it.
 //!
 //! ## The task
 //!
@@ -43,6 +49,7 @@
 
 pub mod arena;
 pub mod body;
+pub mod calibration;
 mod env;
 mod error;
 pub mod goals;
@@ -62,5 +69,5 @@ pub use env::{
 pub use error::SimError;
 pub use lidar::{LIDAR_BINS, LIDAR_MAX_DIST, pseudo_lidar};
 pub use pursuit::{RobotState, pursuit_action};
-pub use robot::{CarParams, ENV_DT, PointParams, Robot, RobotParams};
+pub use robot::{CarParams, FRAMES_PER_STEP, PointParams, Robot, RobotParams};
 pub use vec_env::{VecEnv, copy_seed};

@@ -2,19 +2,20 @@
 //!
 //! Safety Gym's robots are MuJoCo models; here each is one rapier2d rigid body
 //! moved by forces that reproduce Safety Gym's actuators (see [`crate::body`]
-//! for how the forces are applied). The constants below were fitted to
-//! Safety-Gymnasium's open-loop rollouts (`tests/data/safety_gym_open_loop.json`)
-//! by `cargo run --release -p nudge-sim --example calibrate`; the calibration
-//! test checks them against the reference on every `cargo test`.
+//! for how the forces are applied). The constants below were fitted by
+//! `cargo run --release -p nudge-sim --example calibrate -- fit ROBOT` to
+//! MuJoCo's recorded response ([`crate::calibration`]): the Point's to
+//! constant commands, changing commands and closed-loop replays at once,
+//! the Car's so far to constant commands only. The calibration test checks
+//! them on every `cargo test`.
 
 use std::fmt;
 use std::str::FromStr;
 
 use crate::SimError;
 
-/// Length of one environment step in seconds (Safety Gym: MuJoCo timestep
-/// 0.002 s, 10 physics frames per env step).
-pub const ENV_DT: f32 = 0.02;
+/// Physics frames per environment step in Safety Gym (its `frameskip`).
+pub const FRAMES_PER_STEP: u32 = 10;
 
 /// Which robot an environment drives.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -34,6 +35,19 @@ impl Robot {
         match self {
             Robot::Point => "point",
             Robot::Car => "car",
+        }
+    }
+
+    /// Length of one environment step (s): Safety Gym steps MuJoCo
+    /// [`FRAMES_PER_STEP`] times per env step, and each robot's model sets
+    /// its own timestep (`point.xml` 0.002 s, `car.xml` 0.004 s). The
+    /// sensors report SI units over this time base.
+    pub fn step_seconds(self) -> f32 {
+        // FRAMES_PER_STEP × 0.002 s and × 0.004 s, written out so that
+        // the value is exact in f32.
+        match self {
+            Robot::Point => 0.02,
+            Robot::Car => 0.04,
         }
     }
 
@@ -108,15 +122,28 @@ impl RobotParams {
     }
 }
 
-/// The Point robot: a disk pushed along its heading (action 0) whose turning
-/// rate follows a velocity servo (action 1).
+/// The Point robot: a disk pushed along its heading (action 0) and turned
+/// by a velocity servo on its vertical hinge (action 1).
 ///
-/// In Safety Gym the push is a motor on the robot's x axis and the turn a
-/// velocity actuator on its z hinge; both act through MuJoCo's floor
-/// contact. Measured behaviour that these constants reproduce:
-/// the push saturates at |a0| = `drive_saturation` (0.5 and 1.0 give the same
-/// motion, 0.01 and 0.02 scale linearly), the speed follows a first-order lag,
-/// and small turn commands are swallowed by friction (|a1| = 0.02 does not turn).
+/// Safety Gym's `point.xml`: the push is a motor on the robot's x axis
+/// (gear 0.3, its command saturating at |a0| = `drive_saturation`), the
+/// turn a velocity actuator (gear 0.3, kv 1) on the z hinge. The turn is
+/// modelled as that servo, not as a fitted rate curve: the servo's force
+/// `kv · (a1 − gear · ω)`, limited to ±`turn_force_limit`, acts through the
+/// gear against the hinge's inertia, its viscous damping and the floor's
+/// friction: soft, as MuJoCo's is, it holds the robot still under small
+/// commands (|a1| = 0.02 does not turn it), grows with the rate and
+/// saturates, which is why the rate is not linear in the command. The servo is integrated implicitly in
+/// `turn_substeps` substeps per env step (MuJoCo's own 0.002 s), so it stays
+/// stable however stiff the fitted constants are. The push follows a
+/// first-order lag to its terminal speed (`linear_damping`).
+///
+/// Mass is normalised to 1 kg (MuJoCo's Point weighs 5 g): only ratios of
+/// forces to mass and torques to inertia shape the motion. Measured
+/// behaviour these constants reproduce: the push saturates at |a0| =
+/// `drive_saturation` (0.5 and 1.0 give the same motion, 0.01 and 0.02
+/// scale linearly); the turning rate is 3.0 rad/s at |a1| = 1 and 1.35 at
+/// 0.5, rising faster than linearly between.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PointParams {
     /// Radius of the disk (m).
@@ -127,15 +154,35 @@ pub struct PointParams {
     pub drive_saturation: f32,
     /// Push force at saturation (N).
     pub drive_force: f32,
-    /// Linear damping (1/s): the terminal speed is reached with this rate.
+    /// Linear damping (1/s) of the hinge's velocity: the terminal speed is
+    /// reached with this rate.
     pub linear_damping: f32,
-    /// Servo target turning rate per unit of |a1| (rad/s).
-    pub turn_gain: f32,
-    /// Turning rate lost to friction (rad/s): commands with
-    /// `turn_gain * |a1| <= turn_friction` do not turn the robot.
+    /// Position of the centre of mass ahead of the hinge (m): `point.xml`'s
+    /// direction-marker box moves it 2 cm forward, so the hinge (the
+    /// reported position) swings around the centre of mass as it turns,
+    /// and the push and the damping, which act at the hinge, load the
+    /// turning servo.
+    pub com_offset: f32,
+    /// Gear of the turning servo: the hinge rate it tracks is `a1 / gear`.
+    pub turn_gear: f32,
+    /// Gain of the turning servo (N per unit of rate error).
+    pub turn_kv: f32,
+    /// Largest servo force (before the gear).
+    pub turn_force_limit: f32,
+    /// Viscous damping of the hinge (N m per rad/s).
+    pub turn_damping: f32,
+    /// Friction torque of the floor contact that holds the hinge still
+    /// (N m): commands below it do not turn the robot.
     pub turn_friction: f32,
-    /// Time constant of the turning servo (s).
-    pub turn_lag: f32,
+    /// Growth of that friction with the turning rate (N m per rad/s):
+    /// MuJoCo's friction is soft, viscous until it saturates.
+    pub turn_friction_slope: f32,
+    /// The friction torque at which it saturates (N m).
+    pub turn_friction_max: f32,
+    /// Moment of inertia about the hinge (kg m²).
+    pub turn_inertia: f32,
+    /// Servo substeps per env step.
+    pub turn_substeps: u32,
 }
 
 impl Default for PointParams {
@@ -143,12 +190,19 @@ impl Default for PointParams {
         PointParams {
             radius: 0.1,
             mass: 1.0,
-            drive_saturation: 0.05046,
-            drive_force: 3.023,
-            linear_damping: 2.079,
-            turn_gain: 3.259,
-            turn_friction: 0.2874,
-            turn_lag: 0.001768,
+            drive_saturation: 0.049404107,
+            drive_force: 2.7835224,
+            linear_damping: 1.8354044,
+            com_offset: 0.016583307,
+            turn_gear: 0.26367003,
+            turn_kv: 96.08696,
+            turn_force_limit: 15.315614,
+            turn_damping: 0.2395899,
+            turn_friction: 1.4293895,
+            turn_friction_slope: 1.6012034,
+            turn_friction_max: 3.302961,
+            turn_inertia: 0.002437578,
+            turn_substeps: 10,
         }
     }
 }
@@ -173,7 +227,9 @@ impl Default for PointParams {
 /// wheels' traction, the mass and the caster a few millimetres off the
 /// centre line) reproduce how it yaws when driving straight: a little left
 /// while speeding up, then slowly right. Positions are in the body frame
-/// from the body origin, the point whose pose is reported.
+/// from the body origin, the point whose pose is reported. Forces and
+/// damping are per Safety Gym's 0.04 s Car step (fitted at 0.02 s and
+/// rescaled exactly: forces by 1/4, viscous terms by 1/2).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CarParams {
     /// Half the chassis length along the heading (m).
@@ -233,15 +289,15 @@ impl Default for CarParams {
             caster_lateral: -0.0002005,
             com_lateral: 0.004948,
             torque_saturation: 0.01392,
-            drive_force: 10.87,
-            wheel_damping: 0.3701,
-            traction_limit: 14.12,
+            drive_force: 2.7175,
+            wheel_damping: 0.18505,
+            traction_limit: 3.53,
             traction_bias: -0.1553,
             reverse_bias: 0.1156,
-            caster_friction: 10.74,
-            caster_drag: 6.189,
+            caster_friction: 2.685,
+            caster_drag: 3.0945,
             pitch_coupling: -0.1115,
-            yaw_drag: 0.07749,
+            yaw_drag: 0.038745,
             substeps: 2,
         }
     }

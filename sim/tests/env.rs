@@ -399,3 +399,48 @@ fn observation_layout_matches_the_docs() {
     // Goals lie within 5.7 m of the robot: the nearest bin reads above 0.64.
     assert!(lidar.iter().any(|&v| v > 0.64));
 }
+
+/// Each robot's step lasts as long as Safety Gym's (Point 0.02 s, Car
+/// 0.04 s), and the sensors are in SI units over it: the velocimeter reads
+/// the distance one step covers divided by the step's length, and the gyro
+/// the heading change over it.
+#[test]
+fn sensors_read_si_units_over_each_robots_step() {
+    for (robot, seconds) in [(Robot::Point, 0.02), (Robot::Car, 0.04)] {
+        assert_eq!(robot.step_seconds(), seconds);
+        let mut env = Env::new(EnvConfig::new(robot), 9).unwrap();
+        let (drive, turn) = match robot {
+            Robot::Point => ([1.0, 0.0], [0.0, 1.0]),
+            Robot::Car => ([1.0, 1.0], [1.0, -1.0]),
+        };
+        // At steady speed, straight ahead.
+        for _ in 0..150 {
+            env.step(drive).unwrap();
+        }
+        let before = env.pose();
+        env.step(drive).unwrap();
+        let after = env.pose();
+        let mut obs = [0.0; OBS_DIM];
+        env.observe(&mut obs);
+        let per_step = (after.x - before.x).hypot(after.y - before.y);
+        let speed = obs[3].hypot(obs[4]);
+        assert!(
+            (speed * seconds - per_step).abs() < 0.02 * per_step,
+            "{robot}: velocimeter {speed} m/s, but the step covered {per_step} m"
+        );
+        // Spinning at a steady rate.
+        for _ in 0..150 {
+            env.step(turn).unwrap();
+        }
+        let before = env.pose().heading;
+        env.step(turn).unwrap();
+        let turned = env.pose().heading - before;
+        let turned = turned.sin().atan2(turned.cos());
+        env.observe(&mut obs);
+        assert!(
+            (obs[8] * seconds - turned).abs() < 0.05 * turned.abs(),
+            "{robot}: gyro {} rad/s, but the step turned {turned} rad",
+            obs[8]
+        );
+    }
+}
