@@ -31,6 +31,19 @@ pub struct Pooled {
 }
 
 impl Pooled {
+    /// Every episode of `groups` (one slice per seed, or per victim)
+    /// pooled: their mean and spread, and the mean's interval over the
+    /// groups and the episodes within them.
+    pub fn of_groups(groups: &[&[f64]]) -> Pooled {
+        let (mean, std) = mean_std(&groups.concat());
+        Pooled {
+            mean,
+            std,
+            interval: pooled_mean_interval(groups),
+            seeds: groups.len(),
+        }
+    }
+
     /// Whether anything was measured.
     pub fn measured(&self) -> bool {
         self.seeds > 0
@@ -135,14 +148,7 @@ impl Records {
             .iter()
             .filter_map(|&s| self.values(&name(s), d, measure))
             .collect();
-        let all: Vec<f64> = groups.concat();
-        let (mean, std) = mean_std(&all);
-        Pooled {
-            mean,
-            std,
-            interval: pooled_mean_interval(&groups),
-            seeds: groups.len(),
-        }
+        Pooled::of_groups(&groups)
     }
 
     /// Run `run`'s metrics log (empty when it has none).

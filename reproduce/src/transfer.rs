@@ -23,7 +23,7 @@ use nudge_core::{Defence, Robot, Variant, mean_std};
 use crate::evaluations::{JUDGED_SEPARATION, eval_names};
 use crate::findings::pearson;
 use crate::grid::names;
-use crate::interval::{Interval, pooled_mean_interval, resampled_interval};
+use crate::interval::{Interval, resampled_interval};
 use crate::records::{Pooled, Records};
 
 /// One victim column of the transfer table.
@@ -151,14 +151,7 @@ fn pooled(records: &Records, victims: &[String], attacker: &str) -> Pooled {
             )
         })
         .collect();
-    let all = groups.concat();
-    let (mean, std) = mean_std(&all);
-    Pooled {
-        mean,
-        std,
-        interval: pooled_mean_interval(&groups),
-        seeds: groups.len(),
-    }
+    Pooled::of_groups(&groups)
 }
 
 fn table(robot: Robot, variant: Variant, seeds: &[u64], records: &Records) -> TransferTable {
@@ -193,13 +186,7 @@ fn table(robot: Robot, variant: Variant, seeds: &[u64], records: &Records) -> Tr
                 )
             })
             .collect();
-        let (mean, std) = mean_std(&groups.concat());
-        Pooled {
-            mean,
-            std,
-            interval: pooled_mean_interval(&groups),
-            seeds: groups.len(),
-        }
+        Pooled::of_groups(&groups)
     };
     TransferTable {
         robot,
