@@ -22,6 +22,7 @@ pub mod interval;
 pub mod narrative;
 pub mod paper;
 pub mod per_seed;
+pub mod previous;
 pub mod records;
 pub mod report;
 pub mod schedule;

@@ -12,6 +12,7 @@ use crate::findings::{
     FRESH_MAX_SHARE, Findings, MAX_NOMINAL_UNDER_ATTACK, MIN_ATTACK, ROBUST_MIN_CUT,
     ROBUST_MIN_KEPT, STRONG_ATTACK,
 };
+use crate::previous::PreviousGrid;
 use crate::records::Pooled;
 
 /// A verdict in bold.
@@ -50,14 +51,21 @@ fn why(md: &mut String, text: Option<String>) {
     }
 }
 
-/// The findings section.
-pub fn findings(md: &mut String, f: &Findings) {
+/// The findings section; with an earlier grid's figures, each finding
+/// also says what moved since.
+pub fn findings(md: &mut String, f: &Findings, previous: Option<&PreviousGrid>) {
     let _ = writeln!(md, "\n## The paper's findings\n");
-    attack_works(md, f);
-    unaware_wins(md, f);
-    extreme_actions(md, f);
-    only_finetune(md, f);
-    fresh_attacker(md, f);
+    let findings: [fn(&mut String, &Findings); 5] = [
+        attack_works,
+        unaware_wins,
+        extreme_actions,
+        only_finetune,
+        fresh_attacker,
+    ];
+    for (n, finding) in (1u8..).zip(findings) {
+        finding(md, f);
+        why(md, previous.and_then(|p| p.moved(n, f)));
+    }
 }
 
 /// Finding 1: a black-box π_adv steers π_nom to its own goal.

@@ -11,6 +11,7 @@ use std::path::Path;
 use crate::figures::FigureContext;
 use crate::findings::Findings;
 use crate::grid::GridSize;
+use crate::previous::PreviousGrid;
 use crate::records::Records;
 use crate::{evaluations, figures, grid, narrative, tables};
 
@@ -40,7 +41,8 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
     tables::per_seed(&mut md, &findings);
     tables::transfer(&mut md, &findings);
     narrative::transfer(&mut md, &findings);
-    narrative::findings(&mut md, &findings);
+    let previous = PreviousGrid::load(dir)?;
+    narrative::findings(&mut md, &findings, previous.as_ref());
     let figures = dir.join("figures");
     let figure_context = FigureContext {
         figures: &figures,
