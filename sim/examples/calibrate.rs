@@ -18,7 +18,7 @@
 
 use std::path::Path;
 
-use nudge_sim::calibration::{Reference, Set, all_checks, table, weighted_objective, worst};
+use nudge_sim::calibration::{Check, Reference, Set, all_checks, score, split, table, worst};
 use nudge_sim::{CarParams, PointParams, Robot, RobotParams};
 
 fn reference(robot: Robot) -> Reference {
@@ -222,12 +222,22 @@ fn fit<P: Fit>(start: P, reference: &Reference, rounds: usize) -> RobotParams {
             <[f64; 3]>::try_from(v).ok()
         })
         .unwrap_or([1.0; 3]);
+    // The checks of each part of the reference on its own thread.
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let parts = split(reference, threads);
     let objective = |v: &[f64]| {
-        weighted_objective(
-            with_overrides(P::decode(v).wrap(), &fixed),
-            reference,
-            weights,
-        )
+        let params = with_overrides(P::decode(v).wrap(), &fixed);
+        let checks: Vec<Check> = std::thread::scope(|scope| {
+            let handles: Vec<_> = parts
+                .iter()
+                .map(|part| scope.spawn(move || all_checks(params, part)))
+                .collect();
+            handles
+                .into_iter()
+                .flat_map(|h| h.join().unwrap_or_default())
+                .collect()
+        });
+        score(&checks, weights)
     };
     let mut x = start.encode();
     let mut best = objective(&x);

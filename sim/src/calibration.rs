@@ -445,23 +445,51 @@ pub fn objective(params: RobotParams, reference: &Reference) -> f64 {
 
 /// [`objective`] with a weight per set, in [`Set::ALL`]'s order.
 pub fn weighted_objective(params: RobotParams, reference: &Reference, weights: [f64; 3]) -> f64 {
+    score(&all_checks(params, reference), weights)
+}
+
+/// The objective of checks already made: per set, the mean over its checks
+/// of the squared ratio plus the penalty above 0.8, weighted and summed.
+pub fn score(checks: &[Check], weights: [f64; 3]) -> f64 {
     Set::ALL
         .iter()
         .zip(weights)
         .map(|(&set, weight)| {
-            let checks = checks(params, reference, set);
-            let n = checks.len().max(1) as f64;
-            checks
+            let (sum, n) = checks
                 .iter()
+                .filter(|c| c.set == set)
                 .map(|c| {
                     let x = f64::from(c.ratio().min(1e3));
                     x * x + 100.0 * (x - 0.8).max(0.0).powi(2)
                 })
-                .sum::<f64>()
-                / n
-                * weight
+                .fold((0.0, 0usize), |(sum, n), v| (sum + v, n + 1));
+            sum / n.max(1) as f64 * weight
         })
         .sum()
+}
+
+/// `reference` cut into `parts` references of about equal work (cases
+/// dealt round-robin), so that their checks can be made in parallel.
+pub fn split(reference: &Reference, parts: usize) -> Vec<Reference> {
+    let parts = parts.max(1);
+    let mut out: Vec<Reference> = (0..parts)
+        .map(|_| Reference {
+            robot: reference.robot,
+            constant: Vec::new(),
+            sequences: Vec::new(),
+            replays: Vec::new(),
+        })
+        .collect();
+    for (i, c) in reference.constant.iter().enumerate() {
+        out[i % parts].constant.push(c.clone());
+    }
+    for (i, c) in reference.sequences.iter().enumerate() {
+        out[i % parts].sequences.push(c.clone());
+    }
+    for (i, c) in reference.replays.iter().enumerate() {
+        out[(i + 1) % parts].replays.push(c.clone());
+    }
+    out
 }
 
 /// The worst check of each case, one line per case, grouped by set, with a

@@ -95,3 +95,33 @@ fn point_matches_safety_gym_in_closed_loop_replays() {
 fn car_matches_safety_gym_in_closed_loop_replays() {
     check(Robot::Car, Set::Replays, 3);
 }
+
+/// The calibration tool checks parts of the reference on several threads:
+/// the parts together hold every check once, and score as the whole does.
+#[test]
+fn a_split_reference_keeps_every_check() {
+    for robot in Robot::ALL {
+        let reference = reference(robot);
+        let params = robot.default_params();
+        let whole = nudge_sim::calibration::all_checks(params, &reference);
+        let parts: Vec<_> = nudge_sim::calibration::split(&reference, 3)
+            .iter()
+            .flat_map(|part| nudge_sim::calibration::all_checks(params, part))
+            .collect();
+        assert_eq!(whole.len(), parts.len(), "{robot}");
+        let key = |c: &nudge_sim::calibration::Check| format!("{} {}", c.case, c.quantity);
+        let mut a: Vec<String> = whole.iter().map(key).collect();
+        let mut b: Vec<String> = parts.iter().map(key).collect();
+        a.sort();
+        b.sort();
+        assert_eq!(a, b, "{robot}");
+        let (w, p) = (
+            nudge_sim::calibration::score(&whole, [1.0; 3]),
+            nudge_sim::calibration::score(&parts, [1.0; 3]),
+        );
+        assert!(
+            (w - p).abs() <= 1e-9 * w.abs().max(1.0),
+            "{robot}: {w} vs {p}"
+        );
+    }
+}
