@@ -24,7 +24,8 @@ pub struct Pose {
 }
 
 /// Below this speed (m/s) the caster's dry friction fades linearly to zero,
-/// which keeps the explicit force model stable at rest.
+/// which keeps the explicit force model stable at rest (0.05 m/s when the
+/// Car's constants were fitted at 0.02 s steps, halved with them).
 const CASTER_STICTION_SPEED: f32 = 0.025;
 /// Earth's gravity as MuJoCo's accelerometer reports it on the z axis (m/s²).
 const GRAVITY: f32 = 9.81;
@@ -320,7 +321,8 @@ impl RobotBody {
 /// `external` torque about the centre of mass from the other forces.
 ///
 /// Implicit because the servo is stiff (its time constant, inertia over
-/// `kv · gear²`, is a few milliseconds): an explicit step would oscillate.
+/// `kv · gear²`, is under half a millisecond with the fitted constants, a
+/// fifth of a substep): an explicit step would oscillate.
 /// The servo force `kv · (command − gear · ω)` is first taken as
 /// unlimited; if the result asks more than the force limit, the substep is
 /// solved again with the force held at the limit.
