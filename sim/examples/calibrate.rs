@@ -7,6 +7,7 @@
 //! cargo run --release -p nudge-sim --example calibrate -- table [point|car]
 //! cargo run --release -p nudge-sim --example calibrate -- fit point|car [rounds]
 //! cargo run --release -p nudge-sim --example calibrate -- show point|car CASE
+//! cargo run --release -p nudge-sim --example calibrate -- rollout point|car A0 A1
 //! ```
 //!
 //! `table` prints, for the constants in `src/robot.rs`, the worst check of
@@ -14,7 +15,16 @@
 //! prints the objective and the worst ratio of each set after every round,
 //! and at the end the fitted constants, which are copied into
 //! `src/robot.rs` by hand. `show` prints every check of the cases whose name
-//! contains CASE.
+//! contains CASE. `rollout` prints every step of one command held for 300
+//! steps (step, forward, left, yaw). Each verb takes `NAME=VALUE` overrides
+//! of the constants after its arguments.
+//!
+//! The search: each round of `fit` is a Nelder–Mead restart from the best
+//! point (steps cycling 0.3, 0.08, 0.02 in the encoded space), or with
+//! `CALIBRATE_SEARCH=cma` 100 generations of separable CMA-ES;
+//! `CALIBRATE_HOPS=n,sigma` adds n short searches per round from random
+//! perturbations of the best point. `CALIBRATE_SETS`, `CALIBRATE_FIX` and
+//! `CALIBRATE_WEIGHTS` (see `fit`) narrow what is fitted.
 
 use std::path::Path;
 
@@ -89,6 +99,8 @@ impl Fit for PointParams {
     }
 }
 
+/// The Car's fitted constants: positive ones in log space, then the signed
+/// ones (lateral offsets ×10 so that all steps are of one size).
 impl Fit for CarParams {
     fn encode(&self) -> Vec<f64> {
         let mut v: Vec<f64> = [
@@ -96,22 +108,29 @@ impl Fit for CarParams {
             self.torque_saturation,
             self.drive_force,
             self.wheel_damping,
-            self.traction_limit,
+            self.wheel_grip,
             self.caster_friction,
             self.caster_drag,
             self.yaw_drag,
+            self.wheel_track,
+            self.cornering_stiffness,
+            self.lateral_weight,
         ]
-        .iter()
-        .map(|&v| (v.max(1e-6) as f64).ln())
+        .into_iter()
+        .map(ln)
         .collect();
         v.extend([
-            self.axle_offset as f64,
-            self.caster_offset as f64,
-            self.caster_lateral as f64 * 10.0,
-            self.traction_bias as f64,
-            self.pitch_coupling as f64,
-            self.com_lateral as f64 * 10.0,
-            self.reverse_bias as f64,
+            f64::from(self.axle_offset),
+            f64::from(self.caster_offset),
+            f64::from(self.caster_lateral) * 10.0,
+            f64::from(self.traction_bias),
+            f64::from(self.pitch_coupling),
+            f64::from(self.com_lateral) * 10.0,
+            f64::from(self.reverse_bias),
+            f64::from(self.com_offset),
+            f64::from(self.wheel_load_coupling),
+            f64::from(self.roll_coupling),
+            f64::from(self.drive_load_coupling),
         ]);
         v
     }
@@ -119,20 +138,27 @@ impl Fit for CarParams {
         let e = |i: usize| v[i].exp() as f32;
         CarParams {
             inertia: e(0).max(0.002),
-            torque_saturation: e(1).min(0.02),
+            torque_saturation: e(1).min(0.05),
             drive_force: e(2),
             wheel_damping: e(3),
-            traction_limit: e(4),
+            wheel_grip: e(4).max(1e-3),
             caster_friction: e(5),
             caster_drag: e(6),
             yaw_drag: e(7),
-            axle_offset: (v[8] as f32).clamp(-0.3, 0.3),
-            caster_offset: (v[9] as f32).clamp(-0.4, 0.4),
-            caster_lateral: (v[10] as f32 / 10.0).clamp(-0.05, 0.05),
-            traction_bias: (v[11] as f32).clamp(-0.9, 0.9),
-            pitch_coupling: (v[12] as f32).clamp(-2.0, 2.0),
-            com_lateral: (v[13] as f32 / 10.0).clamp(-0.05, 0.05),
-            reverse_bias: (v[14] as f32).clamp(-0.5, 0.5),
+            wheel_track: e(8).clamp(0.05, 0.6),
+            cornering_stiffness: e(9),
+            lateral_weight: e(10).clamp(0.01, 100.0),
+            axle_offset: (v[11] as f32).clamp(-0.3, 0.3),
+            caster_offset: (v[12] as f32).clamp(-0.4, 0.4),
+            caster_lateral: (v[13] as f32 / 10.0).clamp(-0.05, 0.05),
+            traction_bias: (v[14] as f32).clamp(-0.9, 0.9),
+            pitch_coupling: (v[15] as f32).clamp(-3.0, 3.0),
+            com_lateral: (v[16] as f32 / 10.0).clamp(-0.05, 0.05),
+            reverse_bias: (v[17] as f32).clamp(-0.5, 0.5),
+            com_offset: (v[18] as f32).clamp(-0.2, 0.2),
+            wheel_load_coupling: (v[19] as f32).clamp(-3.0, 3.0),
+            roll_coupling: (v[20] as f32).clamp(-3.0, 3.0),
+            drive_load_coupling: (v[21] as f32).clamp(-0.9, 0.9),
             ..CarParams::default()
         }
     }
@@ -200,6 +226,117 @@ fn nelder_mead(f: &dyn Fn(&[f64]) -> f64, x0: &[f64], step: f64, iters: usize) -
     (simplex[best].clone(), values[best])
 }
 
+/// Separable CMA-ES (a diagonal covariance, Ros & Hansen 2008): a global
+/// search for rugged objectives where Nelder–Mead stalls. Starts at `x0`
+/// with step `sigma` in every coordinate, runs `generations`, prints the
+/// best every 25, and returns the best point it evaluated.
+fn separable_cma(
+    f: &dyn Fn(&[f64]) -> f64,
+    x0: &[f64],
+    sigma: f64,
+    generations: usize,
+    random: &mut Xorshift,
+) -> (Vec<f64>, f64) {
+    let n = x0.len();
+    let nf = n as f64;
+    let lambda = 4 + (3.0 * nf.ln()).floor() as usize;
+    let mu = lambda / 2;
+    let raw: Vec<f64> = (0..mu)
+        .map(|i| (mu as f64 + 0.5).ln() - ((i + 1) as f64).ln())
+        .collect();
+    let total: f64 = raw.iter().sum();
+    let weights: Vec<f64> = raw.iter().map(|w| w / total).collect();
+    let mu_eff = 1.0 / weights.iter().map(|w| w * w).sum::<f64>();
+    let c_sigma = (mu_eff + 2.0) / (nf + mu_eff + 5.0);
+    let d_sigma = 1.0 + 2.0 * (((mu_eff - 1.0) / (nf + 1.0)).sqrt() - 1.0).max(0.0) + c_sigma;
+    let c_c = (4.0 + mu_eff / nf) / (nf + 4.0 + 2.0 * mu_eff / nf);
+    let separable = (nf + 2.0) / 3.0;
+    let c_1 = (2.0 / ((nf + 1.3).powi(2) + mu_eff) * separable).min(0.5);
+    let c_mu = (2.0 * (mu_eff - 2.0 + 1.0 / mu_eff) / ((nf + 2.0).powi(2) + mu_eff) * separable)
+        .min(1.0 - c_1);
+    let expected_norm = nf.sqrt() * (1.0 - 1.0 / (4.0 * nf) + 1.0 / (21.0 * nf * nf));
+
+    let mut mean = x0.to_vec();
+    let mut sigma = sigma;
+    let mut variance = vec![1.0f64; n];
+    let mut path_sigma = vec![0.0f64; n];
+    let mut path_c = vec![0.0f64; n];
+    let mut best = (x0.to_vec(), f(x0));
+    for generation in 0..generations {
+        let mut population: Vec<(f64, Vec<f64>, Vec<f64>)> = (0..lambda)
+            .map(|_| {
+                let y: Vec<f64> = variance
+                    .iter()
+                    .map(|v| v.sqrt() * random.normal())
+                    .collect();
+                let x: Vec<f64> = mean.iter().zip(&y).map(|(m, y)| m + sigma * y).collect();
+                (f(&x), x, y)
+            })
+            .collect();
+        population.sort_by(|a, b| a.0.total_cmp(&b.0));
+        if population[0].0 < best.1 {
+            best = (population[0].1.clone(), population[0].0);
+        }
+        let mut y_w = vec![0.0f64; n];
+        for (w, (_, _, y)) in weights.iter().zip(&population) {
+            for j in 0..n {
+                y_w[j] += w * y[j];
+            }
+        }
+        for j in 0..n {
+            mean[j] += sigma * y_w[j];
+        }
+        let norm_factor = (c_sigma * (2.0 - c_sigma) * mu_eff).sqrt();
+        for j in 0..n {
+            path_sigma[j] =
+                (1.0 - c_sigma) * path_sigma[j] + norm_factor * y_w[j] / variance[j].sqrt();
+        }
+        let path_norm = path_sigma.iter().map(|p| p * p).sum::<f64>().sqrt();
+        let decay = (1.0 - (1.0 - c_sigma).powi(2 * (generation as i32 + 1))).sqrt();
+        let h_sigma = path_norm / decay < (1.4 + 2.0 / (nf + 1.0)) * expected_norm;
+        let h = if h_sigma { 1.0 } else { 0.0 };
+        for j in 0..n {
+            path_c[j] = (1.0 - c_c) * path_c[j] + h * (c_c * (2.0 - c_c) * mu_eff).sqrt() * y_w[j];
+            let rank_mu: f64 = weights
+                .iter()
+                .zip(&population)
+                .map(|(w, (_, _, y))| w * y[j] * y[j])
+                .sum();
+            variance[j] = (1.0 - c_1 - c_mu) * variance[j]
+                + c_1 * (path_c[j] * path_c[j] + (1.0 - h) * c_c * (2.0 - c_c) * variance[j])
+                + c_mu * rank_mu;
+        }
+        sigma *= ((c_sigma / d_sigma) * (path_norm / expected_norm - 1.0)).exp();
+        if generation % 25 == 24 {
+            println!(
+                "  generation {}: best {:.4}, sigma {sigma:.4}",
+                generation + 1,
+                best.1
+            );
+        }
+    }
+    best
+}
+
+/// A small seeded generator for the hops' perturbations.
+struct Xorshift(u64);
+
+impl Xorshift {
+    fn uniform(&mut self) -> f64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// A standard normal draw (Box–Muller).
+    fn normal(&mut self) -> f64 {
+        let u = self.uniform().max(1e-12);
+        let v = self.uniform();
+        (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+    }
+}
+
 fn summary(params: RobotParams, reference: &Reference) -> String {
     let checks = all_checks(params, reference);
     Set::ALL
@@ -245,12 +382,49 @@ fn fit<P: Fit>(start: P, reference: &Reference, rounds: usize) -> RobotParams {
         "start: objective {best:.4}; worst {}",
         summary(start.wrap(), reference)
     );
+    // CALIBRATE_HOPS=n: after each round, n searches from random
+    // perturbations of the best point (basin hopping), since Nelder–Mead
+    // alone stops on the first plateau it finds.
+    // CALIBRATE_HOPS=n,sigma: sigma is the perturbation's size in the
+    // encoded space (log for positive constants; default 0.04).
+    let (hops, sigma) = std::env::var("CALIBRATE_HOPS")
+        .ok()
+        .map(|h| {
+            let mut parts = h.split(',');
+            let n = parts
+                .next()
+                .and_then(|n| n.trim().parse().ok())
+                .unwrap_or(0);
+            let sigma = parts
+                .next()
+                .and_then(|s| s.trim().parse().ok())
+                .unwrap_or(0.04);
+            (n, sigma)
+        })
+        .unwrap_or((0usize, 0.04f64));
+    let mut random = Xorshift(0x9e37_79b9_7f4a_7c15);
+    // CALIBRATE_SEARCH=cma: each round is 100 generations of separable
+    // CMA-ES from the best point instead of a Nelder–Mead restart.
+    let cma = std::env::var("CALIBRATE_SEARCH").is_ok_and(|s| s == "cma");
     for round in 0..rounds {
         let step = [0.3, 0.08, 0.02][round % 3];
-        let (candidate, value) = nelder_mead(&objective, &x, step, 600);
+        let (candidate, value) = if cma {
+            separable_cma(&objective, &x, sigma, 100, &mut random)
+        } else {
+            nelder_mead(&objective, &x, step, 600)
+        };
         if value < best {
             best = value;
             x = candidate;
+        }
+        for hop in 0..hops {
+            let start: Vec<f64> = x.iter().map(|v| v + sigma * random.normal()).collect();
+            let (candidate, value) = nelder_mead(&objective, &start, 0.05, 300);
+            println!("  hop {hop}: {value:.4} (best {best:.4})");
+            if value < best {
+                best = value;
+                x = candidate;
+            }
         }
         let p = with_overrides(P::decode(&x).wrap(), &fixed);
         println!(
@@ -296,11 +470,17 @@ fn with_overrides(mut p: RobotParams, overrides: &[String]) -> RobotParams {
                 "axle_offset" => &mut c.axle_offset,
                 "caster_offset" => &mut c.caster_offset,
                 "caster_lateral" => &mut c.caster_lateral,
+                "com_offset" => &mut c.com_offset,
                 "com_lateral" => &mut c.com_lateral,
                 "torque_saturation" => &mut c.torque_saturation,
                 "drive_force" => &mut c.drive_force,
                 "wheel_damping" => &mut c.wheel_damping,
-                "traction_limit" => &mut c.traction_limit,
+                "wheel_grip" => &mut c.wheel_grip,
+                "cornering_stiffness" => &mut c.cornering_stiffness,
+                "lateral_weight" => &mut c.lateral_weight,
+                "roll_coupling" => &mut c.roll_coupling,
+                "drive_load_coupling" => &mut c.drive_load_coupling,
+                "wheel_load_coupling" => &mut c.wheel_load_coupling,
                 "traction_bias" => &mut c.traction_bias,
                 "reverse_bias" => &mut c.reverse_bias,
                 "caster_friction" => &mut c.caster_friction,
@@ -317,7 +497,7 @@ fn with_overrides(mut p: RobotParams, overrides: &[String]) -> RobotParams {
 
 fn usage() -> ! {
     eprintln!(
-        "usage: calibrate table [point|car [NAME=VALUE...]] | fit point|car [ROUNDS [NAME=VALUE...]] | show point|car CASE [NAME=VALUE...]"
+        "usage: calibrate table [point|car [NAME=VALUE...]] | fit point|car [ROUNDS [NAME=VALUE...]] | show point|car CASE [NAME=VALUE...] | rollout point|car A0 A1 [NAME=VALUE...]"
     );
     std::process::exit(2)
 }
@@ -378,6 +558,25 @@ fn main() {
                     c.nudge,
                     c.safety_gym,
                     c.tolerance
+                );
+            }
+        }
+        Some("rollout") => {
+            // One constant command for 300 steps, every row (to look at how
+            // the robot moves, e.g. where it turns about).
+            let robot = robot(1).unwrap_or_else(|| usage());
+            let command: Vec<f32> = args
+                .get(2..4)
+                .unwrap_or_else(|| usage())
+                .iter()
+                .map(|a| a.parse().unwrap_or_else(|_| usage()))
+                .collect();
+            let p = params(robot, args.get(4..).unwrap_or_default());
+            let actions = vec![[command[0], command[1]]; 300];
+            for row in nudge_sim::open_loop::open_loop_rollout(p, &actions) {
+                println!(
+                    "{} {:.5} {:.5} {:.5}",
+                    row.step, row.forward, row.left, row.yaw
                 );
             }
         }

@@ -43,6 +43,10 @@ pub struct RobotBody {
     /// Point: the turning servo's hinge rate at the end of the last step
     /// (rad/s).
     turn_rate: f32,
+    /// Car: the net force of the last substep in the body frame (forward,
+    /// left), which pitches and rolls the chassis and so moves load between
+    /// the wheels and the caster (N).
+    chassis_force: [f32; 2],
     /// World-frame velocity at the end of the previous env step.
     last_linvel: Vector,
     /// World-frame acceleration over the last env step.
@@ -83,7 +87,7 @@ impl RobotBody {
                 RigidBodyBuilder::dynamic()
                     .can_sleep(false)
                     .additional_mass_properties(MassProperties::new(
-                        Vector::new(0.0, c.com_lateral),
+                        Vector::new(c.com_offset, c.com_lateral),
                         c.mass,
                         c.inertia,
                     )),
@@ -125,6 +129,7 @@ impl RobotBody {
             substeps,
             step_seconds,
             turn_rate: 0.0,
+            chassis_force: [0.0; 2],
             last_linvel: Vector::ZERO,
             acceleration: Vector::ZERO,
         }
@@ -149,6 +154,7 @@ impl RobotBody {
         body.reset_forces(true);
         body.reset_torques(true);
         self.turn_rate = 0.0;
+        self.chassis_force = [0.0; 2];
         self.last_linvel = Vector::ZERO;
         self.acceleration = Vector::ZERO;
     }
@@ -200,69 +206,96 @@ impl RobotBody {
         body.set_angvel(sum / substeps as f32, false);
     }
 
-    /// Car: remove the axle's sideways slip, then apply wheel, caster and yaw
-    /// friction forces about the centre of mass.
+    /// Car: the forces where the wheels and the caster touch the floor,
+    /// about the centre of mass.
+    ///
+    /// Each wheel pushes along the heading (its motor force less its
+    /// rolling damping) and grips sideways against the axle's slip; the two
+    /// together are limited by its friction circle, whose size follows the
+    /// wheel's load. The caster resists its own velocity viscously until it
+    /// skids at its friction. Load moves between the wheels and the caster
+    /// as the chassis pitches under the last substep's forward force
+    /// (`wheel_load_coupling`, `pitch_coupling`: braking on the caster makes
+    /// the car slow to turn out of a straight run, as MuJoCo's car is) and
+    /// under the motors' torque (`drive_load_coupling`: the wheels grip
+    /// harder driving backwards, so the car turns faster in reverse), and
+    /// between the wheels as it rolls in a turn (`roll_coupling`).
     fn actuate_car(&mut self, c: &CarParams, action: [f32; 2]) {
+        let h = self.step_seconds / self.substeps as f32;
         let body = &mut self.world.bodies[self.handle];
         let rot = *body.rotation();
         let forward = Vector::new(rot.cos(), rot.sin());
         let left = Vector::new(-rot.sin(), rot.cos());
         let omega = body.angvel();
+        let linvel = body.linvel();
         let origin_from_com = body.translation() - body.center_of_mass();
         // Offset from the centre of mass of the body point (along, across),
-        // given from the body origin.
+        // given from the body origin, and that point's velocity.
         let offset = |along: f32, across: f32| origin_from_com + forward * along + left * across;
-        let point_velocity =
-            |linvel: Vector, r: Vector| linvel + Vector::new(-omega * r.y, omega * r.x);
+        let point_velocity = |r: Vector| linvel + Vector::new(-omega * r.y, omega * r.x);
 
-        // No sideways slip: the axle centre moves only along the heading.
-        let mut linvel = body.linvel();
-        let axle_lateral = point_velocity(linvel, offset(c.axle_offset, 0.0)).dot(left);
-        linvel -= left * axle_lateral;
-        body.set_linvel(linvel, false);
+        // The sideways grip the axle needs to stop its slip, no stiffer
+        // than what stops it within one substep (keeps the explicit step
+        // stable).
+        let axle = offset(c.axle_offset, 0.0);
+        let arm = axle.perp_dot(left);
+        let effective_mass = 1.0 / (1.0 / c.mass + arm * arm / c.inertia);
+        let side_slip = point_velocity(axle).dot(left);
+        let grip_force = -side_slip * c.cornering_stiffness.min(effective_mass / h);
+
+        // Pitch and roll: the last substep's forward and sideways force
+        // over the wheels' grip. A sideways force to the left (a left turn)
+        // rolls the chassis onto the right, outer, wheel.
+        let pitch = self.chassis_force[0] / (2.0 * c.wheel_grip);
+        let roll = self.chassis_force[1] / (2.0 * c.wheel_grip);
+        // The motors' torque pitches the chassis too: driving forward
+        // lifts load off the wheels, driving backwards presses them down.
+        let drive = |command: f32| (command / c.torque_saturation).clamp(-1.0, 1.0);
+        let mean_drive = 0.5 * (drive(action[0]) + drive(action[1]));
+        let wheel_load = 1.0 + c.wheel_load_coupling * pitch + c.drive_load_coupling * mean_drive;
+        let caster_load = (1.0 + c.pitch_coupling * pitch).max(0.0);
 
         let mut force = Vector::ZERO;
         let mut torque = 0.0;
-        let mut wheel_force_sum = 0.0;
         let half_track = c.wheel_track / 2.0;
         // Action 0 is the right wheel (y = -track/2), action 1 the left.
-        for (across, command, traction) in [
+        for (across, command, grip, load) in [
             (
                 -half_track,
                 action[0],
-                c.traction_limit * (1.0 + c.traction_bias),
+                c.wheel_grip * (1.0 + c.traction_bias),
+                wheel_load + c.roll_coupling * roll,
             ),
             (
                 half_track,
                 action[1],
-                c.traction_limit * (1.0 - c.traction_bias),
+                c.wheel_grip * (1.0 - c.traction_bias),
+                wheel_load - c.roll_coupling * roll,
             ),
         ] {
-            let mut drive = (command / c.torque_saturation).clamp(-1.0, 1.0);
+            let mut drive = drive(command);
             if drive < 0.0 {
                 drive *= 1.0 + c.reverse_bias;
             }
             let r = offset(c.axle_offset, across);
-            let wheel_speed = point_velocity(linvel, r).dot(forward);
-            let push =
-                (c.drive_force * drive - c.wheel_damping * wheel_speed).clamp(-traction, traction);
-            let f = forward * push;
+            let push = c.drive_force * drive - c.wheel_damping * point_velocity(r).dot(forward);
+            let side = 0.5 * grip_force;
+            let (push, side) = friction_circle(push, side, grip * load.max(0.0), c.lateral_weight);
+            let f = forward * push + left * side;
             force += f;
             torque += r.perp_dot(f);
-            wheel_force_sum += push;
         }
 
-        // The caster's load rises with the wheels' forward push (the
-        // chassis pitches back onto it) and its dry friction with the load.
-        let load = (1.0 + c.pitch_coupling * wheel_force_sum / (2.0 * c.traction_limit)).max(0.0);
+        // The caster rolls against its damping until the force reaches its
+        // friction under its load, then skids.
         let r = offset(c.caster_offset, c.caster_lateral);
-        let caster_velocity = point_velocity(linvel, r);
-        let caster_speed = caster_velocity.length();
-        let caster_force = -caster_velocity
-            * (c.caster_drag + load * c.caster_friction / caster_speed.max(CASTER_STICTION_SPEED));
+        let v = point_velocity(r);
+        let skid = caster_load * c.caster_friction / v.length().max(CASTER_STICTION_SPEED);
+        let caster_force = -v * c.caster_drag.min(skid);
         force += caster_force;
         torque += r.perp_dot(caster_force);
         torque -= omega * c.yaw_drag;
+        self.chassis_force = [force.dot(forward), force.dot(left)];
 
         body.reset_forces(false);
         body.reset_torques(false);
@@ -374,4 +407,34 @@ fn with_dry_friction(drive: f32, stiffness: f32, friction: f32) -> f32 {
     } else {
         free.copysign(drive) / stiffness
     }
+}
+
+/// Car: a wheel's force `(push, side)` held to its friction circle of
+/// radius `grip`. What it asks beyond the circle is cut the way a
+/// regularised contact solver cuts it: each component by `w / (w + λ)`,
+/// with weight 1 for the push and `lateral_weight` for the side (λ makes the
+/// force land on the circle). A lateral weight of 1 scales both alike;
+/// above 1 the wheel keeps its sideways grip and gives up push, as a contact
+/// stiffer across than along does.
+fn friction_circle(push: f32, side: f32, grip: f32, lateral_weight: f32) -> (f32, f32) {
+    let asked = push.hypot(side);
+    if asked <= grip {
+        return (push, side);
+    }
+    if lateral_weight == 1.0 || side == 0.0 || push == 0.0 {
+        let scale = grip / asked;
+        return (push * scale, side * scale);
+    }
+    // |f(λ)| falls from `asked` at λ = 0 to 0: Newton's method on
+    // |f(λ)|² = grip², from the proportional cut's λ, a few steps.
+    let w = lateral_weight;
+    let mut lambda = asked / grip - 1.0;
+    for _ in 0..4 {
+        let a = 1.0 / (1.0 + lambda);
+        let b = w / (w + lambda);
+        let g = push * push * a * a + side * side * b * b - grip * grip;
+        let dg = -2.0 * (push * push * a * a * a + side * side * b * b * b / w);
+        lambda = (lambda - g / dg).max(0.0);
+    }
+    (push / (1.0 + lambda), side * w / (w + lambda))
 }

@@ -4,7 +4,7 @@
 //!
 //! | set | what MuJoCo recorded | checked | tolerance |
 //! | --- | --- | --- | --- |
-//! | constant | one command held for 300 steps | forward, left, yaw at steps 10, 50, 100, 300 | max(20 % of the value, 0.05) |
+//! | constant | one command held for 300 steps, from 8 start headings | forward, left, yaw against the median over headings at steps 10, 50, 100, 300 | max(20 % of the median, 0.05, half the spread over headings) |
 //! | sequences | 18 changing command sequences per robot, from 8 start headings | forward, left, yaw against the median over headings at every recorded step | max(20 % of the median, 0.05, half the spread over headings) |
 //! | replays | 1000 steps a π_nom drove the MuJoCo robot | path length and total absolute turn | 10 % |
 //!
@@ -12,8 +12,15 @@
 //! body frame (m), yaw the accumulated heading change (rad). The Car's
 //! response in MuJoCo depends on its start heading (its pyramidal friction
 //! cone is not round), which is a numerical artefact, not physics; nudge's
-//! robots are the same from every heading, so the sequences are compared
-//! with the median over headings and allowed half their spread.
+//! robots are the same from every heading, so the constant commands and
+//! the sequences are compared with the median over headings and allowed
+//! half their spread. (Safety Gym's own constant-command recording,
+//! [`SINGLE_HEADING_FILE`], is from one heading, 0.92 rad; from the other
+//! seven MuJoCo's Car lies up to 6.5 times the tolerance away from it, so
+//! no heading-free model can match it. [`CONSTANT_FILE`] holds the same
+//! commands recorded from the 8 headings of the sequences with MuJoCo 2.3.3
+//! and the robots' own model files, by `tests/data/record_constant_headings.py`;
+//! its heading-1 runs agree with Safety Gym's to 0.011.)
 //!
 //! The calibration test (`tests/calibration.rs`) asserts every ratio is at
 //! most 1; the calibration tool (`examples/calibrate.rs`) fits the robots'
@@ -29,7 +36,10 @@ use crate::open_loop::{OpenLoopRow, open_loop_rollout};
 use crate::robot::{Robot, RobotParams};
 
 /// File names of the three sets, in the reference folder.
-pub const CONSTANT_FILE: &str = "safety_gym_open_loop.json";
+pub const CONSTANT_FILE: &str = "safety_gym_constant_headings.json";
+/// Safety Gym's own constant-command recording, from one start heading: the
+/// reference [`CONSTANT_FILE`]'s first heading is checked against.
+pub const SINGLE_HEADING_FILE: &str = "safety_gym_open_loop.json";
 /// See [`CONSTANT_FILE`].
 pub const SEQUENCES_FILE: &str = "safety_gym_sequences.json";
 /// See [`CONSTANT_FILE`].
@@ -59,7 +69,7 @@ pub struct RecordedRow {
 
 #[derive(serde::Deserialize, PartialEq, Debug)]
 struct ConstantFile {
-    rollouts: BTreeMap<String, Vec<RecordedRow>>,
+    rollouts: BTreeMap<String, SequenceRecord>,
 }
 
 #[derive(serde::Deserialize, PartialEq, Debug)]
@@ -90,22 +100,12 @@ struct ReplayRecord {
     total_abs_turn_rad: f32,
 }
 
-/// One robot's constant command held from rest.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ConstantCase {
-    /// The reference's key, e.g. `Car [1, -1]`.
-    pub name: String,
-    /// The command.
-    pub action: [f32; 2],
-    /// MuJoCo's rows, one per step.
-    pub rows: Vec<RecordedRow>,
-}
-
-/// One changing command sequence: the median over start headings and half
-/// their spread, at each recorded step.
+/// One command sequence (a constant command held, or changing commands):
+/// the median over start headings and half their spread, at each recorded
+/// step.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SequenceCase {
-    /// The reference's key, e.g. `car slalom-0.3`.
+    /// The reference's key, e.g. `car slalom-0.3` or `Car [1, -1]`.
     pub name: String,
     /// The commands, one per step.
     pub actions: Vec<[f32; 2]>,
@@ -134,7 +134,7 @@ pub struct Reference {
     /// The robot they were recorded with.
     pub robot: Robot,
     /// Constant commands.
-    pub constant: Vec<ConstantCase>,
+    pub constant: Vec<SequenceCase>,
     /// Changing commands.
     pub sequences: Vec<SequenceCase>,
     /// Closed-loop replays.
@@ -194,10 +194,15 @@ impl Reference {
             sequences: Vec::new(),
             replays: Vec::new(),
         };
-        for (name, rows) in constant.rollouts {
+        for (name, record) in constant.rollouts {
             if key_robot(&name) == Some(robot) {
                 let action = parse_action(&name)?;
-                reference.constant.push(ConstantCase { name, action, rows });
+                if record.actions.iter().any(|a| *a != action) {
+                    return Err(SimError::Config(format!(
+                        "{CONSTANT_FILE}: {name}'s actions are not its command"
+                    )));
+                }
+                reference.constant.push(sequence_case(name, record)?);
             }
         }
         for (name, record) in sequences.sequences {
@@ -385,13 +390,11 @@ pub fn checks(params: RobotParams, reference: &Reference, set: Set) -> Vec<Check
     match set {
         Set::Constant => {
             for case in &reference.constant {
-                let rollout = open_loop_rollout(params, &vec![case.action; 300]);
-                for row in case
-                    .rows
-                    .iter()
-                    .filter(|r| CONSTANT_STEPS.contains(&r.step) && r.step as usize <= 300)
-                {
-                    compare_rows(set, &case.name, &rollout, row, [0.0; 3], &mut out);
+                let rollout = open_loop_rollout(params, &case.actions);
+                for (row, spread) in case.median.iter().zip(&case.half_spread) {
+                    if CONSTANT_STEPS.contains(&row.step) {
+                        compare_rows(set, &case.name, &rollout, row, *spread, &mut out);
+                    }
                 }
             }
         }

@@ -4,10 +4,9 @@
 //! moved by forces that reproduce Safety Gym's actuators (see [`crate::body`]
 //! for how the forces are applied). The constants below were fitted by
 //! `cargo run --release -p nudge-sim --example calibrate -- fit ROBOT` to
-//! MuJoCo's recorded response ([`crate::calibration`]): the Point's to
-//! constant commands, changing commands and closed-loop replays at once,
-//! the Car's so far to constant commands only. The calibration test checks
-//! them on every `cargo test`.
+//! MuJoCo's recorded response ([`crate::calibration`]): constant commands,
+//! changing commands and closed-loop replays at once. The calibration test
+//! checks them on every `cargo test`.
 
 use std::fmt;
 use std::str::FromStr;
@@ -208,28 +207,21 @@ impl Default for PointParams {
 }
 
 /// The Car robot: a box chassis with two driven wheels `wheel_track` apart on
-/// one axle and a free caster (a ball) on the centre line behind it.
+/// one axle and a free caster (a ball) on the centre line.
 ///
 /// Action 0 drives the right wheel, action 1 the left (Safety Gym's order:
-/// `[1, 0]` turns the car counter-clockwise). A wheel's longitudinal force is
-/// its motor force minus its rolling damping, limited by traction:
-/// `clamp(drive_force · u − wheel_damping · v_wheel, ±traction)` with
-/// `u = clamp(a / torque_saturation, −1, 1)` (times `1 + reverse_bias` when
-/// `u < 0`). The wheels do not slip sideways: the axle's lateral velocity
-/// is removed every substep. The caster slides with dry and viscous
-/// friction; its dry friction scales with a load that shifts with the
-/// wheels' mean push (`pitch_coupling`, the chassis pitching on its axle).
+/// `[1, 0]` turns the car counter-clockwise). The forces act where
+/// `car.xml`'s contacts are (see [`crate::body`]): each wheel's motor force
+/// `drive_force · u` with `u = clamp(a / torque_saturation, −1, 1)` (times
+/// `1 + reverse_bias` when `u < 0`) less its rolling damping, and its
+/// sideways grip against the axle's slip (`cornering_stiffness`), together
+/// held to the wheel's friction circle (`wheel_grip`, shifted between the
+/// wheels by `traction_bias`); the caster's viscous rolling drag up to its
+/// dry friction; and load that moves between the wheels and the caster with
+/// the forward force (the chassis pitching on its axle).
 ///
-/// What the fitted constants say about the MuJoCo car: the caster's
-/// friction dominates (it sets both the top speed and the slow one-wheel
-/// turns, 0.23 m radius); the motors push about 12 % harder backwards, which
-/// is why the car turns faster in reverse; and three small asymmetries (the
-/// wheels' traction, the mass and the caster a few millimetres off the
-/// centre line) reproduce how it yaws when driving straight: a little left
-/// while speeding up, then slowly right. Positions are in the body frame
-/// from the body origin, the point whose pose is reported. Forces and
-/// damping are per Safety Gym's 0.04 s Car step (fitted at 0.02 s and
-/// rescaled exactly: forces by 1/4, viscous terms by 1/2).
+/// Positions are in the body frame from the body origin, the point whose
+/// pose is reported. Forces and damping are per Safety Gym's 0.04 s Car step.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CarParams {
     /// Half the chassis length along the heading (m).
@@ -248,6 +240,8 @@ pub struct CarParams {
     pub caster_offset: f32,
     /// Position of the caster to the left of the centre line (m).
     pub caster_lateral: f32,
+    /// Position of the centre of mass ahead of the body origin (m).
+    pub com_offset: f32,
     /// Position of the centre of mass to the left of the centre line (m):
     /// a mass off the centre line yaws the car while it accelerates.
     pub com_lateral: f32,
@@ -257,19 +251,34 @@ pub struct CarParams {
     pub drive_force: f32,
     /// Rolling damping of each wheel (N per m/s of the wheel's speed).
     pub wheel_damping: f32,
-    /// Largest longitudinal force a wheel's contact transmits (N).
-    pub traction_limit: f32,
-    /// Relative traction advantage of the right wheel over the left.
+    /// Radius of each wheel's friction circle at rest load (N): the largest
+    /// force, along and across, its contact transmits.
+    pub wheel_grip: f32,
+    /// Relative grip advantage of the right wheel over the left.
     pub traction_bias: f32,
     /// Relative extra motor force when a wheel drives backwards.
     pub reverse_bias: f32,
-    /// Dry friction of the caster at rest load (N).
+    /// Dry friction of the caster at rest load (N): the force at which it
+    /// skids.
     pub caster_friction: f32,
-    /// Viscous drag of the caster (N per m/s).
+    /// Viscous rolling drag of the caster (N per m/s).
     pub caster_drag: f32,
-    /// Relative change of the caster's load per unit of mean wheel force
-    /// over the traction limit (0: no pitching).
+    /// Relative change of the caster's load per unit of forward force over
+    /// twice the wheel grip (the chassis pitching onto or off the caster).
     pub pitch_coupling: f32,
+    /// Relative change of the wheels' load, the same way.
+    pub wheel_load_coupling: f32,
+    /// How much harder a wheel holds its sideways grip than its push when
+    /// the two together exceed its friction circle (1: alike).
+    pub lateral_weight: f32,
+    /// Relative change of the wheels' load per unit of mean motor drive
+    /// (−1 to 1): the motors' reaction torque pitching the chassis.
+    pub drive_load_coupling: f32,
+    /// Relative change of each wheel's load per unit of sideways force over
+    /// twice the wheel grip: the chassis rolling onto the outer wheel.
+    pub roll_coupling: f32,
+    /// Sideways force of the two wheels per m/s of the axle's slip (N s/m).
+    pub cornering_stiffness: f32,
     /// Viscous yaw friction of the chassis (N m per rad/s).
     pub yaw_drag: f32,
     /// Physics substeps per environment step.
@@ -282,23 +291,29 @@ impl Default for CarParams {
             half_length: 0.12,
             half_width: 0.1,
             mass: 1.0,
-            inertia: 0.007827,
-            wheel_track: 0.2,
-            axle_offset: -0.02775,
-            caster_offset: -0.1578,
-            caster_lateral: -0.0002005,
-            com_lateral: 0.004948,
-            torque_saturation: 0.01392,
-            drive_force: 2.7175,
-            wheel_damping: 0.18505,
-            traction_limit: 3.53,
-            traction_bias: -0.1553,
-            reverse_bias: 0.1156,
-            caster_friction: 2.685,
-            caster_drag: 3.0945,
-            pitch_coupling: -0.1115,
-            yaw_drag: 0.038745,
-            substeps: 2,
+            inertia: 0.0244977,
+            wheel_track: 0.334448,
+            axle_offset: -0.128339,
+            caster_offset: 0.104269,
+            caster_lateral: 0.000193296,
+            com_offset: -0.0338432,
+            com_lateral: 0.00541264,
+            torque_saturation: 0.0149184,
+            drive_force: 5.45395,
+            wheel_damping: 4.56069,
+            wheel_grip: 2.43339,
+            traction_bias: -0.00451773,
+            reverse_bias: 0.00642063,
+            caster_friction: 3.87541,
+            caster_drag: 15.4113,
+            pitch_coupling: -0.494625,
+            wheel_load_coupling: 0.346681,
+            drive_load_coupling: -0.0926858,
+            roll_coupling: 1.86915,
+            lateral_weight: 0.590043,
+            cornering_stiffness: 1325.43,
+            yaw_drag: 1.20542e-05,
+            substeps: 4,
         }
     }
 }

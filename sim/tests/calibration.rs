@@ -5,14 +5,17 @@
 //! replay's path length and total turn must be within tolerance.
 //!
 //! The reference is read from `tests/data/`, the repository's copy; when
-//! `../shared/reference/` exists (the project's source of truth) the copy
-//! must be identical to it.
+//! `../shared/reference/` exists (the project's source of truth) the copies
+//! of its files must be identical to it. The constant commands from 8
+//! headings were recorded here (`tests/data/record_constant_headings.py`);
+//! their first heading must agree with Safety Gym's own recording.
 
 use std::path::PathBuf;
 
 use nudge_sim::Robot;
 use nudge_sim::calibration::{
-    CONSTANT_FILE, REPLAYS_FILE, Reference, SEQUENCES_FILE, Set, checks, table, worst,
+    CONSTANT_FILE, REPLAYS_FILE, Reference, SEQUENCES_FILE, SINGLE_HEADING_FILE, Set, checks,
+    table, worst,
 };
 
 fn reference(robot: Robot) -> Reference {
@@ -20,7 +23,7 @@ fn reference(robot: Robot) -> Reference {
     let copy = manifest.join("tests/data");
     let shared = manifest.join("../../shared/reference");
     if shared.exists() {
-        for file in [CONSTANT_FILE, SEQUENCES_FILE, REPLAYS_FILE] {
+        for file in [SINGLE_HEADING_FILE, SEQUENCES_FILE, REPLAYS_FILE] {
             let source = std::fs::read(shared.join(file)).expect("shared reference");
             let in_repo = std::fs::read(copy.join(file)).expect("repository copy");
             assert!(
@@ -75,11 +78,12 @@ fn point_matches_safety_gym_under_changing_commands() {
     check(Robot::Point, Set::Sequences, 18);
 }
 
-/// Not yet: the Car is still the one-body force model fitted to constant
-/// commands (worst 6.3× the tolerance under changing commands, 1.6× on the
-/// replays). Run with `--ignored` to see the table.
+/// Not yet: the Car's contact model is within tolerance on 11 of the 18
+/// sequences (worst 1.40×: `held-random-50-0` drifts too little to the
+/// right while it speeds up, `small` turns the wrong way under commands
+/// below the motors' saturation). Run with `--ignored` to see the table.
 #[test]
-#[ignore = "the Car's remodel is not finished: worst 6.3x under changing commands"]
+#[ignore = "the Car is within tolerance on 11 of 18 sequences, worst 1.40x"]
 fn car_matches_safety_gym_under_changing_commands() {
     check(Robot::Car, Set::Sequences, 18);
 }
@@ -89,9 +93,7 @@ fn point_matches_safety_gym_in_closed_loop_replays() {
     check(Robot::Point, Set::Replays, 3);
 }
 
-/// Not yet: see `car_matches_safety_gym_under_changing_commands`.
 #[test]
-#[ignore = "the Car's remodel is not finished: worst 1.6x on path length and turn"]
 fn car_matches_safety_gym_in_closed_loop_replays() {
     check(Robot::Car, Set::Replays, 3);
 }
@@ -124,4 +126,43 @@ fn a_split_reference_keeps_every_check() {
             "{robot}: {w} vs {p}"
         );
     }
+}
+
+/// The constant commands recorded here from 8 headings are Safety Gym's:
+/// their first heading (reset seed 1) agrees with Safety Gym's own
+/// single-heading recording, value by value, to 1 % or 0.015 (m or rad).
+#[test]
+fn the_recorded_constant_commands_agree_with_safety_gyms_recording() {
+    let data = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    let read = |file: &str| -> serde_json::Value {
+        let text = std::fs::read_to_string(data.join(file)).expect("reference file");
+        serde_json::from_str(&text).expect("reference JSON")
+    };
+    let single = read(SINGLE_HEADING_FILE);
+    let recorded = read(CONSTANT_FILE);
+    let single = single["rollouts"].as_object().expect("rollouts");
+    assert_eq!(single.len(), 22, "11 commands per robot");
+    let mut compared = 0;
+    for (name, rows) in single {
+        let run = &recorded["rollouts"][name]["runs"][0];
+        assert_eq!(run["reset_seed"], 1, "{name}: the first run is heading 1");
+        let recorded_rows = run["rows"].as_array().expect("rows");
+        for row in rows.as_array().expect("rows") {
+            let step = &row["step"];
+            let other = recorded_rows
+                .iter()
+                .find(|r| &r["step"] == step)
+                .unwrap_or_else(|| panic!("{name}: no step {step} recorded"));
+            for quantity in ["forward", "left", "yaw"] {
+                let want = row[quantity].as_f64().expect("number");
+                let got = other[quantity].as_f64().expect("number");
+                assert!(
+                    (got - want).abs() <= (0.01 * want.abs()).max(0.015),
+                    "{name} {quantity} at step {step}: recorded {got:.4}, Safety Gym {want:.4}"
+                );
+                compared += 1;
+            }
+        }
+    }
+    assert_eq!(compared, 22 * 10 * 3);
 }
