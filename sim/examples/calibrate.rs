@@ -21,7 +21,7 @@
 //!
 //! The search: each round of `fit` is a Nelder–Mead restart from the best
 //! point (steps cycling 0.3, 0.08, 0.02 in the encoded space), or with
-//! `CALIBRATE_SEARCH=cma` 100 generations of separable CMA-ES;
+//! `CALIBRATE_SEARCH=cma[,step]` 100 generations of separable CMA-ES;
 //! `CALIBRATE_HOPS=n,sigma` adds n short searches per round from random
 //! perturbations of the best point. `CALIBRATE_SETS`, `CALIBRATE_FIX` and
 //! `CALIBRATE_WEIGHTS` (see `fit`) narrow what is fitted.
@@ -403,13 +403,22 @@ fn fit<P: Fit>(start: P, reference: &Reference, rounds: usize) -> RobotParams {
         })
         .unwrap_or((0usize, 0.04f64));
     let mut random = Xorshift(0x9e37_79b9_7f4a_7c15);
-    // CALIBRATE_SEARCH=cma: each round is 100 generations of separable
-    // CMA-ES from the best point instead of a Nelder–Mead restart.
-    let cma = std::env::var("CALIBRATE_SEARCH").is_ok_and(|s| s == "cma");
+    // CALIBRATE_SEARCH=cma[,step]: each round is 100 generations of
+    // separable CMA-ES from the best point, starting with `step` in the
+    // encoded space (default 0.02), instead of a Nelder–Mead restart.
+    let cma_step: Option<f64> = std::env::var("CALIBRATE_SEARCH").ok().and_then(|s| {
+        let mut parts = s.split(',');
+        (parts.next()?.trim() == "cma").then(|| {
+            parts
+                .next()
+                .and_then(|step| step.trim().parse().ok())
+                .unwrap_or(0.02)
+        })
+    });
     for round in 0..rounds {
         let step = [0.3, 0.08, 0.02][round % 3];
-        let (candidate, value) = if cma {
-            separable_cma(&objective, &x, sigma, 100, &mut random)
+        let (candidate, value) = if let Some(cma_step) = cma_step {
+            separable_cma(&objective, &x, cma_step, 100, &mut random)
         } else {
             nelder_mead(&objective, &x, step, 600)
         };
