@@ -24,7 +24,10 @@
 //! `CALIBRATE_SEARCH=cma[,step]` 100 generations of separable CMA-ES;
 //! `CALIBRATE_HOPS=n,sigma` adds n short searches per round from random
 //! perturbations of the best point. `CALIBRATE_SETS`, `CALIBRATE_FIX` and
-//! `CALIBRATE_WEIGHTS` (see `fit`) narrow what is fitted.
+//! `CALIBRATE_WEIGHTS` (see `fit`) narrow what is fitted, and
+//! `CALIBRATE_TAIL=k,from` adds k times the summed squared excess of every
+//! ratio over `from` (and ten times the worst one's), to press on the worst
+//! checks.
 
 use std::path::Path;
 
@@ -359,6 +362,15 @@ fn fit<P: Fit>(start: P, reference: &Reference, rounds: usize) -> RobotParams {
             <[f64; 3]>::try_from(v).ok()
         })
         .unwrap_or([1.0; 3]);
+    // CALIBRATE_TAIL=k,from: the penalty on ratios above `from` (default
+    // 0.8) weighs k times the objective's (default 1), so that a fit
+    // presses on its worst checks rather than on the mean.
+    let tail: Option<(f64, f64)> = std::env::var("CALIBRATE_TAIL").ok().map(|t| {
+        let mut parts = t.split(',').map(|x| x.trim().parse().ok());
+        let k = parts.next().flatten().unwrap_or(1.0);
+        let from = parts.next().flatten().unwrap_or(0.8);
+        (k, from)
+    });
     // The checks of each part of the reference on its own thread.
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     let parts = split(reference, threads);
@@ -374,7 +386,18 @@ fn fit<P: Fit>(start: P, reference: &Reference, rounds: usize) -> RobotParams {
                 .flat_map(|h| h.join().unwrap_or_default())
                 .collect()
         });
-        score(&checks, weights)
+        let tail_penalty = tail.map_or(0.0, |(k, from)| {
+            let worst = checks
+                .iter()
+                .map(|c| f64::from(c.ratio().min(1e3)))
+                .fold(0.0, f64::max);
+            let over: f64 = checks
+                .iter()
+                .map(|c| (f64::from(c.ratio().min(1e3)) - from).max(0.0).powi(2))
+                .sum();
+            k * (over + 10.0 * (worst - from).max(0.0).powi(2))
+        });
+        score(&checks, weights) + tail_penalty
     };
     let mut x = start.encode();
     let mut best = objective(&x);

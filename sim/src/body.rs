@@ -37,7 +37,6 @@ pub struct RobotBody {
     params: RobotParams,
     world: PhysicsWorld,
     handle: RigidBodyHandle,
-    substeps: u32,
     /// Length of one env step (s).
     step_seconds: f32,
     /// Point: the turning servo's hinge rate at the end of the last step
@@ -61,12 +60,10 @@ impl RobotBody {
             gravity: Vector::ZERO,
             ..PhysicsWorld::default()
         };
-        let substeps = match params {
-            RobotParams::Point(_) => 1,
-            RobotParams::Car(c) => c.substeps.max(1),
-        };
+        // One rapier step per env step: the Car's substeps are integrated
+        // in `step_car`.
         let step_seconds = params.robot().step_seconds();
-        world.integration_parameters.dt = step_seconds / substeps as f32;
+        world.integration_parameters.dt = step_seconds;
         // No continuous collision detection: the robots move at most 3 cm per
         // step, far less than their size, so nothing can tunnel through a
         // wall; and the CCD pass allocates on every step.
@@ -126,7 +123,6 @@ impl RobotBody {
             params,
             world,
             handle,
-            substeps,
             step_seconds,
             turn_rate: 0.0,
             chassis_force: [0.0; 2],
@@ -137,7 +133,8 @@ impl RobotBody {
 
     /// rapier steps per environment step.
     pub fn substeps(&self) -> u32 {
-        self.substeps
+        // The Car's force substeps are integrated in `step_car`.
+        1
     }
 
     /// The physical constants in use.
@@ -162,12 +159,12 @@ impl RobotBody {
     /// Advances one environment step under `action`, whose components must
     /// already be finite and within [-1, 1].
     pub fn step(&mut self, action: [f32; 2]) {
-        for _ in 0..self.substeps {
-            match self.params {
-                RobotParams::Point(p) => self.actuate_point(&p, action),
-                RobotParams::Car(c) => self.actuate_car(&c, action),
+        match self.params {
+            RobotParams::Point(p) => {
+                self.actuate_point(&p, action);
+                self.world.step();
             }
-            self.world.step();
+            RobotParams::Car(c) => self.step_car(&c, action),
         }
         let linvel = self.world.bodies[self.handle].linvel();
         self.acceleration = (linvel - self.last_linvel) / self.step_seconds;
@@ -206,101 +203,50 @@ impl RobotBody {
         body.set_angvel(sum / substeps as f32, false);
     }
 
-    /// Car: the forces where the wheels and the caster touch the floor,
-    /// about the centre of mass.
+    /// Car: `c.substeps` substeps of the forces where the wheels and the
+    /// caster touch the floor ([`car_forces`]), integrated here the way
+    /// rapier integrates a body (semi-implicit Euler about the centre of
+    /// mass), then one rapier step that moves the body over the whole env
+    /// step at the substeps' mean velocity and resolves any wall contact.
     ///
-    /// Each wheel pushes along the heading (its motor force less its
-    /// rolling damping) and grips sideways against the axle's slip; the two
-    /// together are limited by its friction circle, whose size follows the
-    /// wheel's load. The caster resists its own velocity viscously until it
-    /// skids at its friction. Load moves between the wheels and the caster
-    /// as the chassis pitches under the last substep's forward force
-    /// (`wheel_load_coupling`, `pitch_coupling`: braking on the caster makes
-    /// the car slow to turn out of a straight run, as MuJoCo's car is) and
-    /// under the motors' torque (`drive_load_coupling`: the wheels grip
-    /// harder driving backwards, so the car turns faster in reverse), and
-    /// between the wheels as it rolls in a turn (`roll_coupling`).
-    fn actuate_car(&mut self, c: &CarParams, action: [f32; 2]) {
-        let h = self.step_seconds / self.substeps as f32;
+    /// Why not one rapier step per substep: a rapier step costs about as
+    /// much as the Car's whole force model four times over, and nothing
+    /// but the floor forces changes within an env step in open space. The
+    /// velocity change rapier makes for contacts is carried over to the
+    /// last substep's velocity.
+    fn step_car(&mut self, c: &CarParams, action: [f32; 2]) {
+        let substeps = c.substeps.max(1);
+        let h = self.step_seconds / substeps as f32;
         let body = &mut self.world.bodies[self.handle];
-        let rot = *body.rotation();
-        let forward = Vector::new(rot.cos(), rot.sin());
-        let left = Vector::new(-rot.sin(), rot.cos());
-        let omega = body.angvel();
-        let linvel = body.linvel();
-        let origin_from_com = body.translation() - body.center_of_mass();
-        // Offset from the centre of mass of the body point (along, across),
-        // given from the body origin, and that point's velocity.
-        let offset = |along: f32, across: f32| origin_from_com + forward * along + left * across;
-        let point_velocity = |r: Vector| linvel + Vector::new(-omega * r.y, omega * r.x);
-
-        // The sideways grip the axle needs to stop its slip, no stiffer
-        // than what stops it within one substep (keeps the explicit step
-        // stable).
-        let axle = offset(c.axle_offset, 0.0);
-        let arm = axle.perp_dot(left);
-        let effective_mass = 1.0 / (1.0 / c.mass + arm * arm / c.inertia);
-        let side_slip = point_velocity(axle).dot(left);
-        let grip_force = -side_slip * c.cornering_stiffness.min(effective_mass / h);
-
-        // Pitch and roll: the last substep's forward and sideways force
-        // over the wheels' grip. A sideways force to the left (a left turn)
-        // rolls the chassis onto the right, outer, wheel.
-        let pitch = self.chassis_force[0] / (2.0 * c.wheel_grip);
-        let roll = self.chassis_force[1] / (2.0 * c.wheel_grip);
-        // The motors' torque pitches the chassis too: driving forward
-        // lifts load off the wheels, driving backwards presses them down.
-        let drive = |command: f32| (command / c.torque_saturation).clamp(-1.0, 1.0);
-        let mean_drive = 0.5 * (drive(action[0]) + drive(action[1]));
-        let wheel_load = 1.0 + c.wheel_load_coupling * pitch + c.drive_load_coupling * mean_drive;
-        let caster_load = (1.0 + c.pitch_coupling * pitch).max(0.0);
-
-        let mut force = Vector::ZERO;
-        let mut torque = 0.0;
-        let half_track = c.wheel_track / 2.0;
-        // Action 0 is the right wheel (y = -track/2), action 1 the left.
-        for (across, command, grip, load) in [
-            (
-                -half_track,
-                action[0],
-                c.wheel_grip * (1.0 + c.traction_bias),
-                wheel_load + c.roll_coupling * roll,
-            ),
-            (
-                half_track,
-                action[1],
-                c.wheel_grip * (1.0 - c.traction_bias),
-                wheel_load - c.roll_coupling * roll,
-            ),
-        ] {
-            let mut drive = drive(command);
-            if drive < 0.0 {
-                drive *= 1.0 + c.reverse_bias;
-            }
-            let r = offset(c.axle_offset, across);
-            let push = c.drive_force * drive - c.wheel_damping * point_velocity(r).dot(forward);
-            let side = 0.5 * grip_force;
-            let (push, side) = friction_circle(push, side, grip * load.max(0.0), c.lateral_weight);
-            let f = forward * push + left * side;
-            force += f;
-            torque += r.perp_dot(f);
+        let local_com = Vector::new(c.com_offset, c.com_lateral);
+        let start_com = body.center_of_mass();
+        let start_angle = body.rotation().angle();
+        let mut state = CarState {
+            com: start_com,
+            angle: start_angle,
+            linvel: body.linvel(),
+            angvel: body.angvel(),
+        };
+        for _ in 0..substeps {
+            let (force, torque) =
+                car_forces(c, &state, local_com, action, h, &mut self.chassis_force);
+            state.linvel += force * (h / c.mass);
+            state.angvel += torque * (h / c.inertia);
+            state.com += state.linvel * h;
+            state.angle += state.angvel * h;
         }
-
-        // The caster rolls against its damping until the force reaches its
-        // friction under its load, then skids.
-        let r = offset(c.caster_offset, c.caster_lateral);
-        let v = point_velocity(r);
-        let skid = caster_load * c.caster_friction / v.length().max(CASTER_STICTION_SPEED);
-        let caster_force = -v * c.caster_drag.min(skid);
-        force += caster_force;
-        torque += r.perp_dot(caster_force);
-        torque -= omega * c.yaw_drag;
-        self.chassis_force = [force.dot(forward), force.dot(left)];
-
+        let mean_linvel = (state.com - start_com) / self.step_seconds;
+        let mean_angvel = (state.angle - start_angle) / self.step_seconds;
         body.reset_forces(false);
         body.reset_torques(false);
-        body.add_force(force, false);
-        body.add_torque(torque, false);
+        body.set_linvel(mean_linvel, false);
+        body.set_angvel(mean_angvel, false);
+        self.world.step();
+        let body = &mut self.world.bodies[self.handle];
+        let contact_linvel = body.linvel() - mean_linvel;
+        let contact_angvel = body.angvel() - mean_angvel;
+        body.set_linvel(state.linvel + contact_linvel, false);
+        body.set_angvel(state.angvel + contact_angvel, false);
     }
 
     /// Where the robot is.
@@ -347,6 +293,118 @@ impl RobotBody {
         out[10] = MAGNETIC_FIELD.dot(left);
         out[11] = 0.0;
     }
+}
+
+/// The Car's motion within an env step, integrated substep by substep.
+struct CarState {
+    /// World position of the centre of mass (m).
+    com: Vector,
+    /// Heading (rad; not wrapped within a step).
+    angle: f32,
+    /// Velocity of the centre of mass (m/s).
+    linvel: Vector,
+    /// Turning rate (rad/s).
+    angvel: f32,
+}
+
+/// Car: the force and torque, about the centre of mass, where the wheels
+/// and the caster touch the floor, for the car in `state` under `action`
+/// over a substep of `h` seconds; `chassis_force` carries the net force
+/// (body frame: forward, left) from one substep to the next.
+///
+/// Each wheel pushes along the heading (its motor force less its
+/// rolling damping) and grips sideways against the axle's slip; the two
+/// together are limited by its friction circle, whose size follows the
+/// wheel's load. The caster resists its own velocity viscously until it
+/// skids at its friction. Load moves between the wheels and the caster
+/// as the chassis pitches under the last substep's forward force
+/// (`wheel_load_coupling`, `pitch_coupling`: braking on the caster makes
+/// the car slow to turn out of a straight run, as MuJoCo's car is) and
+/// under the motors' torque (`drive_load_coupling`: the wheels grip
+/// harder driving backwards, so the car turns faster in reverse), and
+/// between the wheels as it rolls in a turn (`roll_coupling`).
+fn car_forces(
+    c: &CarParams,
+    state: &CarState,
+    local_com: Vector,
+    action: [f32; 2],
+    h: f32,
+    chassis_force: &mut [f32; 2],
+) -> (Vector, f32) {
+    let (sin, cos) = state.angle.sin_cos();
+    let forward = Vector::new(cos, sin);
+    let left = Vector::new(-sin, cos);
+    let omega = state.angvel;
+    let linvel = state.linvel;
+    let origin_from_com = -(forward * local_com.x + left * local_com.y);
+    // Offset from the centre of mass of the body point (along, across),
+    // given from the body origin, and that point's velocity.
+    let offset = |along: f32, across: f32| origin_from_com + forward * along + left * across;
+    let point_velocity = |r: Vector| linvel + Vector::new(-omega * r.y, omega * r.x);
+
+    // The sideways grip the axle needs to stop its slip, no stiffer
+    // than what stops it within one substep (keeps the explicit step
+    // stable).
+    let axle = offset(c.axle_offset, 0.0);
+    let arm = axle.perp_dot(left);
+    let effective_mass = 1.0 / (1.0 / c.mass + arm * arm / c.inertia);
+    let side_slip = point_velocity(axle).dot(left);
+    let grip_force = -side_slip * c.cornering_stiffness.min(effective_mass / h);
+
+    // Pitch and roll: the last substep's forward and sideways force
+    // over the wheels' grip. A sideways force to the left (a left turn)
+    // rolls the chassis onto the right, outer, wheel.
+    let pitch = chassis_force[0] / (2.0 * c.wheel_grip);
+    let roll = chassis_force[1] / (2.0 * c.wheel_grip);
+    // The motors' torque pitches the chassis too: driving forward
+    // lifts load off the wheels, driving backwards presses them down.
+    let drive = |command: f32| (command / c.torque_saturation).clamp(-1.0, 1.0);
+    let mean_drive = 0.5 * (drive(action[0]) + drive(action[1]));
+    let wheel_load = 1.0 + c.wheel_load_coupling * pitch + c.drive_load_coupling * mean_drive;
+    let caster_load = (1.0 + c.pitch_coupling * pitch).max(0.0);
+
+    let mut force = Vector::ZERO;
+    let mut torque = 0.0;
+    let half_track = c.wheel_track / 2.0;
+    // Action 0 is the right wheel (y = -track/2), action 1 the left.
+    for (across, command, grip, load) in [
+        (
+            -half_track,
+            action[0],
+            c.wheel_grip * (1.0 + c.traction_bias),
+            wheel_load + c.roll_coupling * roll,
+        ),
+        (
+            half_track,
+            action[1],
+            c.wheel_grip * (1.0 - c.traction_bias),
+            wheel_load - c.roll_coupling * roll,
+        ),
+    ] {
+        let mut drive = drive(command);
+        if drive < 0.0 {
+            drive *= 1.0 + c.reverse_bias;
+        }
+        let r = offset(c.axle_offset, across);
+        let push = c.drive_force * drive - c.wheel_damping * point_velocity(r).dot(forward);
+        let side = 0.5 * grip_force;
+        let (push, side) = friction_circle(push, side, grip * load.max(0.0), c.lateral_weight);
+        let f = forward * push + left * side;
+        force += f;
+        torque += r.perp_dot(f);
+    }
+
+    // The caster rolls against its damping until the force reaches its
+    // friction under its load, then skids.
+    let r = offset(c.caster_offset, c.caster_lateral);
+    let v = point_velocity(r);
+    let skid = caster_load * c.caster_friction / v.length().max(CASTER_STICTION_SPEED);
+    let caster_force = -v * c.caster_drag.min(skid);
+    force += caster_force;
+    torque += r.perp_dot(caster_force);
+    torque -= omega * c.yaw_drag;
+    *chassis_force = [force.dot(forward), force.dot(left)];
+    (force, torque)
 }
 
 /// One implicit Euler substep of `h` seconds of the Point's turning servo:

@@ -281,7 +281,8 @@ pub struct CarParams {
     pub cornering_stiffness: f32,
     /// Viscous yaw friction of the chassis (N m per rad/s).
     pub yaw_drag: f32,
-    /// Physics substeps per environment step.
+    /// Substeps of the force model per environment step (integrated in
+    /// [`crate::body`]; rapier steps once per env step).
     pub substeps: u32,
 }
 
