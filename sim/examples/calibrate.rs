@@ -134,6 +134,7 @@ impl Fit for CarParams {
             f64::from(self.wheel_load_coupling),
             f64::from(self.roll_coupling),
             f64::from(self.drive_load_coupling),
+            f64::from(self.own_drive_load),
         ]);
         v
     }
@@ -162,6 +163,7 @@ impl Fit for CarParams {
             wheel_load_coupling: (v[19] as f32).clamp(-3.0, 3.0),
             roll_coupling: (v[20] as f32).clamp(-3.0, 3.0),
             drive_load_coupling: (v[21] as f32).clamp(-0.9, 0.9),
+            own_drive_load: (v[22] as f32).clamp(-1.0, 2.0),
             ..CarParams::default()
         }
     }
@@ -519,6 +521,7 @@ fn with_overrides(mut p: RobotParams, overrides: &[String]) -> RobotParams {
                 "caster_drag" => &mut c.caster_drag,
                 "pitch_coupling" => &mut c.pitch_coupling,
                 "yaw_drag" => &mut c.yaw_drag,
+                "own_drive_load" => &mut c.own_drive_load,
                 _ => usage(),
             },
         };

@@ -1,9 +1,10 @@
 //! One robot as a rapier2d rigid body in its own physics world, and the
 //! actuator models that turn a clipped action into forces on it.
 //!
-//! rapier integrates the motion and resolves contacts with walls and pillars;
-//! this module decides the forces (Safety Gym's actuators, see
-//! [`crate::robot`]) and reads the body's state for the sensors. Each env
+//! rapier moves the body and resolves contacts with walls and pillars, one
+//! rapier step per env step; this module decides the forces (Safety Gym's
+//! actuators, see [`crate::robot`]), integrates the Car's force substeps
+//! within the step, and reads the body's state for the sensors. Each env
 //! copy owns one world, so copies never interact and a copy stepped inside a
 //! vectorised env computes exactly what it would compute alone.
 
@@ -321,7 +322,8 @@ struct CarState {
 /// (`wheel_load_coupling`, `pitch_coupling`: braking on the caster makes
 /// the car slow to turn out of a straight run, as MuJoCo's car is) and
 /// under the motors' torque (`drive_load_coupling`: the wheels grip
-/// harder driving backwards, so the car turns faster in reverse), and
+/// harder driving backwards, so the car turns faster in reverse; partly
+/// each wheel's own drive, `own_drive_load`), and
 /// between the wheels as it rolls in a turn (`roll_coupling`).
 fn car_forces(
     c: &CarParams,
@@ -360,7 +362,11 @@ fn car_forces(
     // lifts load off the wheels, driving backwards presses them down.
     let drive = |command: f32| (command / c.torque_saturation).clamp(-1.0, 1.0);
     let mean_drive = 0.5 * (drive(action[0]) + drive(action[1]));
-    let wheel_load = 1.0 + c.wheel_load_coupling * pitch + c.drive_load_coupling * mean_drive;
+    let shared_drive = (1.0 - c.own_drive_load) * mean_drive;
+    let wheel_load = |command: f32| {
+        1.0 + c.wheel_load_coupling * pitch
+            + c.drive_load_coupling * (shared_drive + c.own_drive_load * drive(command))
+    };
     let caster_load = (1.0 + c.pitch_coupling * pitch).max(0.0);
 
     let mut force = Vector::ZERO;
@@ -372,13 +378,13 @@ fn car_forces(
             -half_track,
             action[0],
             c.wheel_grip * (1.0 + c.traction_bias),
-            wheel_load + c.roll_coupling * roll,
+            wheel_load(action[0]) + c.roll_coupling * roll,
         ),
         (
             half_track,
             action[1],
             c.wheel_grip * (1.0 - c.traction_bias),
-            wheel_load - c.roll_coupling * roll,
+            wheel_load(action[1]) - c.roll_coupling * roll,
         ),
     ] {
         let mut drive = drive(command);

@@ -218,7 +218,9 @@ impl Default for PointParams {
 /// held to the wheel's friction circle (`wheel_grip`, shifted between the
 /// wheels by `traction_bias`); the caster's viscous rolling drag up to its
 /// dry friction; and load that moves between the wheels and the caster with
-/// the forward force (the chassis pitching on its axle).
+/// the forward force (the chassis pitching on its axle) and with the motors'
+/// drive, partly each wheel's own (a spinning car's backward wheel grips
+/// harder, so it circles a point off its centre line).
 ///
 /// Positions are in the body frame from the body origin, the point whose
 /// pose is reported. Forces and damping are per Safety Gym's 0.04 s Car step.
@@ -271,9 +273,14 @@ pub struct CarParams {
     /// How much harder a wheel holds its sideways grip than its push when
     /// the two together exceed its friction circle (1: alike).
     pub lateral_weight: f32,
-    /// Relative change of the wheels' load per unit of mean motor drive
-    /// (−1 to 1): the motors' reaction torque pitching the chassis.
+    /// Relative change of the wheels' load per unit of motor drive (−1 to
+    /// 1): the motors' reaction torque pitching the chassis.
     pub drive_load_coupling: f32,
+    /// How much of that drive is each wheel's own rather than the mean of
+    /// both (0: the mean; 1: its own): with its own, a spinning car's
+    /// backward-driving wheel grips harder than its forward one, so the car
+    /// circles a point off its centre line, as MuJoCo's does.
+    pub own_drive_load: f32,
     /// Relative change of each wheel's load per unit of sideways force over
     /// twice the wheel grip: the chassis rolling onto the outer wheel.
     pub roll_coupling: f32,
@@ -292,28 +299,29 @@ impl Default for CarParams {
             half_length: 0.12,
             half_width: 0.1,
             mass: 1.0,
-            inertia: 0.0244977,
-            wheel_track: 0.334448,
-            axle_offset: -0.128339,
-            caster_offset: 0.104269,
-            caster_lateral: 0.000193296,
-            com_offset: -0.0338432,
-            com_lateral: 0.00541264,
-            torque_saturation: 0.0149184,
-            drive_force: 5.45395,
-            wheel_damping: 4.56069,
-            wheel_grip: 2.43339,
-            traction_bias: -0.00451773,
-            reverse_bias: 0.00642063,
-            caster_friction: 3.87541,
-            caster_drag: 15.4113,
-            pitch_coupling: -0.494625,
-            wheel_load_coupling: 0.346681,
-            drive_load_coupling: -0.0926858,
-            roll_coupling: 1.86915,
-            lateral_weight: 0.590043,
-            cornering_stiffness: 1325.43,
-            yaw_drag: 1.20542e-05,
+            inertia: 0.02354491,
+            wheel_track: 0.2996145,
+            axle_offset: -0.11876512,
+            caster_offset: 0.1108688,
+            caster_lateral: -0.00014858492,
+            com_offset: -0.04101743,
+            com_lateral: 0.0026492823,
+            torque_saturation: 0.016127571,
+            drive_force: 5.6936216,
+            wheel_damping: 4.7031546,
+            wheel_grip: 2.4107838,
+            traction_bias: 0.007926628,
+            reverse_bias: 0.027280582,
+            caster_friction: 3.964399,
+            caster_drag: 14.106651,
+            pitch_coupling: -0.46937388,
+            wheel_load_coupling: 0.4136699,
+            drive_load_coupling: -0.083906986,
+            own_drive_load: 0.71293664,
+            roll_coupling: 2.058998,
+            lateral_weight: 0.5442041,
+            cornering_stiffness: 4040.4338,
+            yaw_drag: 9.2747534e-5,
             substeps: 4,
         }
     }

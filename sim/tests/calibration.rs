@@ -78,12 +78,9 @@ fn point_matches_safety_gym_under_changing_commands() {
     check(Robot::Point, Set::Sequences, 18);
 }
 
-/// Not yet: the Car's contact model is within tolerance on 11 of the 18
-/// sequences (worst 1.40×: `held-random-50-0` drifts too little to the
-/// right while it speeds up, `small` turns the wrong way under commands
-/// below the motors' saturation). Run with `--ignored` to see the table.
+/// The Car's margin here is thin: its worst check (`sine-13-19`, forward at
+/// step 100) sits at 1.00 of its tolerance.
 #[test]
-#[ignore = "the Car is within tolerance on 11 of 18 sequences, worst 1.40x"]
 fn car_matches_safety_gym_under_changing_commands() {
     check(Robot::Car, Set::Sequences, 18);
 }
