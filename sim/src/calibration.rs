@@ -515,14 +515,14 @@ pub fn table(checks: &[Check]) -> String {
         let overall = worst.values().map(|c| c.ratio()).fold(0.0, f32::max);
         let _ = writeln!(
             out,
-            "{}: {passed} of {} cases within tolerance, worst error/tolerance {overall:.2}",
+            "{}: {passed} of {} cases within tolerance, worst error/tolerance {overall:.3}",
             set.name(),
             worst.len()
         );
         for (case, c) in worst {
             let _ = writeln!(
                 out,
-                "  {:<4} {:>6.2}  {case:<24} {:<17} nudge {:>8.3}  Safety Gym {:>8.3}  tolerance {:.3}",
+                "  {:<4} {:>6.3}  {case:<24} {:<17} nudge {:>8.3}  Safety Gym {:>8.3}  tolerance {:.3}",
                 if c.ratio() <= 1.0 { "ok" } else { "FAIL" },
                 c.ratio(),
                 c.quantity,

@@ -78,8 +78,10 @@ fn point_matches_safety_gym_under_changing_commands() {
     check(Robot::Point, Set::Sequences, 18);
 }
 
-/// The Car's margin here is thin: its worst check (`sine-13-19`, forward at
-/// step 100) sits at 1.00 of its tolerance.
+/// The Car's margin here is thin: a minimax fit left four checks at 0.997
+/// to 0.998 of their tolerance (`held-random-5-0` yaw at step 300,
+/// `large-gaussian-0` forward at step 50, `sine-13-19` forward at step 100,
+/// `sine-30-11` yaw at step 150).
 #[test]
 fn car_matches_safety_gym_under_changing_commands() {
     check(Robot::Car, Set::Sequences, 18);
