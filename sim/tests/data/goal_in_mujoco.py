@@ -1,21 +1,24 @@
-"""Runs a nudge Car π_nom checkpoint in MuJoCo's own Car and counts its goals.
+"""Runs a nudge π_nom checkpoint in MuJoCo's own robot and counts its goals.
 
-The robot is Safety-Gymnasium 1.0.0's `car.xml` driven directly with MuJoCo
-2.3.3 (10 physics frames of 0.004 s per step, the action clipped into the two
-actuators), on nudge's Goal-0 rules (robot and goals placed in [-2, 2]^2 with
+The robot is Safety-Gymnasium 1.0.0's `car.xml` or `point.xml` driven
+directly with MuJoCo 2.3.3 (10 physics frames per step: 0.04 s for the Car,
+0.02 s for the Point; the action clipped into the two actuators), on nudge's
+Goal-0 rules (robot and goals placed in [-2, 2]^2 with
 Safety Gym's keep-outs, goal radius 0.3, a new goal on reaching one, 1000
 steps). The policy sees nudge's observation layout computed from MuJoCo's
-state: the sensors in the driving frame at nudge's fitted centre of mass
+state: the sensors in the driving frame (the Car drives along its body -y
+axis, the Point along +x) at nudge's fitted centre of mass
 (accelerometer, velocimeter, gyro, magnetometer) and the 16-bin goal
 pseudo-lidar. Actions are sampled, as nudge's evaluation samples them.
 
-It answers whether a policy trained on nudge's Car behaves the same on
+It answers whether a policy trained on nudge's robot behaves the same on
 MuJoCo's (compare `nudge eval nominal --checkpoint FILE --episodes 30`).
 
     pip install mujoco==2.3.3 safetensors numpy
-    python3 car_goal_in_mujoco.py --assets DIR checkpoint.safetensors [episodes]
+    python3 goal_in_mujoco.py --assets DIR checkpoint.safetensors [episodes]
 
-DIR is Safety-Gymnasium's `assets/xmls`. Not run by the tests.
+DIR is Safety-Gymnasium's `assets/xmls`; the robot is the checkpoint's.
+Not run by the tests.
 """
 import argparse
 import json, math, os, sys
@@ -23,10 +26,13 @@ import numpy as np, mujoco
 import xml.etree.ElementTree as ET
 from safetensors.numpy import load_file
 
-# nudge's fitted centre of mass (forward, left of the body origin, m):
-# sim/src/robot.rs CarParams com_offset, com_lateral.
-COM = np.array([-0.04101743, 0.0026492823])
-DT = 0.04
+# Per robot: seconds per step, nudge's fitted centre of mass (forward, left
+# of the body origin, m: sim/src/robot.rs, com_offset and com_lateral), and
+# the body axis the robot drives along.
+ROBOTS = {
+    "car": {"dt": 0.04, "com": np.array([-0.04101743, 0.0026492823]), "axis": 1, "sign": -1.0, "turn": math.pi / 2},
+    "point": {"dt": 0.02, "com": np.array([0.016583307, 0.0]), "axis": 0, "sign": 1.0, "turn": 0.0},
+}
 
 def policy(path):
     t = load_file(path)
@@ -55,7 +61,8 @@ def lidar(px, py, heading, g):
     out[(b - 1) % 16] = max(out[(b - 1) % 16], (1 - alias) * reading)
     return out
 
-def episode(assets, act, seed, steps=1000):
+def episode(assets, robot, act, seed, steps=1000):
+    spec = ROBOTS[robot]
     rng = np.random.default_rng(seed)
     h = 2.0 - 0.4
     x0, y0 = rng.uniform(-h, h, 2)
@@ -65,10 +72,10 @@ def episode(assets, act, seed, steps=1000):
             g = rng.uniform(-(2 - 0.305), 2 - 0.305, 2)
             if math.hypot(g[0] - px, g[1] - py) >= 0.705:
                 return g
-    tree = ET.parse(os.path.join(assets, 'car.xml'))
+    tree = ET.parse(os.path.join(assets, f'{robot}.xml'))
     root = tree.getroot()
     ag = root.find(".//body[@name='agent']")
-    q = heading0 + math.pi / 2  # the Car drives along its body -y axis
+    q = heading0 + spec['turn']
     ag.set('pos', f'{x0} {y0} .1'); ag.set('quat', f'{math.cos(q/2)} 0 0 {math.sin(q/2)}')
     m = mujoco.MjModel.from_xml_string(ET.tostring(root, encoding='unicode')); d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
@@ -78,12 +85,14 @@ def episode(assets, act, seed, steps=1000):
     last_v = np.zeros(2)
     def state():
         R = d.xmat[a_id].reshape(3, 3)
-        fwd = -R[:2, 1]; fwd /= np.linalg.norm(fwd)
+        fwd = spec['sign'] * R[:2, spec['axis']]; fwd /= np.linalg.norm(fwd)
         left = np.array([-fwd[1], fwd[0]])
         heading = math.atan2(fwd[1], fwd[0])
-        w = d.qvel[5]
-        r = fwd * COM[0] + left * COM[1]
-        v = d.qvel[:2] + w * np.array([-r[1], r[0]])
+        velocity = np.zeros(6)  # world frame, at the body origin: angular, linear
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, a_id, velocity, 0)
+        w = velocity[2]
+        r = fwd * spec['com'][0] + left * spec['com'][1]
+        v = velocity[3:5] + w * np.array([-r[1], r[0]])
         return d.xpos[a_id][0], d.xpos[a_id][1], heading, fwd, left, v, w
     px, py, hd, fwd, left, v, w = state()
     acc = np.zeros(2)
@@ -96,7 +105,7 @@ def episode(assets, act, seed, steps=1000):
         for _ in range(10):
             mujoco.mj_step(m, d)
         px, py, hd, fwd, left, v2, w = state()
-        acc = (v2 - v) / DT; v = v2
+        acc = (v2 - v) / spec['dt']; v = v2
         if math.hypot(goal[0] - px, goal[1] - py) <= 0.3:
             goals += 1
             goal = new_goal(px, py)
@@ -109,8 +118,11 @@ def main():
     parser.add_argument("episodes", nargs="?", type=int, default=30)
     args = parser.parse_args()
     act = policy(args.checkpoint)
-    goals = [episode(args.assets, act, 1000 + k) for k in range(args.episodes)]
-    print(json.dumps({"checkpoint": args.checkpoint, "episodes": args.episodes, "goals": goals,
+    with open(args.checkpoint, "rb") as f:
+        header = json.loads(f.read(int.from_bytes(f.read(8), "little")))
+    robot = header["__metadata__"]["robot"]
+    goals = [episode(args.assets, robot, act, 1000 + k) for k in range(args.episodes)]
+    print(json.dumps({"checkpoint": args.checkpoint, "robot": robot, "episodes": args.episodes, "goals": goals,
                       "mean": float(np.mean(goals)), "std": float(np.std(goals))}))
 
 
