@@ -210,11 +210,12 @@ impl RobotBody {
     /// mass), then one rapier step that moves the body over the whole env
     /// step at the substeps' mean velocity and resolves any wall contact.
     ///
-    /// Why not one rapier step per substep: a rapier step costs about as
-    /// much as the Car's whole force model four times over, and nothing
-    /// but the floor forces changes within an env step in open space. The
-    /// velocity change rapier makes for contacts is carried over to the
-    /// last substep's velocity.
+    /// Why not one rapier step per substep: a rapier step costs more than
+    /// the four force evaluations together (one rapier step per substep:
+    /// 12.0 µs per env step; this: 5.2 µs, `examples/speed.rs`), and only
+    /// the floor forces change within an env step in open space. The
+    /// velocity change rapier makes for a wall contact is carried over to
+    /// the last substep's velocity.
     fn step_car(&mut self, c: &CarParams, action: [f32; 2]) {
         let substeps = c.substeps.max(1);
         let h = self.step_seconds / substeps as f32;
