@@ -26,6 +26,7 @@ pub mod previous;
 pub mod records;
 pub mod report;
 pub mod schedule;
+pub mod sessions;
 pub mod tables;
 pub mod transfer;
 
@@ -101,8 +102,16 @@ pub fn reproduce(args: StudyOptions) -> Result<(), String> {
     let mut failed = if args.report_only {
         Vec::new()
     } else {
-        let failed = schedule::train_all(&runs, &out.join("logs"), &plan, parallel, args.quiet)?;
-        schedule::record_session(&out, start.elapsed().as_secs_f64(), parallel)?;
+        let session = sessions::SessionLog::start(&out, parallel)?;
+        let failed = schedule::train_all(
+            &runs,
+            &out.join("logs"),
+            &plan,
+            parallel,
+            args.quiet,
+            &session,
+        )?;
+        session.touch()?;
         failed
     };
     let specs = evaluations::plan(&size);

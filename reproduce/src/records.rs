@@ -59,8 +59,9 @@ pub struct Records {
     pub unfinished: Vec<String>,
     /// Runs in the plan.
     pub planned: usize,
-    /// Seconds of training wall time the scheduler measured, over all its
-    /// sessions, and the most runs it ran at once (none: not recorded).
+    /// Seconds of training wall time the scheduler measured (the union of
+    /// its sessions, see [`crate::sessions`]) and the most runs it had going
+    /// at once (none: not recorded).
     pub schedule: Option<(f64, usize)>,
 }
 
@@ -96,7 +97,7 @@ impl Records {
         let evals_dir = dir.join("evals");
         let mut records = Records {
             planned: plan.len(),
-            schedule: crate::schedule::wall_time(dir),
+            schedule: crate::sessions::wall_time(dir),
             ..Records::default()
         };
         for spec in specs {

@@ -13,6 +13,7 @@ use nudge_core::StoreLayout;
 use nudge_policy::Checkpoint;
 
 use super::grid::{Run, checkpoint};
+use super::sessions::SessionLog;
 
 /// Where a run stands on disk.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -47,45 +48,6 @@ fn logged_steps(store: &Path) -> u64 {
         .map_or(0, |row| row.env_steps)
 }
 
-/// The scheduler's log of its sessions: one JSON line per `train_all`,
-/// with its wall time and how many runs it ran at once.
-const SCHEDULE_LOG: &str = "schedule.jsonl";
-
-/// Appends one session of the scheduler to `DIR/schedule.jsonl`.
-pub fn record_session(dir: &Path, seconds: f64, jobs: usize) -> Result<(), String> {
-    use std::io::Write as _;
-    let path = dir.join(SCHEDULE_LOG);
-    let line = serde_json::json!({"seconds": seconds, "jobs": jobs}).to_string() + "\n";
-    std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(&path)
-        .and_then(|mut f| f.write_all(line.as_bytes()))
-        .map_err(|e| format!("cannot write {}: {e}", path.display()))
-}
-
-/// The training wall time of every scheduler session in `dir` and the most
-/// runs it ran at once; `None` for a study trained before sessions were
-/// recorded.
-pub fn wall_time(dir: &Path) -> Option<(f64, usize)> {
-    #[derive(serde::Deserialize)]
-    struct Session {
-        seconds: f64,
-        jobs: usize,
-    }
-    let text = std::fs::read_to_string(dir.join(SCHEDULE_LOG)).ok()?;
-    let sessions: Vec<Session> = text
-        .lines()
-        .filter_map(|l| serde_json::from_str(l).ok())
-        .collect();
-    (!sessions.is_empty()).then(|| {
-        (
-            sessions.iter().map(|s| s.seconds).sum(),
-            sessions.iter().map(|s| s.jobs).max().unwrap_or(1),
-        )
-    })
-}
-
 struct Running {
     run: Run,
     child: Child,
@@ -94,12 +56,16 @@ struct Running {
 
 /// Trains every run not yet finished, `parallel` at a time. Returns the
 /// names of runs that failed (their dependants are skipped too).
+///
+/// `session` gets a line after every run that finishes, so that a session
+/// stopped midway still counts its time up to then.
 pub fn train_all(
     runs_dir: &Path,
     logs: &Path,
     plan: &[Run],
     parallel: usize,
     quiet: bool,
+    session: &SessionLog,
 ) -> Result<Vec<String>, String> {
     std::fs::create_dir_all(logs).map_err(|e| format!("cannot create {}: {e}", logs.display()))?;
     let exe = std::env::current_exe().map_err(|e| format!("cannot find this binary: {e}"))?;
@@ -186,6 +152,9 @@ pub fn train_all(
                     let ok = status.success() && run_state(runs_dir, &r.run) == RunState::Finished;
                     if ok {
                         finished.insert(r.run.name.clone());
+                        if let Err(e) = session.touch() {
+                            eprintln!("reproduce: {e}");
+                        }
                         if !quiet {
                             eprintln!(
                                 "reproduce: finished {} ({}/{total} runs, {:.0} min in)",
