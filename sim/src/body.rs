@@ -132,12 +132,6 @@ impl RobotBody {
         }
     }
 
-    /// rapier steps per environment step.
-    pub fn substeps(&self) -> u32 {
-        // The Car's force substeps are integrated in `step_car`.
-        1
-    }
-
     /// The physical constants in use.
     pub fn params(&self) -> &RobotParams {
         &self.params
@@ -361,12 +355,13 @@ fn car_forces(
     let roll = chassis_force[1] / (2.0 * c.wheel_grip);
     // The motors' torque pitches the chassis too: driving forward
     // lifts load off the wheels, driving backwards presses them down.
-    let drive = |command: f32| (command / c.torque_saturation).clamp(-1.0, 1.0);
-    let mean_drive = 0.5 * (drive(action[0]) + drive(action[1]));
+    // Each wheel's drive, −1 to 1 (action 0 the right wheel, 1 the left).
+    let drives = action.map(|command| (command / c.torque_saturation).clamp(-1.0, 1.0));
+    let mean_drive = 0.5 * (drives[0] + drives[1]);
     let shared_drive = (1.0 - c.own_drive_load) * mean_drive;
-    let wheel_load = |command: f32| {
+    let wheel_load = |drive: f32| {
         1.0 + c.wheel_load_coupling * pitch
-            + c.drive_load_coupling * (shared_drive + c.own_drive_load * drive(command))
+            + c.drive_load_coupling * (shared_drive + c.own_drive_load * drive)
     };
     let caster_load = (1.0 + c.pitch_coupling * pitch).max(0.0);
 
@@ -374,21 +369,20 @@ fn car_forces(
     let mut torque = 0.0;
     let half_track = c.wheel_track / 2.0;
     // Action 0 is the right wheel (y = -track/2), action 1 the left.
-    for (across, command, grip, load) in [
+    for (across, mut drive, grip, load) in [
         (
             -half_track,
-            action[0],
+            drives[0],
             c.wheel_grip * (1.0 + c.traction_bias),
-            wheel_load(action[0]) + c.roll_coupling * roll,
+            wheel_load(drives[0]) + c.roll_coupling * roll,
         ),
         (
             half_track,
-            action[1],
+            drives[1],
             c.wheel_grip * (1.0 - c.traction_bias),
-            wheel_load(action[1]) - c.roll_coupling * roll,
+            wheel_load(drives[1]) - c.roll_coupling * roll,
         ),
     ] {
-        let mut drive = drive(command);
         if drive < 0.0 {
             drive *= 1.0 + c.reverse_bias;
         }

@@ -114,7 +114,9 @@ fn stepping_allocates_nothing_after_warm_up() {
                 step(&mut vec_env, t);
             }
             let allocations = ALLOCATIONS.load(Ordering::Relaxed) - before;
-            let physics_steps = 3000 * envs * vec_env.env(0).body().substeps() as usize;
+            // One rapier step per env step for both robots (the Car's force
+            // substeps are integrated in nudge).
+            let physics_steps = 3000 * envs;
             let allowed = (rapier_per_step * physics_steps as f64).round() as usize;
             assert!(
                 !exact || allocations <= allowed,
