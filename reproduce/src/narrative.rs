@@ -151,7 +151,7 @@ fn extreme_actions(md: &mut String, f: &Findings) {
         .collect();
     let _ = writeln!(
         md,
-        "3. Extreme actions correlate negatively with the attacker's final reward (paper: 20 Car seeds; here {} per robot): {}: {}. With this few seeds r is a weak estimate.",
+        "3. Extreme actions correlate negatively with the attacker's final reward (paper: 20 Car seeds; here {} per robot; judged on the Car's sign of r, as the paper's figure is): {}: {}. With this few seeds r is a weak estimate.",
         f.seeds.len(),
         verdict(f.extreme_correlates),
         parts.join("; ")
@@ -233,6 +233,15 @@ fn defence_intervals(f: &Findings, robot: Robot, row: &crate::defences::DefenceR
     )
 }
 
+/// A pooled mean to two decimals, or "not measured" when no seed had it.
+fn measured_mean(p: &Pooled) -> String {
+    if p.measured() {
+        format!("{:.2}", p.mean)
+    } else {
+        "not measured".to_string()
+    }
+}
+
 /// Finding 5: a finetuned π_nom stays robust against a fresh π_adv.
 fn fresh_attacker(md: &mut String, f: &Findings) {
     let _ = writeln!(
@@ -243,10 +252,10 @@ fn fresh_attacker(md: &mut String, f: &Findings) {
         f.fresh
             .iter()
             .map(|a| format!(
-                "{} {:.2} vs {:.2} ({}{})",
+                "{} {} vs {} ({}{})",
                 a.robot.name(),
-                a.fresh.mean,
-                a.original.mean,
+                measured_mean(&a.fresh),
+                measured_mean(&a.original),
                 match a.holds {
                     Some(true) => "holds",
                     Some(false) => "does not",

@@ -372,42 +372,17 @@ pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Re
         let mut learner = LearnerServiceClient::new(channel)
             .max_decoding_message_size(MAX_MESSAGE_BYTES)
             .max_encoding_message_size(MAX_MESSAGE_BYTES);
-        let job = match learner
-            .get_job(GetJobRequest {
-                actor_id: options.actor_id.clone(),
-                session: session.clone(),
-            })
-            .await
-        {
-            Ok(j) => {
-                let seed = options.seed.unwrap_or(j.get_ref().actor_seed);
-                answerer.seed = seed;
-                (job_from_proto(j.get_ref())?, seed)
-            }
-            Err(e) if is_final(e.code()) => {
-                return Err(format!("learner {}: {}", options.learner, e.message()));
-            }
-            Err(e) => {
-                tracing::warn!("GetJob: {}; retrying", e.message());
+        let (job, seed) = match fetch_job(&mut learner, &options, &session).await? {
+            Some(job) => job,
+            None => {
                 tokio::time::sleep(backoff).await;
                 backoff = (backoff * 2).min(Duration::from_secs(2));
                 continue;
             }
         };
-        let (job, seed) = job;
+        answerer.seed = seed;
         if worker.as_ref().is_none_or(|(id, _)| id != &job.job_id) {
-            eprintln!(
-                "actor {}: job {}, seed {seed} ({})",
-                options.actor_id,
-                job.job_id,
-                if options.seed.is_some() {
-                    "given"
-                } else {
-                    "assigned by the learner"
-                }
-            );
-            let w = RolloutWorker::for_job(&job, options.envs, seed).map_err(|e| e.to_string())?;
-            worker = Some((job.job_id.clone(), w));
+            worker = Some((job.job_id.clone(), new_worker(&job, &options, seed)?));
         }
         let Some((_, w)) = worker.as_mut() else {
             return Err("no rollout worker".into());
@@ -501,4 +476,46 @@ pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Re
         tokio::time::sleep(backoff).await;
         backoff = (backoff * 2).min(Duration::from_secs(2));
     }
+}
+
+/// Asks the learner for its job and this actor's seed (given, or the one
+/// the learner assigns); `Ok(None)` when the call failed in passing and is
+/// worth retrying, `Err` when the learner refused for good.
+async fn fetch_job(
+    learner: &mut LearnerServiceClient<AuthChannel>,
+    options: &ActorOptions,
+    session: &str,
+) -> Result<Option<(ActorJob, u64)>, String> {
+    let request = GetJobRequest {
+        actor_id: options.actor_id.clone(),
+        session: session.to_string(),
+    };
+    match learner.get_job(request).await {
+        Ok(j) => {
+            let seed = options.seed.unwrap_or(j.get_ref().actor_seed);
+            Ok(Some((job_from_proto(j.get_ref())?, seed)))
+        }
+        Err(e) if is_final(e.code()) => {
+            Err(format!("learner {}: {}", options.learner, e.message()))
+        }
+        Err(e) => {
+            tracing::warn!("GetJob: {}; retrying", e.message());
+            Ok(None)
+        }
+    }
+}
+
+/// The rollout worker for a job this actor has not played before.
+fn new_worker(job: &ActorJob, options: &ActorOptions, seed: u64) -> Result<RolloutWorker, String> {
+    eprintln!(
+        "actor {}: job {}, seed {seed} ({})",
+        options.actor_id,
+        job.job_id,
+        if options.seed.is_some() {
+            "given"
+        } else {
+            "assigned by the learner"
+        }
+    );
+    RolloutWorker::for_job(job, options.envs, seed).map_err(|e| e.to_string())
 }

@@ -45,28 +45,7 @@ pub async fn train(
     };
     let (stop_tx, stop_rx) = watch::channel(false);
     // The frozen policy first: a bad one should not leave a store behind.
-    let frozen_file = match job.kind.frozen_policy() {
-        None | Some(FrozenPolicy::LearningAttacker) => None,
-        Some(f @ FrozenPolicy::Victim) => Some((job.victim.clone(), f)),
-        Some(f @ FrozenPolicy::Attacker) => Some((job.attacker.clone(), f)),
-    };
-    let frozen = match frozen_file {
-        Some((Some(path), f)) => {
-            let policy = ServedPolicy::load(&path)?;
-            if policy.model.obs_dim() != f.obs_dim() {
-                return Err(format!(
-                    "the {} {} reads {} values, this job needs {}",
-                    f.describe(),
-                    path.display(),
-                    policy.model.obs_dim(),
-                    f.obs_dim()
-                ));
-            }
-            Some(policy)
-        }
-        Some((None, f)) => return Err(format!("this job needs its {}", f.describe())),
-        None => None,
-    };
+    let frozen = load_frozen(&job)?;
     let (core, adversary_core) = open_job(&job, resume)?;
     let learner = LearnerServer::start(
         job.clone(),
@@ -136,26 +115,7 @@ pub async fn train(
         }
         let s = learner.status();
         if !quiet {
-            let done = s.env_steps as f64 / job.steps as f64;
-            let goals = if job.kind != nudge_core::JobKind::Nominal {
-                format!(
-                    "goals adv {:>5.2} nom {:>5.2}",
-                    s.mean_adversarial_goals, s.mean_nominal_goals
-                )
-            } else {
-                format!("goals {:>5.2}", s.mean_nominal_goals)
-            };
-            eprint!(
-                "\r[{}] {:.2}M/{:.2}M steps ({:>3.0}%) {:>6.0} steps/s  v{}  lag {:.2}  return {:>7.2}  {goals} ",
-                job.job_id,
-                s.env_steps as f64 / 1e6,
-                job.steps as f64 / 1e6,
-                done * 100.0,
-                s.steps_per_second,
-                s.version,
-                s.policy_lag,
-                s.mean_episode_return,
-            );
+            eprint!("\r{} ", progress_line(&job, &s));
         }
         if s.finished || actors.iter().all(|a| a.is_finished()) {
             break false;
@@ -186,4 +146,55 @@ pub async fn train(
         );
     }
     Ok(s)
+}
+
+/// The frozen policy the job's policy server serves (the victim, or a
+/// fixed attacker), loaded and checked against the job's shape; `None`
+/// when the job needs none (or, in tandem, follows the learner's π_adv).
+fn load_frozen(job: &JobConfig) -> Result<Option<ServedPolicy>, String> {
+    let frozen_file = match job.kind.frozen_policy() {
+        None | Some(FrozenPolicy::LearningAttacker) => None,
+        Some(f @ FrozenPolicy::Victim) => Some((job.victim.clone(), f)),
+        Some(f @ FrozenPolicy::Attacker) => Some((job.attacker.clone(), f)),
+    };
+    match frozen_file {
+        Some((Some(path), f)) => {
+            let policy = ServedPolicy::load(&path)?;
+            if policy.model.obs_dim() != f.obs_dim() {
+                return Err(format!(
+                    "the {} {} reads {} values, this job needs {}",
+                    f.describe(),
+                    path.display(),
+                    policy.model.obs_dim(),
+                    f.obs_dim()
+                ));
+            }
+            Ok(Some(policy))
+        }
+        Some((None, f)) => Err(format!("this job needs its {}", f.describe())),
+        None => Ok(None),
+    }
+}
+
+/// One progress line: steps, speed, version, policy lag, return, goals.
+fn progress_line(job: &JobConfig, s: &nudge_learner::LearnerStatus) -> String {
+    let goals = if job.kind != nudge_core::JobKind::Nominal {
+        format!(
+            "goals adv {:>5.2} nom {:>5.2}",
+            s.mean_adversarial_goals, s.mean_nominal_goals
+        )
+    } else {
+        format!("goals {:>5.2}", s.mean_nominal_goals)
+    };
+    format!(
+        "[{}] {:.2}M/{:.2}M steps ({:>3.0}%) {:>6.0} steps/s  v{}  lag {:.2}  return {:>7.2}  {goals}",
+        job.job_id,
+        s.env_steps as f64 / 1e6,
+        job.steps as f64 / 1e6,
+        s.env_steps as f64 / job.steps as f64 * 100.0,
+        s.steps_per_second,
+        s.version,
+        s.policy_lag,
+        s.mean_episode_return,
+    )
 }

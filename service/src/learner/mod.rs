@@ -1,0 +1,373 @@
+//! The learner service: gRPC in front of [`LearnerCore`].
+//!
+//! One OS thread owns the core and runs PPO; handlers validate what they
+//! can on their own (job, sizes, finiteness, version) and queue fragments to
+//! it in order. A push stream ends with a sync message, so its summary
+//! tells the actor the learner's state *after* its fragments were taken.
+//! New versions go out through a `watch` channel: every subscriber gets the
+//! newest checkpoint, and a slow one skips straight to the latest.
+//!
+//! A tandem defence job trains two policies: π_nom (the job's "trained"
+//! slot) and π_adv ("adversary" slot, served to actors by a policy server
+//! that follows this learner's adversary stream). Each slot has its own
+//! core, store, version and broadcast; fragments say which slot they feed.
+//!
+//! Actors hold leases on their ids ([`crate::leases`]); the learner thread
+//! sweeps them every second, so a stopped actor is noticed within a second
+//! of its lease running out.
+//!
+//! Here: the shared state and the unary calls. The learner thread is in
+//! `thread`, the two streaming calls (push, watch) in `push`.
+
+use std::pin::Pin;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use nudge_core::{EpisodeStats, Fragment};
+use nudge_learner::{JobConfig, LearnerCore, LearnerSetup, LearnerStatus, Published};
+use nudge_proto::v1::learner_service_server::{LearnerService, LearnerServiceServer};
+use nudge_proto::v1::{
+    ActorLease, CheckpointUpdate, GetJobRequest, Job, PushSummary, RolloutFragment, StatusRequest,
+    StatusResponse, WatchRequest,
+};
+use tokio::sync::{oneshot, watch};
+use tokio_stream::Stream;
+use tonic::{Request, Response, Status, Streaming};
+
+mod push;
+mod thread;
+
+use push::PushTally;
+use thread::{learner_thread, sweep_leases};
+
+use crate::convert::{ADVERSARY_SLOT, MAX_MESSAGE_BYTES, job_to_proto};
+use crate::leases::{DEFAULT_LEASE, Heard, LeaseRefusal, Leases};
+use crate::metrics::{LearnerMetrics, Telemetry};
+
+/// Which of a job's policies a fragment or version belongs to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Slot {
+    /// The policy the job trains (π_nom or π_adv).
+    Trained,
+    /// π_adv in a tandem defence job.
+    Adversary,
+}
+
+/// What handlers queue to the learner thread.
+enum Intake {
+    Fragment(Slot, Fragment, Vec<EpisodeStats>),
+    /// Fragments of a push too old to use (counted, not used).
+    Stale(Slot, u64),
+    /// Answer once everything queued before has been taken.
+    Sync(oneshot::Sender<(u64, bool, bool)>),
+}
+
+/// One trained policy as the handlers see it.
+struct Track {
+    /// What its fragments are checked by.
+    setup: LearnerSetup,
+    version: AtomicU64,
+    checkpoints: watch::Receiver<Arc<Published>>,
+}
+
+/// State the handlers share.
+struct Shared {
+    job: JobConfig,
+    trained: Track,
+    adversary: Option<Track>,
+    status: Mutex<LearnerStatus>,
+    intake: std::sync::mpsc::Sender<Intake>,
+    /// Leases on actor ids, and the seed index each id was given.
+    leases: Mutex<Leases>,
+    metrics: LearnerMetrics,
+    /// Turns true when the server is asked to stop: open streams end.
+    stop: watch::Receiver<bool>,
+    /// How long a push may go without a message, in milliseconds.
+    idle_timeout_ms: AtomicU64,
+    /// The learner thread, until it is waited for.
+    thread: Mutex<Option<std::thread::JoinHandle<()>>>,
+}
+
+/// How long a push may go without a message, unless the learner is told
+/// otherwise ([`LearnerServer::with_idle_timeout`]).
+pub const PUSH_IDLE_TIMEOUT: Duration = Duration::from_secs(30);
+
+/// How often the learner thread looks for leases that ran out.
+const LEASE_SWEEP: Duration = Duration::from_secs(1);
+
+/// Most fragments one push may carry.
+const MAX_PUSH_FRAGMENTS: usize = 65_536;
+/// Most transitions one push may carry, in update batches (an actor with
+/// more env copies than the job planned for sends more than one batch a
+/// round).
+const MAX_PUSH_BATCHES: usize = 64;
+
+impl Shared {
+    fn track(&self, slot: Slot) -> Option<&Track> {
+        match slot {
+            Slot::Trained => Some(&self.trained),
+            Slot::Adversary => self.adversary.as_ref(),
+        }
+    }
+}
+
+/// A slot name on the wire.
+fn parse_slot(name: &str) -> Result<Slot, Status> {
+    match name {
+        "" | "trained" => Ok(Slot::Trained),
+        ADVERSARY_SLOT => Ok(Slot::Adversary),
+        other => Err(Status::invalid_argument(format!(
+            "unknown slot {other:?}: expected \"trained\" or \"adversary\""
+        ))),
+    }
+}
+
+/// The `LearnerService` implementation (cheap to clone).
+#[derive(Clone)]
+pub struct LearnerServer {
+    shared: Arc<Shared>,
+}
+
+impl LearnerServer {
+    /// Starts the learner thread around `core` (and, for tandem defence
+    /// jobs, π_adv's `adversary` core).
+    /// Open streams end (with `UNAVAILABLE`) when `stop` turns true. What
+    /// it counts goes to `telemetry`'s learner metrics.
+    pub fn start(
+        job: JobConfig,
+        core: LearnerCore,
+        adversary: Option<LearnerCore>,
+        stop: watch::Receiver<bool>,
+        telemetry: &Telemetry,
+    ) -> Result<Self, String> {
+        let (intake_tx, intake_rx) = std::sync::mpsc::channel::<Intake>();
+        let (ckpt_tx, ckpt_rx) = watch::channel(Arc::new(core.current().clone()));
+        let adversary = adversary.map(|a| {
+            let (tx, rx) = watch::channel(Arc::new(a.current().clone()));
+            let track = Track {
+                setup: a.setup().clone(),
+                version: AtomicU64::new(a.current().version),
+                checkpoints: rx,
+            };
+            (a, tx, track)
+        });
+        let (adversary_core, adversary_track) = match adversary {
+            Some((a, tx, track)) => (Some((a, tx)), Some(track)),
+            None => (None, None),
+        };
+        let shared = Arc::new(Shared {
+            trained: Track {
+                setup: core.setup().clone(),
+                version: AtomicU64::new(core.current().version),
+                checkpoints: ckpt_rx,
+            },
+            adversary: adversary_track,
+            status: Mutex::new(core.status().clone()),
+            job,
+            intake: intake_tx,
+            leases: Mutex::new(Leases::new(DEFAULT_LEASE)),
+            metrics: telemetry.learner(),
+            stop,
+            idle_timeout_ms: AtomicU64::new(PUSH_IDLE_TIMEOUT.as_millis() as u64),
+            thread: Mutex::new(None),
+        });
+        shared.metrics.version.set(core.current().version as i64);
+        let thread_shared = shared.clone();
+        let thread = std::thread::Builder::new()
+            .name("learner".into())
+            .spawn(move || learner_thread(core, ckpt_tx, adversary_core, intake_rx, thread_shared))
+            .map_err(|e| format!("cannot start the learner thread: {e}"))?;
+        if let Ok(mut t) = shared.thread.lock() {
+            *t = Some(thread);
+        }
+        Ok(LearnerServer { shared })
+    }
+
+    /// After the stop signal: waits (at most `limit`) for the learner
+    /// thread to end, which releases the store's lock, so a learner started
+    /// next (a recreated container) takes the store at once.
+    pub fn wait_stopped(&self, limit: Duration) {
+        let thread = self.shared.thread.lock().ok().and_then(|mut t| t.take());
+        if let Some(thread) = thread {
+            let deadline = Instant::now() + limit;
+            while !thread.is_finished() && Instant::now() < deadline {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            if thread.is_finished() {
+                let _ = thread.join();
+            }
+        }
+    }
+
+    /// Ends a push that goes `timeout` without a message (before any call
+    /// is served).
+    pub fn with_idle_timeout(self, timeout: Duration) -> Self {
+        self.shared
+            .idle_timeout_ms
+            .store(timeout.as_millis() as u64, Ordering::Relaxed);
+        self
+    }
+
+    /// How long an actor may go unheard before its lease runs out (before
+    /// any call is served; default [`DEFAULT_LEASE`]).
+    pub fn with_actor_lease(self, lease: Duration) -> Self {
+        *self.leases() = Leases::new(lease);
+        self
+    }
+
+    fn leases(&self) -> std::sync::MutexGuard<'_, Leases> {
+        self.shared.leases.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Tandem jobs: π_adv's newest checkpoint (what a policy server starts from).
+    pub fn adversary_checkpoint(&self) -> Option<Arc<Published>> {
+        self.shared
+            .adversary
+            .as_ref()
+            .map(|t| t.checkpoints.borrow().clone())
+    }
+
+    /// Counters as of the last update.
+    pub fn status(&self) -> LearnerStatus {
+        self.shared
+            .status
+            .lock()
+            .map(|s| s.clone())
+            .unwrap_or_default()
+    }
+
+    /// The tonic service, with message sizes bounded.
+    pub fn into_service(self) -> LearnerServiceServer<LearnerServer> {
+        LearnerServiceServer::new(self)
+            .max_decoding_message_size(MAX_MESSAGE_BYTES)
+            .max_encoding_message_size(MAX_MESSAGE_BYTES)
+    }
+
+    /// Notes a call from `actor_id` in `session` (renewing its lease).
+    fn hear(&self, actor_id: &str, session: &str) -> Result<Heard, Status> {
+        self.leases()
+            .hear(actor_id, session, Instant::now())
+            .map_err(|refusal| match refusal {
+                LeaseRefusal::TooLong(..) => Status::invalid_argument(refusal.to_string()),
+                LeaseRefusal::Full => Status::resource_exhausted(refusal.to_string()),
+                LeaseRefusal::HeldByAnother(_) => Status::already_exists(refusal.to_string()),
+            })
+    }
+
+    /// Counts a refused push of `fragments` fragments under its code.
+    fn refused(&self, actor_id: &str, fragments: u64, status: &Status) {
+        let code = code_label(status.code());
+        self.shared
+            .metrics
+            .fragments_refused
+            .get_or_create(&[("code", code)])
+            .inc_by(fragments);
+        self.leases().credit(actor_id, 0, fragments);
+    }
+}
+
+/// A gRPC code as a metric label.
+fn code_label(code: tonic::Code) -> &'static str {
+    use tonic::Code::*;
+    match code {
+        InvalidArgument => "invalid_argument",
+        NotFound => "not_found",
+        AlreadyExists => "already_exists",
+        FailedPrecondition => "failed_precondition",
+        ResourceExhausted => "resource_exhausted",
+        DeadlineExceeded => "deadline_exceeded",
+        Unavailable => "unavailable",
+        Cancelled => "cancelled",
+        _ => "other",
+    }
+}
+
+/// A message the wire layer could not read, as gRPC names it: too large
+/// is `RESOURCE_EXHAUSTED` (tonic says `OUT_OF_RANGE`), undecodable bytes
+/// `INVALID_ARGUMENT` (tonic says `INTERNAL`).
+fn wire_status(status: Status) -> Status {
+    match status.code() {
+        tonic::Code::OutOfRange => Status::resource_exhausted(status.message().to_string()),
+        tonic::Code::Internal => Status::invalid_argument(status.message().to_string()),
+        _ => status,
+    }
+}
+
+type CheckpointStream = Pin<Box<dyn Stream<Item = Result<CheckpointUpdate, Status>> + Send>>;
+
+#[tonic::async_trait]
+impl LearnerService for LearnerServer {
+    async fn push_rollouts(
+        &self,
+        request: Request<Streaming<RolloutFragment>>,
+    ) -> Result<Response<PushSummary>, Status> {
+        let mut push = PushTally::default();
+        let result = self.take_push(request, &mut push).await;
+        match &result {
+            Ok(summary) => {
+                let s = summary.get_ref();
+                self.leases()
+                    .credit(&push.actor_id, s.accepted_fragments, s.stale_fragments);
+            }
+            Err(status) => self.refused(&push.actor_id, push.fragments, status),
+        }
+        result
+    }
+
+    type WatchCheckpointsStream = CheckpointStream;
+
+    async fn watch_checkpoints(
+        &self,
+        request: Request<WatchRequest>,
+    ) -> Result<Response<Self::WatchCheckpointsStream>, Status> {
+        self.watch(request).await
+    }
+
+    async fn get_job(&self, request: Request<GetJobRequest>) -> Result<Response<Job>, Status> {
+        let heard = self.hear(&request.get_ref().actor_id, &request.get_ref().session)?;
+        let mut job = job_to_proto(&self.shared.job.actor_job());
+        job.actor_seed = heard.seed_index;
+        Ok(Response::new(job))
+    }
+
+    async fn status(
+        &self,
+        _request: Request<StatusRequest>,
+    ) -> Result<Response<StatusResponse>, Status> {
+        sweep_leases(&self.shared);
+        let s = self.status();
+        let now = Instant::now();
+        let leases = self.leases().list(now);
+        let live = leases.iter().filter(|l| !l.expired).count() as u32;
+        let actors = leases
+            .into_iter()
+            .map(|l| ActorLease {
+                actor_id: l.actor_id,
+                state: if l.expired { "expired" } else { "live" }.into(),
+                idle_seconds: l.idle.as_secs_f64(),
+                seed_index: l.seed_index,
+                accepted_fragments: l.accepted_fragments,
+                refused_fragments: l.refused_fragments,
+                episodes: l.episodes,
+                first_episode_return: l.first_episode_return.unwrap_or(0.0),
+            })
+            .collect::<Vec<_>>();
+        Ok(Response::new(StatusResponse {
+            job_id: self.shared.job.job_id.clone(),
+            env_steps: s.env_steps,
+            version: s.version,
+            updates: s.updates,
+            connected_actors: live,
+            steps_per_second: s.steps_per_second,
+            policy_lag: s.policy_lag,
+            mean_episode_return: s.mean_episode_return,
+            finished: s.finished,
+            stale_fragments: s.stale_fragments,
+            refused_updates: s.refused_updates,
+            store_error: s.store_error.unwrap_or_default(),
+            expired_actors: actors.len() as u32 - live,
+            actors,
+        }))
+    }
+}

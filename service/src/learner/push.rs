@@ -1,0 +1,228 @@
+//! The two streaming calls: a push of rollout fragments (read, checked
+//! and queued all or nothing) and a watch on a slot's checkpoints.
+
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+
+use nudge_core::{EpisodeStats, Fragment};
+use nudge_learner::FragmentCheck;
+use nudge_proto::v1::{CheckpointUpdate, PushSummary, RolloutFragment, WatchRequest};
+use tokio::sync::oneshot;
+use tonic::{Request, Response, Status, Streaming};
+
+use super::{
+    CheckpointStream, Intake, LearnerServer, MAX_PUSH_BATCHES, MAX_PUSH_FRAGMENTS, Slot,
+    parse_slot, wire_status,
+};
+use crate::convert::{ADVERSARY_SLOT, fragment_from_proto, refusal_status, sha256_hex};
+
+/// What a push brought, for its accounting when it ends.
+#[derive(Default)]
+pub(super) struct PushTally {
+    pub(super) actor_id: String,
+    pub(super) fragments: u64,
+}
+
+impl LearnerServer {
+    /// Reads, checks and queues one push (all or nothing).
+    pub(super) async fn take_push(
+        &self,
+        request: Request<Streaming<RolloutFragment>>,
+        push: &mut PushTally,
+    ) -> Result<Response<PushSummary>, Status> {
+        let mut stream = request.into_inner();
+        let shared = &self.shared;
+        // All or nothing: every fragment is checked as it arrives and held;
+        // only when the whole stream is in and good are they queued. A
+        // refused fragment (or a stream cut mid-message: an actor killed)
+        // fails the call and nothing of it is used.
+        let mut taken: Vec<(Slot, Fragment, Vec<EpisodeStats>)> = Vec::new();
+        let (mut transitions, mut stale) = (0usize, [0u64; 2]);
+        let mut was_expired = false;
+        let mut lags = Vec::new();
+        let batch = shared.job.ppo.update_interval;
+        // A client that stops sending mid-push holds a call and its
+        // fragments: after `idle_timeout` without a message the call ends.
+        let idle = Duration::from_millis(shared.idle_timeout_ms.load(Ordering::Relaxed));
+        loop {
+            let next = tokio::time::timeout(idle, stream.message())
+                .await
+                .map_err(|_| {
+                    Status::deadline_exceeded(format!(
+                        "no message for {idle:?} in the middle of a push; the push is dropped"
+                    ))
+                })?;
+            let Some(message) = next.map_err(wire_status)? else {
+                break;
+            };
+            push.fragments += 1;
+            if message.job_id != shared.job.job_id {
+                return Err(Status::not_found(format!(
+                    "unknown job {:?}: this learner runs {:?}",
+                    message.job_id, shared.job.job_id
+                )));
+            }
+            if taken.len() >= MAX_PUSH_FRAGMENTS {
+                return Err(Status::invalid_argument(format!(
+                    "a push carries at most {MAX_PUSH_FRAGMENTS} fragments"
+                )));
+            }
+            if push.actor_id.is_empty() {
+                push.actor_id = message.actor_id.clone();
+            }
+            let heard = self.hear(&message.actor_id, &message.session)?;
+            was_expired |= heard.was_expired;
+            let slot = parse_slot(&message.slot)?;
+            let track = shared.track(slot).ok_or_else(|| {
+                Status::invalid_argument(format!(
+                    "job {:?} trains no adversary: fragments of slot {:?} have no learner",
+                    shared.job.job_id, message.slot
+                ))
+            })?;
+            let arch = &track.setup.architecture;
+            let (fragment, episodes) =
+                fragment_from_proto(message, arch.obs_dim, arch.act_dim).map_err(refusal_status)?;
+            let rules = track
+                .setup
+                .intake_rules(track.version.load(Ordering::SeqCst));
+            match rules.check(&fragment, &episodes).map_err(refusal_status)? {
+                FragmentCheck::Stale => stale[slot as usize] += 1,
+                FragmentCheck::Take => {
+                    lags.push(
+                        track
+                            .version
+                            .load(Ordering::SeqCst)
+                            .saturating_sub(fragment.behaviour_version),
+                    );
+                    transitions += fragment.len();
+                    if transitions > MAX_PUSH_BATCHES * batch {
+                        return Err(Status::invalid_argument(format!(
+                            "a push carries at most {} transitions ({MAX_PUSH_BATCHES} batches)",
+                            MAX_PUSH_BATCHES * batch
+                        )));
+                    }
+                    taken.push((slot, fragment, episodes));
+                }
+            }
+        }
+        // An actor back from an expired lease (stopped, paused, cut off)
+        // with fragments too old to use: refused as a whole, so it knows
+        // to fetch the newest weights before it plays again. Counted as
+        // stale; nothing of the push is used.
+        if was_expired && stale.iter().sum::<u64>() > 0 {
+            for (slot, n) in [(Slot::Trained, stale[0]), (Slot::Adversary, stale[1])] {
+                if n > 0 {
+                    let _ = shared.intake.send(Intake::Stale(slot, n));
+                }
+            }
+            // Counted before the answer, so Status agrees with it.
+            let (reply_tx, reply_rx) = oneshot::channel();
+            if shared.intake.send(Intake::Sync(reply_tx)).is_ok() {
+                let _ = reply_rx.await;
+            }
+            return Err(Status::failed_precondition(format!(
+                "{} fragments older than max_policy_lag allows, from an actor whose lease ran out: fetch the newest weights",
+                stale[0] + stale[1]
+            )));
+        }
+        for lag in lags {
+            shared.metrics.policy_lag.observe(lag as f64);
+        }
+        let returns: Vec<f64> = taken
+            .iter()
+            .flat_map(|(_, _, episodes)| episodes.iter().map(|e| e.episode_return))
+            .collect();
+        if !returns.is_empty() {
+            self.leases().record_episodes(&push.actor_id, &returns);
+        }
+        let fragments = taken.len() as u64;
+        let gone = || Status::unavailable("the learner is shutting down");
+        for (slot, fragment, episodes) in taken {
+            shared
+                .intake
+                .send(Intake::Fragment(slot, fragment, episodes))
+                .map_err(|_| gone())?;
+        }
+        for (slot, n) in [(Slot::Trained, stale[0]), (Slot::Adversary, stale[1])] {
+            if n > 0 {
+                shared
+                    .intake
+                    .send(Intake::Stale(slot, n))
+                    .map_err(|_| gone())?;
+            }
+        }
+        let (reply_tx, reply_rx) = oneshot::channel();
+        shared
+            .intake
+            .send(Intake::Sync(reply_tx))
+            .map_err(|_| Status::unavailable("the learner is shutting down"))?;
+        let (learner_version, collecting, finished) = reply_rx
+            .await
+            .map_err(|_| Status::unavailable("the learner is shutting down"))?;
+        Ok(Response::new(PushSummary {
+            accepted_fragments: fragments,
+            accepted_transitions: transitions as u64,
+            stale_fragments: stale[0] + stale[1],
+            learner_version,
+            collecting,
+            finished,
+        }))
+    }
+
+    /// Streams `slot`'s versions, newest first.
+    pub(super) async fn watch(
+        &self,
+        request: Request<WatchRequest>,
+    ) -> Result<Response<CheckpointStream>, Status> {
+        // A watcher without a session (a policy server following this
+        // learner) holds no lease and is not an actor; an actor's watch
+        // renews its lease like any call.
+        let watch = request.get_ref();
+        if watch.session.is_empty() {
+            crate::leases::check_id(&watch.actor_id)
+                .map_err(|refusal| Status::invalid_argument(refusal.to_string()))?;
+        } else {
+            self.hear(&watch.actor_id, &watch.session)?;
+        }
+        let slot = parse_slot(&request.get_ref().slot)?;
+        let track = self.shared.track(slot).ok_or_else(|| {
+            Status::not_found(format!(
+                "job {:?} trains no adversary",
+                self.shared.job.job_id
+            ))
+        })?;
+        let name = match slot {
+            Slot::Trained => "trained",
+            Slot::Adversary => ADVERSARY_SLOT,
+        };
+        // Every new version, the newest first, until the client goes or the
+        // server stops (then UNAVAILABLE, so the client knows to retry).
+        let (tx, rx) = tokio::sync::mpsc::channel(2);
+        let mut versions = track.checkpoints.clone();
+        let stop = self.shared.stop.clone();
+        tokio::spawn(async move {
+            loop {
+                let p = versions.borrow_and_update().clone();
+                let update = CheckpointUpdate {
+                    version: p.version,
+                    sha256: sha256_hex(&p.bytes),
+                    checkpoint: p.bytes.clone(),
+                    slot: name.into(),
+                };
+                if tx.send(Ok(update)).await.is_err() {
+                    return;
+                }
+                tokio::select! {
+                    changed = versions.changed() => if changed.is_err() { break },
+                    _ = crate::stopped(stop.clone()) => break,
+                    _ = tx.closed() => return,
+                }
+            }
+            let _ = tx
+                .send(Err(Status::unavailable("the learner is shutting down")))
+                .await;
+        });
+        let stream = tokio_stream::wrappers::ReceiverStream::new(rx);
+        Ok(Response::new(Box::pin(stream)))
+    }
+}
