@@ -92,9 +92,19 @@ fn header(md: &mut String, ctx: &ReportContext<'_>, records: &Records, plan: &[g
             .map(|(n, s)| format!("{n}, {:.1} min", s / 60.0))
             .unwrap_or_default();
         let wall = match records.schedule {
-            Some((seconds, jobs)) => format!(
+            // With at most `jobs` runs at a time, the runs' own time needs
+            // at least total / jobs of wall time; a log that holds less
+            // is missing sessions (ones from before it was kept).
+            Some((seconds, jobs)) if seconds * jobs as f64 >= 0.99 * total => format!(
                 "trained up to {jobs} at a time, in {:.2} h of wall time",
                 seconds / 3600.0
+            ),
+            Some((seconds, jobs)) => format!(
+                "the scheduler's log holds {:.2} h of wall time with up to {jobs} runs at a time, \
+                 less than those runs need at {jobs} at a time ({:.2} h): it is missing sessions \
+                 (ones from before the log was kept), so the study's wall time is not known",
+                seconds / 3600.0,
+                total / 3600.0 / jobs as f64
             ),
             None => "the scheduler's wall time was not recorded for this study".into(),
         };
