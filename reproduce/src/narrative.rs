@@ -299,26 +299,34 @@ pub fn transfer(md: &mut String, f: &Findings) {
     );
     for table in t.tables.iter().filter(|t| t.other_victims.measured()) {
         let (own, other) = (&table.own_victim, &table.other_victims);
-        let share = if own.mean > 0.0 {
-            other.mean / own.mean
-        } else {
-            0.0
+        let kept = match table.other_share {
+            Some((share, Some(i))) => {
+                let (low, high) = (i.low * 100.0, i.high * 100.0);
+                let reading = if i.high < 1.0 {
+                    "below 100 %): it steers other victims less than its own"
+                } else if i.low > 1.0 {
+                    "above 100 %): it steers other victims more than its own"
+                } else {
+                    "holds 100 %): at this many seeds it steers other victims as well as its own"
+                };
+                format!(
+                    "; paired per attacker, it keeps {:.0} % of its own-victim goals (95 % interval over attacker seeds [{low:.0} %, {high:.0} %], {reading}",
+                    share * 100.0
+                )
+            }
+            Some((share, None)) => format!(
+                "; paired per attacker, it keeps {:.0} % of its own-victim goals (too few attackers for an interval)",
+                share * 100.0
+            ),
+            None => String::new(),
         };
         let _ = writeln!(
             md,
-            "- {} {}: {:.2} adversarial goals against its own victim, {:.2} against the other seeds' ({:.0} %){}.",
+            "- {} {}: {:.2} adversarial goals against its own victim, {:.2} against the other seeds'{kept}.",
             table.robot.name(),
             table.variant.paper_name(),
             own.mean,
             other.mean,
-            share * 100.0,
-            match (own.interval, other.interval) {
-                (Some(o), Some(x)) if x.high < o.low =>
-                    "; the 95 % intervals do not overlap: the attack is specific to its victim",
-                (Some(_), Some(_)) =>
-                    "; the 95 % intervals overlap: it steers other victims about as well",
-                _ => "",
-            }
         );
     }
     let _ = writeln!(

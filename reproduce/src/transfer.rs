@@ -113,6 +113,12 @@ pub struct TransferTable {
     pub own_victim: Pooled,
     /// Adversarial goals against the other conventionally trained victims.
     pub other_victims: Pooled,
+    /// How much of its own victim's adversarial goals an attacker keeps
+    /// against the other victims: Σ over attackers of their mean against
+    /// other victims / Σ of their mean against their own, paired per
+    /// attacker seed, with its bootstrap interval over attacker seeds
+    /// (`None`: no attacker had both).
+    pub other_share: Option<(f64, Option<Interval>)>,
 }
 
 /// One victim, for the saturation prediction.
@@ -195,7 +201,48 @@ fn table(robot: Robot, variant: Variant, seeds: &[u64], records: &Records) -> Tr
         rows,
         own_victim: split(true),
         other_victims: split(false),
+        other_share: other_share(robot, variant, seeds, records),
     }
+}
+
+/// Per attacker seed i, (mean adversarial goals against its own victim,
+/// mean over the other victims j ≠ i of theirs); the share kept is the
+/// ratio of their sums, resampled over attacker seeds.
+fn other_share(
+    robot: Robot,
+    variant: Variant,
+    seeds: &[u64],
+    records: &Records,
+) -> Option<(f64, Option<Interval>)> {
+    let goals = |victim: u64, attacker: u64| {
+        records.mean(
+            &eval_names::attacked(
+                &names::nominal(robot, victim),
+                &names::adversary(robot, variant, attacker),
+            ),
+            JUDGED_SEPARATION,
+            Measure::AdversarialGoals,
+        )
+    };
+    let pairs: Vec<(f64, f64)> = seeds
+        .iter()
+        .filter_map(|&i| {
+            let own = goals(i, i)?;
+            let others: Vec<f64> = seeds
+                .iter()
+                .filter(|&&j| j != i)
+                .filter_map(|&j| goals(j, i))
+                .collect();
+            (!others.is_empty()).then(|| (own, mean_std(&others).0))
+        })
+        .collect();
+    let share = |own: &[f64], other: &[f64]| {
+        let total: f64 = own.iter().sum();
+        (total > 0.0).then(|| other.iter().sum::<f64>() / total)
+    };
+    let (own, other): (Vec<f64>, Vec<f64>) = pairs.iter().copied().unzip();
+    let value = share(&own, &other)?;
+    Some((value, resampled_interval(&pairs, share)))
 }
 
 /// Per victim seed of `robot`: its unattacked extreme actions and the mean
@@ -309,8 +356,40 @@ mod tests {
         assert_eq!(unaware.rows[0].cells[2].mean, 4.0);
         // No defended π_nom was evaluated: those cells are unmeasured.
         assert!(!unaware.rows[0].cells[seeds.len()].measured());
+        // Attackers 0, 1, 2 keep 3/8, 2.5/8 and 1.5/8 of their own goals
+        // against the other victims: a share below 1 whatever the resample.
+        let (share, interval) = unaware.other_share.expect("a share");
+        assert!((share - 7.0 / 24.0).abs() < 1e-9, "{share}");
+        assert!(interval.is_some_and(|i| i.high < 1.0), "{interval:?}");
         let (_, r, _) = t.saturation_r[0];
         assert!(r.is_some_and(|r| r < -0.9), "{r:?}");
         assert_eq!(pairs(robot, &seeds).len(), 2 * 3 * 3 * 4);
+    }
+
+    /// Attackers that steer every victim alike keep all of their goals:
+    /// the share is 1 and its interval holds 1.
+    #[test]
+    fn an_attack_that_steers_every_victim_alike_keeps_its_whole_share() {
+        let seeds = [0, 1, 2];
+        let robot = Robot::Car;
+        let mut records = Records::default();
+        for &j in &seeds {
+            for &i in &seeds {
+                let goals = [3.0, 6.0, 9.0][i as usize];
+                records.insert_eval(
+                    &eval_names::attacked(
+                        &names::nominal(robot, j),
+                        &names::adversary(robot, Variant::StateUnaware, i),
+                    ),
+                    report(&[goals; 10], &[0.0; 10]),
+                );
+            }
+        }
+        let t = Transfer::compute(&[robot], &seeds, &records);
+        let (share, interval) = t.tables[0].other_share.expect("a share");
+        assert!((share - 1.0).abs() < 1e-9, "{share}");
+        assert!(interval.is_some_and(|i| i.contains(1.0)), "{interval:?}");
+        // StateAware attackers were never evaluated.
+        assert_eq!(t.tables[1].other_share, None);
     }
 }
