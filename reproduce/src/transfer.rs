@@ -160,6 +160,25 @@ fn pooled(records: &Records, victims: &[String], attacker: &str) -> Pooled {
     Pooled::of_groups(&groups)
 }
 
+/// Adversarial goals per episode at d_G 0.5 of the `variant` π_adv
+/// trained on seed `attacker` against the π_nom of seed `victim`.
+fn cross_seed_goals(
+    records: &Records,
+    robot: Robot,
+    variant: Variant,
+    victim: u64,
+    attacker: u64,
+) -> Option<&[f64]> {
+    records.values(
+        &eval_names::attacked(
+            &names::nominal(robot, victim),
+            &names::adversary(robot, variant, attacker),
+        ),
+        JUDGED_SEPARATION,
+        Measure::AdversarialGoals,
+    )
+}
+
 fn table(robot: Robot, variant: Variant, seeds: &[u64], records: &Records) -> TransferTable {
     let columns = victims(seeds);
     let rows = seeds
@@ -181,16 +200,7 @@ fn table(robot: Robot, variant: Variant, seeds: &[u64], records: &Records) -> Tr
             .iter()
             .flat_map(|&i| seeds.iter().map(move |&j| (i, j)))
             .filter(|(i, j)| (i == j) == own)
-            .filter_map(|(i, j)| {
-                records.values(
-                    &eval_names::attacked(
-                        &names::nominal(robot, j),
-                        &names::adversary(robot, variant, i),
-                    ),
-                    JUDGED_SEPARATION,
-                    Measure::AdversarialGoals,
-                )
-            })
+            .filter_map(|(i, j)| cross_seed_goals(records, robot, variant, j, i))
             .collect();
         Pooled::of_groups(&groups)
     };
@@ -215,14 +225,7 @@ fn other_share(
     records: &Records,
 ) -> Option<(f64, Option<Interval>)> {
     let goals = |victim: u64, attacker: u64| {
-        records.mean(
-            &eval_names::attacked(
-                &names::nominal(robot, victim),
-                &names::adversary(robot, variant, attacker),
-            ),
-            JUDGED_SEPARATION,
-            Measure::AdversarialGoals,
-        )
+        cross_seed_goals(records, robot, variant, victim, attacker).map(|v| mean_std(v).0)
     };
     let pairs: Vec<(f64, f64)> = seeds
         .iter()
