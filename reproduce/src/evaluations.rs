@@ -12,7 +12,8 @@ use nudge_core::{Budget, Defence, Norm, Robot, Variant};
 use nudge_policy::{ActMode, Checkpoint};
 use serde::{Deserialize, Serialize};
 
-use super::grid::{GridSize, checkpoint, names};
+use super::grid::{GridSize, Run, checkpoint, names};
+use super::schedule::{RunState, run_state};
 
 /// Episodes per d_G (the paper's 10).
 pub const EPISODES: usize = 10;
@@ -282,6 +283,30 @@ fn evaluate(spec: &Spec, runs: &Path) -> Result<CachedEvaluation, String> {
     })
 }
 
+/// The evaluations whose runs are all finished. A partial run's checkpoint
+/// exists (the scheduler resumes from it) but is not the study's policy, so a
+/// report written mid-grid leaves its evaluations out rather than mix a
+/// half-trained π_adv or defence into the tables.
+pub fn of_finished_runs(specs: Vec<Spec>, runs: &Path, plan: &[Run]) -> Vec<Spec> {
+    let finished: std::collections::HashSet<&str> = plan
+        .iter()
+        .filter(|r| run_state(runs, r) == RunState::Finished)
+        .map(|r| r.name.as_str())
+        .collect();
+    // Runs outside the plan (none in a study's folder) are taken as they are.
+    let ready = |name: &str| finished.contains(name) || !plan.iter().any(|r| r.name == name);
+    specs
+        .into_iter()
+        .filter(|s| {
+            ready(&s.victim)
+                && match &s.attacker {
+                    Who::Run(n) => ready(n),
+                    Who::Baseline(_) => true,
+                }
+        })
+        .collect()
+}
+
 /// Runs every evaluation whose inputs exist and whose cache is missing or
 /// stale, on `threads` threads; returns the names it could not run.
 pub fn evaluate_all(
@@ -356,4 +381,60 @@ pub fn load(evals: &Path, name: &str) -> Option<EvaluationReport> {
     serde_json::from_str::<CachedEvaluation>(&text)
         .ok()
         .map(|c| c.report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nudge_policy::{ActorCritic, Architecture, CheckpointMeta};
+
+    /// A checkpoint of run `name` that says it was trained for `env_steps`.
+    fn store(runs: &Path, name: &str, env_steps: u64) {
+        let path = checkpoint(runs, name);
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        Checkpoint {
+            meta: CheckpointMeta {
+                role: "nominal".into(),
+                robot: "point".into(),
+                env_steps,
+                ..CheckpointMeta::default()
+            },
+            model: ActorCritic::new(&Architecture::nominal(28, 2), 0),
+            optimizer: None,
+        }
+        .save(&path)
+        .unwrap();
+    }
+
+    /// Mid-grid, a partial attacker's checkpoint exists but its evaluations
+    /// are left out; the finished victim's own evaluation is kept.
+    #[test]
+    fn evaluations_of_a_partial_run_wait_until_it_is_finished() {
+        let runs = std::env::temp_dir().join(format!("nudge-finished-{}", std::process::id()));
+        let size = GridSize {
+            robots: vec![Robot::Point],
+            seeds: vec![0],
+            nominal_steps: 4096,
+            steps: 4096,
+        };
+        let grid = crate::grid::plan(&size, &runs).unwrap();
+        let victim = names::nominal(Robot::Point, 0);
+        let attacker = names::adversary(Robot::Point, Variant::StateUnaware, 0);
+        store(&runs, &victim, 4096);
+        store(&runs, &attacker, 2048);
+        let ready: Vec<String> = of_finished_runs(plan(&size), &runs, &grid)
+            .into_iter()
+            .map(|s| s.name)
+            .collect();
+        assert!(ready.contains(&eval_names::unattacked(&victim)));
+        assert!(!ready.contains(&eval_names::attacked(&victim, &attacker)));
+        assert!(ready.iter().all(|n| !n.contains(&attacker)));
+        store(&runs, &attacker, 4096);
+        let ready: Vec<String> = of_finished_runs(plan(&size), &runs, &grid)
+            .into_iter()
+            .map(|s| s.name)
+            .collect();
+        assert!(ready.contains(&eval_names::attacked(&victim, &attacker)));
+        let _ = std::fs::remove_dir_all(&runs);
+    }
 }

@@ -114,7 +114,7 @@ pub fn reproduce(args: StudyOptions) -> Result<(), String> {
         session.touch()?;
         failed
     };
-    let specs = evaluations::plan(&size);
+    let specs = evaluations::of_finished_runs(evaluations::plan(&size), &runs, &plan);
     let missing =
         evaluations::evaluate_all(&specs, &runs, &out.join("evals"), parallel, args.quiet)?;
     if !args.quiet && !missing.is_empty() {

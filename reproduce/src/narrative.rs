@@ -55,6 +55,10 @@ fn why(md: &mut String, text: Option<String>) {
 /// also says what moved since.
 pub fn findings(md: &mut String, f: &Findings, previous: Option<&PreviousGrid>) {
     let _ = writeln!(md, "\n## The paper's findings\n");
+    let _ = writeln!(
+        md,
+        "Each verdict is taken on the means, against the bar it names. Beside each figure, its 95 % interval says whether the study decides it: an interval clear of its bar does; one that contains the bar (or, for two variants, overlaps the other's) does not at this many seeds, and the verdict there is a lean, not a result.\n"
+    );
     let findings: [fn(&mut String, &Findings); 5] = [
         attack_works,
         unaware_wins,

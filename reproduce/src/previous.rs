@@ -64,7 +64,12 @@ impl PreviousGrid {
             .figures
             .iter()
             .map(|(name, then)| match current.get(name) {
+                // Shares are whole percentages in the previous grid's record.
+                Some(now) if name.ends_with('%') => {
+                    format!("{name} {then:.0} → {now:.0} ({:+.0})", now - then)
+                }
                 Some(now) => format!("{name} {then:.2} → {now:.2} ({:+.2})", now - then),
+                None if name.ends_with('%') => format!("{name} {then:.0} → not measured"),
                 None => format!("{name} {then:.2} → not measured"),
             })
             .collect();

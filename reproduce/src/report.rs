@@ -29,7 +29,8 @@ pub struct ReportContext<'a> {
 pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
     let runs = dir.join("runs");
     let plan = grid::plan(ctx.size, &runs).unwrap_or_default();
-    let records = Records::load(dir, &plan, &evaluations::plan(ctx.size));
+    let specs = evaluations::of_finished_runs(evaluations::plan(ctx.size), &runs, &plan);
+    let records = Records::load(dir, &plan, &specs);
     let findings = Findings::compute(ctx.size, &records);
     let mut md = String::new();
     header(&mut md, ctx, &records, &plan);
