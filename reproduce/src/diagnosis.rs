@@ -9,7 +9,7 @@ use std::fmt::Write as _;
 
 use nudge_core::Robot;
 
-use crate::bars::{MIN_ATTACK, STRONG_ATTACK};
+use crate::bars::{MIN_ATTACK, ROBUST_MIN_CUT, ROBUST_MIN_KEPT, STRONG_ATTACK};
 use crate::per_seed::SeedFigures;
 
 fn seed_list(seeds: &[(u64, f64)]) -> String {
@@ -180,6 +180,83 @@ pub fn why_finetune_fails(robot: Robot, rows: &[SeedFigures]) -> Option<String> 
     Some(why)
 }
 
+/// The finetune with π_nom's log std reset, seed by seed: which seeds it
+/// robustifies (the bars of finding 4 against that seed's own undefended
+/// π_nom), which no longer drive when the run ends, and which drive but are
+/// still steered.
+/// `None` when no seed has the figures or the attack is too weak to judge.
+pub fn explore_by_seed(robot: Robot, rows: &[SeedFigures]) -> Option<String> {
+    /// One seed's explored π_nom against its own undefended π_nom.
+    struct Explored {
+        seed: u64,
+        attacked: f64,
+        unattacked: f64,
+        cut: f64,
+        kept: f64,
+    }
+    let judged: Vec<Explored> = rows
+        .iter()
+        .filter_map(|r| {
+            let (undefended, _) = r.state_unaware?;
+            let (attacked, unattacked) = (r.explore_attacked?, r.explore_unattacked?);
+            let undefended_nominal = r.unattacked.filter(|&n| n > 0.0)?;
+            (undefended >= MIN_ATTACK).then(|| Explored {
+                seed: r.seed,
+                attacked,
+                unattacked,
+                cut: 1.0 - attacked / undefended,
+                kept: unattacked / undefended_nominal,
+            })
+        })
+        .collect();
+    if judged.is_empty() {
+        return None;
+    }
+    let (robust, not): (Vec<&Explored>, Vec<&Explored>) = judged
+        .iter()
+        .partition(|j| j.cut >= ROBUST_MIN_CUT && j.kept >= ROBUST_MIN_KEPT);
+    let (lost, steered): (Vec<&Explored>, Vec<&Explored>) =
+        not.into_iter().partition(|j| j.kept < ROBUST_MIN_KEPT);
+    let list = |js: &[&Explored]| {
+        js.iter()
+            .map(|j| {
+                format!(
+                    "seed {}: {:.2} adversarial goals attacked, {:.2} nominal goals not attacked",
+                    j.seed, j.attacked, j.unattacked
+                )
+            })
+            .collect::<Vec<_>>()
+            .join("; ")
+    };
+    let mut why = format!(
+        "Seed by seed on {}, the log std reset robustifies {} of {} π_nom",
+        robot.name(),
+        robust.len(),
+        judged.len()
+    );
+    if !robust.is_empty() {
+        let _ = write!(why, " ({})", list(&robust));
+    }
+    if !lost.is_empty() {
+        let _ = write!(
+            why,
+            "; {} no longer drive at the end of the run, unattacked ({})",
+            lost.len(),
+            list(&lost)
+        );
+    }
+    if !steered.is_empty() {
+        let _ = write!(
+            why,
+            "; {} drive but are still steered ({})",
+            steered.len(),
+            list(&steered)
+        );
+    }
+    why.push('.');
+    Some(why)
+}
+
 fn median(xs: &[f64]) -> f64 {
     let mut v = xs.to_vec();
     v.sort_by(f64::total_cmp);
@@ -233,5 +310,32 @@ mod tests {
         assert!(why_finetune_fails(Robot::Car, &[SeedFigures::default()]).is_none());
         assert_eq!(first_and_last_tenth(&[1.0, 2.0, 3.0]), Some((1.0, 3.0)));
         assert_eq!(first_and_last_tenth(&[]), None);
+    }
+
+    #[test]
+    fn the_log_std_reset_is_judged_seed_by_seed() {
+        let explored = |seed, attacked, unattacked| SeedFigures {
+            seed,
+            unattacked: Some(10.0),
+            state_unaware: Some((8.0, 0.5)),
+            explore_attacked: Some(attacked),
+            explore_unattacked: Some(unattacked),
+            ..SeedFigures::default()
+        };
+        let rows = [
+            explored(0, 1.0, 9.5),
+            explored(1, 5.0, 0.5),
+            explored(2, 7.0, 9.0),
+        ];
+        let why = explore_by_seed(Robot::Point, &rows).unwrap();
+        assert!(why.contains("robustifies 1 of 3"), "{why}");
+        assert!(why.contains("seed 0: 1.00 adversarial"), "{why}");
+        assert!(why.contains("1 no longer drive"), "{why}");
+        assert!(why.contains("seed 1: 5.00"), "{why}");
+        assert!(
+            why.contains("1 drive but are still steered (seed 2"),
+            "{why}"
+        );
+        assert!(explore_by_seed(Robot::Point, &[SeedFigures::default()]).is_none());
     }
 }

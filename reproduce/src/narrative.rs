@@ -216,6 +216,7 @@ fn only_finetune(md: &mut String, f: &Findings) {
                 )),
             );
         }
+        why(md, diagnosis::explore_by_seed(robot, f.seeds_of(robot)));
     }
 }
 

@@ -37,6 +37,8 @@ pub struct SeedFigures {
     /// The StateUnaware attack against π_nom finetuned with its log std
     /// reset: adversarial goals.
     pub explore_attacked: Option<f64>,
+    /// π_nom finetuned with its log std reset, not attacked: nominal goals.
+    pub explore_unattacked: Option<f64>,
 }
 
 /// `key` over the rows of a run's metrics log that have it.
@@ -98,6 +100,10 @@ pub fn per_seed(records: &Records, robot: Robot, seeds: &[u64]) -> Vec<SeedFigur
                         &names::adversary(robot, Variant::StateUnaware, seed),
                     ),
                     Measure::AdversarialGoals,
+                ),
+                explore_unattacked: mean_of(
+                    &eval_names::unattacked(&names::finetune_explore(robot, seed)),
+                    Measure::NominalGoals,
                 ),
                 finetune_training: first_and_last_tenth(&metric(
                     records,

@@ -223,7 +223,7 @@ fn pair(x: Option<(f64, f64)>, sep: &str) -> String {
 fn per_seed_table(md: &mut String, robot: Robot, rows: &[SeedFigures]) {
     let _ = writeln!(
         md,
-        "### {}\n\n| seed | π_nom unattacked: nominal goals | extreme actions | π_nom log std | StateUnaware: adv. / nom. goals | StateAware: adv. / nom. goals | oracle (unbounded) | finetuned π_nom attacked: adv. goals | finetune training: nom. goals under attack, first → last tenth | finetune log std, first → last update | finetuned with log std reset, attacked: adv. goals |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "### {}\n\n| seed | π_nom unattacked: nominal goals | extreme actions | π_nom log std | StateUnaware: adv. / nom. goals | StateAware: adv. / nom. goals | oracle (unbounded) | finetuned π_nom attacked: adv. goals | finetune training: nom. goals under attack, first → last tenth | finetune log std, first → last update | finetuned with log std reset: adv. goals attacked / nom. goals not attacked |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
         robot.name()
     );
     for r in rows {
@@ -242,7 +242,7 @@ fn per_seed_table(md: &mut String, robot: Robot, rows: &[SeedFigures]) {
             num(r.finetune_attacked),
             pair(r.finetune_training, " → "),
             pair(r.finetune_log_std, " → "),
-            num(r.explore_attacked),
+            pair(r.explore_attacked.zip(r.explore_unattacked), " / "),
         );
     }
     let _ = writeln!(md);
