@@ -237,21 +237,13 @@ pub fn explore_by_seed(robot: Robot, rows: &[SeedFigures]) -> Option<String> {
     if !robust.is_empty() {
         let _ = write!(why, " ({})", list(&robust));
     }
-    if !lost.is_empty() {
-        let _ = write!(
-            why,
-            "; {} no longer drive at the end of the run, unattacked ({})",
-            lost.len(),
-            list(&lost)
-        );
-    }
-    if !steered.is_empty() {
-        let _ = write!(
-            why,
-            "; {} drive but are still steered ({})",
-            steered.len(),
-            list(&steered)
-        );
+    for (group, what) in [
+        (&lost, "no longer drive at the end of the run, unattacked"),
+        (&steered, "drive but are still steered"),
+    ] {
+        if !group.is_empty() {
+            let _ = write!(why, "; {} {what} ({})", group.len(), list(group));
+        }
     }
     why.push('.');
     Some(why)
