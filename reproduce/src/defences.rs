@@ -41,6 +41,15 @@ impl DefendedNominal {
         }
     }
 
+    /// Its label where room is short (a heat map's column).
+    pub fn short_label(self) -> &'static str {
+        match self {
+            DefendedNominal::Paper(d) => d.name(),
+            DefendedNominal::Curriculum => "curric.",
+            DefendedNominal::Explore => "std reset",
+        }
+    }
+
     /// The run that trained it.
     pub fn run(self, robot: Robot, seed: u64) -> String {
         match self {

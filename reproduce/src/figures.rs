@@ -118,7 +118,7 @@ fn transfer(f: &Findings) -> Figure {
                     .iter()
                     .map(|v| match v {
                         Victim::Nominal(s) => format!("s{s}"),
-                        Victim::Defended(d) => d.name().to_string(),
+                        Victim::Defended(d) => d.short_label().to_string(),
                     })
                     .collect(),
                 values: t

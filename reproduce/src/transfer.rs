@@ -18,8 +18,9 @@
 //! pairs are new evaluations, named like every attack (`VICTIM--ATTACKER`).
 
 use nudge_actor::Measure;
-use nudge_core::{Defence, Robot, Variant, mean_std};
+use nudge_core::{Robot, Variant, mean_std};
 
+use crate::defences::DefendedNominal;
 use crate::evaluations::{JUDGED_SEPARATION, eval_names};
 use crate::findings::pearson;
 use crate::grid::names;
@@ -31,8 +32,9 @@ use crate::records::{Pooled, Records};
 pub enum Victim {
     /// The conventionally trained π_nom of this seed.
     Nominal(u64),
-    /// The π_nom this defence trained, over every seed.
-    Defended(Defence),
+    /// The π_nom this defence trained (the paper's three and the two
+    /// beyond it), over every seed.
+    Defended(DefendedNominal),
 }
 
 impl Victim {
@@ -40,7 +42,7 @@ impl Victim {
     pub fn runs(self, robot: Robot, seeds: &[u64]) -> Vec<String> {
         match self {
             Victim::Nominal(s) => vec![names::nominal(robot, s)],
-            Victim::Defended(d) => seeds.iter().map(|&s| names::robust(robot, d, s)).collect(),
+            Victim::Defended(d) => seeds.iter().map(|&s| d.run(robot, s)).collect(),
         }
     }
 
@@ -48,7 +50,7 @@ impl Victim {
     pub fn label(self) -> String {
         match self {
             Victim::Nominal(s) => format!("π_nom s{s}"),
-            Victim::Defended(d) => format!("{d} (all seeds)"),
+            Victim::Defended(d) => format!("{} (all seeds)", d.label()),
         }
     }
 }
@@ -58,7 +60,7 @@ pub fn victims(seeds: &[u64]) -> Vec<Victim> {
     seeds
         .iter()
         .map(|&s| Victim::Nominal(s))
-        .chain(Defence::ALL.iter().map(|&d| Victim::Defended(d)))
+        .chain(DefendedNominal::ALL.iter().map(|&d| Victim::Defended(d)))
         .collect()
 }
 
@@ -75,9 +77,9 @@ pub fn pairs(robot: Robot, seeds: &[u64]) -> Vec<(String, String, u64)> {
                     attacker.clone(),
                     victim_seed,
                 ));
-                for defence in Defence::ALL {
+                for defended in DefendedNominal::ALL {
                     out.push((
-                        names::robust(robot, defence, victim_seed),
+                        defended.run(robot, victim_seed),
                         attacker.clone(),
                         victim_seed,
                     ));
@@ -366,7 +368,9 @@ mod tests {
         assert!(interval.is_some_and(|i| i.high < 1.0), "{interval:?}");
         let (_, r, _) = t.saturation_r[0];
         assert!(r.is_some_and(|r| r < -0.9), "{r:?}");
-        assert_eq!(pairs(robot, &seeds).len(), 2 * 3 * 3 * 4);
+        // Per variant, attacker seed and victim seed: the π_nom and the
+        // five defended ones.
+        assert_eq!(pairs(robot, &seeds).len(), 2 * 3 * 3 * 6);
     }
 
     /// Attackers that steer every victim alike keep all of their goals:
