@@ -94,6 +94,18 @@ pub struct Spec {
     pub separations: Vec<f32>,
 }
 
+impl Spec {
+    /// The grid runs whose checkpoints it reads: the victim, and the
+    /// attacker when that is a trained π_adv.
+    pub fn runs(&self) -> impl Iterator<Item = &str> {
+        let attacker = match &self.attacker {
+            Who::Run(n) => Some(n.as_str()),
+            Who::Baseline(_) => None,
+        };
+        std::iter::once(self.victim.as_str()).chain(attacker)
+    }
+}
+
 /// Names of evaluations, in one place for the report.
 pub mod eval_names {
     use super::*;
@@ -284,26 +296,17 @@ fn evaluate(spec: &Spec, runs: &Path) -> Result<CachedEvaluation, String> {
 }
 
 /// The evaluations whose runs are all finished. A partial run's checkpoint
-/// exists (the scheduler resumes from it) but is not the study's policy, so a
-/// report written mid-grid leaves its evaluations out rather than mix a
-/// half-trained π_adv or defence into the tables.
+/// exists (the scheduler resumes from it) but is not the study's policy, so
+/// nothing is evaluated against it until its run ends.
 pub fn of_finished_runs(specs: Vec<Spec>, runs: &Path, plan: &[Run]) -> Vec<Spec> {
     let finished: std::collections::HashSet<&str> = plan
         .iter()
         .filter(|r| run_state(runs, r) == RunState::Finished)
         .map(|r| r.name.as_str())
         .collect();
-    // Runs outside the plan (none in a study's folder) are taken as they are.
-    let ready = |name: &str| finished.contains(name) || !plan.iter().any(|r| r.name == name);
     specs
         .into_iter()
-        .filter(|s| {
-            ready(&s.victim)
-                && match &s.attacker {
-                    Who::Run(n) => ready(n),
-                    Who::Baseline(_) => true,
-                }
-        })
+        .filter(|s| s.runs().all(|n| finished.contains(n)))
         .collect()
 }
 
@@ -406,22 +409,29 @@ mod tests {
         .unwrap();
     }
 
-    /// Mid-grid, a partial attacker's checkpoint exists but its evaluations
-    /// are left out; the finished victim's own evaluation is kept.
-    #[test]
-    fn evaluations_of_a_partial_run_wait_until_it_is_finished() {
-        let runs = std::env::temp_dir().join(format!("nudge-finished-{}", std::process::id()));
+    /// A one-seed Point grid in `runs` whose π_nom is finished and whose
+    /// StateUnaware attacker is half trained: (size, plan, victim, attacker).
+    fn half_trained_attacker(runs: &Path) -> (GridSize, Vec<Run>, String, String) {
         let size = GridSize {
             robots: vec![Robot::Point],
             seeds: vec![0],
             nominal_steps: 4096,
             steps: 4096,
         };
-        let grid = crate::grid::plan(&size, &runs).unwrap();
+        let grid = crate::grid::plan(&size, runs).unwrap();
         let victim = names::nominal(Robot::Point, 0);
         let attacker = names::adversary(Robot::Point, Variant::StateUnaware, 0);
-        store(&runs, &victim, 4096);
-        store(&runs, &attacker, 2048);
+        store(runs, &victim, 4096);
+        store(runs, &attacker, 2048);
+        (size, grid, victim, attacker)
+    }
+
+    /// Mid-grid, a partial attacker's checkpoint exists but its evaluations
+    /// are left out; the finished victim's own evaluation is kept.
+    #[test]
+    fn evaluations_of_a_partial_run_wait_until_it_is_finished() {
+        let runs = std::env::temp_dir().join(format!("nudge-finished-{}", std::process::id()));
+        let (size, grid, victim, attacker) = half_trained_attacker(&runs);
         let ready: Vec<String> = of_finished_runs(plan(&size), &runs, &grid)
             .into_iter()
             .map(|s| s.name)
@@ -436,5 +446,44 @@ mod tests {
             .collect();
         assert!(ready.contains(&eval_names::attacked(&victim, &attacker)));
         let _ = std::fs::remove_dir_all(&runs);
+    }
+
+    /// An evaluation cached while its attacker was partial (by an earlier
+    /// report) does not count in the records until the run is finished.
+    #[test]
+    fn a_cached_evaluation_of_a_partial_run_is_left_out_of_the_records() {
+        let dir = std::env::temp_dir().join(format!("nudge-records-{}", std::process::id()));
+        let runs = dir.join("runs");
+        let (size, grid, victim, attacker) = half_trained_attacker(&runs);
+        std::fs::create_dir_all(dir.join("evals")).unwrap();
+        for name in [
+            eval_names::unattacked(&victim),
+            eval_names::attacked(&victim, &attacker),
+        ] {
+            let cached = CachedEvaluation {
+                report: crate::findings::tests::report(&[3.0; 10], &[1.0; 10]),
+                victim: victim.clone(),
+                attacker_run: None,
+            };
+            std::fs::write(
+                dir.join("evals").join(format!("{name}.json")),
+                serde_json::to_string(&cached).unwrap(),
+            )
+            .unwrap();
+        }
+        let measured = |records: &crate::records::Records, name: &str| {
+            records.mean(
+                name,
+                JUDGED_SEPARATION,
+                nudge_actor::Measure::AdversarialGoals,
+            )
+        };
+        let records = crate::records::Records::load(&dir, &grid, &plan(&size));
+        assert!(measured(&records, &eval_names::unattacked(&victim)).is_some());
+        assert!(measured(&records, &eval_names::attacked(&victim, &attacker)).is_none());
+        store(&runs, &attacker, 4096);
+        let records = crate::records::Records::load(&dir, &grid, &plan(&size));
+        assert!(measured(&records, &eval_names::attacked(&victim, &attacker)).is_some());
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

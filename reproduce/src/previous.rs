@@ -63,14 +63,16 @@ impl PreviousGrid {
         let figures: Vec<String> = previous
             .figures
             .iter()
-            .map(|(name, then)| match current.get(name) {
+            .map(|(name, then)| {
                 // Shares are whole percentages in the previous grid's record.
-                Some(now) if name.ends_with('%') => {
-                    format!("{name} {then:.0} → {now:.0} ({:+.0})", now - then)
+                let digits = if name.ends_with('%') { 0 } else { 2 };
+                match current.get(name) {
+                    Some(now) => format!(
+                        "{name} {then:.digits$} → {now:.digits$} ({:+.digits$})",
+                        now - then
+                    ),
+                    None => format!("{name} {then:.digits$} → not measured"),
                 }
-                Some(now) => format!("{name} {then:.2} → {now:.2} ({:+.2})", now - then),
-                None if name.ends_with('%') => format!("{name} {then:.0} → not measured"),
-                None => format!("{name} {then:.2} → not measured"),
             })
             .collect();
         Some(format!(

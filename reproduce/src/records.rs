@@ -90,8 +90,9 @@ impl Records {
         )
     }
 
-    /// Reads the evaluations `specs` name from `dir/evals`, the metrics of
-    /// every run of `plan` from `dir/runs` and the scheduler's log.
+    /// Reads the metrics of every run of `plan` from `dir/runs`, which of
+    /// them are unfinished, the evaluations `specs` name from `dir/evals`
+    /// (those of finished runs) and the scheduler's log.
     pub fn load(dir: &Path, plan: &[Run], specs: &[Spec]) -> Records {
         let runs = dir.join("runs");
         let evals_dir = dir.join("evals");
@@ -100,17 +101,25 @@ impl Records {
             schedule: crate::sessions::wall_time(dir),
             ..Records::default()
         };
-        for spec in specs {
-            if let Some(report) = evaluations::load(&evals_dir, &spec.name) {
-                records.insert_eval(&spec.name, report);
-            }
-        }
         for run in plan {
             if let Ok(rows) = StoreLayout::new(runs.join(&run.name)).read_metrics() {
                 records.insert_metrics(&run.name, rows);
             }
             if run_state(&runs, run) != RunState::Finished {
                 records.unfinished.push(run.name.clone());
+            }
+        }
+        // An evaluation of a partial run (one cached by a report written
+        // mid-grid) is not the study's: only those of finished runs count.
+        for spec in specs {
+            if spec
+                .runs()
+                .any(|n| records.unfinished.iter().any(|u| u == n))
+            {
+                continue;
+            }
+            if let Some(report) = evaluations::load(&evals_dir, &spec.name) {
+                records.insert_eval(&spec.name, report);
             }
         }
         records

@@ -29,8 +29,7 @@ pub struct ReportContext<'a> {
 pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
     let runs = dir.join("runs");
     let plan = grid::plan(ctx.size, &runs).unwrap_or_default();
-    let specs = evaluations::of_finished_runs(evaluations::plan(ctx.size), &runs, &plan);
-    let records = Records::load(dir, &plan, &specs);
+    let records = Records::load(dir, &plan, &evaluations::plan(ctx.size));
     let findings = Findings::compute(ctx.size, &records);
     let mut md = String::new();
     header(&mut md, ctx, &records, &plan);
