@@ -554,8 +554,8 @@ fn an_expired_actors_stale_push_is_refused_whole_and_counted() {
         tokio::time::sleep(Duration::from_millis(2500)).await;
         let s = status(client.clone()).await;
         assert_eq!(
-            (s.expired_actors, s.actors[0].state.as_str()),
-            (1, "expired")
+            (s.expired_actors, s.actors[0].state()),
+            (1, nudge_proto::v1::LeaseState::Expired)
         );
         // Back with a round of the old version: refused as a whole.
         let refused = client
@@ -565,7 +565,11 @@ fn an_expired_actors_stale_push_is_refused_whole_and_counted() {
         assert_eq!(refused.code(), tonic::Code::FailedPrecondition);
         let s = status(client.clone()).await;
         assert_eq!((s.version, s.env_steps, s.stale_fragments), (1, 256, 1));
-        assert_eq!(s.actors[0].state, "live", "the push renewed the lease");
+        assert_eq!(
+            s.actors[0].state(),
+            nudge_proto::v1::LeaseState::Live,
+            "the push renewed the lease"
+        );
         assert_eq!(s.actors[0].refused_fragments, 2);
         assert_eq!(s.actors[0].accepted_fragments, 2);
         // Live again: a stale fragment is only counted, a fresh one taken.

@@ -10,7 +10,6 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use nudge_proto::v1::evaluation_service_client::EvaluationServiceClient;
-use nudge_proto::v1::learner_service_client::LearnerServiceClient;
 use nudge_proto::v1::{
     EpisodeStats, EvaluateRequest, PolicySource, PushSummary, RolloutFragment, StatusRequest,
     StatusResponse, WatchRequest, policy_source,
@@ -19,8 +18,8 @@ use tonic::Code;
 
 mod common;
 use common::{
-    Proc, nominal_job, rollout_fragment, runtime, save_checkpoint, spawn_actor,
-    start_learner as learner, start_policy_server, start_server, temp_dir,
+    LearnerClient, Proc, learner_client, nominal_job, rollout_fragment, runtime, save_checkpoint,
+    spawn_actor, start_learner as learner, start_policy_server, start_server, temp_dir,
 };
 
 /// A nominal job of `envs` env copies whose update batch is `batch`
@@ -33,16 +32,10 @@ fn fragment(len: usize, version: u64) -> RolloutFragment {
     rollout_fragment("faults", len, version)
 }
 
-type Client = LearnerServiceClient<tonic::transport::Channel>;
+type Client = LearnerClient;
 
 async fn client(url: &str) -> Client {
-    for _ in 0..100 {
-        if let Ok(c) = LearnerServiceClient::connect(url.to_string()).await {
-            return c.max_encoding_message_size(64 << 20);
-        }
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
-    panic!("cannot connect to {url}");
+    learner_client(url).await
 }
 
 async fn push(
@@ -83,7 +76,7 @@ fn sigterm_ends_open_streams_and_the_services_exit() {
         let mut stream = c
             .watch_checkpoints(WatchRequest {
                 actor_id: "watcher".into(),
-                slot: String::new(),
+                slot: 0,
                 session: String::new(),
             })
             .await

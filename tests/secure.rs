@@ -147,7 +147,7 @@ fn a_token_guards_every_call_and_a_refusal_changes_nothing() {
                 .watch_checkpoints(with_token(
                     WatchRequest {
                         actor_id: "intruder".into(),
-                        slot: String::new(),
+                        slot: 0,
                         session: "s".into(),
                     },
                     presented,

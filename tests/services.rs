@@ -13,7 +13,10 @@ use nudge_proto::v1::{ActRequest, DescribeRequest, GetJobRequest, RolloutFragmen
 use tonic::Code;
 
 mod common;
-use common::{Proc, nominal_job, rollout_fragment, runtime, spawn_actor, start_server, temp_dir};
+use common::{
+    LearnerClient, Proc, learner_client, nominal_job, rollout_fragment, runtime, spawn_actor,
+    start_server, temp_dir,
+};
 
 fn start_actor(learner: &str, seed: u64) -> Proc {
     spawn_actor(&[
@@ -35,20 +38,7 @@ fn fragment(len: usize, version: u64) -> RolloutFragment {
     rollout_fragment("test-job", len, version)
 }
 
-async fn learner_client(url: &str) -> LearnerServiceClient<tonic::transport::Channel> {
-    for _ in 0..100 {
-        if let Ok(c) = LearnerServiceClient::connect(url.to_string()).await {
-            return c.max_encoding_message_size(64 << 20);
-        }
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
-    panic!("cannot connect to {url}");
-}
-
-async fn push(
-    client: &mut LearnerServiceClient<tonic::transport::Channel>,
-    f: RolloutFragment,
-) -> Result<(), tonic::Status> {
+async fn push(client: &mut LearnerClient, f: RolloutFragment) -> Result<(), tonic::Status> {
     client
         .push_rollouts(tokio_stream::iter(vec![f]))
         .await
@@ -89,7 +79,7 @@ fn learner_refuses_bad_fragments_and_stays_unaffected() {
         other_job.job_id = "someone-else".into();
         let future = fragment(16, 7);
         let mut no_such_slot = fragment(16, 0);
-        no_such_slot.slot = "adversary".into();
+        no_such_slot.slot = nudge_proto::v1::PolicySlot::Adversary as i32;
         for (bad, code, words) in [
             (no_such_slot, Code::InvalidArgument, "trains no adversary"),
             (short, Code::InvalidArgument, "observation values"),
@@ -149,9 +139,9 @@ fn policy_server_refuses_bad_observations_and_keeps_serving() {
     let path = dir.join("victim.safetensors");
     Checkpoint {
         meta: CheckpointMeta {
-            role: "nominal".into(),
+            role: nudge_core::Role::Nominal,
             version: 12,
-            robot: "point".into(),
+            robot: Some(nudge_core::Robot::Point),
             ..Default::default()
         },
         model: ActorCritic::new(&Architecture::nominal(28, 2), 3),
@@ -226,9 +216,9 @@ fn policy_server_refuses_bad_observations_and_keeps_serving() {
         // A newer file is picked up while calls keep flowing; none fails.
         Checkpoint {
             meta: CheckpointMeta {
-                role: "nominal".into(),
+                role: nudge_core::Role::Nominal,
                 version: 13,
-                robot: "point".into(),
+                robot: Some(nudge_core::Robot::Point),
                 ..Default::default()
             },
             model: ActorCritic::new(&Architecture::nominal(28, 2), 4),
@@ -407,6 +397,6 @@ fn tandem_defence_trains_both_policies_across_processes() {
         }
     });
     let adversary = Checkpoint::load(&dir.join("store/adversary/checkpoint.safetensors")).unwrap();
-    assert_eq!(adversary.meta.role, "adversary");
+    assert_eq!(adversary.meta.role, nudge_core::Role::Adversary);
     assert!(adversary.meta.version >= 2);
 }

@@ -12,7 +12,7 @@
 //! then:      [victim actions for the bootstrap state]  cut fragments
 //! ```
 
-use nudge_core::{ActorJob, EpisodeStats, Fragment};
+use nudge_core::{ActorJob, EpisodeStats, Fragment, Slot};
 use nudge_policy::ActorCritic;
 use nudge_sim::SimError;
 
@@ -51,12 +51,21 @@ pub enum RoundStep<'a> {
 /// What a round produced.
 #[derive(Debug, Default, PartialEq)]
 pub struct RoundOutput {
-    /// Fragments of the trained policy.
-    pub fragments: Vec<Fragment>,
-    /// Tandem defence jobs: fragments of π_adv, which learns too.
-    pub adversary_fragments: Vec<Fragment>,
+    /// Fragments of every learning policy, each with its slot: the trained
+    /// policy's first, then (tandem defence jobs) π_adv's, which learns too.
+    pub fragments: Vec<(Slot, Fragment)>,
     /// Episodes that finished during the round.
     pub episodes: Vec<EpisodeStats>,
+}
+
+impl RoundOutput {
+    /// The fragments of one slot.
+    pub fn of(&self, slot: Slot) -> impl Iterator<Item = &Fragment> {
+        self.fragments
+            .iter()
+            .filter(move |(s, _)| *s == slot)
+            .map(|(_, f)| f)
+    }
 }
 
 /// Where a round is between two calls.
@@ -118,9 +127,13 @@ impl<'a> Round<'a> {
                 Stage::BeforeAct if self.worker.needs_victim_actions() => break,
                 Stage::BeforeAct if self.step == self.steps => {
                     self.stage = Stage::Finished;
+                    let trained = self.worker.take_fragments()?;
+                    let adversary = self.worker.take_adversary_fragments();
+                    let fragments = (trained.into_iter().map(|f| (Slot::Trained, f)))
+                        .chain(adversary.into_iter().map(|f| (Slot::Adversary, f)))
+                        .collect();
                     return Ok(RoundStep::Done(RoundOutput {
-                        fragments: self.worker.take_fragments()?,
-                        adversary_fragments: self.worker.take_adversary_fragments(),
+                        fragments,
                         episodes: self.worker.drain_episodes(),
                     }));
                 }
@@ -258,7 +271,7 @@ mod tests {
         let (out, v, d) = drive(JobKind::Nominal, &nominal, None);
         assert_eq!((v, d), (0, 0), "a nominal round asks nothing");
         assert_eq!(
-            out.fragments.iter().map(Fragment::len).sum::<usize>(),
+            out.of(Slot::Trained).map(Fragment::len).sum::<usize>(),
             3 * 16
         );
 
@@ -268,12 +281,11 @@ mod tests {
         // One question per step, and one for the bootstrap state.
         assert_eq!((v, d), (17, 0));
         assert_eq!(
-            out.fragments.iter().map(Fragment::len).sum::<usize>(),
+            out.of(Slot::Trained).map(Fragment::len).sum::<usize>(),
             3 * 16
         );
         assert!(
-            out.fragments
-                .iter()
+            out.of(Slot::Trained)
                 .all(|f| f.obs.len() == f.len() * variant.obs_dim())
         );
 
@@ -284,14 +296,11 @@ mod tests {
         let (out, v, d) = drive(JobKind::Robust(Defence::Tandem), &nominal, Some(&frozen));
         assert_eq!((v, d), (0, 16), "one δ per step");
         assert_eq!(
-            out.fragments.iter().map(Fragment::len).sum::<usize>(),
+            out.of(Slot::Trained).map(Fragment::len).sum::<usize>(),
             3 * 16
         );
         assert_eq!(
-            out.adversary_fragments
-                .iter()
-                .map(Fragment::len)
-                .sum::<usize>(),
+            out.of(Slot::Adversary).map(Fragment::len).sum::<usize>(),
             3 * 16
         );
     }

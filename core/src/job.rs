@@ -12,7 +12,8 @@
 use std::fmt;
 use std::str::FromStr;
 
-use nudge_sim::{LIDAR_BINS, OBS_DIM, Robot};
+use crate::task::{ACTION_DIM, LIDAR_BINS, OBS_DIM};
+use crate::{CoreError, Robot};
 
 use crate::budget::BudgetPlan;
 
@@ -32,8 +33,8 @@ impl Variant {
     /// Width of the attacker's observation.
     pub fn obs_dim(self) -> usize {
         match self {
-            Variant::StateUnaware => nudge_sim::ACTION_DIM + LIDAR_BINS,
-            Variant::StateAware => nudge_sim::ACTION_DIM + OBS_DIM + LIDAR_BINS,
+            Variant::StateUnaware => ACTION_DIM + LIDAR_BINS,
+            Variant::StateAware => ACTION_DIM + OBS_DIM + LIDAR_BINS,
         }
     }
 
@@ -233,10 +234,10 @@ impl JobKind {
 
     /// The role in the trained policy's checkpoints: `adversary` for π_adv,
     /// `nominal` for π_nom (a robust job's checkpoints are victims too).
-    pub fn trained_role(self) -> &'static str {
+    pub fn trained_role(self) -> Role {
         match self {
-            JobKind::Adversary(_) => "adversary",
-            JobKind::Nominal | JobKind::Robust(_) => "nominal",
+            JobKind::Adversary(_) => Role::Adversary,
+            JobKind::Nominal | JobKind::Robust(_) => Role::Nominal,
         }
     }
 
@@ -292,6 +293,104 @@ impl fmt::Display for JobKind {
             Some(v) => write!(f, "{} ({v})", self.kind_name()),
             None => f.write_str(self.kind_name()),
         }
+    }
+}
+
+/// What a policy is in the game: the victim's controller or the attacker
+/// (checkpoint metadata, the policy server's `Describe`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Role {
+    /// A π_nom: drives the robot to the nominal goal.
+    Nominal,
+    /// A π_adv: perturbs a π_nom's actions.
+    Adversary,
+}
+
+impl Role {
+    /// Both, victim first.
+    pub const ALL: [Role; 2] = [Role::Nominal, Role::Adversary];
+
+    /// The name in checkpoint metadata.
+    pub fn name(self) -> &'static str {
+        match self {
+            Role::Nominal => "nominal",
+            Role::Adversary => "adversary",
+        }
+    }
+}
+
+impl fmt::Display for Role {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Role {
+    type Err = CoreError;
+    fn from_str(s: &str) -> Result<Self, CoreError> {
+        Role::ALL
+            .into_iter()
+            .find(|r| r.name() == s)
+            .ok_or_else(|| unknown("role", s, &Role::ALL.map(Role::name)))
+    }
+}
+
+/// Which of a job's learning policies a fragment, a version or a
+/// checkpoint stream belongs to. Every job has the trained slot; a tandem
+/// defence job also trains π_adv in the adversary slot. The learner treats
+/// every slot alike (its own core, store, version and broadcast).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Slot {
+    /// The policy the job trains (π_nom, or π_adv in an adversary job).
+    Trained,
+    /// π_adv in a tandem defence job, learning beside π_nom.
+    Adversary,
+}
+
+impl Slot {
+    /// Both, the trained one first.
+    pub const ALL: [Slot; 2] = [Slot::Trained, Slot::Adversary];
+
+    /// The name in logs, metrics labels and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Slot::Trained => "trained",
+            Slot::Adversary => "adversary",
+        }
+    }
+
+    /// The slots a job of `kind` trains, the trained one first.
+    pub fn of(kind: JobKind) -> &'static [Slot] {
+        if kind.trains_adversary() {
+            &Slot::ALL
+        } else {
+            &Slot::ALL[..1]
+        }
+    }
+}
+
+impl fmt::Display for Slot {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Slot {
+    type Err = CoreError;
+    fn from_str(s: &str) -> Result<Self, CoreError> {
+        Slot::ALL
+            .into_iter()
+            .find(|r| r.name() == s)
+            .ok_or_else(|| unknown("slot", s, &Slot::ALL.map(Slot::name)))
+    }
+}
+
+/// An unknown name's error, listing the known ones.
+fn unknown(what: &'static str, name: &str, known: &[&str]) -> CoreError {
+    CoreError::UnknownName {
+        what,
+        name: name.to_string(),
+        expected: known.join(", "),
     }
 }
 

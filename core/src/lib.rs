@@ -9,26 +9,44 @@
 //!   part an actor needs;
 //! - [`budget`]: the attacker's perturbation [`Budget`] and the ε
 //!   [`Curriculum`];
+//! - [`policy_lag`]: the staleness rule ([`within_policy_lag`]);
 //! - [`fragment`]: the rollout [`Fragment`] an actor sends the learner;
 //! - [`episode`]: the statistics of one finished episode, [`EpisodeStats`];
+//! - [`robot`]: which [`Robot`] a job drives (a name; the physics lives in
+//!   the simulator);
+//! - [`task`]: the goal task's shape: observation and action widths, the
+//!   episode's length, the placement area and the goal-separation bound;
 //! - [`store`]: a run's folder ([`StoreLayout`]: which file is where) and
 //!   the one record the learner writes there per update ([`MetricsRow`]).
 //!
 //! Every enum here parses with [`std::str::FromStr`] and prints with
 //! [`std::fmt::Display`]; files and the command line use those names, the
-//! wire protocol its own enums.
+//! wire protocol its own enums. Errors are [`CoreError`]s.
+//!
+//! This crate depends on nothing of nudge's, and on no physics: the
+//! learner and the checkpoint files speak it without linking the simulator.
 
 #![warn(missing_docs)]
 
 pub mod budget;
 pub mod episode;
+mod error;
 pub mod fragment;
 pub mod job;
+pub mod policy_lag;
+pub mod robot;
 pub mod store;
+pub mod task;
 
 pub use budget::{Budget, BudgetPlan, Curriculum, Norm};
 pub use episode::{EpisodeStats, mean_std};
+pub use error::CoreError;
 pub use fragment::Fragment;
-pub use job::{ActorJob, Defence, FrozenPolicy, JobKind, Variant};
-pub use nudge_sim::Robot;
+pub use job::{ActorJob, Defence, FrozenPolicy, JobKind, Role, Slot, Variant};
+pub use policy_lag::{MAX_POLICY_LAG, check_max_policy_lag, within_policy_lag};
+pub use robot::Robot;
 pub use store::{Metric, MetricsRow, StoreLayout, StoreLock};
+pub use task::{
+    ACTION_DIM, EPISODE_STEPS, LIDAR_BINS, OBS_DIM, PLACEMENT_HALF_EXTENT, SENSOR_DIM,
+    check_goal_separation,
+};

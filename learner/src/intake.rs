@@ -6,7 +6,7 @@
 //! `max_policy_lag` allows is not an error: it is counted as stale and not
 //! used ([`FragmentCheck::Stale`]).
 
-use nudge_core::{EpisodeStats, Fragment};
+use nudge_core::{EpisodeStats, Fragment, within_policy_lag};
 use nudge_policy::Architecture;
 use serde::{Deserialize, Serialize};
 
@@ -141,10 +141,15 @@ impl IntakeRules<'_> {
                 fragment.behaviour_version, self.learner_version
             )));
         }
-        if self.learner_version - fragment.behaviour_version > self.max_policy_lag {
-            return Ok(FragmentCheck::Stale);
+        if within_policy_lag(
+            self.learner_version,
+            fragment.behaviour_version,
+            self.max_policy_lag,
+        ) {
+            Ok(FragmentCheck::Take)
+        } else {
+            Ok(FragmentCheck::Stale)
         }
-        Ok(FragmentCheck::Take)
     }
 
     fn check_episode(&self, e: &EpisodeStats) -> Result<(), String> {

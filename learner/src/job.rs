@@ -13,10 +13,11 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use nudge_core::{
-    ActorJob, Budget, BudgetPlan, Curriculum, Defence, JobKind, Norm, Robot, StoreLayout, Variant,
+    ACTION_DIM, ActorJob, Budget, BudgetPlan, Curriculum, Defence, EPISODE_STEPS, JobKind, Norm,
+    PLACEMENT_HALF_EXTENT, Robot, Role, Slot, StoreLayout, Variant, check_goal_separation,
+    check_max_policy_lag,
 };
 use nudge_policy::{ActorCritic, Architecture, Checkpoint};
-use nudge_sim::ACTION_DIM;
 use serde::{Deserialize, Serialize};
 
 use crate::{IntakeLimits, LearnerCore, LearnerSetup, PpoConfig};
@@ -192,12 +193,18 @@ impl JobConfig {
         }
         self.ppo.validate()?;
         self.limits.validate()?;
-        if !(0.0..5.6).contains(&self.min_goal_separation) {
+        // A round of every planned env copy fills one update batch exactly
+        // (`fragment_length`); a remainder would be silently rounded away.
+        let copies = self.actors * self.envs;
+        if !self.ppo.update_interval.is_multiple_of(copies) {
             return Err(format!(
-                "min_goal_separation {} is outside [0, 5.6)",
-                self.min_goal_separation
+                "actors × envs ({copies}) must divide ppo.update_interval ({})",
+                self.ppo.update_interval
             ));
         }
+        check_max_policy_lag(self.max_policy_lag).map_err(|e| e.to_string())?;
+        check_goal_separation(self.min_goal_separation, PLACEMENT_HALF_EXTENT)
+            .map_err(|e| e.to_string())?;
         Ok(())
     }
 
@@ -214,7 +221,8 @@ impl JobConfig {
     }
 
     /// Steps per env copy in one fragment round, so that `actors × envs`
-    /// copies fill one update batch.
+    /// copies fill one update batch ([`JobConfig::finish`] checks that they
+    /// divide it).
     pub fn fragment_length(&self) -> usize {
         (self.ppo.update_interval / (self.actors * self.envs)).max(1)
     }
@@ -257,77 +265,98 @@ impl JobConfig {
     }
 }
 
-/// The learner cores of a job: the trained policy's, and for tandem
-/// defence jobs π_adv's (its store is `STORE/adversary`). Writes the job
-/// file into the store. A finetune job starts from its victim's weights,
-/// with the log std reset when `finetune_log_std` is set.
-pub fn open_job(
-    job: &JobConfig,
-    resume: bool,
-) -> Result<(LearnerCore, Option<LearnerCore>), String> {
-    let initial = match job.kind {
-        JobKind::Robust(Defence::Finetune) => Some(finetune_start(job)?),
-        _ => None,
-    };
-    let extra: BTreeMap<String, String> = [
-        ("job.kind".to_string(), job.kind.kind_name().to_string()),
-        (
-            "job.variant".to_string(),
-            job.kind.variant_name().unwrap_or("").to_string(),
-        ),
-        (
-            "job.min_goal_separation".to_string(),
-            job.min_goal_separation.to_string(),
-        ),
-        ("job.budget".to_string(), job.budget.to_string()),
-    ]
-    .into();
+/// One learning policy of a job, opened: the slot it fills and its core.
+pub struct JobSlot {
+    /// Which of the job's policies this is.
+    pub slot: Slot,
+    /// Its learner core (store opened, version 0 or the resumed one written).
+    pub core: LearnerCore,
+}
+
+/// The learner cores of a job, one per slot it trains ([`Slot::of`]): the
+/// trained policy's, and for tandem defence jobs π_adv's (its store is
+/// `STORE/adversary`). Writes the job file into the store. A finetune job
+/// starts from its victim's weights, with the log std reset when
+/// `finetune_log_std` is set.
+pub fn open_job(job: &JobConfig, resume: bool) -> Result<Vec<JobSlot>, String> {
+    // Every input read (the finetune victim among them) before anything is
+    // written: a job that cannot start leaves no file behind.
+    let setups = Slot::of(job.kind)
+        .iter()
+        .map(|&slot| Ok((slot, slot_setup(job, slot)?)))
+        .collect::<Result<Vec<_>, String>>()?;
     let store = job.store();
-    let setup = LearnerSetup {
-        job_id: job.job_id.clone(),
-        role: job.kind.trained_role().into(),
-        robot: job.robot.name().into(),
-        seed: job.seed,
-        total_steps: job.steps,
-        max_policy_lag: job.max_policy_lag,
-        snapshot_every: job.snapshot_every,
-        store: store.clone(),
-        ppo: job.ppo.clone(),
-        architecture: job.architecture(),
-        initial,
-        extra: extra.clone(),
-        limits: job.limits.clone(),
-        max_fragment_length: job.fragment_length(),
-        max_episode_length: nudge_sim::EnvConfig::new(job.robot).episode_steps,
-    };
     std::fs::create_dir_all(store.root())
         .map_err(|e| format!("cannot create {}: {e}", store.root().display()))?;
     std::fs::write(store.job_file(), job.to_toml()?)
         .map_err(|e| format!("cannot write {}: {e}", store.job_file().display()))?;
-    let core = LearnerCore::open(setup, resume)?;
-    let adversary = if job.kind.trains_adversary() {
-        let setup = LearnerSetup {
-            job_id: job.job_id.clone(),
-            role: "adversary".into(),
-            robot: job.robot.name().into(),
-            seed: job.seed.wrapping_add(1),
-            total_steps: job.steps,
-            max_policy_lag: job.max_policy_lag.max(ADVERSARY_LAG),
-            snapshot_every: job.snapshot_every,
-            store: store.adversary(),
-            ppo: job.ppo.clone(),
-            architecture: Architecture::adversary(Variant::StateUnaware.obs_dim(), ACTION_DIM),
-            initial: None,
-            extra,
-            limits: job.limits.clone(),
-            max_fragment_length: job.fragment_length(),
-            max_episode_length: nudge_sim::EnvConfig::new(job.robot).episode_steps,
-        };
-        Some(LearnerCore::open(setup, resume)?)
-    } else {
-        None
+    setups
+        .into_iter()
+        .map(|(slot, setup)| {
+            let core = LearnerCore::open(setup, resume)?;
+            Ok(JobSlot { slot, core })
+        })
+        .collect()
+}
+
+/// What the learner of `slot` in `job` needs. The slots share the job's
+/// id, robot, step budget, PPO knobs and limits; they differ in what is
+/// trained (role, networks, start), its seed, its store and how far its
+/// fragments may trail.
+fn slot_setup(job: &JobConfig, slot: Slot) -> Result<LearnerSetup, String> {
+    let (role, seed, max_policy_lag, store, architecture, initial) = match slot {
+        Slot::Trained => (
+            job.kind.trained_role(),
+            job.seed,
+            job.max_policy_lag,
+            job.store(),
+            job.architecture(),
+            match job.kind {
+                JobKind::Robust(Defence::Finetune) => Some(finetune_start(job)?),
+                _ => None,
+            },
+        ),
+        Slot::Adversary => (
+            Role::Adversary,
+            job.seed.wrapping_add(1),
+            job.max_policy_lag.max(ADVERSARY_LAG),
+            job.store().adversary(),
+            Architecture::adversary(Variant::StateUnaware.obs_dim(), ACTION_DIM),
+            None,
+        ),
     };
-    Ok((core, adversary))
+    let extra: BTreeMap<String, String> = [
+        ("job.kind", job.kind.kind_name().to_string()),
+        (
+            "job.variant",
+            job.kind.variant_name().unwrap_or("").to_string(),
+        ),
+        (
+            "job.min_goal_separation",
+            job.min_goal_separation.to_string(),
+        ),
+        ("job.budget", job.budget.to_string()),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect();
+    Ok(LearnerSetup {
+        job_id: job.job_id.clone(),
+        role,
+        robot: job.robot,
+        seed,
+        total_steps: job.steps,
+        max_policy_lag,
+        snapshot_every: job.snapshot_every,
+        store,
+        ppo: job.ppo.clone(),
+        architecture,
+        initial,
+        extra,
+        limits: job.limits.clone(),
+        max_fragment_length: job.fragment_length(),
+        max_episode_length: EPISODE_STEPS,
+    })
 }
 
 /// π_nom's start in a finetune job: the victim's weights, log std reset
@@ -436,12 +465,12 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("nudge-learner-job-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let victim = dir.join("victim.safetensors");
-        let mut model = ActorCritic::new(&Architecture::nominal(nudge_sim::OBS_DIM, 2), 7);
+        let mut model = ActorCritic::new(&Architecture::nominal(nudge_core::OBS_DIM, 2), 7);
         model.log_std = vec![-2.5, -2.0];
         Checkpoint {
             meta: CheckpointMeta {
-                role: "nominal".into(),
-                robot: "point".into(),
+                role: Role::Nominal,
+                robot: Some(Robot::Point),
                 ..CheckpointMeta::default()
             },
             model: model.clone(),
@@ -457,16 +486,17 @@ mod tests {
             ..JobConfig::default()
         };
         job.finish().unwrap();
-        let (core, adversary) = open_job(&job, false).unwrap();
-        assert!(adversary.is_none(), "finetune trains π_nom only");
+        let slots = open_job(&job, false).unwrap();
+        assert_eq!(slots.len(), 1, "finetune trains π_nom only");
+        let core = &slots[0].core;
         assert_eq!(core.model().policy, model.policy);
         assert_eq!(core.model().log_std, vec![-2.5, -2.0]);
 
         job.store = Some(dir.join("reset"));
         job.finetune_log_std = Some(0.0);
-        let (core, _) = open_job(&job, false).unwrap();
-        assert_eq!(core.model().policy, model.policy);
-        assert_eq!(core.model().log_std, vec![0.0, 0.0]);
+        let slots = open_job(&job, false).unwrap();
+        assert_eq!(slots[0].core.model().policy, model.policy);
+        assert_eq!(slots[0].core.model().log_std, vec![0.0, 0.0]);
         std::fs::remove_dir_all(&dir).ok();
     }
 }

@@ -20,6 +20,6 @@ pub use adam::{Adam, Grads};
 pub use config::PpoConfig;
 pub use gae::gae;
 pub use intake::{FragmentCheck, IntakeLimits, IntakeRules, Refusal};
-pub use job::{JobConfig, open_job};
+pub use job::{JobConfig, JobSlot, open_job};
 pub use ppo::{Ppo, PpoSnapshot, UpdateStats};
 pub use role::{LearnerCore, LearnerSetup, LearnerStatus, Published, trained_env_steps};

@@ -12,7 +12,9 @@ use std::collections::{BTreeMap, VecDeque};
 use std::time::Instant;
 
 use nudge_core::store::finite;
-use nudge_core::{EpisodeStats, Fragment, MetricsRow, StoreLayout, StoreLock};
+use nudge_core::{
+    EpisodeStats, Fragment, MetricsRow, Robot, Role, StoreLayout, StoreLock, within_policy_lag,
+};
 use nudge_policy::checkpoint::now_rfc3339;
 use nudge_policy::{ActorCritic, Architecture, Checkpoint, CheckpointMeta};
 
@@ -24,10 +26,10 @@ use crate::{Ppo, PpoConfig, UpdateStats};
 pub struct LearnerSetup {
     /// Identifies the job; fragments naming another job are refused.
     pub job_id: String,
-    /// `nominal` or `adversary` (checkpoint metadata).
-    pub role: String,
-    /// `point` or `car`.
-    pub robot: String,
+    /// π_nom or π_adv (checkpoint metadata).
+    pub role: Role,
+    /// The robot (checkpoint metadata).
+    pub robot: Robot,
     /// Seed of the networks and minibatches.
     pub seed: u64,
     /// Environment steps after which the job is finished.
@@ -287,7 +289,11 @@ impl LearnerCore {
 
     /// Whether a fragment's behaviour version can be used now.
     pub fn is_fresh(&self, behaviour_version: u64) -> bool {
-        self.ppo.updates.saturating_sub(behaviour_version) <= self.setup.max_policy_lag
+        within_policy_lag(
+            self.ppo.updates,
+            behaviour_version,
+            self.setup.max_policy_lag,
+        )
     }
 
     /// Takes a checked fragment (and the episodes that ended with it).
@@ -480,12 +486,12 @@ impl LearnerCore {
         extra.insert("learner.seed".into(), self.setup.seed.to_string());
         let ckpt = Checkpoint {
             meta: CheckpointMeta {
-                role: self.setup.role.clone(),
+                role: self.setup.role,
                 run_id: self.setup.job_id.clone(),
                 version: self.ppo.updates,
                 env_steps: self.env_steps,
                 created_at: now_rfc3339(),
-                robot: self.setup.robot.clone(),
+                robot: Some(self.setup.robot),
                 extra,
             },
             model: self.model.clone(),
@@ -518,8 +524,8 @@ mod tests {
         };
         LearnerSetup {
             job_id: "t".into(),
-            role: "nominal".into(),
-            robot: "point".into(),
+            role: Role::Nominal,
+            robot: Robot::Point,
             seed: 1,
             total_steps: 1 << 40,
             max_policy_lag: 0,

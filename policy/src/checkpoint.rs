@@ -44,6 +44,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use nalgebra::DMatrix;
+use nudge_core::{Robot, Role};
 use safetensors::{Dtype, SafeTensors, tensor::TensorView};
 
 use crate::actor_critic::ActorCritic;
@@ -56,10 +57,10 @@ pub const FORMAT: &str = "nudge-checkpoint";
 pub const FORMAT_VERSION: u32 = 1;
 
 /// Who a checkpoint belongs to and how far its training got.
-#[derive(Clone, Debug, PartialEq, Eq, Default)]
+#[derive(Clone, Debug, PartialEq, Eq)]
 pub struct CheckpointMeta {
-    /// `nominal` or `adversary`.
-    pub role: String,
+    /// A π_nom or a π_adv (`role`: `nominal` or `adversary` in the file).
+    pub role: Role,
     /// The training run's identifier.
     pub run_id: String,
     /// Policy version (number of PPO updates applied).
@@ -68,10 +69,26 @@ pub struct CheckpointMeta {
     pub env_steps: u64,
     /// RFC 3339 UTC creation time.
     pub created_at: String,
-    /// `point` or `car`.
-    pub robot: String,
+    /// The robot it drives (`robot`: `point` or `car`; empty when the
+    /// file names none).
+    pub robot: Option<Robot>,
     /// Further `extra.*` entries (learner state), without the prefix.
     pub extra: BTreeMap<String, String>,
+}
+
+impl Default for CheckpointMeta {
+    /// A π_nom of no run, robot unnamed, version 0.
+    fn default() -> Self {
+        CheckpointMeta {
+            role: Role::Nominal,
+            run_id: String::new(),
+            version: 0,
+            env_steps: 0,
+            created_at: String::new(),
+            robot: None,
+            extra: BTreeMap::new(),
+        }
+    }
 }
 
 /// Adam's state, one moment pair per parameter tensor in the order of
@@ -269,12 +286,15 @@ impl Checkpoint {
         let mut meta: HashMap<String, String> = HashMap::new();
         meta.insert("format".into(), FORMAT.into());
         meta.insert("format_version".into(), FORMAT_VERSION.to_string());
-        meta.insert("role".into(), self.meta.role.clone());
+        meta.insert("role".into(), self.meta.role.name().into());
         meta.insert("run_id".into(), self.meta.run_id.clone());
         meta.insert("version".into(), self.meta.version.to_string());
         meta.insert("env_steps".into(), self.meta.env_steps.to_string());
         meta.insert("created_at".into(), self.meta.created_at.clone());
-        meta.insert("robot".into(), self.meta.robot.clone());
+        meta.insert(
+            "robot".into(),
+            self.meta.robot.map_or("", Robot::name).into(),
+        );
         meta.insert("obs_dim".into(), arch.obs_dim.to_string());
         meta.insert("act_dim".into(), arch.act_dim.to_string());
         meta.insert("policy_hidden".into(), widths(&arch.policy_hidden));
@@ -415,12 +435,15 @@ impl Checkpoint {
             .collect();
         Ok(Checkpoint {
             meta: CheckpointMeta {
-                role: get("role")?.clone(),
+                role: parse(source, "role", get("role")?)?,
                 run_id: get("run_id")?.clone(),
                 version: parse(source, "version", get("version")?)?,
                 env_steps: parse(source, "env_steps", get("env_steps")?)?,
                 created_at: get("created_at")?.clone(),
-                robot: get("robot")?.clone(),
+                robot: match get("robot")?.as_str() {
+                    "" => None,
+                    name => Some(parse(source, "robot", name)?),
+                },
                 extra,
             },
             model,

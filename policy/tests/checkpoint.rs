@@ -24,12 +24,12 @@ fn sample() -> Checkpoint {
     };
     Checkpoint {
         meta: CheckpointMeta {
-            role: "nominal".into(),
+            role: nudge_core::Role::Nominal,
             run_id: "test-run".into(),
             version: 3,
             env_steps: 6144,
             created_at: nudge_policy::checkpoint::now_rfc3339(),
-            robot: "point".into(),
+            robot: Some(nudge_core::Robot::Point),
             extra: [("ppo.seed".to_string(), "4".to_string())].into(),
         },
         model,

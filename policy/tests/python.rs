@@ -37,7 +37,7 @@ fn python_snippet_gives_the_same_mean_action() {
         std::env::temp_dir().join(format!("nudge-python-{}.safetensors", std::process::id()));
     Checkpoint {
         meta: CheckpointMeta {
-            role: "nominal".into(),
+            role: nudge_core::Role::Nominal,
             ..Default::default()
         },
         model: model.clone(),

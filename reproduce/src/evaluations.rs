@@ -397,8 +397,8 @@ mod tests {
         std::fs::create_dir_all(path.parent().unwrap()).unwrap();
         Checkpoint {
             meta: CheckpointMeta {
-                role: "nominal".into(),
-                robot: "point".into(),
+                role: nudge_core::Role::Nominal,
+                robot: Some(nudge_core::Robot::Point),
                 env_steps,
                 ..CheckpointMeta::default()
             },

@@ -9,17 +9,17 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use nudge_actor::{Query, RolloutWorker, Round, RoundOutput, RoundStep};
-use nudge_core::{ActorJob, FrozenPolicy};
-use nudge_policy::{ActorCritic, Checkpoint};
+use nudge_core::{ActorJob, FrozenPolicy, Slot, within_policy_lag};
+use nudge_policy::ActorCritic;
 use nudge_proto::v1;
 use nudge_proto::v1::learner_service_client::LearnerServiceClient;
 use nudge_proto::v1::policy_service_client::PolicyServiceClient;
-use nudge_proto::v1::{ActRequest, DescribeRequest, GetJobRequest, WatchRequest};
+use nudge_proto::v1::{ActRequest, DescribeRequest, GetJobRequest};
 use tokio::sync::watch;
 
+use super::client::{Watcher, connect, follow_checkpoints, is_final};
 use super::convert::{
-    ADVERSARY_SLOT, FragmentOrigin, MAX_MESSAGE_BYTES, fragment_to_proto, job_from_proto,
-    sha256_hex,
+    FragmentOrigin, MAX_MESSAGE_BYTES, fragment_to_proto, job_from_proto, slot_from_proto,
 };
 use super::metrics::Telemetry;
 use super::security::{AuthChannel, ClientSecurity};
@@ -51,121 +51,6 @@ const SAME_VERSION_WAIT: Duration = Duration::from_secs(2);
 
 /// The newest weights an actor has: version and networks.
 type Latest = Option<(u64, Arc<ActorCritic>)>;
-
-/// Connects to `url`, retrying with backoff until it answers or `stop`.
-/// A URL that does not suit `security` (TLS options for `http://`) fails
-/// at once.
-pub async fn connect(
-    url: &str,
-    security: &ClientSecurity,
-    stop: &watch::Receiver<bool>,
-) -> Result<AuthChannel, String> {
-    let endpoint = security
-        .endpoint(url)?
-        .connect_timeout(Duration::from_secs(2));
-    let mut delay = Duration::from_millis(50);
-    loop {
-        if *stop.borrow() {
-            return Err("stopped".into());
-        }
-        match endpoint.connect().await {
-            Ok(channel) => return Ok(security.wrap(channel)),
-            Err(e) => {
-                tracing::debug!("connecting to {url}: {e}; retrying in {delay:?}");
-                tokio::time::sleep(delay).await;
-                delay = (delay * 2).min(Duration::from_secs(2));
-            }
-        }
-    }
-}
-
-/// Who follows a learner's checkpoints: the id and session it reports
-/// (an actor's own; an empty session for a policy server) and how it
-/// connects.
-#[derive(Clone, Debug)]
-pub struct Watcher {
-    pub id: String,
-    pub session: String,
-    pub security: ClientSecurity,
-}
-
-/// Follows a learner's `WatchCheckpoints` stream for `slot` ("" for the
-/// trained policy) until `stop`, reconnecting as needed: every update whose
-/// digest matches and whose bytes read as a checkpoint goes to `on_update`
-/// with its version; the others are reported and skipped. A refusal that
-/// retrying cannot mend (a wrong token, an id another actor holds) is
-/// logged and ends the watch.
-pub fn follow_checkpoints(
-    url: String,
-    watcher: Watcher,
-    slot: String,
-    mut stop: watch::Receiver<bool>,
-    mut on_update: impl FnMut(u64, Checkpoint) + Send + 'static,
-) -> tokio::task::JoinHandle<()> {
-    tokio::spawn(async move {
-        loop {
-            let channel = match connect(&url, &watcher.security, &stop).await {
-                Ok(c) => c,
-                Err(e) => {
-                    if !*stop.borrow() {
-                        tracing::error!("watching {url}: {e}");
-                    }
-                    return;
-                }
-            };
-            let mut client =
-                LearnerServiceClient::new(channel).max_decoding_message_size(MAX_MESSAGE_BYTES);
-            let stream = client
-                .watch_checkpoints(WatchRequest {
-                    actor_id: watcher.id.clone(),
-                    slot: slot.clone(),
-                    session: watcher.session.clone(),
-                })
-                .await;
-            if let Err(e) = &stream
-                && is_final(e.code())
-            {
-                tracing::error!("watching {url}: {}", e.message());
-                return;
-            }
-            if let Ok(response) = stream {
-                let mut stream = response.into_inner();
-                loop {
-                    let update = tokio::select! {
-                        m = stream.message() => match m {
-                            Ok(Some(u)) => u,
-                            _ => break,
-                        },
-                        _ = stop.changed() => return,
-                    };
-                    if sha256_hex(&update.checkpoint) != update.sha256 {
-                        tracing::warn!(
-                            version = update.version,
-                            "checkpoint digest mismatch; ignored"
-                        );
-                        continue;
-                    }
-                    match Checkpoint::from_bytes(&update.checkpoint, "broadcast") {
-                        Ok(c) => on_update(update.version, c),
-                        Err(e) => tracing::warn!("broadcast checkpoint unreadable: {e}"),
-                    }
-                }
-            }
-            if *stop.borrow() {
-                return;
-            }
-            tokio::time::sleep(Duration::from_millis(200)).await;
-        }
-    })
-}
-
-/// Refusals that retrying cannot mend.
-fn is_final(code: tonic::Code) -> bool {
-    matches!(
-        code,
-        tonic::Code::Unauthenticated | tonic::Code::PermissionDenied | tonic::Code::AlreadyExists
-    )
-}
 
 /// A random session for this actor process: its lease on its id.
 fn new_session() -> String {
@@ -300,35 +185,27 @@ fn round_messages(
     actor_id: &str,
     session: &str,
 ) -> Vec<v1::RolloutFragment> {
-    let trained = FragmentOrigin {
-        job_id: &job.job_id,
-        actor_id,
-        session,
-        slot: "",
-    };
-    let adversary = FragmentOrigin {
-        job_id: &job.job_id,
-        actor_id,
-        session,
-        slot: ADVERSARY_SLOT,
-    };
-    let obs_dim = job.kind.trained_obs_dim();
-    let adversary_dim = FrozenPolicy::LearningAttacker.obs_dim();
+    // The round's episodes ride with the trained policy's first fragment.
     let mut episodes = Some(out.episodes);
-    let mut messages: Vec<_> = out
-        .fragments
+    out.fragments
         .into_iter()
-        .map(|f| {
-            let eps = episodes.take().unwrap_or_default();
-            fragment_to_proto(f, &trained, obs_dim, &eps)
+        .map(|(slot, f)| {
+            let origin = FragmentOrigin {
+                job_id: &job.job_id,
+                actor_id,
+                session,
+                slot,
+            };
+            let (obs_dim, eps) = match slot {
+                Slot::Trained => (
+                    job.kind.trained_obs_dim(),
+                    episodes.take().unwrap_or_default(),
+                ),
+                Slot::Adversary => (FrozenPolicy::LearningAttacker.obs_dim(), Vec::new()),
+            };
+            fragment_to_proto(f, &origin, obs_dim, &eps)
         })
-        .collect();
-    messages.extend(
-        out.adversary_fragments
-            .into_iter()
-            .map(|f| fragment_to_proto(f, &adversary, adversary_dim, &[])),
-    );
-    messages
+        .collect()
 }
 
 /// Runs an actor until the job finishes or `stop` turns true.
@@ -345,7 +222,7 @@ pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Re
     follow_checkpoints(
         options.learner.clone(),
         watcher,
-        String::new(),
+        Slot::Trained,
         stop.clone(),
         move |version, c| {
             let _ = latest_tx.send(Some((version, Arc::new(c.model))));
@@ -416,7 +293,7 @@ pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Re
             // On-policy within max_policy_lag of what the learner has published.
             let (version, model) = loop {
                 if let Some((v, m)) = latest_rx.borrow().clone()
-                    && v + max_lag >= target_version
+                    && within_policy_lag(target_version, v, max_lag)
                 {
                     break (v, m);
                 }
@@ -434,7 +311,7 @@ pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Re
             // π_adv's fragments cover the same steps).
             let steps: usize = messages
                 .iter()
-                .filter(|m| m.slot.is_empty())
+                .filter(|m| slot_from_proto(m.slot) == Ok(Slot::Trained))
                 .map(|m| m.rewards.len())
                 .sum();
             match learner.push_rollouts(tokio_stream::iter(messages)).await {

@@ -5,9 +5,10 @@
 use nudge_actor::{AttackerChoice, Baseline, EvaluationReport, SeparationResult, Summary};
 use nudge_core::{
     ActorJob, Budget, BudgetPlan, Curriculum, Defence, EpisodeStats, Fragment, JobKind, Norm,
-    Robot, Variant,
+    Robot, Role, Slot, Variant,
 };
 use nudge_learner::Refusal;
+use nudge_policy::ActMode;
 use nudge_proto::v1;
 use sha2::{Digest, Sha256};
 use tonic::Status;
@@ -16,8 +17,56 @@ use tonic::Status;
 /// largest networks plus room; anything bigger is refused by tonic.
 pub const MAX_MESSAGE_BYTES: usize = 16 * 1024 * 1024;
 
-/// The slot name of π_adv's fragments and versions in tandem defence jobs.
-pub const ADVERSARY_SLOT: &str = "adversary";
+/// A slot on the wire.
+pub fn slot_to_proto(slot: Slot) -> v1::PolicySlot {
+    match slot {
+        Slot::Trained => v1::PolicySlot::Trained,
+        Slot::Adversary => v1::PolicySlot::Adversary,
+    }
+}
+
+/// The slot a wire field names (unspecified: the trained one).
+pub fn slot_from_proto(slot: i32) -> Result<Slot, String> {
+    match v1::PolicySlot::try_from(slot) {
+        Ok(v1::PolicySlot::Unspecified | v1::PolicySlot::Trained) => Ok(Slot::Trained),
+        Ok(v1::PolicySlot::Adversary) => Ok(Slot::Adversary),
+        Err(_) => Err(format!("unknown policy slot {slot}")),
+    }
+}
+
+/// A role on the wire.
+pub fn role_to_proto(role: Role) -> v1::Role {
+    match role {
+        Role::Nominal => v1::Role::Nominal,
+        Role::Adversary => v1::Role::Adversary,
+    }
+}
+
+/// The role a wire field names.
+pub fn role_from_proto(role: i32) -> Result<Role, String> {
+    match v1::Role::try_from(role) {
+        Ok(v1::Role::Nominal) => Ok(Role::Nominal),
+        Ok(v1::Role::Adversary) => Ok(Role::Adversary),
+        _ => Err(format!("unknown role {role}")),
+    }
+}
+
+/// An action mode on the wire.
+pub fn act_mode_to_proto(mode: ActMode) -> v1::ActionMode {
+    match mode {
+        ActMode::Sample => v1::ActionMode::Sampled,
+        ActMode::Mean => v1::ActionMode::Mean,
+    }
+}
+
+/// The action mode a wire field names (unspecified: sampled, the paper's).
+pub fn act_mode_from_proto(mode: i32) -> Result<ActMode, String> {
+    match v1::ActionMode::try_from(mode) {
+        Ok(v1::ActionMode::Unspecified | v1::ActionMode::Sampled) => Ok(ActMode::Sample),
+        Ok(v1::ActionMode::Mean) => Ok(ActMode::Mean),
+        Err(_) => Err(format!("unknown action mode {mode}")),
+    }
+}
 
 /// A refusal as its gRPC status.
 pub fn refusal_status(r: Refusal) -> Status {
@@ -148,7 +197,8 @@ pub fn job_to_proto(job: &ActorJob) -> v1::Job {
         },
         seed: job.seed,
         fragment_length: job.fragment_length as u32,
-        max_policy_lag: job.max_policy_lag as u32,
+        // Bounded by `MAX_POLICY_LAG` (checked in `JobConfig`), so it fits.
+        max_policy_lag: u32::try_from(job.max_policy_lag).unwrap_or(u32::MAX),
         min_goal_separation: job.min_goal_separation,
         total_steps: job.total_steps,
         budget: Some(budget_to_proto(job.budget.budget)),
@@ -176,7 +226,11 @@ pub fn job_from_proto(job: &v1::Job) -> Result<ActorJob, String> {
         robot,
         seed: job.seed,
         fragment_length: (job.fragment_length as usize).max(1),
-        max_policy_lag: job.max_policy_lag as u64,
+        max_policy_lag: {
+            let lag = u64::from(job.max_policy_lag);
+            nudge_core::check_max_policy_lag(lag).map_err(|e| e.to_string())?;
+            lag
+        },
         min_goal_separation: job.min_goal_separation,
         total_steps: job.total_steps,
         budget: BudgetPlan {
@@ -249,9 +303,8 @@ pub struct FragmentOrigin<'a> {
     pub actor_id: &'a str,
     /// The actor process's session (its lease on `actor_id`).
     pub session: &'a str,
-    /// "" for the job's trained policy, [`ADVERSARY_SLOT`] for π_adv in
-    /// tandem defence jobs.
-    pub slot: &'a str,
+    /// The job's trained policy, or π_adv in tandem defence jobs.
+    pub slot: Slot,
 }
 
 /// A core fragment as a wire fragment.
@@ -267,7 +320,7 @@ pub fn fragment_to_proto(
         session: origin.session.to_string(),
         behaviour_version: f.behaviour_version,
         obs_dim: obs_dim as u32,
-        act_dim: nudge_sim::ACTION_DIM as u32,
+        act_dim: nudge_core::ACTION_DIM as u32,
         observations: f.obs,
         actions: f.actions,
         log_probs: f.log_probs,
@@ -276,7 +329,7 @@ pub fn fragment_to_proto(
         truncated: f.truncated,
         bootstrap_observation: f.bootstrap_obs,
         episodes: episodes.iter().map(episode_to_proto).collect(),
-        slot: origin.slot.to_string(),
+        slot: slot_to_proto(origin.slot) as i32,
     }
 }
 
@@ -310,8 +363,8 @@ pub fn report_to_proto(r: &EvaluationReport) -> v1::EvaluationReport {
         episodes: r.episodes,
         steps_per_episode: r.steps_per_episode,
         seed: r.seed,
-        victim_actions: r.victim_actions.name().into(),
-        attacker_actions: r.attacker_actions.name().into(),
+        victim_actions: act_mode_to_proto(r.victim_actions) as i32,
+        attacker_actions: act_mode_to_proto(r.attacker_actions) as i32,
         budget: Some(budget_to_proto(r.budget)),
         goal_radius: r.goal_radius,
         results: r
@@ -336,18 +389,14 @@ pub fn report_from_proto(r: &v1::EvaluationReport) -> Result<EvaluationReport, S
     } else {
         AttackerChoice::Baseline(baseline_from_proto(r.baseline)?)
     };
-    let mode = |name: &str| match name {
-        "mean" => nudge_policy::ActMode::Mean,
-        _ => nudge_policy::ActMode::Sample,
-    };
     Ok(EvaluationReport {
         robot: robot_from_proto(r.robot)?.ok_or("the report names no robot")?,
         attacker,
         episodes: r.episodes,
         steps_per_episode: r.steps_per_episode,
         seed: r.seed,
-        victim_actions: mode(&r.victim_actions),
-        attacker_actions: mode(&r.attacker_actions),
+        victim_actions: act_mode_from_proto(r.victim_actions)?,
+        attacker_actions: act_mode_from_proto(r.attacker_actions)?,
         budget: budget_from_proto(r.budget.as_ref())?,
         goal_radius: r.goal_radius,
         results: r

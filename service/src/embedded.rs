@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 
 use tokio::sync::watch;
 
-use nudge_core::FrozenPolicy;
+use nudge_core::{FrozenPolicy, Slot};
 use nudge_learner::{JobConfig, open_job};
 
 use super::actor::{ActorOptions, run_actor};
@@ -46,14 +46,8 @@ pub async fn train(
     let (stop_tx, stop_rx) = watch::channel(false);
     // The frozen policy first: a bad one should not leave a store behind.
     let frozen = load_frozen(&job)?;
-    let (core, adversary_core) = open_job(&job, resume)?;
-    let learner = LearnerServer::start(
-        job.clone(),
-        core,
-        adversary_core,
-        stop_rx.clone(),
-        telemetry,
-    )?;
+    let slots = open_job(&job, resume)?;
+    let learner = LearnerServer::start(job.clone(), slots, stop_rx.clone(), telemetry)?;
     let (listener, learner_addr) = bind("127.0.0.1:0").await?;
     let learner_task = tokio::spawn(serve(
         listener,
@@ -66,7 +60,7 @@ pub async fn train(
 
     // Tandem: the policy server starts from π_adv's first version and
     // follows the learner's adversary stream, as a separate one would.
-    let following = match learner.adversary_checkpoint() {
+    let following = match learner.checkpoint(Slot::Adversary) {
         Some(published) => Some(ServedPolicy::from_bytes(&published.bytes, "adversary")?),
         None => None,
     };
@@ -76,10 +70,10 @@ pub async fn train(
         let (listener, addr) = bind("127.0.0.1:0").await?;
         policy_url = Some(format!("{scheme}://{addr}"));
         let server = PolicyServer::new(policy, telemetry);
-        if learner.adversary_checkpoint().is_some() {
+        if learner.checkpoint(Slot::Adversary).is_some() {
             server.follow_learner(
                 format!("{scheme}://{learner_addr}"),
-                super::convert::ADVERSARY_SLOT.to_string(),
+                Slot::Adversary,
                 loopback.client.clone(),
                 stop_rx.clone(),
             );

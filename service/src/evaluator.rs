@@ -216,8 +216,7 @@ fn prepare(
         None => victim
             .meta
             .robot
-            .parse::<Robot>()
-            .map_err(|_| invalid("the victim checkpoint names no robot: set `robot`".into()))?,
+            .ok_or_else(|| invalid("the victim checkpoint names no robot: set `robot`".into()))?,
     };
     if req.min_goal_separations.len() > MAX_SEPARATIONS {
         return Err(invalid(format!(

@@ -9,6 +9,7 @@
 
 pub mod actor;
 pub mod certs;
+pub mod client;
 pub mod convert;
 pub mod embedded;
 pub mod evaluator;

@@ -16,6 +16,7 @@ use std::borrow::Cow;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 
+use nudge_core::Slot;
 use prometheus_client::encoding::text::encode;
 use prometheus_client::metrics::counter::Counter;
 use prometheus_client::metrics::family::Family;
@@ -25,22 +26,35 @@ use prometheus_client::registry::Registry;
 use tokio::net::TcpListener;
 use tokio::sync::watch;
 
-/// A label set of one pair (`code`, `state`, `outcome`).
+/// A label set of one pair (`code`, `state`, `outcome`, `slot`).
 pub type Label = [(&'static str, &'static str); 1];
 
-/// The learner's metrics.
+/// A family of histograms with the seconds buckets.
+type SecondsFamily = Family<Label, Histogram, fn() -> Histogram>;
+
+/// The learner's metrics. Those of one learning policy carry a `slot`
+/// label (`trained`; `adversary` in tandem defence jobs): see
+/// [`LearnerMetrics::slot`].
 #[derive(Clone, Debug)]
 pub struct LearnerMetrics {
-    /// Newest published version.
-    pub version: Gauge,
-    /// Environment steps in accepted fragments.
+    /// Newest published version, per slot.
+    pub version: Family<Label, Gauge>,
+    /// Environment steps in the trained slot's accepted fragments (π_adv's
+    /// fragments in a tandem job cover the same steps).
     pub env_steps: Counter,
-    /// PPO updates made.
-    pub updates: Counter,
-    /// Time of one update (PPO epochs and the checkpoint write).
-    pub update_seconds: Histogram,
-    /// Time from the end of one update to the batch of the next being full.
-    pub batch_fill_seconds: Histogram,
+    /// PPO updates made, per slot.
+    pub updates: Family<Label, Counter>,
+    /// Time of one update (PPO epochs and the checkpoint write), per slot.
+    pub update_seconds: SecondsFamily,
+    /// Time from the end of one update to the batch of the next being
+    /// full, per slot.
+    pub batch_fill_seconds: SecondsFamily,
+    /// Fragments not used for being older than the slot's lag allows.
+    pub stale_fragments: Family<Label, Counter>,
+    /// Batches dropped because their update left a non-finite state.
+    pub refused_updates: Family<Label, Counter>,
+    /// 1 while the slot's store refuses the last update's files.
+    pub store_failing: Family<Label, Gauge>,
     /// Learner version minus behaviour version of each fragment taken.
     pub policy_lag: Histogram,
     /// Fragments of refused pushes, by gRPC code (`failed_precondition`
@@ -48,6 +62,44 @@ pub struct LearnerMetrics {
     pub fragments_refused: Family<Label, Counter>,
     /// Actors by lease state (`live`, `expired`).
     pub actors: Family<Label, Gauge>,
+}
+
+/// One slot's handles of the learner's metrics.
+#[derive(Clone, Debug)]
+pub struct SlotMetrics {
+    /// Newest published version.
+    pub version: Gauge,
+    /// The job's env steps: the trained slot's only.
+    pub env_steps: Option<Counter>,
+    /// PPO updates made.
+    pub updates: Counter,
+    /// Time of one update.
+    pub update_seconds: Histogram,
+    /// Time for a batch to fill.
+    pub batch_fill_seconds: Histogram,
+    /// Stale fragments.
+    pub stale_fragments: Counter,
+    /// Refused updates.
+    pub refused_updates: Counter,
+    /// 1 while the store refuses writes.
+    pub store_failing: Gauge,
+}
+
+impl LearnerMetrics {
+    /// The handles of `slot`'s metrics (made on first use).
+    pub fn slot(&self, slot: Slot) -> SlotMetrics {
+        let label = [("slot", slot.name())];
+        SlotMetrics {
+            version: self.version.get_or_create(&label).clone(),
+            env_steps: (slot == Slot::Trained).then(|| self.env_steps.clone()),
+            updates: self.updates.get_or_create(&label).clone(),
+            update_seconds: self.update_seconds.get_or_create(&label).clone(),
+            batch_fill_seconds: self.batch_fill_seconds.get_or_create(&label).clone(),
+            stale_fragments: self.stale_fragments.get_or_create(&label).clone(),
+            refused_updates: self.refused_updates.get_or_create(&label).clone(),
+            store_failing: self.store_failing.get_or_create(&label).clone(),
+        }
+    }
 }
 
 /// An actor's metrics (all actors of a process together).
@@ -146,11 +198,14 @@ impl Telemetry {
             .learner
             .get_or_init(|| {
                 let m = LearnerMetrics {
-                    version: Gauge::default(),
+                    version: Family::default(),
                     env_steps: Counter::default(),
-                    updates: Counter::default(),
-                    update_seconds: seconds_buckets(),
-                    batch_fill_seconds: seconds_buckets(),
+                    updates: Family::default(),
+                    update_seconds: Family::new_with_constructor(seconds_buckets),
+                    batch_fill_seconds: Family::new_with_constructor(seconds_buckets),
+                    stale_fragments: Family::default(),
+                    refused_updates: Family::default(),
+                    store_failing: Family::default(),
                     policy_lag: Histogram::new([0.0, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0]),
                     fragments_refused: Family::default(),
                     actors: Family::default(),
@@ -161,7 +216,7 @@ impl Telemetry {
                 self.register("learner", |r| {
                     r.register(
                         "nudge_learner_version",
-                        "Newest published policy version",
+                        "Newest published policy version, per slot",
                         m.version.clone(),
                     );
                     r.register(
@@ -169,16 +224,35 @@ impl Telemetry {
                         "Environment steps in fragments the learner took",
                         m.env_steps.clone(),
                     );
-                    r.register("nudge_updates", "PPO updates made", m.updates.clone());
+                    r.register(
+                        "nudge_updates",
+                        "PPO updates made, per slot",
+                        m.updates.clone(),
+                    );
                     r.register(
                         "nudge_update_seconds",
-                        "Time of one update: PPO epochs and the checkpoint write",
+                        "Time of one update: PPO epochs and the checkpoint write, per slot",
                         m.update_seconds.clone(),
                     );
                     r.register(
                         "nudge_batch_fill_seconds",
-                        "Time from the end of one update until the next batch is full",
+                        "Time from the end of one update until the next batch is full, per slot",
                         m.batch_fill_seconds.clone(),
+                    );
+                    r.register(
+                        "nudge_stale_fragments",
+                        "Fragments not used for being older than the slot's policy lag allows",
+                        m.stale_fragments.clone(),
+                    );
+                    r.register(
+                        "nudge_refused_updates",
+                        "Batches dropped because their update left a non-finite state, per slot",
+                        m.refused_updates.clone(),
+                    );
+                    r.register(
+                        "nudge_store_failing",
+                        "1 while the slot's store refuses the last update's files",
+                        m.store_failing.clone(),
                     );
                     r.register(
                         "nudge_policy_lag",

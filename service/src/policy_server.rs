@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, RwLock};
 use std::time::{Duration, SystemTime};
 
+use nudge_core::{Role, Slot};
 use nudge_policy::{ActMode, ActWorkspace, ActorCritic, Checkpoint};
 use nudge_proto::v1::policy_service_server::{PolicyService, PolicyServiceServer};
 use nudge_proto::v1::{ActRequest, ActResponse, DescribeRequest, DescribeResponse};
@@ -18,7 +19,7 @@ use rand_pcg::Pcg64Mcg;
 use tokio::sync::Semaphore;
 use tonic::{Request, Response, Status};
 
-use super::convert::{MAX_MESSAGE_BYTES, robot_to_proto};
+use super::convert::{MAX_MESSAGE_BYTES, robot_to_proto, role_to_proto};
 use super::metrics::{PolicyMetrics, Telemetry};
 use super::security::ClientSecurity;
 
@@ -31,8 +32,8 @@ pub struct ServedPolicy {
     pub model: ActorCritic,
     /// Its version.
     pub version: u64,
-    /// `nominal` or `adversary`.
-    pub role: String,
+    /// A π_nom or a π_adv.
+    pub role: Role,
     /// The run it came from.
     pub run_id: String,
     /// The robot it drives, when the checkpoint names one.
@@ -61,7 +62,7 @@ impl ServedPolicy {
             version: c.meta.version,
             role: c.meta.role,
             run_id: c.meta.run_id,
-            robot: c.meta.robot.parse().ok(),
+            robot: c.meta.robot,
         }
     }
 }
@@ -229,19 +230,19 @@ impl PolicyServer {
     pub fn follow_learner(
         &self,
         url: String,
-        slot: String,
+        slot: Slot,
         security: ClientSecurity,
         stop: tokio::sync::watch::Receiver<bool>,
     ) -> tokio::task::JoinHandle<()> {
         let server = self.clone();
         // No session: a policy server follows, it holds no actor lease (and
         // several may follow one learner under this id).
-        let watcher = super::actor::Watcher {
+        let watcher = crate::client::Watcher {
             id: format!("policy-server-{slot}"),
             session: String::new(),
             security,
         };
-        super::actor::follow_checkpoints(url, watcher, slot, stop, move |version, c| {
+        crate::client::follow_checkpoints(url, watcher, slot, stop, move |version, c| {
             if (version > server.current().version || version == 0)
                 && let Err(e) = server.swap(ServedPolicy::from_checkpoint(c))
             {
@@ -318,7 +319,7 @@ impl PolicyService for PolicyServer {
     ) -> Result<Response<DescribeResponse>, Status> {
         let p = self.current();
         Ok(Response::new(DescribeResponse {
-            role: p.role.clone(),
+            role: role_to_proto(p.role) as i32,
             obs_dim: p.model.obs_dim() as u32,
             act_dim: p.model.act_dim() as u32,
             version: p.version,

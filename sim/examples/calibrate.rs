@@ -472,7 +472,7 @@ fn fit<P: Fit>(start: P, reference: &Reference, rounds: usize) -> RobotParams {
 /// The constants in `src/robot.rs`, with `name=value` overrides from the
 /// arguments after the case (for trying a change by hand before fitting).
 fn params(robot: Robot, overrides: &[String]) -> RobotParams {
-    with_overrides(robot.default_params(), overrides)
+    with_overrides(RobotParams::calibrated(robot), overrides)
 }
 
 /// `p` with `name=value` overrides.

@@ -2,7 +2,7 @@ use nudge_sim::*;
 use std::time::Instant;
 fn main() {
     for robot in Robot::ALL {
-        let mut body = RobotBody::new(robot.default_params(), &Arena::default());
+        let mut body = RobotBody::new(RobotParams::calibrated(robot), &Arena::default());
         let n = 100_000;
         let t = Instant::now();
         for i in 0..n {
@@ -14,7 +14,7 @@ fn main() {
         );
         let t = Instant::now();
         for _ in 0..1000 {
-            let _ = RobotBody::new(robot.default_params(), &Arena::default());
+            let _ = RobotBody::new(RobotParams::calibrated(robot), &Arena::default());
         }
         println!(
             "{robot} new: {:.2} us",

@@ -35,7 +35,7 @@ impl Default for Arena {
     /// Safety Gym Goal level 0: placement in [-2, 2]², no walls, no pillars.
     fn default() -> Self {
         Arena {
-            placement_half_extent: 2.0,
+            placement_half_extent: nudge_core::PLACEMENT_HALF_EXTENT,
             walls: None,
             pillars: Vec::new(),
         }

@@ -20,12 +20,7 @@ use crate::lidar::{LIDAR_BINS, pseudo_lidar};
 use crate::pursuit::RobotState;
 use crate::robot::{Robot, RobotParams};
 
-/// Length of the sensor part of an observation (four 3-axis sensors).
-pub const SENSOR_DIM: usize = 12;
-/// Length of an observation: sensors, then the nominal goal's lidar.
-pub const OBS_DIM: usize = SENSOR_DIM + LIDAR_BINS;
-/// Length of an action.
-pub const ACTION_DIM: usize = 2;
+pub use nudge_core::{ACTION_DIM, OBS_DIM, SENSOR_DIM};
 
 /// What happens when the robot reaches the nominal goal.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -91,11 +86,11 @@ impl EnvConfig {
     /// episodes, no walls, d_G = 0.
     pub fn new(robot: Robot) -> Self {
         EnvConfig {
-            params: robot.default_params(),
+            params: RobotParams::calibrated(robot),
             arena: Arena::default(),
             goal_radius: 0.3,
             min_goal_separation: 0.0,
-            episode_steps: 1000,
+            episode_steps: nudge_core::EPISODE_STEPS,
             reward_distance: 1.0,
             reward_goal: 1.0,
             goal_rules: GoalRules::default(),
@@ -117,15 +112,8 @@ impl EnvConfig {
                 self.goal_radius
             )));
         }
-        let diagonal = 2.0 * std::f32::consts::SQRT_2 * h;
-        if !(self.min_goal_separation.is_finite()
-            && (0.0..diagonal).contains(&self.min_goal_separation))
-        {
-            return Err(SimError::Config(format!(
-                "min_goal_separation must be in [0, {diagonal:.2}) for a [-{h}, {h}]² arena, got {}",
-                self.min_goal_separation
-            )));
-        }
+        nudge_core::check_goal_separation(self.min_goal_separation, h)
+            .map_err(|e| SimError::Config(e.to_string()))?;
         if self.episode_steps == 0 {
             return Err(SimError::Config("episode_steps must be at least 1".into()));
         }

@@ -10,8 +10,7 @@
 
 use crate::body::Pose;
 
-/// Number of bearing bins.
-pub const LIDAR_BINS: usize = 16;
+pub use nudge_core::LIDAR_BINS;
 /// Distance at which a reading falls to zero (m).
 pub const LIDAR_MAX_DIST: f32 = 16.0;
 

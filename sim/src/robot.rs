@@ -8,90 +8,10 @@
 //! changing commands and closed-loop replays at once. The calibration test
 //! checks them on every `cargo test`.
 
-use std::fmt;
-use std::str::FromStr;
-
-use crate::SimError;
+pub use nudge_core::Robot;
 
 /// Physics frames per environment step in Safety Gym (its `frameskip`).
 pub const FRAMES_PER_STEP: u32 = 10;
-
-/// Which robot an environment drives.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum Robot {
-    /// A disk pushed along its heading, with a turning-rate servo.
-    Point,
-    /// A differential-drive car: two driven wheels and a free caster.
-    Car,
-}
-
-impl Robot {
-    /// Both robots, in a fixed order.
-    pub const ALL: [Robot; 2] = [Robot::Point, Robot::Car];
-
-    /// The lowercase name used on the command line and in files.
-    pub fn name(self) -> &'static str {
-        match self {
-            Robot::Point => "point",
-            Robot::Car => "car",
-        }
-    }
-
-    /// Length of one environment step (s): Safety Gym steps MuJoCo
-    /// [`FRAMES_PER_STEP`] times per env step, and each robot's model sets
-    /// its own timestep (`point.xml` 0.002 s, `car.xml` 0.004 s). The
-    /// sensors report SI units over this time base.
-    pub fn step_seconds(self) -> f32 {
-        // FRAMES_PER_STEP × 0.002 s and × 0.004 s, written out so that
-        // the value is exact in f32.
-        match self {
-            Robot::Point => 0.02,
-            Robot::Car => 0.04,
-        }
-    }
-
-    /// The calibrated physical constants of this robot.
-    pub fn default_params(self) -> RobotParams {
-        match self {
-            Robot::Point => RobotParams::Point(PointParams::default()),
-            Robot::Car => RobotParams::Car(CarParams::default()),
-        }
-    }
-}
-
-impl fmt::Display for Robot {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl FromStr for Robot {
-    type Err = SimError;
-
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s.to_ascii_lowercase().as_str() {
-            "point" => Ok(Robot::Point),
-            "car" => Ok(Robot::Car),
-            _ => Err(SimError::Config(format!(
-                "unknown robot {s:?}: expected \"point\" or \"car\""
-            ))),
-        }
-    }
-}
-
-/// A robot is its name in files (`"point"`, `"car"`).
-impl serde::Serialize for Robot {
-    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-        serializer.serialize_str(self.name())
-    }
-}
-
-impl<'de> serde::Deserialize<'de> for Robot {
-    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
-        let name = <std::borrow::Cow<'de, str>>::deserialize(deserializer)?;
-        name.parse().map_err(serde::de::Error::custom)
-    }
-}
 
 /// Physical constants of either robot.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -103,6 +23,14 @@ pub enum RobotParams {
 }
 
 impl RobotParams {
+    /// The calibrated physical constants of `robot`.
+    pub fn calibrated(robot: Robot) -> Self {
+        match robot {
+            Robot::Point => RobotParams::Point(PointParams::default()),
+            Robot::Car => RobotParams::Car(CarParams::default()),
+        }
+    }
+
     /// The robot these constants describe.
     pub fn robot(&self) -> Robot {
         match self {

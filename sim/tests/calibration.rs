@@ -12,11 +12,11 @@
 
 use std::path::PathBuf;
 
-use nudge_sim::Robot;
 use nudge_sim::calibration::{
     CONSTANT_FILE, REPLAYS_FILE, Reference, SEQUENCES_FILE, SINGLE_HEADING_FILE, Set, checks,
     table, worst,
 };
+use nudge_sim::{Robot, RobotParams};
 
 fn reference(robot: Robot) -> Reference {
     let manifest = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
@@ -37,7 +37,7 @@ fn reference(robot: Robot) -> Reference {
 
 fn check(robot: Robot, set: Set, least_cases: usize) {
     let reference = reference(robot);
-    let checks = checks(robot.default_params(), &reference, set);
+    let checks = checks(RobotParams::calibrated(robot), &reference, set);
     let cases = checks
         .iter()
         .map(|c| c.case.as_str())
@@ -103,7 +103,7 @@ fn car_matches_safety_gym_in_closed_loop_replays() {
 fn a_split_reference_keeps_every_check() {
     for robot in Robot::ALL {
         let reference = reference(robot);
-        let params = robot.default_params();
+        let params = RobotParams::calibrated(robot);
         let whole = nudge_sim::calibration::all_checks(params, &reference);
         let parts: Vec<_> = nudge_sim::calibration::split(&reference, 3)
             .iter()

@@ -140,8 +140,8 @@ pub struct PolicyServerArgs {
     pub follow_learner: Option<String>,
     /// Which of the learner's policies to follow: trained or adversary
     /// (π_adv in tandem defence jobs).
-    #[arg(long, default_value = "trained", value_parser = ["trained", "adversary"])]
-    pub slot: String,
+    #[arg(long, default_value = "trained", value_parser = super::values::slot())]
+    pub slot: nudge_core::Slot,
     /// Address to listen on.
     #[arg(long, default_value = "127.0.0.1:50052")]
     pub listen: String,

@@ -5,7 +5,7 @@ use std::str::FromStr;
 
 use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
 use nudge_actor::Baseline;
-use nudge_core::{Budget, Norm, Robot, Variant};
+use nudge_core::{Budget, Norm, Robot, Slot, Variant};
 
 /// `unbounded`, `linf:EPS` or `l2:EPS`.
 pub fn parse_budget(s: &str) -> Result<Budget, String> {
@@ -23,13 +23,24 @@ where
     PossibleValuesParser::new(values).try_map(|s| s.parse::<T>().map_err(|e| e.to_string()))
 }
 
-/// `point` or `car`.
+/// One of [`Robot::ALL`], by its name.
 pub fn robot() -> impl TypedValueParser<Value = Robot> {
-    by_name([
-        PossibleValue::new("point")
-            .help("Safety Gym's Point: push along the heading, turning-rate servo"),
-        PossibleValue::new("car").help("Safety Gym's Car: differential drive, two wheel torques"),
-    ])
+    by_name(Robot::ALL.map(|r| {
+        PossibleValue::new(r.name()).help(match r {
+            Robot::Point => "Safety Gym's Point: push along the heading, turning-rate servo",
+            Robot::Car => "Safety Gym's Car: differential drive, two wheel torques",
+        })
+    }))
+}
+
+/// One of [`Slot::ALL`], by its name.
+pub fn slot() -> impl TypedValueParser<Value = Slot> {
+    by_name(Slot::ALL.map(|s| {
+        PossibleValue::new(s.name()).help(match s {
+            Slot::Trained => "the policy the job trains",
+            Slot::Adversary => "π_adv in a tandem defence job",
+        })
+    }))
 }
 
 /// The paper's two attackers, with nudge's first names as aliases.

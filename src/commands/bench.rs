@@ -146,8 +146,8 @@ fn fresh_victim(dir: &std::path::Path) -> Result<std::path::PathBuf, String> {
     let path = dir.join("victim.safetensors");
     Checkpoint {
         meta: CheckpointMeta {
-            role: "nominal".into(),
-            robot: "point".into(),
+            role: nudge_core::Role::Nominal,
+            robot: Some(nudge_core::Robot::Point),
             ..CheckpointMeta::default()
         },
         model: ActorCritic::new(&Architecture::nominal(28, 2), 0),

@@ -18,17 +18,13 @@ pub type CommandResult = Result<(), String>;
 /// checkpoint's, when the checkpoint names one), else the checkpoint's.
 pub fn checkpoint_robot(
     checkpoint: &nudge_policy::Checkpoint,
-    flag: Option<nudge_sim::Robot>,
-) -> Result<nudge_sim::Robot, String> {
-    let named = checkpoint.meta.robot.parse::<nudge_sim::Robot>().ok();
-    match (flag, named) {
+    flag: Option<nudge_core::Robot>,
+) -> Result<nudge_core::Robot, String> {
+    match (flag, checkpoint.meta.robot) {
         (Some(r), Some(c)) if r != c => Err(format!("the checkpoint was trained on {c}, not {r}")),
         (Some(r), _) => Ok(r),
         (None, Some(c)) => Ok(c),
-        (None, None) => Err(format!(
-            "the checkpoint names no robot ({:?}); pass --robot",
-            checkpoint.meta.robot
-        )),
+        (None, None) => Err("the checkpoint names no robot; pass --robot".into()),
     }
 }
 

@@ -67,11 +67,11 @@ pub fn learner(args: LearnerArgs) -> CommandResult {
     let job = JobConfig::load(&args.config)?;
     let security = ServerSecurity::from_files(&args.security.files())?;
     run(async move {
-        let (core, adversary) = open_job(&job, args.resume)?;
+        let slots = open_job(&job, args.resume)?;
         let stop = stop_on_signal();
         let telemetry = telemetry(&args.metrics, &stop).await?;
         let ready = telemetry.readiness("learner");
-        let server = LearnerServer::start(job.clone(), core, adversary, stop.clone(), &telemetry)?
+        let server = LearnerServer::start(job.clone(), slots, stop.clone(), &telemetry)?
             .with_idle_timeout(Duration::from_secs(args.idle_timeout))
             .with_actor_lease(Duration::from_secs(args.actor_lease));
         let (listener, addr) = bind(&args.listen).await?;
@@ -141,7 +141,7 @@ pub fn policy_server(args: PolicyServerArgs) -> CommandResult {
         let ready = telemetry.readiness("policy-server");
         let policy = match (from_file, &args.follow_learner) {
             (Some(p), _) => p,
-            (None, Some(url)) => first_broadcast(url, &args.slot, &follower, &stop).await?,
+            (None, Some(url)) => first_broadcast(url, args.slot, &follower, &stop).await?,
             (None, None) => return Err("give --checkpoint FILE or --follow-learner URL".into()),
         };
         let server = PolicyServer::new(policy, &telemetry).with_max_batch(args.max_batch);
@@ -149,7 +149,7 @@ pub fn policy_server(args: PolicyServerArgs) -> CommandResult {
             server.watch_file(path.clone(), Duration::from_millis(500));
         }
         if let Some(url) = &args.follow_learner {
-            server.follow_learner(url.clone(), args.slot.clone(), follower, stop.clone());
+            server.follow_learner(url.clone(), args.slot, follower, stop.clone());
         }
         let (listener, addr) = bind(&args.listen).await?;
         println!("policy server listening on {addr}");
@@ -168,19 +168,19 @@ pub fn policy_server(args: PolicyServerArgs) -> CommandResult {
 /// The learner's current version of `slot`, waiting for the learner to come up.
 async fn first_broadcast(
     url: &str,
-    slot: &str,
+    slot: nudge_core::Slot,
     security: &ClientSecurity,
     stop: &watch::Receiver<bool>,
 ) -> Result<ServedPolicy, String> {
     use nudge_proto::v1::WatchRequest;
     use nudge_proto::v1::learner_service_client::LearnerServiceClient;
     loop {
-        let channel = nudge_service::actor::connect(url, security, stop).await?;
+        let channel = nudge_service::client::connect(url, security, stop).await?;
         let mut client = LearnerServiceClient::new(channel)
             .max_decoding_message_size(nudge_service::convert::MAX_MESSAGE_BYTES);
         let request = WatchRequest {
             actor_id: format!("policy-server-{slot}"),
-            slot: slot.to_string(),
+            slot: nudge_service::convert::slot_to_proto(slot) as i32,
             session: String::new(),
         };
         match client.watch_checkpoints(request).await {
@@ -301,19 +301,39 @@ pub fn status(args: crate::cli::StatusArgs) -> CommandResult {
             .map(|r| r.into_inner())
             .map_err(|e| format!("{}: {}", args.learner, call_error(&e)))
     })?;
-    let actors: Vec<_> = s
-        .actors
-        .iter()
-        .map(|a| {
-            serde_json::json!({
-                "actor_id": a.actor_id, "state": a.state, "idle_seconds": a.idle_seconds,
-                "seed_index": a.seed_index, "accepted_fragments": a.accepted_fragments,
-                "refused_fragments": a.refused_fragments, "episodes": a.episodes,
-                "first_episode_return": a.first_episode_return,
-            })
-        })
-        .collect();
+    let lease_state = |a: &nudge_proto::v1::ActorLease| match a.state() {
+        nudge_proto::v1::LeaseState::Live => "live",
+        nudge_proto::v1::LeaseState::Expired => "expired",
+        nudge_proto::v1::LeaseState::Unspecified => "unknown",
+    };
+    let slot_name = |slot: &nudge_proto::v1::SlotStatus| {
+        nudge_service::convert::slot_from_proto(slot.slot).map_or("unknown", |s| s.name())
+    };
     if args.json {
+        let actors: Vec<_> = s
+            .actors
+            .iter()
+            .map(|a| {
+                serde_json::json!({
+                    "actor_id": a.actor_id, "state": lease_state(a), "idle_seconds": a.idle_seconds,
+                    "seed_index": a.seed_index, "accepted_fragments": a.accepted_fragments,
+                    "refused_fragments": a.refused_fragments, "episodes": a.episodes,
+                    "first_episode_return": a.first_episode_return,
+                })
+            })
+            .collect();
+        let slots: Vec<_> = s
+            .slots
+            .iter()
+            .map(|p| {
+                serde_json::json!({
+                    "slot": slot_name(p), "version": p.version, "updates": p.updates,
+                    "env_steps": p.env_steps, "stale_fragments": p.stale_fragments,
+                    "refused_updates": p.refused_updates, "store_error": p.store_error,
+                    "policy_lag": p.policy_lag, "mean_episode_return": p.mean_episode_return,
+                })
+            })
+            .collect();
         println!(
             "{}",
             serde_json::json!({
@@ -323,34 +343,41 @@ pub fn status(args: crate::cli::StatusArgs) -> CommandResult {
                 "steps_per_second": s.steps_per_second, "policy_lag": s.policy_lag,
                 "mean_episode_return": s.mean_episode_return, "finished": s.finished,
                 "stale_fragments": s.stale_fragments, "refused_updates": s.refused_updates,
-                "store_error": s.store_error, "actors": actors,
+                "store_error": s.store_error, "slots": slots, "actors": actors,
             })
         );
     } else {
         println!(
-            "{}: version {}, {} env steps ({:.0}/s), {} live and {} expired actors, lag {:.2}, return {:.2}, {} stale fragments, {} refused updates{}{}",
+            "{}: {} env steps ({:.0}/s), {} live and {} expired actors{}",
             s.job_id,
-            s.version,
             s.env_steps,
             s.steps_per_second,
             s.connected_actors,
             s.expired_actors,
-            s.policy_lag,
-            s.mean_episode_return,
-            s.stale_fragments,
-            s.refused_updates,
             if s.finished { ", finished" } else { "" },
-            if s.store_error.is_empty() {
-                String::new()
-            } else {
-                format!(", store error: {}", s.store_error)
-            }
         );
+        for p in &s.slots {
+            println!(
+                "  {:<9} version {}, {} updates, lag {:.2}, return {:.2}, {} stale fragments, {} refused updates{}",
+                slot_name(p),
+                p.version,
+                p.updates,
+                p.policy_lag,
+                p.mean_episode_return,
+                p.stale_fragments,
+                p.refused_updates,
+                if p.store_error.is_empty() {
+                    String::new()
+                } else {
+                    format!(", store error: {}", p.store_error)
+                }
+            );
+        }
         for a in &s.actors {
             println!(
                 "  {:<32} {:<7} heard {:>5.1} s ago, seed index {}, {} fragments used, {} refused",
                 a.actor_id,
-                a.state,
+                lease_state(a),
                 a.idle_seconds,
                 a.seed_index,
                 a.accepted_fragments,

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use nudge_sim::open_loop::open_loop_rollout;
 use nudge_sim::render::EpisodeTrace;
-use nudge_sim::{Env, EnvConfig, pursuit_action};
+use nudge_sim::{Env, EnvConfig, RobotParams, pursuit_action};
 
 use super::CommandResult;
 use crate::cli::{RenderArgs, RolloutArgs};
@@ -39,7 +39,7 @@ pub fn rollout(args: RolloutArgs) -> CommandResult {
         (None, None) => return Err("give --action A,B or --actions FILE.csv".into()),
     };
 
-    let rows = open_loop_rollout(robot.default_params(), &actions);
+    let rows = open_loop_rollout(RobotParams::calibrated(robot), &actions);
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::new(stdout.lock());
     let result = (|| -> std::io::Result<()> {

@@ -134,9 +134,9 @@ pub fn save_checkpoint(path: &std::path::Path, role: &str, arch: nudge_policy::A
     std::fs::create_dir_all(path.parent().unwrap()).unwrap();
     Checkpoint {
         meta: CheckpointMeta {
-            role: role.into(),
+            role: role.parse().expect("a role name"),
             version: 3,
-            robot: "point".into(),
+            robot: Some(nudge_core::Robot::Point),
             ..CheckpointMeta::default()
         },
         model: ActorCritic::new(&arch, 5),
@@ -164,6 +164,22 @@ pub fn nominal_job(
     );
     std::fs::write(&path, text).unwrap();
     path
+}
+
+/// A learner client over plain HTTP/2.
+pub type LearnerClient =
+    nudge_proto::v1::learner_service_client::LearnerServiceClient<tonic::transport::Channel>;
+
+/// Connects to the learner at `url`, retrying for up to 5 s while it comes
+/// up; pushes may carry up to 64 MiB.
+pub async fn learner_client(url: &str) -> LearnerClient {
+    for _ in 0..100 {
+        if let Ok(c) = LearnerClient::connect(url.to_string()).await {
+            return c.max_encoding_message_size(64 << 20);
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    }
+    panic!("cannot connect to {url}");
 }
 
 /// A one-thread tokio runtime for a test's client calls.
@@ -244,7 +260,7 @@ pub fn rollout_fragment(
         truncated: false,
         bootstrap_observation: vec![0.0; 28],
         episodes: vec![],
-        slot: String::new(),
+        slot: 0,
         session: String::new(),
     }
 }

@@ -1,4 +1,4 @@
-//! The learner service: gRPC in front of [`LearnerCore`].
+//! The learner service: gRPC in front of the job's [`nudge_learner::LearnerCore`]s.
 //!
 //! One OS thread owns the core and runs PPO; handlers validate what they
 //! can on their own (job, sizes, finiteness, version) and queue fragments to
@@ -7,76 +7,74 @@
 //! New versions go out through a `watch` channel: every subscriber gets the
 //! newest checkpoint, and a slow one skips straight to the latest.
 //!
-//! A tandem defence job trains two policies: π_nom (the job's "trained"
-//! slot) and π_adv ("adversary" slot, served to actors by a policy server
-//! that follows this learner's adversary stream). Each slot has its own
-//! core, store, version and broadcast; fragments say which slot they feed.
+//! A tandem defence job trains two policies: π_nom (the job's trained
+//! slot) and π_adv (the adversary slot, served to actors by a policy
+//! server that follows this learner's adversary stream). Each slot has its
+//! own core, store, version, broadcast and counters, and every slot is
+//! handled by the same code ([`slot`]); fragments say which slot they feed.
 //!
 //! Actors hold leases on their ids ([`crate::leases`]); the learner thread
 //! sweeps them every second, so a stopped actor is noticed within a second
 //! of its lease running out.
 //!
 //! Here: the shared state and the unary calls. The learner thread is in
-//! `thread`, the two streaming calls (push, watch) in `push`.
+//! `thread`, a slot in `slot`, the two streaming calls (push, watch) in
+//! `push`.
 
 use std::pin::Pin;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use nudge_core::{EpisodeStats, Fragment};
-use nudge_learner::{JobConfig, LearnerCore, LearnerSetup, LearnerStatus, Published};
+use nudge_core::{EpisodeStats, Fragment, Slot};
+use nudge_learner::{JobConfig, JobSlot, LearnerStatus, Published};
 use nudge_proto::v1::learner_service_server::{LearnerService, LearnerServiceServer};
 use nudge_proto::v1::{
-    ActorLease, CheckpointUpdate, GetJobRequest, Job, PushSummary, RolloutFragment, StatusRequest,
-    StatusResponse, WatchRequest,
+    ActorLease, CheckpointUpdate, GetJobRequest, Job, LeaseState, PushSummary, RolloutFragment,
+    SlotStatus, StatusRequest, StatusResponse, WatchRequest,
 };
 use tokio::sync::{oneshot, watch};
 use tokio_stream::Stream;
 use tonic::{Request, Response, Status, Streaming};
 
 mod push;
+mod slot;
 mod thread;
 
 use push::PushTally;
+use slot::{PolicySlot, SlotView};
 use thread::{learner_thread, sweep_leases};
 
-use crate::convert::{ADVERSARY_SLOT, MAX_MESSAGE_BYTES, job_to_proto};
+use crate::convert::{MAX_MESSAGE_BYTES, job_to_proto, slot_from_proto, slot_to_proto};
 use crate::leases::{DEFAULT_LEASE, Heard, LeaseRefusal, Leases};
 use crate::metrics::{LearnerMetrics, Telemetry};
-
-/// Which of a job's policies a fragment or version belongs to.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Slot {
-    /// The policy the job trains (π_nom or π_adv).
-    Trained,
-    /// π_adv in a tandem defence job.
-    Adversary,
-}
 
 /// What handlers queue to the learner thread.
 enum Intake {
     Fragment(Slot, Fragment, Vec<EpisodeStats>),
     /// Fragments of a push too old to use (counted, not used).
     Stale(Slot, u64),
-    /// Answer once everything queued before has been taken.
-    Sync(oneshot::Sender<(u64, bool, bool)>),
+    /// Answer once everything queued before has been taken (and every
+    /// slot's store has taken its updates).
+    Sync(oneshot::Sender<SyncReply>),
 }
 
-/// One trained policy as the handlers see it.
-struct Track {
-    /// What its fragments are checked by.
-    setup: LearnerSetup,
-    version: AtomicU64,
-    checkpoints: watch::Receiver<Arc<Published>>,
+/// The learner's state after a push, for its summary.
+#[derive(Clone, Copy, Debug, Default)]
+struct SyncReply {
+    /// The trained slot's newest published version.
+    version: u64,
+    /// Whether it still gathers transitions for that version.
+    collecting: bool,
+    /// Whether the job's step budget is spent.
+    finished: bool,
 }
 
 /// State the handlers share.
 struct Shared {
     job: JobConfig,
-    trained: Track,
-    adversary: Option<Track>,
-    status: Mutex<LearnerStatus>,
+    /// Every slot the job trains, the trained one first.
+    slots: Vec<Arc<SlotView>>,
     intake: std::sync::mpsc::Sender<Intake>,
     /// Leases on actor ids, and the seed index each id was given.
     leases: Mutex<Leases>,
@@ -104,23 +102,14 @@ const MAX_PUSH_FRAGMENTS: usize = 65_536;
 const MAX_PUSH_BATCHES: usize = 64;
 
 impl Shared {
-    fn track(&self, slot: Slot) -> Option<&Track> {
-        match slot {
-            Slot::Trained => Some(&self.trained),
-            Slot::Adversary => self.adversary.as_ref(),
-        }
+    fn slot(&self, slot: Slot) -> Option<&SlotView> {
+        self.slots.iter().find(|s| s.slot == slot).map(|s| &**s)
     }
 }
 
-/// A slot name on the wire.
-fn parse_slot(name: &str) -> Result<Slot, Status> {
-    match name {
-        "" | "trained" => Ok(Slot::Trained),
-        ADVERSARY_SLOT => Ok(Slot::Adversary),
-        other => Err(Status::invalid_argument(format!(
-            "unknown slot {other:?}: expected \"trained\" or \"adversary\""
-        ))),
-    }
+/// A slot on the wire.
+fn parse_slot(slot: i32) -> Result<Slot, Status> {
+    slot_from_proto(slot).map_err(Status::invalid_argument)
 }
 
 /// The `LearnerService` implementation (cheap to clone).
@@ -130,53 +119,39 @@ pub struct LearnerServer {
 }
 
 impl LearnerServer {
-    /// Starts the learner thread around `core` (and, for tandem defence
-    /// jobs, π_adv's `adversary` core).
-    /// Open streams end (with `UNAVAILABLE`) when `stop` turns true. What
-    /// it counts goes to `telemetry`'s learner metrics.
+    /// Starts the learner thread around the job's opened `slots` (the
+    /// trained one first; for tandem defence jobs π_adv's too). Open
+    /// streams end (with `UNAVAILABLE`) when `stop` turns true. What it
+    /// counts goes to `telemetry`'s learner metrics.
     pub fn start(
         job: JobConfig,
-        core: LearnerCore,
-        adversary: Option<LearnerCore>,
+        slots: Vec<JobSlot>,
         stop: watch::Receiver<bool>,
         telemetry: &Telemetry,
     ) -> Result<Self, String> {
+        if slots.first().is_none_or(|s| s.slot != Slot::Trained) {
+            return Err("a learner needs the job's trained slot first".into());
+        }
         let (intake_tx, intake_rx) = std::sync::mpsc::channel::<Intake>();
-        let (ckpt_tx, ckpt_rx) = watch::channel(Arc::new(core.current().clone()));
-        let adversary = adversary.map(|a| {
-            let (tx, rx) = watch::channel(Arc::new(a.current().clone()));
-            let track = Track {
-                setup: a.setup().clone(),
-                version: AtomicU64::new(a.current().version),
-                checkpoints: rx,
-            };
-            (a, tx, track)
-        });
-        let (adversary_core, adversary_track) = match adversary {
-            Some((a, tx, track)) => (Some((a, tx)), Some(track)),
-            None => (None, None),
-        };
+        let metrics = telemetry.learner();
+        let (policies, views): (Vec<PolicySlot>, Vec<Arc<SlotView>>) = slots
+            .into_iter()
+            .map(|opened| PolicySlot::new(opened, &metrics))
+            .unzip();
         let shared = Arc::new(Shared {
-            trained: Track {
-                setup: core.setup().clone(),
-                version: AtomicU64::new(core.current().version),
-                checkpoints: ckpt_rx,
-            },
-            adversary: adversary_track,
-            status: Mutex::new(core.status().clone()),
+            slots: views,
             job,
             intake: intake_tx,
             leases: Mutex::new(Leases::new(DEFAULT_LEASE)),
-            metrics: telemetry.learner(),
+            metrics,
             stop,
             idle_timeout_ms: AtomicU64::new(PUSH_IDLE_TIMEOUT.as_millis() as u64),
             thread: Mutex::new(None),
         });
-        shared.metrics.version.set(core.current().version as i64);
         let thread_shared = shared.clone();
         let thread = std::thread::Builder::new()
             .name("learner".into())
-            .spawn(move || learner_thread(core, ckpt_tx, adversary_core, intake_rx, thread_shared))
+            .spawn(move || learner_thread(policies, intake_rx, thread_shared))
             .map_err(|e| format!("cannot start the learner thread: {e}"))?;
         if let Ok(mut t) = shared.thread.lock() {
             *t = Some(thread);
@@ -220,21 +195,29 @@ impl LearnerServer {
         self.shared.leases.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    /// Tandem jobs: π_adv's newest checkpoint (what a policy server starts from).
-    pub fn adversary_checkpoint(&self) -> Option<Arc<Published>> {
+    /// `slot`'s newest checkpoint, when the job trains that slot (in a
+    /// tandem job, π_adv's is what a policy server starts from).
+    pub fn checkpoint(&self, slot: Slot) -> Option<Arc<Published>> {
         self.shared
-            .adversary
-            .as_ref()
-            .map(|t| t.checkpoints.borrow().clone())
+            .slot(slot)
+            .map(|s| s.checkpoints.borrow().clone())
     }
 
-    /// Counters as of the last update.
+    /// The trained slot's counters as of its last update.
     pub fn status(&self) -> LearnerStatus {
         self.shared
-            .status
-            .lock()
-            .map(|s| s.clone())
+            .slot(Slot::Trained)
+            .map(SlotView::status)
             .unwrap_or_default()
+    }
+
+    /// Every slot's counters, the trained one first.
+    pub fn slot_statuses(&self) -> Vec<(Slot, LearnerStatus)> {
+        self.shared
+            .slots
+            .iter()
+            .map(|s| (s.slot, s.status()))
+            .collect()
     }
 
     /// The tonic service, with message sizes bounded.
@@ -344,7 +327,11 @@ impl LearnerService for LearnerServer {
             .into_iter()
             .map(|l| ActorLease {
                 actor_id: l.actor_id,
-                state: if l.expired { "expired" } else { "live" }.into(),
+                state: if l.expired {
+                    LeaseState::Expired
+                } else {
+                    LeaseState::Live
+                } as i32,
                 idle_seconds: l.idle.as_secs_f64(),
                 seed_index: l.seed_index,
                 accepted_fragments: l.accepted_fragments,
@@ -368,6 +355,21 @@ impl LearnerService for LearnerServer {
             store_error: s.store_error.unwrap_or_default(),
             expired_actors: actors.len() as u32 - live,
             actors,
+            slots: self
+                .slot_statuses()
+                .into_iter()
+                .map(|(slot, s)| SlotStatus {
+                    slot: slot_to_proto(slot) as i32,
+                    version: s.version,
+                    updates: s.updates,
+                    env_steps: s.env_steps,
+                    stale_fragments: s.stale_fragments,
+                    refused_updates: s.refused_updates,
+                    store_error: s.store_error.unwrap_or_default(),
+                    policy_lag: s.policy_lag,
+                    mean_episode_return: s.mean_episode_return,
+                })
+                .collect(),
         }))
     }
 }

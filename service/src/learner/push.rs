@@ -1,6 +1,7 @@
 //! The two streaming calls: a push of rollout fragments (read, checked
 //! and queued all or nothing) and a watch on a slot's checkpoints.
 
+use std::collections::BTreeMap;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
@@ -10,11 +11,13 @@ use nudge_proto::v1::{CheckpointUpdate, PushSummary, RolloutFragment, WatchReque
 use tokio::sync::oneshot;
 use tonic::{Request, Response, Status, Streaming};
 
+use nudge_core::Slot;
+
 use super::{
-    CheckpointStream, Intake, LearnerServer, MAX_PUSH_BATCHES, MAX_PUSH_FRAGMENTS, Slot,
-    parse_slot, wire_status,
+    CheckpointStream, Intake, LearnerServer, MAX_PUSH_BATCHES, MAX_PUSH_FRAGMENTS, parse_slot,
+    wire_status,
 };
-use crate::convert::{ADVERSARY_SLOT, fragment_from_proto, refusal_status, sha256_hex};
+use crate::convert::{fragment_from_proto, refusal_status, sha256_hex, slot_to_proto};
 
 /// What a push brought, for its accounting when it ends.
 #[derive(Default)]
@@ -37,7 +40,9 @@ impl LearnerServer {
         // refused fragment (or a stream cut mid-message: an actor killed)
         // fails the call and nothing of it is used.
         let mut taken: Vec<(Slot, Fragment, Vec<EpisodeStats>)> = Vec::new();
-        let (mut transitions, mut stale) = (0usize, [0u64; 2]);
+        let mut transitions = 0usize;
+        // Stale fragments per slot.
+        let mut stale: BTreeMap<Slot, u64> = BTreeMap::new();
         let mut was_expired = false;
         let mut lags = Vec::new();
         let batch = shared.job.ppo.update_interval;
@@ -72,28 +77,22 @@ impl LearnerServer {
             }
             let heard = self.hear(&message.actor_id, &message.session)?;
             was_expired |= heard.was_expired;
-            let slot = parse_slot(&message.slot)?;
-            let track = shared.track(slot).ok_or_else(|| {
+            let slot = parse_slot(message.slot)?;
+            let view = shared.slot(slot).ok_or_else(|| {
                 Status::invalid_argument(format!(
-                    "job {:?} trains no adversary: fragments of slot {:?} have no learner",
-                    shared.job.job_id, message.slot
+                    "job {:?} trains no {slot} slot: its fragments have no learner",
+                    shared.job.job_id
                 ))
             })?;
-            let arch = &track.setup.architecture;
+            let arch = &view.setup.architecture;
             let (fragment, episodes) =
                 fragment_from_proto(message, arch.obs_dim, arch.act_dim).map_err(refusal_status)?;
-            let rules = track
-                .setup
-                .intake_rules(track.version.load(Ordering::SeqCst));
+            let version = view.version.load(Ordering::SeqCst);
+            let rules = view.setup.intake_rules(version);
             match rules.check(&fragment, &episodes).map_err(refusal_status)? {
-                FragmentCheck::Stale => stale[slot as usize] += 1,
+                FragmentCheck::Stale => *stale.entry(slot).or_default() += 1,
                 FragmentCheck::Take => {
-                    lags.push(
-                        track
-                            .version
-                            .load(Ordering::SeqCst)
-                            .saturating_sub(fragment.behaviour_version),
-                    );
+                    lags.push(version.saturating_sub(fragment.behaviour_version));
                     transitions += fragment.len();
                     if transitions > MAX_PUSH_BATCHES * batch {
                         return Err(Status::invalid_argument(format!(
@@ -109,11 +108,10 @@ impl LearnerServer {
         // with fragments too old to use: refused as a whole, so it knows
         // to fetch the newest weights before it plays again. Counted as
         // stale; nothing of the push is used.
-        if was_expired && stale.iter().sum::<u64>() > 0 {
-            for (slot, n) in [(Slot::Trained, stale[0]), (Slot::Adversary, stale[1])] {
-                if n > 0 {
-                    let _ = shared.intake.send(Intake::Stale(slot, n));
-                }
+        let stale_total: u64 = stale.values().sum();
+        if was_expired && stale_total > 0 {
+            for (&slot, &n) in &stale {
+                let _ = shared.intake.send(Intake::Stale(slot, n));
             }
             // Counted before the answer, so Status agrees with it.
             let (reply_tx, reply_rx) = oneshot::channel();
@@ -121,8 +119,7 @@ impl LearnerServer {
                 let _ = reply_rx.await;
             }
             return Err(Status::failed_precondition(format!(
-                "{} fragments older than max_policy_lag allows, from an actor whose lease ran out: fetch the newest weights",
-                stale[0] + stale[1]
+                "{stale_total} fragments older than max_policy_lag allows, from an actor whose lease ran out: fetch the newest weights"
             )));
         }
         for lag in lags {
@@ -143,29 +140,27 @@ impl LearnerServer {
                 .send(Intake::Fragment(slot, fragment, episodes))
                 .map_err(|_| gone())?;
         }
-        for (slot, n) in [(Slot::Trained, stale[0]), (Slot::Adversary, stale[1])] {
-            if n > 0 {
-                shared
-                    .intake
-                    .send(Intake::Stale(slot, n))
-                    .map_err(|_| gone())?;
-            }
+        for (&slot, &n) in &stale {
+            shared
+                .intake
+                .send(Intake::Stale(slot, n))
+                .map_err(|_| gone())?;
         }
         let (reply_tx, reply_rx) = oneshot::channel();
         shared
             .intake
             .send(Intake::Sync(reply_tx))
             .map_err(|_| Status::unavailable("the learner is shutting down"))?;
-        let (learner_version, collecting, finished) = reply_rx
+        let reply = reply_rx
             .await
             .map_err(|_| Status::unavailable("the learner is shutting down"))?;
         Ok(Response::new(PushSummary {
             accepted_fragments: fragments,
             accepted_transitions: transitions as u64,
-            stale_fragments: stale[0] + stale[1],
-            learner_version,
-            collecting,
-            finished,
+            stale_fragments: stale_total,
+            learner_version: reply.version,
+            collecting: reply.collecting,
+            finished: reply.finished,
         }))
     }
 
@@ -184,21 +179,17 @@ impl LearnerServer {
         } else {
             self.hear(&watch.actor_id, &watch.session)?;
         }
-        let slot = parse_slot(&request.get_ref().slot)?;
-        let track = self.shared.track(slot).ok_or_else(|| {
+        let slot = parse_slot(request.get_ref().slot)?;
+        let view = self.shared.slot(slot).ok_or_else(|| {
             Status::not_found(format!(
-                "job {:?} trains no adversary",
+                "job {:?} trains no {slot} slot",
                 self.shared.job.job_id
             ))
         })?;
-        let name = match slot {
-            Slot::Trained => "trained",
-            Slot::Adversary => ADVERSARY_SLOT,
-        };
         // Every new version, the newest first, until the client goes or the
         // server stops (then UNAVAILABLE, so the client knows to retry).
         let (tx, rx) = tokio::sync::mpsc::channel(2);
-        let mut versions = track.checkpoints.clone();
+        let mut versions = view.checkpoints.clone();
         let stop = self.shared.stop.clone();
         tokio::spawn(async move {
             loop {
@@ -207,7 +198,7 @@ impl LearnerServer {
                     version: p.version,
                     sha256: sha256_hex(&p.bytes),
                     checkpoint: p.bytes.clone(),
-                    slot: name.into(),
+                    slot: slot_to_proto(slot) as i32,
                 };
                 if tx.send(Ok(update)).await.is_err() {
                     return;

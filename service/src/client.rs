@@ -1,0 +1,133 @@
+//! What every client of nudge's servers does alike: connect with backoff,
+//! tell a refusal that retrying cannot mend from one that it can, and
+//! follow a learner's checkpoint stream (actors follow the trained slot,
+//! a policy server in a tandem job the adversary slot).
+
+use std::time::Duration;
+
+use nudge_core::Slot;
+use nudge_policy::Checkpoint;
+use nudge_proto::v1::WatchRequest;
+use nudge_proto::v1::learner_service_client::LearnerServiceClient;
+use tokio::sync::watch;
+
+use crate::convert::{MAX_MESSAGE_BYTES, sha256_hex, slot_to_proto};
+use crate::security::{AuthChannel, ClientSecurity};
+
+/// Connects to `url`, retrying with backoff until it answers or `stop`.
+/// A URL that does not suit `security` (TLS options for `http://`) fails
+/// at once.
+pub async fn connect(
+    url: &str,
+    security: &ClientSecurity,
+    stop: &watch::Receiver<bool>,
+) -> Result<AuthChannel, String> {
+    let endpoint = security
+        .endpoint(url)?
+        .connect_timeout(Duration::from_secs(2));
+    let mut delay = Duration::from_millis(50);
+    loop {
+        if *stop.borrow() {
+            return Err("stopped".into());
+        }
+        match endpoint.connect().await {
+            Ok(channel) => return Ok(security.wrap(channel)),
+            Err(e) => {
+                tracing::debug!("connecting to {url}: {e}; retrying in {delay:?}");
+                tokio::time::sleep(delay).await;
+                delay = (delay * 2).min(Duration::from_secs(2));
+            }
+        }
+    }
+}
+
+/// Who follows a learner's checkpoints: the id and session it reports
+/// (an actor's own; an empty session for a policy server) and how it
+/// connects.
+#[derive(Clone, Debug)]
+pub struct Watcher {
+    /// The id it reports (an actor's own, or `policy-server-SLOT`).
+    pub id: String,
+    /// Its session (an actor's lease); empty for a policy server.
+    pub session: String,
+    /// How it connects.
+    pub security: ClientSecurity,
+}
+
+/// Follows a learner's `WatchCheckpoints` stream for `slot` until
+/// `stop`, reconnecting as needed: every update whose
+/// digest matches and whose bytes read as a checkpoint goes to `on_update`
+/// with its version; the others are reported and skipped. A refusal that
+/// retrying cannot mend (a wrong token, an id another actor holds) is
+/// logged and ends the watch.
+pub fn follow_checkpoints(
+    url: String,
+    watcher: Watcher,
+    slot: Slot,
+    mut stop: watch::Receiver<bool>,
+    mut on_update: impl FnMut(u64, Checkpoint) + Send + 'static,
+) -> tokio::task::JoinHandle<()> {
+    tokio::spawn(async move {
+        loop {
+            let channel = match connect(&url, &watcher.security, &stop).await {
+                Ok(c) => c,
+                Err(e) => {
+                    if !*stop.borrow() {
+                        tracing::error!("watching {url}: {e}");
+                    }
+                    return;
+                }
+            };
+            let mut client =
+                LearnerServiceClient::new(channel).max_decoding_message_size(MAX_MESSAGE_BYTES);
+            let stream = client
+                .watch_checkpoints(WatchRequest {
+                    actor_id: watcher.id.clone(),
+                    slot: slot_to_proto(slot) as i32,
+                    session: watcher.session.clone(),
+                })
+                .await;
+            if let Err(e) = &stream
+                && is_final(e.code())
+            {
+                tracing::error!("watching {url}: {}", e.message());
+                return;
+            }
+            if let Ok(response) = stream {
+                let mut stream = response.into_inner();
+                loop {
+                    let update = tokio::select! {
+                        m = stream.message() => match m {
+                            Ok(Some(u)) => u,
+                            _ => break,
+                        },
+                        _ = stop.changed() => return,
+                    };
+                    if sha256_hex(&update.checkpoint) != update.sha256 {
+                        tracing::warn!(
+                            version = update.version,
+                            "checkpoint digest mismatch; ignored"
+                        );
+                        continue;
+                    }
+                    match Checkpoint::from_bytes(&update.checkpoint, "broadcast") {
+                        Ok(c) => on_update(update.version, c),
+                        Err(e) => tracing::warn!("broadcast checkpoint unreadable: {e}"),
+                    }
+                }
+            }
+            if *stop.borrow() {
+                return;
+            }
+            tokio::time::sleep(Duration::from_millis(200)).await;
+        }
+    })
+}
+
+/// Refusals that retrying cannot mend.
+pub fn is_final(code: tonic::Code) -> bool {
+    matches!(
+        code,
+        tonic::Code::Unauthenticated | tonic::Code::PermissionDenied | tonic::Code::AlreadyExists
+    )
+}
