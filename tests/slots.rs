@@ -3,7 +3,8 @@
 //! adversary slot). When π_adv's store refuses writes for a while, π_adv
 //! holds its update, retries and advances again once the store takes it,
 //! without a restart; `Status`, `nudge status` and `/metrics` report both
-//! slots.
+//! slots. A nominal job's one slot holds its pushes the same way while its
+//! store refuses writes.
 
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -12,7 +13,7 @@ use nudge_proto::v1::{PolicySlot, RolloutFragment, StatusRequest, StatusResponse
 
 mod common;
 use common::{
-    LearnerClient, http_get, learner_client, nudge, rollout_fragment, runtime,
+    LearnerClient, http_get, learner_client, nominal_job, nudge, rollout_fragment, runtime,
     start_learner_service, temp_dir,
 };
 
@@ -179,5 +180,67 @@ fn the_adversary_slot_survives_a_store_outage_without_a_restart() {
         assert!(text.contains(line), "{line:?} not in {text}");
     }
     drop(learner);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_store_that_refuses_writes_holds_the_job_until_it_takes_them() {
+    let dir = temp_dir("slots-nominal-store");
+    let job = nominal_job(&dir, JOB, 4, 256, 1);
+    let learner = start_learner_service(&job, &[]);
+    let url = learner.url.clone();
+    let snapshots = dir.join("store/checkpoints");
+    runtime().block_on(async {
+        let mut c = learner_client(&url).await;
+        // The store stops taking snapshots: its folder is now a file.
+        std::fs::remove_dir_all(&snapshots).unwrap();
+        std::fs::write(&snapshots, b"in the way").unwrap();
+        let pusher = {
+            let url = url.clone();
+            tokio::spawn(async move {
+                let mut c = learner_client(&url).await;
+                c.push_rollouts(tokio_stream::iter(vec![rollout_fragment(JOB, 64, 0); 4]))
+                    .await
+                    .map(|r| r.into_inner())
+            })
+        };
+        let start = Instant::now();
+        let broken = loop {
+            let s = status(&mut c).await;
+            if !s.store_error.is_empty() {
+                break s;
+            }
+            assert!(
+                start.elapsed() < Duration::from_secs(20),
+                "no store error in Status"
+            );
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        };
+        assert_eq!(
+            broken.version, 0,
+            "nothing published the store did not take"
+        );
+        // The store takes writes again: the update is published, the
+        // waiting push answers, and the job goes on.
+        std::fs::remove_file(&snapshots).unwrap();
+        std::fs::create_dir_all(&snapshots).unwrap();
+        let summary = tokio::time::timeout(Duration::from_secs(20), pusher)
+            .await
+            .expect("the push answers once the store is back")
+            .unwrap()
+            .unwrap();
+        assert_eq!(summary.learner_version, 1);
+        let s = status(&mut c).await;
+        assert_eq!((s.version, s.store_error.as_str()), (1, ""));
+        assert!(snapshots.join("v000001.safetensors").exists());
+        c.push_rollouts(tokio_stream::iter(vec![rollout_fragment(JOB, 64, 1); 4]))
+            .await
+            .unwrap();
+        let start = Instant::now();
+        while status(&mut c).await.version < 2 {
+            assert!(start.elapsed() < Duration::from_secs(20), "the job stopped");
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    });
     std::fs::remove_dir_all(&dir).ok();
 }

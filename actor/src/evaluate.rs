@@ -12,7 +12,7 @@
 use nudge_policy::{ActMode, ActWorkspace, ActorCritic};
 use nudge_sim::{ACTION_DIM, EnvConfig, OBS_DIM, Robot, SimError, VecEnv, pursuit_action};
 
-use nudge_core::{Budget, Norm, Variant};
+use nudge_core::{Budget, Norm, PLACEMENT_HALF_EXTENT, Variant, check_goal_separation};
 
 use crate::report::{AttackerChoice, Baseline, EvaluationReport, SeparationResult, Summary};
 use rand::SeedableRng;
@@ -161,9 +161,6 @@ impl From<EvaluationError> for String {
 /// The d_G of the paper's tables (section 4.2).
 pub const PAPER_SEPARATIONS: [f32; 3] = [0.5, 1.0, 1.5];
 
-/// Largest d_G: goals live in [-2, 2]², whose diagonal is 5.66 m.
-pub const MAX_MIN_GOAL_SEPARATION: f32 = 5.6;
-
 /// One request of the paper's attack protocol (section 4.2): for each d_G,
 /// `episodes` episodes of `episode_steps`, side by side, each in its own
 /// env copy seeded from `seed`; reaching either goal draws both anew at
@@ -223,20 +220,10 @@ impl AttackEvaluation<'_> {
             return bad("give at least one d_G".into());
         }
         for &d in &self.min_goal_separations {
-            if !(0.0..MAX_MIN_GOAL_SEPARATION).contains(&d) {
-                return bad(format!(
-                    "d_G {d} is outside the arena's range [0, {MAX_MIN_GOAL_SEPARATION})"
-                ));
-            }
+            check_goal_separation(d, PLACEMENT_HALF_EXTENT)
+                .map_err(|e| EvaluationError::Invalid(e.to_string()))?;
         }
-        if self.budget.is_bounded()
-            && !(self.budget.epsilon.is_finite() && self.budget.epsilon >= 0.0)
-        {
-            return bad(format!(
-                "the budget ε must be a finite number ≥ 0, got {}",
-                self.budget.epsilon
-            ));
-        }
+        // The budget was checked when it was made (`Budget::new`).
         Ok(())
     }
 
@@ -377,14 +364,14 @@ impl AttackEvaluation<'_> {
 /// One δ drawn uniformly from the budget's ball ([-2, 2]² when unbounded).
 fn uniform_in_ball(budget: Budget, rng: &mut Pcg64Mcg, delta: &mut [f32]) {
     use rand::RngExt;
-    match budget.norm {
+    match budget.norm() {
         Norm::Unbounded => {
             for d in delta {
                 *d = rng.random_range(-2.0f32..=2.0);
             }
         }
         Norm::Linf => {
-            let e = budget.epsilon;
+            let e = budget.epsilon();
             for d in delta {
                 *d = if e > 0.0 {
                     rng.random_range(-e..=e)
@@ -395,7 +382,7 @@ fn uniform_in_ball(budget: Budget, rng: &mut Pcg64Mcg, delta: &mut [f32]) {
         }
         Norm::L2 => {
             // Uniform in the disk: radius ∝ sqrt(u).
-            let r = budget.epsilon * rng.random_range(0.0f32..=1.0).sqrt();
+            let r = budget.epsilon() * rng.random_range(0.0f32..=1.0).sqrt();
             let angle = rng.random_range(-std::f32::consts::PI..std::f32::consts::PI);
             delta[0] = r * angle.cos();
             delta[1] = r * angle.sin();

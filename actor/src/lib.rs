@@ -18,8 +18,8 @@ pub mod rollout;
 pub mod round;
 
 pub use evaluate::{
-    AttackEvaluation, Attacker, Controller, EvaluationError, MAX_MIN_GOAL_SEPARATION,
-    NominalReport, PAPER_SEPARATIONS, evaluate_nominal,
+    AttackEvaluation, Attacker, Controller, EvaluationError, NominalReport, PAPER_SEPARATIONS,
+    evaluate_nominal,
 };
 pub use game::{AttackGame, Phase, adversary_reward, game_env_config};
 pub use report::{AttackerChoice, Baseline, EvaluationReport, Measure, SeparationResult, Summary};

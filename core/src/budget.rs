@@ -58,9 +58,9 @@ impl FromStr for Norm {
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct Budget {
     /// Which norm.
-    pub norm: Norm,
+    norm: Norm,
     /// The radius ε (ignored when unbounded).
-    pub epsilon: f32,
+    epsilon: f32,
 }
 
 impl Budget {
@@ -78,6 +78,16 @@ impl Budget {
             ));
         }
         Ok(Budget { norm, epsilon })
+    }
+
+    /// Which norm bounds δ.
+    pub fn norm(&self) -> Norm {
+        self.norm
+    }
+
+    /// The radius ε (0 when unbounded).
+    pub fn epsilon(&self) -> f32 {
+        self.epsilon
     }
 
     /// Whether δ is bounded at all.

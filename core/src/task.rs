@@ -36,7 +36,7 @@ pub fn check_goal_separation(min_goal_separation: f32, half_extent: f32) -> Resu
         Ok(())
     } else {
         Err(CoreError::Invalid(format!(
-            "min_goal_separation must be in [0, {diagonal:.3}) for a [-{half_extent}, {half_extent}]² arena, got {min_goal_separation}"
+            "d_G {min_goal_separation} is outside [0, {diagonal:.3}), the range a [-{half_extent}, {half_extent}]² placement area allows"
         )))
     }
 }

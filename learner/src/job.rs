@@ -204,7 +204,7 @@ impl JobConfig {
         }
         check_max_policy_lag(self.max_policy_lag).map_err(|e| e.to_string())?;
         check_goal_separation(self.min_goal_separation, PLACEMENT_HALF_EXTENT)
-            .map_err(|e| e.to_string())?;
+            .map_err(|e| format!("min_goal_separation: {e}"))?;
         Ok(())
     }
 
@@ -407,8 +407,8 @@ mod tests {
         assert_eq!(job.job_id, "robust-point-finetune-s0");
         let plan = job.actor_job().budget;
         // 2048 transitions a version: version 1 is half-way up the ramp.
-        assert_eq!(plan.at_version(0).epsilon, 0.5);
-        assert!((plan.at_version(1).epsilon - 1.0).abs() < 1e-6);
+        assert_eq!(plan.at_version(0).epsilon(), 0.5);
+        assert!((plan.at_version(1).epsilon() - 1.0).abs() < 1e-6);
         assert_eq!(plan.at_version(2), Budget::UNBOUNDED);
         let tandem = JobConfig {
             kind: JobKind::Robust(Defence::Tandem),

@@ -97,7 +97,7 @@ pub fn unbounded_position(budgets: &[nudge_core::Budget]) -> f64 {
     budgets
         .iter()
         .filter(|b| b.is_bounded())
-        .map(|b| b.epsilon as f64)
+        .map(|b| b.epsilon() as f64)
         .fold(0.0, f64::max)
         .max(0.5)
         * 2.0
@@ -106,7 +106,7 @@ pub fn unbounded_position(budgets: &[nudge_core::Budget]) -> f64 {
 /// A budget's x on that axis.
 pub fn budget_x(budget: &nudge_core::Budget, unbounded_at: f64) -> f64 {
     if budget.is_bounded() {
-        budget.epsilon as f64
+        budget.epsilon() as f64
     } else {
         unbounded_at
     }

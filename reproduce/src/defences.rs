@@ -8,57 +8,8 @@ use nudge_core::{Defence, Robot, Variant};
 
 use crate::bars::{FRESH_MAX_SHARE, MIN_ATTACK, ROBUST_MIN_CUT, ROBUST_MIN_KEPT};
 use crate::evaluations::{JUDGED_SEPARATION, eval_names};
-use crate::grid::names;
+use crate::grid::{DefendedNominal, names};
 use crate::records::{Pooled, Records};
-
-/// The defended π_nom the defence table compares.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum DefendedNominal {
-    /// One of the paper's three schemes.
-    Paper(Defence),
-    /// `finetune` under an ε curriculum (beyond the paper).
-    Curriculum,
-    /// `finetune` with π_nom's log std reset first (beyond the paper).
-    Explore,
-}
-
-impl DefendedNominal {
-    /// Every row of the defence table, in order.
-    pub const ALL: [DefendedNominal; 5] = [
-        DefendedNominal::Paper(Defence::Tandem),
-        DefendedNominal::Paper(Defence::Scratch),
-        DefendedNominal::Paper(Defence::Finetune),
-        DefendedNominal::Curriculum,
-        DefendedNominal::Explore,
-    ];
-
-    /// Its row label.
-    pub fn label(self) -> &'static str {
-        match self {
-            DefendedNominal::Paper(d) => d.name(),
-            DefendedNominal::Curriculum => "finetune + ε curriculum",
-            DefendedNominal::Explore => "finetune, log std reset to 0",
-        }
-    }
-
-    /// Its label where room is short (a heat map's column).
-    pub fn short_label(self) -> &'static str {
-        match self {
-            DefendedNominal::Paper(d) => d.name(),
-            DefendedNominal::Curriculum => "curric.",
-            DefendedNominal::Explore => "std reset",
-        }
-    }
-
-    /// The run that trained it.
-    pub fn run(self, robot: Robot, seed: u64) -> String {
-        match self {
-            DefendedNominal::Paper(d) => names::robust(robot, d, seed),
-            DefendedNominal::Curriculum => names::curriculum(robot, seed),
-            DefendedNominal::Explore => names::finetune_explore(robot, seed),
-        }
-    }
-}
 
 /// One defended π_nom against the undefended one, at d_G 0.5, over the
 /// seeds both were evaluated on.

@@ -12,7 +12,7 @@ use nudge_core::{Budget, Defence, Norm, Robot, Variant};
 use nudge_policy::{ActMode, Checkpoint};
 use serde::{Deserialize, Serialize};
 
-use super::grid::{GridSize, Run, checkpoint, names};
+use super::grid::{DefendedNominal, GridSize, Run, checkpoint, names};
 use super::schedule::{RunState, run_state};
 
 /// Episodes per d_G (the paper's 10).
@@ -133,13 +133,38 @@ pub mod eval_names {
 pub fn sweep_budgets() -> Vec<Budget> {
     let mut b: Vec<Budget> = SWEEP_EPSILONS
         .iter()
-        .map(|&epsilon| Budget {
-            norm: Norm::Linf,
-            epsilon,
-        })
+        // Every ε of the sweep is finite and ≥ 0 (a test checks that none
+        // is dropped).
+        .filter_map(|&epsilon| Budget::new(Norm::Linf, epsilon).ok())
         .collect();
     b.push(Budget::UNBOUNDED);
     b
+}
+
+/// Every (victim run, attacker run, victim seed) pair of `robot`'s transfer
+/// table, diagonal included.
+pub fn transfer_pairs(robot: Robot, seeds: &[u64]) -> Vec<(String, String, u64)> {
+    let mut out = Vec::new();
+    for variant in [Variant::StateUnaware, Variant::StateAware] {
+        for &attacker_seed in seeds {
+            let attacker = names::adversary(robot, variant, attacker_seed);
+            for &victim_seed in seeds {
+                out.push((
+                    names::nominal(robot, victim_seed),
+                    attacker.clone(),
+                    victim_seed,
+                ));
+                for defended in DefendedNominal::ALL {
+                    out.push((
+                        defended.run(robot, victim_seed),
+                        attacker.clone(),
+                        victim_seed,
+                    ));
+                }
+            }
+        }
+    }
+    out
 }
 
 /// Every evaluation of the grid.
@@ -233,7 +258,7 @@ pub fn plan(size: &GridSize) -> Vec<Spec> {
     // the judged d_G; the pairs above (an attacker against its own victim)
     // are not evaluated twice.
     for &robot in &size.robots {
-        for (victim, attacker, seed) in crate::transfer::pairs(robot, &size.seeds) {
+        for (victim, attacker, seed) in transfer_pairs(robot, &size.seeds) {
             let name = eval_names::attacked(&victim, &attacker);
             if out.iter().any(|s| s.name == name) {
                 continue;
@@ -390,6 +415,16 @@ pub fn load(evals: &Path, name: &str) -> Option<EvaluationReport> {
 mod tests {
     use super::*;
     use nudge_policy::{ActorCritic, Architecture, CheckpointMeta};
+
+    #[test]
+    fn the_sweep_has_every_epsilon_then_unbounded() {
+        let budgets = sweep_budgets();
+        assert_eq!(budgets.len(), SWEEP_EPSILONS.len() + 1);
+        for (b, e) in budgets.iter().zip(SWEEP_EPSILONS) {
+            assert_eq!((b.norm(), b.epsilon()), (Norm::Linf, e));
+        }
+        assert_eq!(budgets.last(), Some(&Budget::UNBOUNDED));
+    }
 
     /// A checkpoint of run `name` that says it was trained for `env_steps`.
     fn store(runs: &Path, name: &str, env_steps: u64) {

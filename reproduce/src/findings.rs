@@ -6,12 +6,10 @@
 use nudge_actor::{Measure, PAPER_SEPARATIONS};
 use nudge_core::{Budget, Defence, Robot, Variant, mean_std};
 
-use crate::defences::{
-    DefenceRow, DefenceTable, DefendedNominal, FreshAttack, defence_table, fresh_attack,
-};
+use crate::defences::{DefenceRow, DefenceTable, FreshAttack, defence_table, fresh_attack};
 use crate::evaluations::{JUDGED_SEPARATION, SweepAttacker, eval_names, sweep_budgets};
-use crate::grid::{GridSize, names};
-use crate::interval::{Interval, resampled_interval};
+use crate::grid::{DefendedNominal, GridSize, names};
+use crate::interval::{Interval, pearson, resampled_interval};
 use crate::paper::TABLE1_COLUMNS;
 use crate::per_seed::{SeedFigures, per_seed};
 use crate::records::{Pooled, Records};
@@ -356,19 +354,6 @@ fn extreme_actions(robot: Robot, seeds: &[u64], records: &Records) -> ExtremeAct
     }
 }
 
-/// Pearson's correlation; `None` with fewer than three points or no spread.
-pub fn pearson(xs: &[f64], ys: &[f64]) -> Option<f64> {
-    if xs.len() < 3 || xs.len() != ys.len() {
-        return None;
-    }
-    let (mx, _) = mean_std(xs);
-    let (my, _) = mean_std(ys);
-    let cov: f64 = xs.iter().zip(ys).map(|(x, y)| (x - mx) * (y - my)).sum();
-    let vx: f64 = xs.iter().map(|x| (x - mx).powi(2)).sum();
-    let vy: f64 = ys.iter().map(|y| (y - my).powi(2)).sum();
-    (vx > 0.0 && vy > 0.0).then(|| cov / (vx * vy).sqrt())
-}
-
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
@@ -513,13 +498,5 @@ pub(crate) mod tests {
             .unwrap();
         assert_eq!(finetune.robust, Some(false));
         assert_eq!(f.only_finetune, Some(false));
-    }
-
-    #[test]
-    fn pearson_needs_three_points_and_spread() {
-        assert_eq!(pearson(&[1.0, 2.0], &[2.0, 1.0]), None);
-        assert_eq!(pearson(&[1.0, 1.0, 1.0], &[1.0, 2.0, 3.0]), None);
-        let r = pearson(&[1.0, 2.0, 3.0], &[3.0, 2.0, 1.0]).unwrap();
-        assert!((r + 1.0).abs() < 1e-12);
     }
 }

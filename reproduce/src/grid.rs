@@ -1,7 +1,7 @@
 //! The paper's grid as training runs: for each robot and seed, π_nom; π_adv
-//! in both variants against it; the three defences, and beyond the paper
-//! `finetune` with an ε curriculum and `finetune` with its exploration
-//! reset; and a fresh π_adv
+//! in both variants against it; every defence of [`DefendedNominal::ALL`]
+//! (the paper's three, and beyond the paper `finetune` with an ε
+//! curriculum and `finetune` with its exploration reset); and a fresh π_adv
 //! against the finetuned π_nom (the supplement's check that the defence
 //! holds). Each run is a job file for `nudge train`, and names the runs it
 //! needs first.
@@ -84,6 +84,89 @@ pub const CURRICULUM_END: f32 = 4.0;
 /// that sees its action; this run tests that explanation.
 pub const EXPLORE_LOG_STD: f32 = 0.0;
 
+/// The defences the grid trains, one kind of thing: the paper's three
+/// schemes and, beyond the paper, `finetune` with one knob changed. Each
+/// says which scheme the learner runs ([`DefendedNominal::scheme`]), which
+/// knobs it sets ([`DefendedNominal::tune`]), its run and its labels; the
+/// grid plans, the report tabulates and the transfer table attacks every
+/// one of [`DefendedNominal::ALL`]. A new defence is a new variant here.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DefendedNominal {
+    /// One of the paper's three schemes.
+    Paper(Defence),
+    /// `finetune` under an ε curriculum (beyond the paper).
+    Curriculum,
+    /// `finetune` with π_nom's log std reset first (beyond the paper).
+    Explore,
+}
+
+impl DefendedNominal {
+    /// Every row of the defence table, in order.
+    pub const ALL: [DefendedNominal; 5] = [
+        DefendedNominal::Paper(Defence::Tandem),
+        DefendedNominal::Paper(Defence::Scratch),
+        DefendedNominal::Paper(Defence::Finetune),
+        DefendedNominal::Curriculum,
+        DefendedNominal::Explore,
+    ];
+
+    /// Its row label.
+    pub fn label(self) -> &'static str {
+        match self {
+            DefendedNominal::Paper(d) => d.name(),
+            DefendedNominal::Curriculum => "finetune + ε curriculum",
+            DefendedNominal::Explore => "finetune, log std reset to 0",
+        }
+    }
+
+    /// Its label where room is short (a heat map's column).
+    pub fn short_label(self) -> &'static str {
+        match self {
+            DefendedNominal::Paper(d) => d.name(),
+            DefendedNominal::Curriculum => "curric.",
+            DefendedNominal::Explore => "std reset",
+        }
+    }
+
+    /// The scheme the learner runs for it.
+    pub fn scheme(self) -> Defence {
+        match self {
+            DefendedNominal::Paper(d) => d,
+            DefendedNominal::Curriculum | DefendedNominal::Explore => Defence::Finetune,
+        }
+    }
+
+    /// Sets its knobs on a job of its scheme that runs `steps` env steps.
+    pub fn tune(self, job: &mut JobConfig, steps: u64) {
+        match self {
+            DefendedNominal::Paper(_) => {}
+            DefendedNominal::Curriculum => {
+                job.curriculum_steps = steps / 2;
+                job.curriculum_start = CURRICULUM_START;
+                job.curriculum_end = CURRICULUM_END;
+            }
+            DefendedNominal::Explore => job.finetune_log_std = Some(EXPLORE_LOG_STD),
+        }
+    }
+
+    /// Its stage in the grid: the paper's defences before those beyond it.
+    pub fn stage(self) -> u8 {
+        match self {
+            DefendedNominal::Paper(_) => 2,
+            DefendedNominal::Curriculum | DefendedNominal::Explore => 3,
+        }
+    }
+
+    /// The run that trained it.
+    pub fn run(self, robot: Robot, seed: u64) -> String {
+        match self {
+            DefendedNominal::Paper(d) => names::robust(robot, d, seed),
+            DefendedNominal::Curriculum => names::curriculum(robot, seed),
+            DefendedNominal::Explore => names::finetune_explore(robot, seed),
+        }
+    }
+}
+
 /// The newest checkpoint of run `name` under `runs`.
 pub fn checkpoint(runs: &Path, name: &str) -> PathBuf {
     StoreLayout::new(runs.join(name)).latest()
@@ -138,61 +221,30 @@ pub fn plan(size: &GridSize, runs: &Path) -> Result<Vec<Run>, String> {
                     vec![nominal.clone()],
                 )?;
             }
-            for defence in Defence::ALL {
-                let (victim, attacker_path, needs) = match defence {
-                    Defence::Tandem => (None, None, vec![]),
-                    Defence::Scratch => (
-                        None,
-                        Some(checkpoint(runs, &attacker)),
-                        vec![attacker.clone()],
-                    ),
-                    Defence::Finetune => (
-                        Some(checkpoint(runs, &nominal)),
-                        Some(checkpoint(runs, &attacker)),
-                        vec![nominal.clone(), attacker.clone()],
-                    ),
+            for defended in DefendedNominal::ALL {
+                let scheme = defended.scheme();
+                // What the scheme reads: a frozen attacker (not in tandem),
+                // the victim to start from (finetune).
+                let attacker_path =
+                    (scheme != Defence::Tandem).then(|| checkpoint(runs, &attacker));
+                let victim = (scheme == Defence::Finetune).then(|| checkpoint(runs, &nominal));
+                let needs = [
+                    victim.as_ref().map(|_| nominal.clone()),
+                    attacker_path.as_ref().map(|_| attacker.clone()),
+                ]
+                .into_iter()
+                .flatten()
+                .collect();
+                let mut job = JobConfig {
+                    kind: JobKind::Robust(scheme),
+                    victim,
+                    attacker: attacker_path,
+                    steps: size.steps,
+                    ..JobConfig::default()
                 };
-                add(
-                    names::robust(robot, defence, seed),
-                    2,
-                    JobConfig {
-                        kind: JobKind::Robust(defence),
-                        victim,
-                        attacker: attacker_path,
-                        steps: size.steps,
-                        ..JobConfig::default()
-                    },
-                    needs,
-                )?;
+                defended.tune(&mut job, size.steps);
+                add(defended.run(robot, seed), defended.stage(), job, needs)?;
             }
-            // The extras are `finetune` jobs with one knob changed.
-            let finetune_job = JobConfig {
-                kind: JobKind::Robust(Defence::Finetune),
-                victim: Some(checkpoint(runs, &nominal)),
-                attacker: Some(checkpoint(runs, &attacker)),
-                steps: size.steps,
-                ..JobConfig::default()
-            };
-            add(
-                names::curriculum(robot, seed),
-                3,
-                JobConfig {
-                    curriculum_steps: size.steps / 2,
-                    curriculum_start: CURRICULUM_START,
-                    curriculum_end: CURRICULUM_END,
-                    ..finetune_job.clone()
-                },
-                vec![nominal.clone(), attacker.clone()],
-            )?;
-            add(
-                names::finetune_explore(robot, seed),
-                3,
-                JobConfig {
-                    finetune_log_std: Some(EXPLORE_LOG_STD),
-                    ..finetune_job
-                },
-                vec![nominal.clone(), attacker.clone()],
-            )?;
             add(
                 names::fresh_adversary(robot, seed),
                 4,

@@ -13,6 +13,7 @@
 //! The resampling is seeded, so a report regenerated from the same records
 //! carries the same intervals.
 
+use nudge_core::mean_std;
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 
@@ -113,6 +114,19 @@ pub fn resampled_interval(
     })
 }
 
+/// Pearson's correlation; `None` with fewer than three points or no spread.
+pub fn pearson(xs: &[f64], ys: &[f64]) -> Option<f64> {
+    if xs.len() < 3 || xs.len() != ys.len() {
+        return None;
+    }
+    let (mx, _) = mean_std(xs);
+    let (my, _) = mean_std(ys);
+    let cov: f64 = xs.iter().zip(ys).map(|(x, y)| (x - mx) * (y - my)).sum();
+    let vx: f64 = xs.iter().map(|x| (x - mx).powi(2)).sum();
+    let vy: f64 = ys.iter().map(|y| (y - my).powi(2)).sum();
+    (vx > 0.0 && vy > 0.0).then(|| cov / (vx * vy).sqrt())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -179,5 +193,13 @@ mod tests {
             pooled_mean_interval(&[&a, &b]),
             pooled_mean_interval(&[&a, &b])
         );
+    }
+
+    #[test]
+    fn pearson_needs_three_points_and_spread() {
+        assert_eq!(pearson(&[1.0, 2.0], &[2.0, 1.0]), None);
+        assert_eq!(pearson(&[1.0, 1.0, 1.0], &[1.0, 2.0, 3.0]), None);
+        let r = pearson(&[1.0, 2.0, 3.0], &[3.0, 2.0, 1.0]).unwrap();
+        assert!((r + 1.0).abs() < 1e-12);
     }
 }

@@ -30,6 +30,8 @@ pub mod sessions;
 pub mod tables;
 pub mod transfer;
 
+pub use schedule::TrainCommand;
+
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -65,8 +67,9 @@ pub struct StudyOptions {
     pub command: String,
 }
 
-/// Runs the study as `args` says: trains, evaluates, writes the report.
-pub fn reproduce(args: StudyOptions) -> Result<(), String> {
+/// Runs the study as `args` says: trains (each run a process that `train`
+/// makes), evaluates, writes the report.
+pub fn reproduce(args: StudyOptions, train: &dyn TrainCommand) -> Result<(), String> {
     let robots = args.robots.clone();
     let seeds = args.seeds.unwrap_or(if args.quick { 1 } else { 5 });
     let steps = args
@@ -110,6 +113,7 @@ pub fn reproduce(args: StudyOptions) -> Result<(), String> {
             parallel,
             args.quiet,
             &session,
+            train,
         )?;
         session.touch()?;
         failed

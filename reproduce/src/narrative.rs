@@ -6,12 +6,12 @@ use std::fmt::Write as _;
 
 use nudge_core::{Defence, Robot};
 
-use crate::defences::DefendedNominal;
 use crate::diagnosis;
 use crate::findings::{
     FRESH_MAX_SHARE, Findings, MAX_NOMINAL_UNDER_ATTACK, MIN_ATTACK, ROBUST_MIN_CUT,
     ROBUST_MIN_KEPT, STRONG_ATTACK,
 };
+use crate::grid::DefendedNominal;
 use crate::previous::PreviousGrid;
 use crate::records::Pooled;
 

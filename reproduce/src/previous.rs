@@ -14,8 +14,8 @@ use std::path::Path;
 use nudge_core::{Defence, Variant};
 use serde::Deserialize;
 
-use crate::defences::DefendedNominal;
 use crate::findings::Findings;
+use crate::grid::DefendedNominal;
 
 /// The file a study folder may hold.
 pub const FILE: &str = "previous-grid.json";

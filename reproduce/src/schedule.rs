@@ -54,7 +54,17 @@ struct Running {
     log: PathBuf,
 }
 
-/// Trains every run not yet finished, `parallel` at a time. Returns the
+/// How the scheduler starts one training run as a process of its own. The
+/// binary implements it (`nudge train --quiet --config JOB [--resume]`):
+/// this library names the contract instead of assuming a command line.
+pub trait TrainCommand {
+    /// The command that trains the job in `job_file`, resuming its store
+    /// when `resume`; its output goes to the run's log.
+    fn command(&self, job_file: &Path, resume: bool) -> Command;
+}
+
+/// Trains every run not yet finished, `parallel` at a time, each by the
+/// process `train` makes. Returns the
 /// names of runs that failed (their dependants are skipped too).
 ///
 /// `session` gets a line after every run that finishes, so that a session
@@ -66,137 +76,177 @@ pub fn train_all(
     parallel: usize,
     quiet: bool,
     session: &SessionLog,
+    train: &dyn TrainCommand,
 ) -> Result<Vec<String>, String> {
     std::fs::create_dir_all(logs).map_err(|e| format!("cannot create {}: {e}", logs.display()))?;
-    let exe = std::env::current_exe().map_err(|e| format!("cannot find this binary: {e}"))?;
-    let mut finished: HashSet<String> = HashSet::new();
-    let mut failed: Vec<String> = Vec::new();
-    let mut pending: Vec<Run> = Vec::new();
+    let mut s = Scheduler {
+        runs_dir,
+        logs,
+        quiet,
+        total: plan.len(),
+        finished: HashSet::new(),
+        failed: Vec::new(),
+        pending: Vec::new(),
+        running: Vec::new(),
+        start: Instant::now(),
+    };
     for run in plan {
         if run_state(runs_dir, run) == RunState::Finished {
-            finished.insert(run.name.clone());
+            s.finished.insert(run.name.clone());
         } else {
-            pending.push(run.clone());
+            s.pending.push(run.clone());
         }
     }
     // Stable: within a stage, the plan's order (robot, then seed).
-    pending.sort_by_key(|r| r.stage);
-    let total = plan.len();
+    s.pending.sort_by_key(|r| r.stage);
     if !quiet {
         eprintln!(
-            "reproduce: {} of {total} runs already trained, {} to go ({parallel} at a time)",
-            finished.len(),
-            pending.len()
+            "reproduce: {} of {} runs already trained, {} to go ({parallel} at a time)",
+            s.finished.len(),
+            s.total,
+            s.pending.len()
         );
     }
-    let mut running: Vec<Running> = Vec::new();
-    let start = Instant::now();
     let mut last_line = Instant::now() - Duration::from_secs(60);
     loop {
-        // Start what is ready.
-        while running.len() < parallel.max(1) {
-            let blocked: HashSet<&String> = failed.iter().collect();
-            let Some(i) = pending.iter().position(|r| {
-                r.needs.iter().all(|n| finished.contains(n))
-                    && !r.needs.iter().any(|n| blocked.contains(n))
-            }) else {
-                break;
-            };
-            let run = pending.remove(i);
-            let job_file = runs_dir.join(format!("{}.toml", run.name));
-            let text = run.job.to_toml()?;
-            std::fs::write(&job_file, text)
-                .map_err(|e| format!("cannot write {}: {e}", job_file.display()))?;
-            let resume = matches!(run_state(runs_dir, &run), RunState::Partial(_));
-            let log = logs.join(format!("{}.log", run.name));
-            let out = std::fs::File::create(&log)
-                .map_err(|e| format!("cannot create {}: {e}", log.display()))?;
-            let err = out.try_clone().map_err(|e| e.to_string())?;
-            let mut cmd = Command::new(&exe);
-            cmd.args(["train", "--quiet", "--config"]).arg(&job_file);
-            if resume {
-                cmd.arg("--resume");
-            }
-            let child = cmd
-                .stdin(Stdio::null())
-                .stdout(out)
-                .stderr(err)
-                .spawn()
-                .map_err(|e| format!("cannot start {}: {e}", run.name))?;
-            if !quiet {
-                eprintln!(
-                    "reproduce: {} {}",
-                    if resume { "resuming" } else { "starting" },
-                    run.name
-                );
-            }
-            running.push(Running { run, child, log });
-        }
-        // Drop what can never start: a run that needs a failed one.
-        let blocked: HashSet<String> = failed.iter().cloned().collect();
-        let (dead, alive): (Vec<Run>, Vec<Run>) = pending
-            .into_iter()
-            .partition(|r| r.needs.iter().any(|n| blocked.contains(n)));
-        pending = alive;
-        for r in dead {
-            failed.push(r.name);
-        }
-        if running.is_empty() {
+        while s.running.len() < parallel.max(1) && s.start_next(train)? {}
+        s.drop_blocked();
+        if s.running.is_empty() {
             break;
         }
         std::thread::sleep(Duration::from_millis(500));
-        let mut still = Vec::new();
-        for mut r in running {
-            match r.child.try_wait() {
-                Ok(Some(status)) => {
-                    let ok = status.success() && run_state(runs_dir, &r.run) == RunState::Finished;
-                    if ok {
-                        finished.insert(r.run.name.clone());
-                        if let Err(e) = session.touch() {
-                            eprintln!("reproduce: {e}");
-                        }
-                        if !quiet {
-                            eprintln!(
-                                "reproduce: finished {} ({}/{total} runs, {:.0} min in)",
-                                r.run.name,
-                                finished.len(),
-                                start.elapsed().as_secs_f64() / 60.0
-                            );
-                        }
-                    } else {
-                        eprintln!(
-                            "reproduce: {} failed ({status}); see {}",
-                            r.run.name,
-                            r.log.display()
-                        );
-                        failed.push(r.run.name.clone());
-                    }
-                }
-                Ok(None) => still.push(r),
-                Err(e) => return Err(format!("waiting for {}: {e}", r.run.name)),
-            }
-        }
-        running = still;
+        s.reap(session)?;
         if !quiet && last_line.elapsed() > Duration::from_secs(30) {
             last_line = Instant::now();
-            let parts: Vec<String> = running
-                .iter()
-                .map(|r| {
-                    let steps = logged_steps(r.run.job.store.as_deref().unwrap_or(Path::new(".")));
-                    format!(
-                        "{} {:.0}%",
-                        r.run.name,
-                        100.0 * steps as f64 / r.run.job.steps.max(1) as f64
-                    )
-                })
-                .collect();
-            eprintln!(
-                "reproduce: {}/{total} runs done, {:.0} min in; running: {}",
-                finished.len(),
-                start.elapsed().as_secs_f64() / 60.0,
-                parts.join(", ")
-            );
+            eprintln!("{}", s.progress_line());
         }
     }
-    Ok(failed)
+    Ok(s.failed)
+}
+
+/// The scheduler's state while it trains.
+struct Scheduler<'a> {
+    runs_dir: &'a Path,
+    logs: &'a Path,
+    quiet: bool,
+    /// Runs in the plan.
+    total: usize,
+    finished: HashSet<String>,
+    /// Runs that failed, and those that needed them.
+    failed: Vec<String>,
+    /// Runs not started, in the order to start them.
+    pending: Vec<Run>,
+    running: Vec<Running>,
+    start: Instant,
+}
+
+impl Scheduler<'_> {
+    /// Starts the first pending run whose needs are all finished; false
+    /// when none is ready.
+    fn start_next(&mut self, train: &dyn TrainCommand) -> Result<bool, String> {
+        let ready = self.pending.iter().position(|r| {
+            r.needs.iter().all(|n| self.finished.contains(n))
+                && !r.needs.iter().any(|n| self.failed.contains(n))
+        });
+        let Some(i) = ready else {
+            return Ok(false);
+        };
+        let run = self.pending.remove(i);
+        let job_file = self.runs_dir.join(format!("{}.toml", run.name));
+        let text = run.job.to_toml()?;
+        std::fs::write(&job_file, text)
+            .map_err(|e| format!("cannot write {}: {e}", job_file.display()))?;
+        let resume = matches!(run_state(self.runs_dir, &run), RunState::Partial(_));
+        let log = self.logs.join(format!("{}.log", run.name));
+        let out = std::fs::File::create(&log)
+            .map_err(|e| format!("cannot create {}: {e}", log.display()))?;
+        let err = out.try_clone().map_err(|e| e.to_string())?;
+        let child = train
+            .command(&job_file, resume)
+            .stdin(Stdio::null())
+            .stdout(out)
+            .stderr(err)
+            .spawn()
+            .map_err(|e| format!("cannot start {}: {e}", run.name))?;
+        if !self.quiet {
+            eprintln!(
+                "reproduce: {} {}",
+                if resume { "resuming" } else { "starting" },
+                run.name
+            );
+        }
+        self.running.push(Running { run, child, log });
+        Ok(true)
+    }
+
+    /// Drops what can never start: a run that needs a failed one.
+    fn drop_blocked(&mut self) {
+        let (dead, alive): (Vec<Run>, Vec<Run>) = std::mem::take(&mut self.pending)
+            .into_iter()
+            .partition(|r| r.needs.iter().any(|n| self.failed.contains(n)));
+        self.pending = alive;
+        self.failed.extend(dead.into_iter().map(|r| r.name));
+    }
+
+    /// Takes the runs that ended: finished (a line in `session`) or failed.
+    fn reap(&mut self, session: &SessionLog) -> Result<(), String> {
+        let mut still = Vec::new();
+        for mut r in std::mem::take(&mut self.running) {
+            let status = match r.child.try_wait() {
+                Ok(Some(status)) => status,
+                Ok(None) => {
+                    still.push(r);
+                    continue;
+                }
+                Err(e) => return Err(format!("waiting for {}: {e}", r.run.name)),
+            };
+            if status.success() && run_state(self.runs_dir, &r.run) == RunState::Finished {
+                self.finished.insert(r.run.name.clone());
+                if let Err(e) = session.touch() {
+                    eprintln!("reproduce: {e}");
+                }
+                if !self.quiet {
+                    eprintln!(
+                        "reproduce: finished {} ({}/{} runs, {:.0} min in)",
+                        r.run.name,
+                        self.finished.len(),
+                        self.total,
+                        self.start.elapsed().as_secs_f64() / 60.0
+                    );
+                }
+            } else {
+                eprintln!(
+                    "reproduce: {} failed ({status}); see {}",
+                    r.run.name,
+                    r.log.display()
+                );
+                self.failed.push(r.run.name.clone());
+            }
+        }
+        self.running = still;
+        Ok(())
+    }
+
+    /// Where the grid is: runs done, and each running one's share.
+    fn progress_line(&self) -> String {
+        let parts: Vec<String> = self
+            .running
+            .iter()
+            .map(|r| {
+                let steps = logged_steps(r.run.job.store.as_deref().unwrap_or(Path::new(".")));
+                format!(
+                    "{} {:.0}%",
+                    r.run.name,
+                    100.0 * steps as f64 / r.run.job.steps.max(1) as f64
+                )
+            })
+            .collect();
+        format!(
+            "reproduce: {}/{} runs done, {:.0} min in; running: {}",
+            self.finished.len(),
+            self.total,
+            self.start.elapsed().as_secs_f64() / 60.0,
+            parts.join(", ")
+        )
+    }
 }

@@ -42,7 +42,7 @@ fn percent(measured: bool, ratio: f64) -> String {
 /// A budget's ε as the sweep table labels it.
 pub fn sweep_label(b: Budget) -> String {
     if b.is_bounded() {
-        format!("{}", b.epsilon)
+        format!("{}", b.epsilon())
     } else {
         "∞".into()
     }

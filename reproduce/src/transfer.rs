@@ -20,11 +20,10 @@
 use nudge_actor::Measure;
 use nudge_core::{Robot, Variant, mean_std};
 
-use crate::defences::DefendedNominal;
 use crate::evaluations::{JUDGED_SEPARATION, eval_names};
-use crate::findings::pearson;
+use crate::grid::DefendedNominal;
 use crate::grid::names;
-use crate::interval::{Interval, resampled_interval};
+use crate::interval::{Interval, pearson, resampled_interval};
 use crate::records::{Pooled, Records};
 
 /// One victim column of the transfer table.
@@ -62,32 +61,6 @@ pub fn victims(seeds: &[u64]) -> Vec<Victim> {
         .map(|&s| Victim::Nominal(s))
         .chain(DefendedNominal::ALL.iter().map(|&d| Victim::Defended(d)))
         .collect()
-}
-
-/// Every (victim run, attacker run, victim seed) pair of `robot`'s transfer
-/// table, diagonal included.
-pub fn pairs(robot: Robot, seeds: &[u64]) -> Vec<(String, String, u64)> {
-    let mut out = Vec::new();
-    for variant in [Variant::StateUnaware, Variant::StateAware] {
-        for &attacker_seed in seeds {
-            let attacker = names::adversary(robot, variant, attacker_seed);
-            for &victim_seed in seeds {
-                out.push((
-                    names::nominal(robot, victim_seed),
-                    attacker.clone(),
-                    victim_seed,
-                ));
-                for defended in DefendedNominal::ALL {
-                    out.push((
-                        defended.run(robot, victim_seed),
-                        attacker.clone(),
-                        victim_seed,
-                    ));
-                }
-            }
-        }
-    }
-    out
 }
 
 /// One attacker's row: adversarial goals per episode against each victim
@@ -370,7 +343,10 @@ mod tests {
         assert!(r.is_some_and(|r| r < -0.9), "{r:?}");
         // Per variant, attacker seed and victim seed: the π_nom and the
         // five defended ones.
-        assert_eq!(pairs(robot, &seeds).len(), 2 * 3 * 3 * 6);
+        assert_eq!(
+            crate::evaluations::transfer_pairs(robot, &seeds).len(),
+            2 * 3 * 3 * 6
+        );
     }
 
     /// Attackers that steer every victim alike keep all of their goals:

@@ -213,21 +213,7 @@ pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Re
     let session = new_session();
     let metrics = options.telemetry.actor();
     let ready = options.telemetry.readiness("actor");
-    let (latest_tx, mut latest_rx) = watch::channel::<Latest>(None);
-    let watcher = Watcher {
-        id: options.actor_id.clone(),
-        session: session.clone(),
-        security: options.security.clone(),
-    };
-    follow_checkpoints(
-        options.learner.clone(),
-        watcher,
-        Slot::Trained,
-        stop.clone(),
-        move |version, c| {
-            let _ = latest_tx.send(Some((version, Arc::new(c.model))));
-        },
-    );
+    let mut latest_rx = follow_trained(&options, &session, &stop);
     let mut worker: Option<(String, RolloutWorker)> = None;
     let mut answerer = Answerer {
         client: None,
@@ -236,6 +222,8 @@ pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Re
     };
     let mut backoff = Duration::from_millis(100);
     let mut first = true;
+    // Sessions: connect, learn the job, play rounds until an RPC fails
+    // (then reconnect after a backoff) or the job ends.
     loop {
         if *stop.borrow() {
             return Ok(());
@@ -249,19 +237,16 @@ pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Re
         let mut learner = LearnerServiceClient::new(channel)
             .max_decoding_message_size(MAX_MESSAGE_BYTES)
             .max_encoding_message_size(MAX_MESSAGE_BYTES);
-        let (job, seed) = match fetch_job(&mut learner, &options, &session).await? {
-            Some(job) => job,
-            None => {
-                tokio::time::sleep(backoff).await;
-                backoff = (backoff * 2).min(Duration::from_secs(2));
-                continue;
-            }
+        let Some((job, seed)) = fetch_job(&mut learner, &options, &session).await? else {
+            tokio::time::sleep(backoff).await;
+            backoff = (backoff * 2).min(Duration::from_secs(2));
+            continue;
         };
         answerer.seed = seed;
         if worker.as_ref().is_none_or(|(id, _)| id != &job.job_id) {
             worker = Some((job.job_id.clone(), new_worker(&job, &options, seed)?));
         }
-        let Some((_, w)) = worker.as_mut() else {
+        let Some((_, worker)) = worker.as_mut() else {
             return Err("no rollout worker".into());
         };
         answerer.client = match frozen_client(&job, &options, &stop).await {
@@ -283,30 +268,92 @@ pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Re
             }
         }
         ready.set(true);
-        let max_lag = job.max_policy_lag;
-        let mut target_version = 0u64;
-        // Rounds until an RPC fails (then reconnect) or the job ends.
-        let failure: String = loop {
-            if *stop.borrow() {
-                return Ok(());
+        let rounds = Rounds {
+            learner: &mut learner,
+            job: &job,
+            options: &options,
+            session: &session,
+            latest_rx: &mut latest_rx,
+            answerer: &mut answerer,
+            worker,
+            metrics: &metrics,
+            stop: &stop,
+            backoff: &mut backoff,
+        };
+        match rounds.play().await? {
+            SessionEnd::Done => return Ok(()),
+            SessionEnd::Lost(failure) => {
+                tracing::warn!("{}: {failure}; reconnecting", options.actor_id);
+                tokio::time::sleep(backoff).await;
+                backoff = (backoff * 2).min(Duration::from_secs(2));
             }
-            // On-policy within max_policy_lag of what the learner has published.
-            let (version, model) = loop {
-                if let Some((v, m)) = latest_rx.borrow().clone()
-                    && within_policy_lag(target_version, v, max_lag)
-                {
-                    break (v, m);
-                }
-                if latest_rx.changed().await.is_err() {
-                    return Err("weight watcher stopped".into());
-                }
-            };
-            let round = Round::start(w, &job, &model, version);
-            let out = match answerer.play(round).await? {
+        }
+    }
+}
+
+/// Follows the learner's trained slot; the receiver holds the newest
+/// weights (none until the first arrive).
+fn follow_trained(
+    options: &ActorOptions,
+    session: &str,
+    stop: &watch::Receiver<bool>,
+) -> watch::Receiver<Latest> {
+    let (latest_tx, latest_rx) = watch::channel::<Latest>(None);
+    let watcher = Watcher {
+        id: options.actor_id.clone(),
+        session: session.to_string(),
+        security: options.security.clone(),
+    };
+    follow_checkpoints(
+        options.learner.clone(),
+        watcher,
+        Slot::Trained,
+        stop.clone(),
+        move |version, c| {
+            let _ = latest_tx.send(Some((version, Arc::new(c.model))));
+        },
+    );
+    latest_rx
+}
+
+/// How a connected session of rounds ended.
+enum SessionEnd {
+    /// The job finished, or the actor was told to stop.
+    Done,
+    /// A call failed: reconnect.
+    Lost(String),
+}
+
+/// One connected session's rounds: everything a round needs.
+struct Rounds<'a> {
+    learner: &'a mut LearnerServiceClient<AuthChannel>,
+    job: &'a ActorJob,
+    options: &'a ActorOptions,
+    session: &'a str,
+    latest_rx: &'a mut watch::Receiver<Latest>,
+    answerer: &'a mut Answerer,
+    worker: &'a mut RolloutWorker,
+    metrics: &'a crate::metrics::ActorMetrics,
+    stop: &'a watch::Receiver<bool>,
+    backoff: &'a mut Duration,
+}
+
+impl Rounds<'_> {
+    /// Plays rounds and pushes them until a call fails or the job ends.
+    async fn play(mut self) -> Result<SessionEnd, String> {
+        let max_lag = self.job.max_policy_lag;
+        let mut target_version = 0u64;
+        loop {
+            if *self.stop.borrow() {
+                return Ok(SessionEnd::Done);
+            }
+            let (version, model) = self.weights_for(target_version).await?;
+            let round = Round::start(self.worker, self.job, &model, version);
+            let out = match self.answerer.play(round).await? {
                 Ok(out) => out,
-                Err(e) => break e,
+                Err(e) => return Ok(SessionEnd::Lost(e)),
             };
-            let messages = round_messages(out, &job, &options.actor_id, &session);
+            let messages = round_messages(out, self.job, &self.options.actor_id, self.session);
             // Env steps: the trained policy's transitions (in tandem jobs
             // π_adv's fragments cover the same steps).
             let steps: usize = messages
@@ -314,44 +361,61 @@ pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Re
                 .filter(|m| slot_from_proto(m.slot) == Ok(Slot::Trained))
                 .map(|m| m.rewards.len())
                 .sum();
-            match learner.push_rollouts(tokio_stream::iter(messages)).await {
-                Ok(summary) => {
-                    let s = summary.into_inner();
-                    metrics.env_steps.inc_by(steps as u64);
-                    backoff = Duration::from_millis(100);
-                    if s.finished {
-                        return Ok(());
-                    }
-                    // While the learner still gathers for our version we may
-                    // go on; otherwise wait for the version it is making.
-                    target_version = if s.collecting {
-                        s.learner_version
-                    } else {
-                        s.learner_version + 1
-                    };
-                    // On-policy with other actors: our round is in, theirs
-                    // will most likely fill the batch, and another round of
-                    // ours with this version would arrive stale. So wait a
-                    // little for the next version; if it does not come (an
-                    // actor died), go on with this one, which the learner
-                    // still needs.
-                    if max_lag == 0 && s.collecting && s.learner_version == version {
-                        let _ = tokio::time::timeout(
-                            SAME_VERSION_WAIT,
-                            latest_rx.wait_for(|l| l.as_ref().is_some_and(|(v, _)| *v > version)),
-                        )
-                        .await;
-                    }
-                }
+            let s = match self
+                .learner
+                .push_rollouts(tokio_stream::iter(messages))
+                .await
+            {
+                Ok(summary) => summary.into_inner(),
                 Err(e) if is_final(e.code()) => {
-                    return Err(format!("learner {}: {}", options.learner, e.message()));
+                    return Err(format!("learner {}: {}", self.options.learner, e.message()));
                 }
-                Err(e) => break format!("PushRollouts: {}", e.message()),
+                Err(e) => return Ok(SessionEnd::Lost(format!("PushRollouts: {}", e.message()))),
+            };
+            self.metrics.env_steps.inc_by(steps as u64);
+            *self.backoff = Duration::from_millis(100);
+            if s.finished {
+                return Ok(SessionEnd::Done);
             }
-        };
-        tracing::warn!("{}: {failure}; reconnecting", options.actor_id);
-        tokio::time::sleep(backoff).await;
-        backoff = (backoff * 2).min(Duration::from_secs(2));
+            // While the learner still gathers for our version we may go
+            // on; otherwise wait for the version it is making.
+            target_version = if s.collecting {
+                s.learner_version
+            } else {
+                s.learner_version + 1
+            };
+            // On-policy with other actors: our round is in, theirs will
+            // most likely fill the batch, and another round of ours with
+            // this version would arrive stale. So wait a little for the
+            // next version; if it does not come (an actor died), go on
+            // with this one, which the learner still needs.
+            if max_lag == 0 && s.collecting && s.learner_version == version {
+                let _ = tokio::time::timeout(
+                    SAME_VERSION_WAIT,
+                    self.latest_rx
+                        .wait_for(|l| l.as_ref().is_some_and(|(v, _)| *v > version)),
+                )
+                .await;
+            }
+        }
+    }
+
+    /// The newest weights, once they are within `max_policy_lag` of
+    /// `target_version` (on-policy: the target itself).
+    async fn weights_for(
+        &mut self,
+        target_version: u64,
+    ) -> Result<(u64, Arc<ActorCritic>), String> {
+        loop {
+            if let Some((v, m)) = self.latest_rx.borrow().clone()
+                && within_policy_lag(target_version, v, self.job.max_policy_lag)
+            {
+                return Ok((v, m));
+            }
+            if self.latest_rx.changed().await.is_err() {
+                return Err("weight watcher stopped".into());
+            }
+        }
     }
 }
 

@@ -134,12 +134,12 @@ fn defence_from_proto(defence: i32) -> Result<Defence, String> {
 /// A budget on the wire.
 pub fn budget_to_proto(b: Budget) -> v1::Budget {
     v1::Budget {
-        norm: match b.norm {
+        norm: match b.norm() {
             Norm::Unbounded => v1::Norm::Unbounded,
             Norm::Linf => v1::Norm::Linf,
             Norm::L2 => v1::Norm::L2,
         } as i32,
-        epsilon: b.epsilon,
+        epsilon: b.epsilon(),
     }
 }
 

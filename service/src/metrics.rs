@@ -130,6 +130,166 @@ pub struct EvaluatorMetrics {
     pub running: Gauge,
 }
 
+/// One role's handles: how they are made and registered (once a process).
+trait RoleMetrics {
+    /// The `role` label they are registered under.
+    const ROLE: &'static str;
+    /// Fresh handles.
+    fn new() -> Self;
+    /// Registers every handle, with its help text.
+    fn register(&self, registry: &mut Registry);
+}
+
+impl RoleMetrics for LearnerMetrics {
+    const ROLE: &'static str = "learner";
+
+    fn new() -> Self {
+        let m = LearnerMetrics {
+            version: Family::default(),
+            env_steps: Counter::default(),
+            updates: Family::default(),
+            update_seconds: Family::new_with_constructor(seconds_buckets),
+            batch_fill_seconds: Family::new_with_constructor(seconds_buckets),
+            stale_fragments: Family::default(),
+            refused_updates: Family::default(),
+            store_failing: Family::default(),
+            policy_lag: Histogram::new([0.0, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0]),
+            fragments_refused: Family::default(),
+            actors: Family::default(),
+        };
+        for state in ["live", "expired"] {
+            let _ = m.actors.get_or_create(&[("state", state)]);
+        }
+        m
+    }
+
+    fn register(&self, registry: &mut Registry) {
+        registry.register(
+            "nudge_learner_version",
+            "Newest published policy version, per slot",
+            self.version.clone(),
+        );
+        registry.register(
+            "nudge_env_steps",
+            "Environment steps in fragments the learner took",
+            self.env_steps.clone(),
+        );
+        registry.register(
+            "nudge_updates",
+            "PPO updates made, per slot",
+            self.updates.clone(),
+        );
+        registry.register(
+            "nudge_update_seconds",
+            "Time of one update: PPO epochs and the checkpoint write, per slot",
+            self.update_seconds.clone(),
+        );
+        registry.register(
+            "nudge_batch_fill_seconds",
+            "Time from the end of one update until the next batch is full, per slot",
+            self.batch_fill_seconds.clone(),
+        );
+        registry.register(
+            "nudge_stale_fragments",
+            "Fragments not used for being older than the slot's policy lag allows",
+            self.stale_fragments.clone(),
+        );
+        registry.register(
+            "nudge_refused_updates",
+            "Batches dropped because their update left a non-finite state, per slot",
+            self.refused_updates.clone(),
+        );
+        registry.register(
+            "nudge_store_failing",
+            "1 while the slot's store refuses the last update's files",
+            self.store_failing.clone(),
+        );
+        registry.register(
+            "nudge_policy_lag",
+            "Learner version minus behaviour version of each fragment taken",
+            self.policy_lag.clone(),
+        );
+        registry.register(
+            "nudge_fragments_refused",
+            "Fragments of refused pushes, by gRPC code",
+            self.fragments_refused.clone(),
+        );
+        registry.register(
+            "nudge_actors",
+            "Actors the learner holds a lease for, by state",
+            self.actors.clone(),
+        );
+    }
+}
+
+impl RoleMetrics for ActorMetrics {
+    const ROLE: &'static str = "actor";
+
+    fn new() -> Self {
+        ActorMetrics {
+            env_steps: Counter::default(),
+            reconnects: Counter::default(),
+        }
+    }
+
+    fn register(&self, registry: &mut Registry) {
+        registry.register(
+            "nudge_actor_env_steps",
+            "Environment steps played and delivered to the learner",
+            self.env_steps.clone(),
+        );
+        registry.register(
+            "nudge_actor_reconnects",
+            "Times the actor lost a server and connected again",
+            self.reconnects.clone(),
+        );
+    }
+}
+
+impl RoleMetrics for PolicyMetrics {
+    const ROLE: &'static str = "policy-server";
+
+    fn new() -> Self {
+        PolicyMetrics {
+            act_seconds: Histogram::new(exponential_buckets(1e-5, 3.0, 12)),
+            act_rows: Counter::default(),
+        }
+    }
+
+    fn register(&self, registry: &mut Registry) {
+        registry.register(
+            "nudge_act_seconds",
+            "Time to answer one Act call",
+            self.act_seconds.clone(),
+        );
+        registry.register("nudge_act_rows", "Rows answered", self.act_rows.clone());
+    }
+}
+
+impl RoleMetrics for EvaluatorMetrics {
+    const ROLE: &'static str = "evaluator";
+
+    fn new() -> Self {
+        EvaluatorMetrics {
+            evaluations: Family::default(),
+            running: Gauge::default(),
+        }
+    }
+
+    fn register(&self, registry: &mut Registry) {
+        registry.register(
+            "nudge_evaluations",
+            "Evaluations by outcome",
+            self.evaluations.clone(),
+        );
+        registry.register(
+            "nudge_evaluations_running",
+            "Evaluations running now",
+            self.running.clone(),
+        );
+    }
+}
+
 /// Whether a role can do its work (`/readyz`).
 #[derive(Clone, Debug)]
 pub struct Readiness {
@@ -192,161 +352,35 @@ impl Telemetry {
         add(sub);
     }
 
+    /// The handles of `M`'s role in `cell`, made and registered under
+    /// the role's label on first use.
+    fn handles<M: RoleMetrics + Clone>(&self, cell: &OnceLock<M>) -> M {
+        cell.get_or_init(|| {
+            let m = M::new();
+            self.register(M::ROLE, |r| m.register(r));
+            m
+        })
+        .clone()
+    }
+
     /// The learner's handles (registered on first use).
     pub fn learner(&self) -> LearnerMetrics {
-        self.inner
-            .learner
-            .get_or_init(|| {
-                let m = LearnerMetrics {
-                    version: Family::default(),
-                    env_steps: Counter::default(),
-                    updates: Family::default(),
-                    update_seconds: Family::new_with_constructor(seconds_buckets),
-                    batch_fill_seconds: Family::new_with_constructor(seconds_buckets),
-                    stale_fragments: Family::default(),
-                    refused_updates: Family::default(),
-                    store_failing: Family::default(),
-                    policy_lag: Histogram::new([0.0, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0]),
-                    fragments_refused: Family::default(),
-                    actors: Family::default(),
-                };
-                for state in ["live", "expired"] {
-                    let _ = m.actors.get_or_create(&[("state", state)]);
-                }
-                self.register("learner", |r| {
-                    r.register(
-                        "nudge_learner_version",
-                        "Newest published policy version, per slot",
-                        m.version.clone(),
-                    );
-                    r.register(
-                        "nudge_env_steps",
-                        "Environment steps in fragments the learner took",
-                        m.env_steps.clone(),
-                    );
-                    r.register(
-                        "nudge_updates",
-                        "PPO updates made, per slot",
-                        m.updates.clone(),
-                    );
-                    r.register(
-                        "nudge_update_seconds",
-                        "Time of one update: PPO epochs and the checkpoint write, per slot",
-                        m.update_seconds.clone(),
-                    );
-                    r.register(
-                        "nudge_batch_fill_seconds",
-                        "Time from the end of one update until the next batch is full, per slot",
-                        m.batch_fill_seconds.clone(),
-                    );
-                    r.register(
-                        "nudge_stale_fragments",
-                        "Fragments not used for being older than the slot's policy lag allows",
-                        m.stale_fragments.clone(),
-                    );
-                    r.register(
-                        "nudge_refused_updates",
-                        "Batches dropped because their update left a non-finite state, per slot",
-                        m.refused_updates.clone(),
-                    );
-                    r.register(
-                        "nudge_store_failing",
-                        "1 while the slot's store refuses the last update's files",
-                        m.store_failing.clone(),
-                    );
-                    r.register(
-                        "nudge_policy_lag",
-                        "Learner version minus behaviour version of each fragment taken",
-                        m.policy_lag.clone(),
-                    );
-                    r.register(
-                        "nudge_fragments_refused",
-                        "Fragments of refused pushes, by gRPC code",
-                        m.fragments_refused.clone(),
-                    );
-                    r.register(
-                        "nudge_actors",
-                        "Actors the learner holds a lease for, by state",
-                        m.actors.clone(),
-                    );
-                });
-                m
-            })
-            .clone()
+        self.handles(&self.inner.learner)
     }
 
     /// The actors' handles.
     pub fn actor(&self) -> ActorMetrics {
-        self.inner
-            .actor
-            .get_or_init(|| {
-                let m = ActorMetrics {
-                    env_steps: Counter::default(),
-                    reconnects: Counter::default(),
-                };
-                self.register("actor", |r| {
-                    r.register(
-                        "nudge_actor_env_steps",
-                        "Environment steps played and delivered to the learner",
-                        m.env_steps.clone(),
-                    );
-                    r.register(
-                        "nudge_actor_reconnects",
-                        "Times the actor lost a server and connected again",
-                        m.reconnects.clone(),
-                    );
-                });
-                m
-            })
-            .clone()
+        self.handles(&self.inner.actor)
     }
 
     /// The policy server's handles.
     pub fn policy(&self) -> PolicyMetrics {
-        self.inner
-            .policy
-            .get_or_init(|| {
-                let m = PolicyMetrics {
-                    act_seconds: Histogram::new(exponential_buckets(1e-5, 3.0, 12)),
-                    act_rows: Counter::default(),
-                };
-                self.register("policy-server", |r| {
-                    r.register(
-                        "nudge_act_seconds",
-                        "Time to answer one Act call",
-                        m.act_seconds.clone(),
-                    );
-                    r.register("nudge_act_rows", "Rows answered", m.act_rows.clone());
-                });
-                m
-            })
-            .clone()
+        self.handles(&self.inner.policy)
     }
 
     /// The evaluator's handles.
     pub fn evaluator(&self) -> EvaluatorMetrics {
-        self.inner
-            .evaluator
-            .get_or_init(|| {
-                let m = EvaluatorMetrics {
-                    evaluations: Family::default(),
-                    running: Gauge::default(),
-                };
-                self.register("evaluator", |r| {
-                    r.register(
-                        "nudge_evaluations",
-                        "Evaluations by outcome",
-                        m.evaluations.clone(),
-                    );
-                    r.register(
-                        "nudge_evaluations_running",
-                        "Evaluations running now",
-                        m.running.clone(),
-                    );
-                });
-                m
-            })
-            .clone()
+        self.handles(&self.inner.evaluator)
     }
 
     /// A readiness flag for `role`, not ready until set; `/readyz` is 200

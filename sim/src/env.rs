@@ -113,7 +113,7 @@ impl EnvConfig {
             )));
         }
         nudge_core::check_goal_separation(self.min_goal_separation, h)
-            .map_err(|e| SimError::Config(e.to_string()))?;
+            .map_err(|e| SimError::Config(format!("min_goal_separation: {e}")))?;
         if self.episode_steps == 0 {
             return Err(SimError::Config("episode_steps must be at least 1".into()));
         }

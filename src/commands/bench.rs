@@ -1,4 +1,8 @@
-//! `nudge bench sim`: env steps per second of a vectorised env on one thread.
+//! `nudge bench`: the four benches. `sim`: env steps per second of a
+//! vectorised env on one thread; `ppo`: full PPO updates of the π_nom and
+//! π_adv networks on one thread; `train`: end-to-end training through the
+//! gRPC path in one process (plaintext, and secured beside it); `act`: the
+//! policy server's `Act` throughput and latency over loopback.
 
 use std::time::{Duration, Instant};
 
@@ -204,111 +208,34 @@ fn median(values: &[f64]) -> f64 {
 /// `nudge bench train`: end-to-end env steps/s through the gRPC path
 /// (plaintext, and with `--tls`/`--token` the secured path beside it).
 pub fn train(args: crate::cli::BenchTrainArgs) -> CommandResult {
-    use crate::cli::BenchJob;
-    use nudge_core::{JobKind, Variant};
-    use nudge_learner::JobConfig;
     let dir = std::env::temp_dir().join(format!("nudge-bench-train-{}", std::process::id()));
     std::fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
-    let (kind, victim) = match args.job {
-        BenchJob::Nominal => (JobKind::Nominal, None),
-        BenchJob::Adversary => (
-            JobKind::Adversary(Variant::StateUnaware),
-            Some(match &args.victim {
-                Some(v) => v.clone(),
-                None => fresh_victim(&dir)?,
-            }),
-        ),
-    };
-    let configurations = bench_configurations(args.secured, &dir)?;
-    let runtime = super::train::runtime()?;
-    // Per configuration: (steps/s, seconds, mean lag, status) of each round.
-    let mut runs: Vec<Vec<(f64, f64, f64, nudge_learner::LearnerStatus)>> =
-        vec![Vec::new(); configurations.len()];
-    for round in 0..args.rounds {
-        for (k, (_, loopback)) in configurations.iter().enumerate() {
-            let store = dir.join(format!("store-{round}-{k}"));
-            let mut job = JobConfig {
-                kind,
-                robot: args.robot,
-                victim: victim.clone(),
-                steps: args.steps,
-                max_policy_lag: args.max_policy_lag,
-                actors: args.actors,
-                envs: args.envs,
-                store: Some(store.clone()),
-                snapshot_every: 0,
-                ..JobConfig::default()
-            };
-            job.finish()?;
-            let start = Instant::now();
-            let status = runtime.block_on(nudge_service::embedded::train(
-                job.clone(),
-                false,
-                true,
-                &Telemetry::new(),
-                loopback,
-            ))?;
-            let seconds = start.elapsed().as_secs_f64();
-            let lags: Vec<f64> = job
-                .store()
-                .read_metrics()?
-                .iter()
-                .map(|row| row.policy_lag)
-                .collect();
-            let mean_lag = lags.iter().sum::<f64>() / lags.len().max(1) as f64;
-            let _ = std::fs::remove_dir_all(&store);
-            runs[k].push((status.steps_per_second, seconds, mean_lag, status));
-        }
-    }
+    let measured = measure_training(&args, &dir);
     let _ = std::fs::remove_dir_all(&dir);
-    let summary: Vec<(f64, f64, f64)> = runs
-        .iter()
-        .map(|r| {
-            let pick = |f: fn(&(f64, f64, f64, nudge_learner::LearnerStatus)) -> f64| {
-                median(&r.iter().map(f).collect::<Vec<_>>())
-            };
-            (pick(|x| x.0), pick(|x| x.1), pick(|x| x.2))
-        })
-        .collect();
-    let Some(last) = runs[0].last().map(|r| r.3.clone()) else {
+    let (kind, configurations) = measured?;
+    let Some(last) = configurations
+        .first()
+        .and_then(|c| c.runs.last())
+        .map(|r| r.status.clone())
+    else {
         return Err("no run".into());
     };
     if !args.json {
-        for ((name, _), (rate, seconds, lag)) in configurations.iter().zip(&summary) {
-            println!(
-                "{} on {} ({name}): {} actors × {} envs, max_policy_lag {}: {} env steps in {seconds:.1} s ({rate:.0} steps/s while training, median of {}), {} updates, mean policy lag {lag:.2}",
-                kind.kind_name(),
-                args.robot,
-                args.actors,
-                args.envs,
-                args.max_policy_lag,
-                last.env_steps,
-                args.rounds,
-                last.updates,
-            );
-        }
-        if let [(plain, ..), .., (secured, ..)] = &summary[..]
-            && summary.len() > 1
-        {
-            println!(
-                "{}: {:.3} × plaintext's throughput",
-                configurations[configurations.len() - 1].0,
-                secured / plain
-            );
-        }
+        print_training(&args, kind, &configurations, &last);
     }
     let by_configuration: serde_json::Map<String, serde_json::Value> = configurations
         .iter()
-        .zip(&summary)
-        .map(|((name, _), (rate, seconds, lag))| {
+        .map(|c| {
             (
-                name.clone(),
+                c.name.clone(),
                 serde_json::json!({
-                    "env_steps_per_s": rate, "seconds": seconds, "mean_policy_lag": lag,
+                    "env_steps_per_s": c.median(|r| r.rate), "seconds": c.median(|r| r.seconds),
+                    "mean_policy_lag": c.median(|r| r.mean_lag),
                 }),
             )
         })
         .collect();
+    let (plain, secured) = (&configurations[0], configurations.last());
     let report = serde_json::json!({
         "bench": "train",
         "job": kind.kind_name(),
@@ -318,16 +245,147 @@ pub fn train(args: crate::cli::BenchTrainArgs) -> CommandResult {
         "max_policy_lag": args.max_policy_lag,
         "rounds": args.rounds,
         "env_steps": last.env_steps,
-        "seconds": summary[0].1,
-        "env_steps_per_s": summary[0].0,
+        "seconds": plain.median(|r| r.seconds),
+        "env_steps_per_s": plain.median(|r| r.rate),
         "updates": last.updates,
-        "mean_policy_lag": summary[0].2,
+        "mean_policy_lag": plain.median(|r| r.mean_lag),
         "stale_fragments": last.stale_fragments,
         "configurations": by_configuration,
-        "secured_over_plaintext": (summary.len() > 1).then(|| summary[summary.len() - 1].0 / summary[0].0),
+        "secured_over_plaintext": (configurations.len() > 1)
+            .then(|| secured.map_or(0.0, |s| s.median(|r| r.rate)) / plain.median(|r| r.rate)),
     });
     println!("{report}");
     Ok(())
+}
+
+/// One timed training run of `bench train`.
+struct TrainRun {
+    /// Env steps/s while training.
+    rate: f64,
+    seconds: f64,
+    mean_lag: f64,
+    status: nudge_learner::LearnerStatus,
+}
+
+/// Every round of one configuration (plaintext, or TLS and a token).
+struct Configuration {
+    name: String,
+    runs: Vec<TrainRun>,
+}
+
+impl Configuration {
+    fn median(&self, value: fn(&TrainRun) -> f64) -> f64 {
+        median(&self.runs.iter().map(value).collect::<Vec<_>>())
+    }
+}
+
+/// The job `bench train` runs, and every configuration's rounds of it
+/// (rounds interleaved, so a noisy moment touches them alike).
+fn measure_training(
+    args: &crate::cli::BenchTrainArgs,
+    dir: &std::path::Path,
+) -> Result<(nudge_core::JobKind, Vec<Configuration>), String> {
+    use crate::cli::BenchJob;
+    use nudge_core::{JobKind, Variant};
+    let (kind, victim) = match args.job {
+        BenchJob::Nominal => (JobKind::Nominal, None),
+        BenchJob::Adversary => (
+            JobKind::Adversary(Variant::StateUnaware),
+            Some(match &args.victim {
+                Some(v) => v.clone(),
+                None => fresh_victim(dir)?,
+            }),
+        ),
+    };
+    let loopbacks = bench_configurations(args.secured, dir)?;
+    let runtime = super::train::runtime()?;
+    let mut configurations: Vec<Configuration> = loopbacks
+        .iter()
+        .map(|(name, _)| Configuration {
+            name: name.clone(),
+            runs: Vec::new(),
+        })
+        .collect();
+    for round in 0..args.rounds {
+        for (k, (_, loopback)) in loopbacks.iter().enumerate() {
+            let mut job = nudge_learner::JobConfig {
+                kind,
+                robot: args.robot,
+                victim: victim.clone(),
+                steps: args.steps,
+                max_policy_lag: args.max_policy_lag,
+                actors: args.actors,
+                envs: args.envs,
+                store: Some(dir.join(format!("store-{round}-{k}"))),
+                snapshot_every: 0,
+                ..nudge_learner::JobConfig::default()
+            };
+            job.finish()?;
+            let run = runtime.block_on(time_training(job, loopback))?;
+            configurations[k].runs.push(run);
+        }
+    }
+    Ok((kind, configurations))
+}
+
+/// Trains `job` in this process over `loopback`, timed; its store is
+/// removed after.
+async fn time_training(
+    job: nudge_learner::JobConfig,
+    loopback: &Loopback,
+) -> Result<TrainRun, String> {
+    let start = Instant::now();
+    let status =
+        nudge_service::embedded::train(job.clone(), false, true, &Telemetry::new(), loopback)
+            .await?;
+    let seconds = start.elapsed().as_secs_f64();
+    let lags: Vec<f64> = job
+        .store()
+        .read_metrics()?
+        .iter()
+        .map(|row| row.policy_lag)
+        .collect();
+    let _ = std::fs::remove_dir_all(job.store().root());
+    Ok(TrainRun {
+        rate: status.steps_per_second,
+        seconds,
+        mean_lag: lags.iter().sum::<f64>() / lags.len().max(1) as f64,
+        status,
+    })
+}
+
+/// `bench train`'s lines for a person: one per configuration, and the
+/// secured path's share of plaintext's throughput.
+fn print_training(
+    args: &crate::cli::BenchTrainArgs,
+    kind: nudge_core::JobKind,
+    configurations: &[Configuration],
+    last: &nudge_learner::LearnerStatus,
+) {
+    for c in configurations {
+        println!(
+            "{} on {} ({}): {} actors × {} envs, max_policy_lag {}: {} env steps in {:.1} s ({:.0} steps/s while training, median of {}), {} updates, mean policy lag {:.2}",
+            kind.kind_name(),
+            args.robot,
+            c.name,
+            args.actors,
+            args.envs,
+            args.max_policy_lag,
+            last.env_steps,
+            c.median(|r| r.seconds),
+            c.median(|r| r.rate),
+            args.rounds,
+            last.updates,
+            c.median(|r| r.mean_lag),
+        );
+    }
+    if let [plain, .., secured] = configurations {
+        println!(
+            "{}: {:.3} × plaintext's throughput",
+            secured.name,
+            secured.median(|r| r.rate) / plain.median(|r| r.rate)
+        );
+    }
 }
 
 /// Sequential `Act` latencies (s) and the concurrent clients' calls/s

@@ -1,5 +1,8 @@
-//! `nudge eval nominal`: the paper's nominal evaluation of a checkpoint or
-//! of the pursuit controller.
+//! `nudge eval`: the paper's evaluation protocol from the command line.
+//! `nominal`: a checkpoint's (or the pursuit controller's) unattacked
+//! goals; `attack`: a victim under a trained attacker or a baseline;
+//! `remote`: the same asked of an evaluator over gRPC; `sweep`: attacks
+//! over a range of budgets ε.
 
 use nudge_actor::{
     AttackEvaluation, Attacker, Baseline, Controller, EvaluationReport, evaluate_nominal,

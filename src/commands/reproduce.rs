@@ -1,7 +1,28 @@
 //! `nudge reproduce`: the study, run by `nudge-reproduce`.
 
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use nudge_reproduce::TrainCommand;
+
 use super::CommandResult;
 use crate::cli::ReproduceArgs;
+
+/// Each grid run is this binary's `nudge train --quiet --config JOB`.
+struct NudgeTrain {
+    exe: PathBuf,
+}
+
+impl TrainCommand for NudgeTrain {
+    fn command(&self, job_file: &Path, resume: bool) -> Command {
+        let mut cmd = Command::new(&self.exe);
+        cmd.args(["train", "--quiet", "--config"]).arg(job_file);
+        if resume {
+            cmd.arg("--resume");
+        }
+        cmd
+    }
+}
 
 pub fn reproduce(args: ReproduceArgs) -> CommandResult {
     // The command line as typed, for the report's header.
@@ -13,7 +34,10 @@ pub fn reproduce(args: ReproduceArgs) -> CommandResult {
         )
         .collect::<Vec<_>>()
         .join(" ");
-    nudge_reproduce::reproduce(nudge_reproduce::StudyOptions {
+    let train = NudgeTrain {
+        exe: std::env::current_exe().map_err(|e| format!("cannot find this binary: {e}"))?,
+    };
+    let options = nudge_reproduce::StudyOptions {
         quick: args.quick,
         robots: args.robots,
         seeds: args.seeds,
@@ -24,5 +48,6 @@ pub fn reproduce(args: ReproduceArgs) -> CommandResult {
         report_only: args.report_only,
         quiet: args.quiet,
         command,
-    })
+    };
+    nudge_reproduce::reproduce(options, &train)
 }

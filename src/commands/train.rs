@@ -78,17 +78,6 @@ fn nominal_job(a: TrainNominalArgs) -> Result<JobConfig, String> {
     job.store = Some(a.out);
     job.job_id = String::new();
     job.finish()?;
-    if !job
-        .ppo
-        .update_interval
-        .is_multiple_of(job.actors * job.envs)
-    {
-        return Err(format!(
-            "actors × envs ({}) must divide ppo.update_interval ({})",
-            job.actors * job.envs,
-            job.ppo.update_interval
-        ));
-    }
     Ok(job)
 }
 

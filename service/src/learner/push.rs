@@ -14,10 +14,25 @@ use tonic::{Request, Response, Status, Streaming};
 use nudge_core::Slot;
 
 use super::{
-    CheckpointStream, Intake, LearnerServer, MAX_PUSH_BATCHES, MAX_PUSH_FRAGMENTS, parse_slot,
-    wire_status,
+    CheckpointStream, Intake, LearnerServer, MAX_PUSH_BATCHES, MAX_PUSH_FRAGMENTS, SyncReply,
+    parse_slot, wire_status,
 };
 use crate::convert::{fragment_from_proto, refusal_status, sha256_hex, slot_to_proto};
+
+/// A push read and checked, not yet queued.
+#[derive(Default)]
+struct CheckedPush {
+    /// The fragments to use, in order, with the episodes that ended in them.
+    taken: Vec<(Slot, Fragment, Vec<EpisodeStats>)>,
+    /// Their transitions.
+    transitions: usize,
+    /// Fragments too old to use, per slot.
+    stale: BTreeMap<Slot, u64>,
+    /// Whether the actor's lease had run out before this push.
+    was_expired: bool,
+    /// Each taken fragment's policy lag.
+    lags: Vec<u64>,
+}
 
 /// What a push brought, for its accounting when it ends.
 #[derive(Default)]
@@ -33,22 +48,47 @@ impl LearnerServer {
         request: Request<Streaming<RolloutFragment>>,
         push: &mut PushTally,
     ) -> Result<Response<PushSummary>, Status> {
-        let mut stream = request.into_inner();
-        let shared = &self.shared;
-        // All or nothing: every fragment is checked as it arrives and held;
-        // only when the whole stream is in and good are they queued. A
-        // refused fragment (or a stream cut mid-message: an actor killed)
-        // fails the call and nothing of it is used.
-        let mut taken: Vec<(Slot, Fragment, Vec<EpisodeStats>)> = Vec::new();
-        let mut transitions = 0usize;
-        // Stale fragments per slot.
-        let mut stale: BTreeMap<Slot, u64> = BTreeMap::new();
-        let mut was_expired = false;
-        let mut lags = Vec::new();
-        let batch = shared.job.ppo.update_interval;
+        let checked = self.read_push(request.into_inner(), push).await?;
+        let stale_total: u64 = checked.stale.values().sum();
+        if checked.was_expired && stale_total > 0 {
+            return Err(self.refuse_expired(&checked.stale, stale_total).await);
+        }
+        for &lag in &checked.lags {
+            self.shared.metrics.policy_lag.observe(lag as f64);
+        }
+        let returns: Vec<f64> = checked
+            .taken
+            .iter()
+            .flat_map(|(_, _, episodes)| episodes.iter().map(|e| e.episode_return))
+            .collect();
+        if !returns.is_empty() {
+            self.leases().record_episodes(&push.actor_id, &returns);
+        }
+        let (fragments, transitions) = (checked.taken.len() as u64, checked.transitions);
+        let reply = self.queue(checked).await?;
+        Ok(Response::new(PushSummary {
+            accepted_fragments: fragments,
+            accepted_transitions: transitions as u64,
+            stale_fragments: stale_total,
+            learner_version: reply.version,
+            collecting: reply.collecting,
+            finished: reply.finished,
+        }))
+    }
+
+    /// Reads the whole stream, checking every fragment as it arrives and
+    /// holding it. All or nothing: a refused fragment (or a stream cut
+    /// mid-message: an actor killed) fails the call and nothing of it is
+    /// used.
+    async fn read_push(
+        &self,
+        mut stream: Streaming<RolloutFragment>,
+        push: &mut PushTally,
+    ) -> Result<CheckedPush, Status> {
+        let mut checked = CheckedPush::default();
         // A client that stops sending mid-push holds a call and its
         // fragments: after `idle_timeout` without a message the call ends.
-        let idle = Duration::from_millis(shared.idle_timeout_ms.load(Ordering::Relaxed));
+        let idle = Duration::from_millis(self.shared.idle_timeout_ms.load(Ordering::Relaxed));
         loop {
             let next = tokio::time::timeout(idle, stream.message())
                 .await
@@ -58,110 +98,102 @@ impl LearnerServer {
                     ))
                 })?;
             let Some(message) = next.map_err(wire_status)? else {
-                break;
+                return Ok(checked);
             };
             push.fragments += 1;
-            if message.job_id != shared.job.job_id {
-                return Err(Status::not_found(format!(
-                    "unknown job {:?}: this learner runs {:?}",
-                    message.job_id, shared.job.job_id
-                )));
-            }
-            if taken.len() >= MAX_PUSH_FRAGMENTS {
-                return Err(Status::invalid_argument(format!(
-                    "a push carries at most {MAX_PUSH_FRAGMENTS} fragments"
-                )));
-            }
             if push.actor_id.is_empty() {
                 push.actor_id = message.actor_id.clone();
             }
-            let heard = self.hear(&message.actor_id, &message.session)?;
-            was_expired |= heard.was_expired;
-            let slot = parse_slot(message.slot)?;
-            let view = shared.slot(slot).ok_or_else(|| {
-                Status::invalid_argument(format!(
-                    "job {:?} trains no {slot} slot: its fragments have no learner",
-                    shared.job.job_id
-                ))
-            })?;
-            let arch = &view.setup.architecture;
-            let (fragment, episodes) =
-                fragment_from_proto(message, arch.obs_dim, arch.act_dim).map_err(refusal_status)?;
-            let version = view.version.load(Ordering::SeqCst);
-            let rules = view.setup.intake_rules(version);
-            match rules.check(&fragment, &episodes).map_err(refusal_status)? {
-                FragmentCheck::Stale => *stale.entry(slot).or_default() += 1,
-                FragmentCheck::Take => {
-                    lags.push(version.saturating_sub(fragment.behaviour_version));
-                    transitions += fragment.len();
-                    if transitions > MAX_PUSH_BATCHES * batch {
-                        return Err(Status::invalid_argument(format!(
-                            "a push carries at most {} transitions ({MAX_PUSH_BATCHES} batches)",
-                            MAX_PUSH_BATCHES * batch
-                        )));
-                    }
-                    taken.push((slot, fragment, episodes));
-                }
-            }
+            self.check_fragment(message, &mut checked)?;
         }
-        // An actor back from an expired lease (stopped, paused, cut off)
-        // with fragments too old to use: refused as a whole, so it knows
-        // to fetch the newest weights before it plays again. Counted as
-        // stale; nothing of the push is used.
-        let stale_total: u64 = stale.values().sum();
-        if was_expired && stale_total > 0 {
-            for (&slot, &n) in &stale {
-                let _ = shared.intake.send(Intake::Stale(slot, n));
-            }
-            // Counted before the answer, so Status agrees with it.
-            let (reply_tx, reply_rx) = oneshot::channel();
-            if shared.intake.send(Intake::Sync(reply_tx)).is_ok() {
-                let _ = reply_rx.await;
-            }
-            return Err(Status::failed_precondition(format!(
-                "{stale_total} fragments older than max_policy_lag allows, from an actor whose lease ran out: fetch the newest weights"
+    }
+
+    /// Checks one fragment of a push and holds it (or counts it stale).
+    fn check_fragment(
+        &self,
+        message: RolloutFragment,
+        checked: &mut CheckedPush,
+    ) -> Result<(), Status> {
+        let shared = &self.shared;
+        if message.job_id != shared.job.job_id {
+            return Err(Status::not_found(format!(
+                "unknown job {:?}: this learner runs {:?}",
+                message.job_id, shared.job.job_id
             )));
         }
-        for lag in lags {
-            shared.metrics.policy_lag.observe(lag as f64);
+        if checked.taken.len() >= MAX_PUSH_FRAGMENTS {
+            return Err(Status::invalid_argument(format!(
+                "a push carries at most {MAX_PUSH_FRAGMENTS} fragments"
+            )));
         }
-        let returns: Vec<f64> = taken
-            .iter()
-            .flat_map(|(_, _, episodes)| episodes.iter().map(|e| e.episode_return))
-            .collect();
-        if !returns.is_empty() {
-            self.leases().record_episodes(&push.actor_id, &returns);
+        let heard = self.hear(&message.actor_id, &message.session)?;
+        checked.was_expired |= heard.was_expired;
+        let slot = parse_slot(message.slot)?;
+        let view = shared.slot(slot).ok_or_else(|| {
+            Status::invalid_argument(format!(
+                "job {:?} trains no {slot} slot: its fragments have no learner",
+                shared.job.job_id
+            ))
+        })?;
+        let arch = &view.setup.architecture;
+        let (fragment, episodes) =
+            fragment_from_proto(message, arch.obs_dim, arch.act_dim).map_err(refusal_status)?;
+        let version = view.version.load(Ordering::SeqCst);
+        let rules = view.setup.intake_rules(version);
+        match rules.check(&fragment, &episodes).map_err(refusal_status)? {
+            FragmentCheck::Stale => *checked.stale.entry(slot).or_default() += 1,
+            FragmentCheck::Take => {
+                checked
+                    .lags
+                    .push(version.saturating_sub(fragment.behaviour_version));
+                checked.transitions += fragment.len();
+                let most = MAX_PUSH_BATCHES * shared.job.ppo.update_interval;
+                if checked.transitions > most {
+                    return Err(Status::invalid_argument(format!(
+                        "a push carries at most {most} transitions ({MAX_PUSH_BATCHES} batches)"
+                    )));
+                }
+                checked.taken.push((slot, fragment, episodes));
+            }
         }
-        let fragments = taken.len() as u64;
+        Ok(())
+    }
+
+    /// An actor back from an expired lease (stopped, paused, cut off) with
+    /// fragments too old to use: the push is refused as a whole, so it
+    /// knows to fetch the newest weights before it plays again. The stale
+    /// fragments are counted (before the answer, so Status agrees with
+    /// it); nothing of the push is used.
+    async fn refuse_expired(&self, stale: &BTreeMap<Slot, u64>, total: u64) -> Status {
+        let intake = &self.shared.intake;
+        for (&slot, &n) in stale {
+            let _ = intake.send(Intake::Stale(slot, n));
+        }
+        let (reply_tx, reply_rx) = oneshot::channel();
+        if intake.send(Intake::Sync(reply_tx)).is_ok() {
+            let _ = reply_rx.await;
+        }
+        Status::failed_precondition(format!(
+            "{total} fragments older than max_policy_lag allows, from an actor whose lease ran out: fetch the newest weights"
+        ))
+    }
+
+    /// Queues a checked push's fragments and stale counts to the learner
+    /// thread, and waits for its state after taking them.
+    async fn queue(&self, checked: CheckedPush) -> Result<SyncReply, Status> {
+        let intake = &self.shared.intake;
         let gone = || Status::unavailable("the learner is shutting down");
-        for (slot, fragment, episodes) in taken {
-            shared
-                .intake
+        for (slot, fragment, episodes) in checked.taken {
+            intake
                 .send(Intake::Fragment(slot, fragment, episodes))
                 .map_err(|_| gone())?;
         }
-        for (&slot, &n) in &stale {
-            shared
-                .intake
-                .send(Intake::Stale(slot, n))
-                .map_err(|_| gone())?;
+        for (&slot, &n) in &checked.stale {
+            intake.send(Intake::Stale(slot, n)).map_err(|_| gone())?;
         }
         let (reply_tx, reply_rx) = oneshot::channel();
-        shared
-            .intake
-            .send(Intake::Sync(reply_tx))
-            .map_err(|_| Status::unavailable("the learner is shutting down"))?;
-        let reply = reply_rx
-            .await
-            .map_err(|_| Status::unavailable("the learner is shutting down"))?;
-        Ok(Response::new(PushSummary {
-            accepted_fragments: fragments,
-            accepted_transitions: transitions as u64,
-            stale_fragments: stale_total,
-            learner_version: reply.version,
-            collecting: reply.collecting,
-            finished: reply.finished,
-        }))
+        intake.send(Intake::Sync(reply_tx)).map_err(|_| gone())?;
+        reply_rx.await.map_err(|_| gone())
     }
 
     /// Streams `slot`'s versions, newest first.
