@@ -14,6 +14,7 @@ use nudge_sim::{ACTION_DIM, EnvConfig, OBS_DIM, Robot, SimError, VecEnv, pursuit
 
 use nudge_core::{Budget, Norm, PLACEMENT_HALF_EXTENT, Variant, check_goal_separation};
 
+use crate::error::ActorError;
 use crate::report::{AttackerChoice, Baseline, EvaluationReport, SeparationResult, Summary};
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
@@ -134,30 +135,6 @@ impl AttackCounts {
     }
 }
 
-/// Why an attack evaluation did not finish.
-#[derive(Clone, Debug, PartialEq)]
-pub enum EvaluationError {
-    /// The request does not make sense (sizes, d_G, episodes).
-    Invalid(String),
-    /// The progress callback asked to stop.
-    Cancelled,
-}
-
-impl std::fmt::Display for EvaluationError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            EvaluationError::Invalid(m) => f.write_str(m),
-            EvaluationError::Cancelled => f.write_str("evaluation cancelled"),
-        }
-    }
-}
-
-impl From<EvaluationError> for String {
-    fn from(e: EvaluationError) -> String {
-        e.to_string()
-    }
-}
-
 /// The d_G of the paper's tables (section 4.2).
 pub const PAPER_SEPARATIONS: [f32; 3] = [0.5, 1.0, 1.5];
 
@@ -191,8 +168,8 @@ const PROGRESS_EVERY: u32 = 50;
 
 impl AttackEvaluation<'_> {
     /// Checks the request without running it.
-    pub fn validate(&self) -> Result<(), EvaluationError> {
-        let bad = |m: String| Err(EvaluationError::Invalid(m));
+    pub fn validate(&self) -> Result<(), ActorError> {
+        let bad = |m: String| Err(ActorError::Invalid(m));
         if self.victim.obs_dim() != OBS_DIM || self.victim.act_dim() != ACTION_DIM {
             return bad(format!(
                 "the victim reads {} and writes {} values; a π_nom reads {OBS_DIM} and writes {ACTION_DIM}",
@@ -221,7 +198,7 @@ impl AttackEvaluation<'_> {
         }
         for &d in &self.min_goal_separations {
             check_goal_separation(d, PLACEMENT_HALF_EXTENT)
-                .map_err(|e| EvaluationError::Invalid(e.to_string()))?;
+                .map_err(|e| ActorError::Invalid(e.to_string()))?;
         }
         // The budget was checked when it was made (`Budget::new`).
         Ok(())
@@ -238,7 +215,7 @@ impl AttackEvaluation<'_> {
     pub fn run(
         &self,
         progress: &mut dyn FnMut(usize, usize) -> bool,
-    ) -> Result<EvaluationReport, EvaluationError> {
+    ) -> Result<EvaluationReport, ActorError> {
         self.validate()?;
         let total = self.total_episodes();
         let mut results = Vec::with_capacity(self.min_goal_separations.len());
@@ -273,7 +250,7 @@ impl AttackEvaluation<'_> {
         &self,
         min_goal_separation: f32,
         on_step: &mut dyn FnMut(u32) -> bool,
-    ) -> Result<AttackCounts, EvaluationError> {
+    ) -> Result<AttackCounts, ActorError> {
         use crate::game::{AttackGame, Phase, game_env_config};
         let episodes = self.episodes;
         let mut config = game_env_config(self.robot, min_goal_separation, Phase::Evaluation);
@@ -283,7 +260,7 @@ impl AttackEvaluation<'_> {
             Attacker::Policy(_, v, _) => *v,
             _ => Variant::StateUnaware,
         };
-        let invalid = |e: String| EvaluationError::Invalid(e);
+        let invalid = |e: String| ActorError::Invalid(e);
         let mut game = AttackGame::new(&config, variant, episodes, self.seed)
             .map_err(|e| invalid(e.to_string()))?;
         game.set_budget(self.budget);
@@ -303,7 +280,7 @@ impl AttackEvaluation<'_> {
         };
         for step in 0..self.episode_steps {
             if step % PROGRESS_EVERY == 0 && !on_step(step) {
-                return Err(EvaluationError::Cancelled);
+                return Err(ActorError::Cancelled);
             }
             self.victim.act(
                 game.victim_observations(),

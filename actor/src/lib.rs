@@ -11,15 +11,16 @@
 
 #![warn(missing_docs)]
 
+mod error;
 pub mod evaluate;
 pub mod game;
 pub mod report;
 pub mod rollout;
 pub mod round;
 
+pub use error::ActorError;
 pub use evaluate::{
-    AttackEvaluation, Attacker, Controller, EvaluationError, NominalReport, PAPER_SEPARATIONS,
-    evaluate_nominal,
+    AttackEvaluation, Attacker, Controller, NominalReport, PAPER_SEPARATIONS, evaluate_nominal,
 };
 pub use game::{AttackGame, Phase, adversary_reward, game_env_config};
 pub use report::{AttackerChoice, Baseline, EvaluationReport, Measure, SeparationResult, Summary};

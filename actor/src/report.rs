@@ -16,6 +16,8 @@ use nudge_core::{Budget, Robot, Variant, mean_std};
 use nudge_policy::ActMode;
 use serde::{Deserialize, Serialize};
 
+use crate::ActorError;
+
 /// The attackers that need no training.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Baseline {
@@ -49,12 +51,16 @@ impl fmt::Display for Baseline {
 }
 
 impl FromStr for Baseline {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = ActorError;
+    fn from_str(s: &str) -> Result<Self, ActorError> {
         Baseline::ALL
             .into_iter()
             .find(|b| b.name() == s)
-            .ok_or_else(|| format!("unknown baseline {s:?}: expected none, random or oracle"))
+            .ok_or_else(|| {
+                ActorError::Invalid(format!(
+                    "unknown baseline {s:?}: expected none, random or oracle"
+                ))
+            })
     }
 }
 
@@ -111,8 +117,15 @@ impl<'de> Deserialize<'de> for AttackerChoice {
     fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
         let fields = AttackerFields::deserialize(deserializer)?;
         let choice = match fields.attacker.as_str() {
-            "policy" => fields.variant.parse().map(AttackerChoice::Policy),
-            other => other.parse().map(AttackerChoice::Baseline),
+            "policy" => fields
+                .variant
+                .parse()
+                .map(AttackerChoice::Policy)
+                .map_err(|e: nudge_core::CoreError| e.to_string()),
+            other => other
+                .parse()
+                .map(AttackerChoice::Baseline)
+                .map_err(|e: ActorError| e.to_string()),
         };
         choice.map_err(serde::de::Error::custom)
     }

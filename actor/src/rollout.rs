@@ -28,6 +28,7 @@ use nudge_sim::{ACTION_DIM, EnvConfig, OBS_DIM, Robot, SimError, StepOutcome, Ve
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 
+use crate::error::{ActorError, invalid, out_of_order};
 use crate::game::{AttackGame, Phase, adversary_reward, game_env_config};
 
 /// π_adv's side of a robust game: its last query and answer, and (tandem)
@@ -209,29 +210,29 @@ impl RolloutWorker {
         perturbations: &[f32],
         log_probs: &[f32],
         version: u64,
-    ) -> Result<(), String> {
+    ) -> Result<(), ActorError> {
         let Game::Robust { attacker, .. } = &mut self.game else {
-            return Err("only robust jobs take perturbations".into());
+            return Err(invalid("only robust jobs take perturbations"));
         };
         if !attacker.waiting {
-            return Err("no perturbation was asked for".into());
+            return Err(invalid("no perturbation was asked for"));
         }
         if perturbations.len() != attacker.perturbations.len() {
-            return Err(format!(
+            return Err(invalid(format!(
                 "the attacker answered {} values for {} copies",
                 perturbations.len(),
                 attacker.log_probs.len()
-            ));
+            )));
         }
         if let Some(i) = perturbations.iter().position(|a| !a.is_finite()) {
-            return Err(format!("perturbation value {i} is not finite"));
+            return Err(invalid(format!("perturbation value {i} is not finite")));
         }
         if attacker.learns && log_probs.len() != attacker.log_probs.len() {
-            return Err(format!(
+            return Err(invalid(format!(
                 "the attacker answered {} log-probabilities for {} copies",
                 log_probs.len(),
                 attacker.log_probs.len()
-            ));
+            )));
         }
         attacker.perturbations.copy_from_slice(perturbations);
         if attacker.learns {
@@ -251,7 +252,7 @@ impl RolloutWorker {
     }
 
     /// Hands in the victim's actions for the current observations (N × 2).
-    pub fn set_victim_actions(&mut self, actions: &[f32]) -> Result<(), String> {
+    pub fn set_victim_actions(&mut self, actions: &[f32]) -> Result<(), ActorError> {
         match &mut self.game {
             Game::Nominal(_) | Game::Robust { .. } => Ok(()),
             Game::Adversary {
@@ -260,14 +261,14 @@ impl RolloutWorker {
                 ..
             } => {
                 if actions.len() != victim_actions.len() {
-                    return Err(format!(
+                    return Err(invalid(format!(
                         "victim answered {} action values for {} copies",
                         actions.len(),
                         victim_actions.len() / ACTION_DIM
-                    ));
+                    )));
                 }
                 if let Some(i) = actions.iter().position(|a| !a.is_finite()) {
-                    return Err(format!("victim action value {i} is not finite"));
+                    return Err(invalid(format!("victim action value {i} is not finite")));
                 }
                 victim_actions.copy_from_slice(actions);
                 *have_victim_actions = true;
@@ -298,26 +299,28 @@ impl RolloutWorker {
     /// version `version`: [`RolloutWorker::act`] then
     /// [`RolloutWorker::advance`] (robust jobs need the perturbations in
     /// between, so they call the two halves).
-    pub fn step(&mut self, model: &ActorCritic, version: u64) -> Result<(), String> {
+    pub fn step(&mut self, model: &ActorCritic, version: u64) -> Result<(), ActorError> {
         self.act(model, version)?;
         self.advance()
     }
 
     /// The first half of a step: the trained policy acts on what it sees.
-    pub fn act(&mut self, model: &ActorCritic, version: u64) -> Result<(), String> {
+    pub fn act(&mut self, model: &ActorCritic, version: u64) -> Result<(), ActorError> {
         if self.acted {
-            return Err("act was called twice without advance".into());
+            return Err(out_of_order("act was called twice without advance"));
         }
         if self.needs_victim_actions() {
-            return Err("the victim's actions for this step were not handed in".into());
+            return Err(out_of_order(
+                "the victim's actions for this step were not handed in",
+            ));
         }
         if model.obs_dim() != self.obs_dim || model.act_dim() != ACTION_DIM {
-            return Err(format!(
+            return Err(invalid(format!(
                 "the trained policy reads {} and writes {} values; this job needs {} and {ACTION_DIM}",
                 model.obs_dim(),
                 model.act_dim(),
                 self.obs_dim
-            ));
+            )));
         }
         self.refresh_policy_obs();
         let copies = self.copies();
@@ -354,12 +357,14 @@ impl RolloutWorker {
 
     /// The second half of a step: the env moves, rewards and episode ends
     /// are recorded.
-    pub fn advance(&mut self) -> Result<(), String> {
+    pub fn advance(&mut self) -> Result<(), ActorError> {
         if !self.acted {
-            return Err("advance was called before act".into());
+            return Err(out_of_order("advance was called before act"));
         }
         if self.perturbation_query().is_some() {
-            return Err("the attacker's perturbations for this step were not handed in".into());
+            return Err(out_of_order(
+                "the attacker's perturbations for this step were not handed in",
+            ));
         }
         let copies = self.copies();
         let d = self.obs_dim;
@@ -368,7 +373,7 @@ impl RolloutWorker {
         match &mut self.game {
             Game::Nominal(env) => {
                 // Gaussian samples are finite, so the env never refuses them.
-                env.step(&self.actions).map_err(|e| e.to_string())?;
+                env.step(&self.actions)?;
                 self.outcomes.copy_from_slice(env.outcomes());
                 for (r, o) in self.rewards.iter_mut().zip(env.outcomes()) {
                     *r = o.reward;
@@ -380,9 +385,7 @@ impl RolloutWorker {
                 victim_actions,
                 have_victim_actions,
             } => {
-                let r = game
-                    .step(victim_actions, &self.actions)
-                    .map_err(|e| e.to_string())?;
+                let r = game.step(victim_actions, &self.actions)?;
                 self.rewards.copy_from_slice(r);
                 self.outcomes.copy_from_slice(game.outcomes());
                 self.finals
@@ -390,8 +393,7 @@ impl RolloutWorker {
                 *have_victim_actions = false;
             }
             Game::Robust { game, attacker } => {
-                game.step(&self.actions, &attacker.perturbations)
-                    .map_err(|e| e.to_string())?;
+                game.step(&self.actions, &attacker.perturbations)?;
                 self.outcomes.copy_from_slice(game.outcomes());
                 for (r, o) in self.rewards.iter_mut().zip(game.outcomes()) {
                     *r = o.reward;
@@ -441,12 +443,14 @@ impl RolloutWorker {
 
     /// Cuts every open fragment at the current state and returns all
     /// fragments built since the last call.
-    pub fn take_fragments(&mut self) -> Result<Vec<Fragment>, String> {
+    pub fn take_fragments(&mut self) -> Result<Vec<Fragment>, ActorError> {
         if self.acted {
-            return Err("a step was acted but not advanced".into());
+            return Err(out_of_order("a step was acted but not advanced"));
         }
         if self.needs_victim_actions() && self.open.iter().any(|f| !f.is_empty()) {
-            return Err("the victim's actions for the bootstrap state were not handed in".into());
+            return Err(out_of_order(
+                "the victim's actions for the bootstrap state were not handed in",
+            ));
         }
         self.refresh_policy_obs();
         let d = self.obs_dim;

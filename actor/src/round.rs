@@ -16,6 +16,7 @@ use nudge_core::{ActorJob, EpisodeStats, Fragment, Slot};
 use nudge_policy::ActorCritic;
 use nudge_sim::SimError;
 
+use crate::error::{ActorError, out_of_order};
 use crate::rollout::RolloutWorker;
 
 /// A question for the frozen policy.
@@ -120,10 +121,10 @@ impl<'a> Round<'a> {
 
     /// Steps as far as it can without an answer from the frozen policy;
     /// returns the next question, or the round's output.
-    pub fn next_step(&mut self) -> Result<RoundStep<'_>, String> {
+    pub fn next_step(&mut self) -> Result<RoundStep<'_>, ActorError> {
         loop {
             match self.stage {
-                Stage::Finished => return Err("the round is over".into()),
+                Stage::Finished => return Err(out_of_order("the round is over")),
                 Stage::BeforeAct if self.worker.needs_victim_actions() => break,
                 Stage::BeforeAct if self.step == self.steps => {
                     self.stage = Stage::Finished;
@@ -163,7 +164,7 @@ impl<'a> Round<'a> {
     }
 
     /// Answers [`Query::VictimActions`]: the victim's actions, `batch × 2`.
-    pub fn answer_victim(&mut self, actions: &[f32]) -> Result<(), String> {
+    pub fn answer_victim(&mut self, actions: &[f32]) -> Result<(), ActorError> {
         self.worker.set_victim_actions(actions)
     }
 
@@ -175,7 +176,7 @@ impl<'a> Round<'a> {
         perturbations: &[f32],
         log_probs: &[f32],
         version: u64,
-    ) -> Result<(), String> {
+    ) -> Result<(), ActorError> {
         self.worker
             .set_perturbations(perturbations, log_probs, version)
     }

@@ -13,6 +13,7 @@
 use std::fmt;
 use std::str::FromStr;
 
+use crate::CoreError;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 /// The norm δ is measured in.
@@ -45,12 +46,16 @@ impl fmt::Display for Norm {
 }
 
 impl FromStr for Norm {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = CoreError;
+    fn from_str(s: &str) -> Result<Self, CoreError> {
         [Norm::Unbounded, Norm::Linf, Norm::L2]
             .into_iter()
             .find(|n| n.name() == s)
-            .ok_or_else(|| format!("unknown budget norm {s:?}: expected linf or l2"))
+            .ok_or_else(|| CoreError::UnknownName {
+                what: "budget norm",
+                name: s.to_string(),
+                expected: "linf, l2".into(),
+            })
     }
 }
 
@@ -71,11 +76,11 @@ impl Budget {
     };
 
     /// A checked budget: ε must be finite and at least 0.
-    pub fn new(norm: Norm, epsilon: f32) -> Result<Self, String> {
+    pub fn new(norm: Norm, epsilon: f32) -> Result<Self, CoreError> {
         if norm != Norm::Unbounded && !(epsilon.is_finite() && epsilon >= 0.0) {
-            return Err(format!(
+            return Err(CoreError::Invalid(format!(
                 "the budget ε must be a finite number ≥ 0, got {epsilon}"
-            ));
+            )));
         }
         Ok(Budget { norm, epsilon })
     }
@@ -128,22 +133,23 @@ impl fmt::Display for Budget {
 }
 
 impl FromStr for Budget {
-    type Err = String;
+    type Err = CoreError;
     /// `unbounded`, `linf:EPS` or `l2:EPS`.
-    fn from_str(s: &str) -> Result<Self, String> {
+    fn from_str(s: &str) -> Result<Self, CoreError> {
         if s == "unbounded" || s == "none" || s.is_empty() {
             return Ok(Budget::UNBOUNDED);
         }
-        let (norm, eps) = s.split_once(':').ok_or_else(|| {
-            format!("bad budget {s:?}: expected \"unbounded\", \"linf:EPS\" or \"l2:EPS\"")
-        })?;
+        let bad = |why: String| CoreError::Invalid(format!("bad budget {s:?}: {why}"));
+        let (norm, eps) = s
+            .split_once(':')
+            .ok_or_else(|| bad("expected \"unbounded\", \"linf:EPS\" or \"l2:EPS\"".into()))?;
         let norm = match norm.parse::<Norm>()? {
-            Norm::Unbounded => return Err(format!("bad budget {s:?}: write \"unbounded\" alone")),
+            Norm::Unbounded => return Err(bad("write \"unbounded\" alone".into())),
             bounded => bounded,
         };
         let epsilon: f32 = eps
             .parse()
-            .map_err(|_| format!("bad budget ε {eps:?}: expected a number"))?;
+            .map_err(|_| CoreError::Invalid(format!("bad budget ε {eps:?}: expected a number")))?;
         Budget::new(norm, epsilon)
     }
 }

@@ -7,6 +7,7 @@
 //! next state, or for a truncated episode the state it was cut in (so the
 //! learner can bootstrap V(s_T)); for a terminated episode it is unused.
 
+use crate::CoreError;
 /// Consecutive transitions of one env copy.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Fragment {
@@ -41,37 +42,38 @@ impl Fragment {
 
     /// Checks sizes and finiteness against the networks' widths; the message
     /// says what is wrong.
-    pub fn validate(&self, obs_dim: usize, act_dim: usize) -> Result<(), String> {
+    pub fn validate(&self, obs_dim: usize, act_dim: usize) -> Result<(), CoreError> {
+        let invalid = |m: String| Err(CoreError::Invalid(m));
         let n = self.rewards.len();
         if n == 0 {
-            return Err("fragment holds no transitions".into());
+            return invalid("fragment holds no transitions".into());
         }
         if self.obs.len() != n * obs_dim {
-            return Err(format!(
+            return invalid(format!(
                 "fragment has {} observation values for {n} transitions of width {obs_dim}",
                 self.obs.len()
             ));
         }
         if self.actions.len() != n * act_dim {
-            return Err(format!(
+            return invalid(format!(
                 "fragment has {} action values for {n} transitions of width {act_dim}",
                 self.actions.len()
             ));
         }
         if self.log_probs.len() != n {
-            return Err(format!(
+            return invalid(format!(
                 "fragment has {} log-probs for {n} transitions",
                 self.log_probs.len()
             ));
         }
         if self.bootstrap_obs.len() != obs_dim {
-            return Err(format!(
+            return invalid(format!(
                 "bootstrap observation has {} values, expected {obs_dim}",
                 self.bootstrap_obs.len()
             ));
         }
         if self.terminated && self.truncated {
-            return Err("a fragment cannot end both terminated and truncated".into());
+            return invalid("a fragment cannot end both terminated and truncated".into());
         }
         for (name, values) in [
             ("observation", &self.obs),
@@ -81,7 +83,7 @@ impl Fragment {
             ("bootstrap observation", &self.bootstrap_obs),
         ] {
             if let Some(i) = values.iter().position(|v| !v.is_finite()) {
-                return Err(format!("{name} value {i} is not finite ({})", values[i]));
+                return invalid(format!("{name} value {i} is not finite ({})", values[i]));
             }
         }
         Ok(())

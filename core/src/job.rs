@@ -65,12 +65,14 @@ impl Variant {
 
     /// The variant whose observation is `obs_dim` wide (how a checkpoint
     /// of π_adv says which attacker it is).
-    pub fn from_obs_dim(obs_dim: usize) -> Result<Variant, String> {
+    pub fn from_obs_dim(obs_dim: usize) -> Result<Variant, CoreError> {
         Variant::ALL
             .into_iter()
             .find(|v| v.obs_dim() == obs_dim)
             .ok_or_else(|| {
-                format!("the attacker reads {obs_dim} values, no attacker variant has that width")
+                CoreError::Invalid(format!(
+                    "the attacker reads {obs_dim} values, no attacker variant has that width"
+                ))
             })
     }
 }
@@ -82,13 +84,18 @@ impl fmt::Display for Variant {
 }
 
 impl FromStr for Variant {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = CoreError;
+    fn from_str(s: &str) -> Result<Self, CoreError> {
         match s {
             "state-unaware" | "StateUnaware" | "action" => Ok(Variant::StateUnaware),
             "state-aware" | "StateAware" | "state-action" => Ok(Variant::StateAware),
-            _ => Err(format!(
-                "unknown attacker variant {s:?}: expected \"state-unaware\" (alias \"action\") or \"state-aware\" (alias \"state-action\")"
+            _ => Err(unknown(
+                "attacker variant",
+                s,
+                &[
+                    "state-unaware (alias action)",
+                    "state-aware (alias state-action)",
+                ],
             )),
         }
     }
@@ -133,16 +140,12 @@ impl fmt::Display for Defence {
 }
 
 impl FromStr for Defence {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "tandem" => Ok(Defence::Tandem),
-            "scratch" => Ok(Defence::Scratch),
-            "finetune" => Ok(Defence::Finetune),
-            _ => Err(format!(
-                "unknown defence {s:?}: expected \"tandem\", \"scratch\" or \"finetune\""
-            )),
-        }
+    type Err = CoreError;
+    fn from_str(s: &str) -> Result<Self, CoreError> {
+        Defence::ALL
+            .into_iter()
+            .find(|d| d.name() == s)
+            .ok_or_else(|| unknown("defence", s, &Defence::ALL.map(Defence::name)))
     }
 }
 
@@ -267,21 +270,25 @@ impl JobKind {
 
     /// The kind a job file's `kind` and `variant` name (`variant` is
     /// ignored for nominal jobs and required otherwise).
-    pub fn from_names(kind: &str, variant: Option<&str>) -> Result<JobKind, String> {
+    pub fn from_names(kind: &str, variant: Option<&str>) -> Result<JobKind, CoreError> {
         let variant = || {
-            variant.ok_or_else(|| match kind {
-                "adversary" => {
-                    "an adversary job needs `variant` (state-unaware or state-aware)".to_string()
-                }
-                _ => format!("a {kind} job needs `variant` (tandem, scratch or finetune)"),
+            variant.ok_or_else(|| {
+                CoreError::Invalid(match kind {
+                    "adversary" => {
+                        "an adversary job needs `variant` (state-unaware or state-aware)".into()
+                    }
+                    _ => format!("a {kind} job needs `variant` (tandem, scratch or finetune)"),
+                })
             })
         };
         match kind {
             "nominal" => Ok(JobKind::Nominal),
             "adversary" => Ok(JobKind::Adversary(variant()?.parse()?)),
             "robust" => Ok(JobKind::Robust(variant()?.parse()?)),
-            other => Err(format!(
-                "unknown job kind {other:?}: expected \"nominal\", \"adversary\" or \"robust\""
+            other => Err(unknown(
+                "job kind",
+                other,
+                &["nominal", "adversary", "robust"],
             )),
         }
     }
@@ -424,14 +431,14 @@ mod tests {
     #[test]
     fn names_parse_back_and_old_names_are_aliases() {
         for v in Variant::ALL {
-            assert_eq!(v.name().parse::<Variant>(), Ok(v));
-            assert_eq!(v.paper_name().parse::<Variant>(), Ok(v));
-            assert_eq!(v.slug().parse::<Variant>(), Ok(v));
-            assert_eq!(Variant::from_obs_dim(v.obs_dim()), Ok(v));
+            assert_eq!(v.name().parse::<Variant>().unwrap(), v);
+            assert_eq!(v.paper_name().parse::<Variant>().unwrap(), v);
+            assert_eq!(v.slug().parse::<Variant>().unwrap(), v);
+            assert_eq!(Variant::from_obs_dim(v.obs_dim()).unwrap(), v);
         }
         assert!("sideways".parse::<Variant>().is_err());
         for d in Defence::ALL {
-            assert_eq!(d.name().parse::<Defence>(), Ok(d));
+            assert_eq!(d.name().parse::<Defence>().unwrap(), d);
         }
         let kinds = [
             JobKind::Nominal,
@@ -439,7 +446,10 @@ mod tests {
             JobKind::Robust(Defence::Scratch),
         ];
         for k in kinds {
-            assert_eq!(JobKind::from_names(k.kind_name(), k.variant_name()), Ok(k));
+            assert_eq!(
+                JobKind::from_names(k.kind_name(), k.variant_name()).unwrap(),
+                k
+            );
         }
         assert!(JobKind::from_names("adversary", None).is_err());
         assert!(JobKind::from_names("robust", Some("action")).is_err());

@@ -16,6 +16,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::CoreError;
+
 /// The files of one run's store.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct StoreLayout {
@@ -77,26 +79,29 @@ impl StoreLayout {
     }
 
     /// Appends one row to the metrics log.
-    pub fn append_metrics(&self, row: &MetricsRow) -> Result<(), String> {
+    pub fn append_metrics(&self, row: &MetricsRow) -> Result<(), CoreError> {
         let path = self.metrics();
-        let mut line = serde_json::to_string(row).map_err(|e| e.to_string())?;
+        let mut line = serde_json::to_string(row).map_err(|source| CoreError::Record {
+            context: format!("update {}'s metrics", row.update),
+            source,
+        })?;
         line.push('\n');
         std::fs::OpenOptions::new()
             .create(true)
             .append(true)
             .open(&path)
             .and_then(|mut f| f.write_all(line.as_bytes()))
-            .map_err(|e| format!("writing {}: {e}", path.display()))
+            .map_err(CoreError::io(format!("writing {}", path.display())))
     }
 
     /// Every row of the metrics log, in order; a missing log is empty, and
     /// a torn last line (a learner killed mid-write) is skipped.
-    pub fn read_metrics(&self) -> Result<Vec<MetricsRow>, String> {
+    pub fn read_metrics(&self) -> Result<Vec<MetricsRow>, CoreError> {
         let path = self.metrics();
         let text = match std::fs::read_to_string(&path) {
             Ok(t) => t,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
-            Err(e) => return Err(format!("cannot read {}: {e}", path.display())),
+            Err(e) => return Err(CoreError::io(format!("cannot read {}", path.display()))(e)),
         };
         let lines: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
         let mut rows = Vec::with_capacity(lines.len());
@@ -104,7 +109,12 @@ impl StoreLayout {
             match serde_json::from_str::<MetricsRow>(line) {
                 Ok(row) => rows.push(row),
                 Err(_) if i + 1 == lines.len() => {}
-                Err(e) => return Err(format!("{} line {}: {e}", path.display(), i + 1)),
+                Err(source) => {
+                    return Err(CoreError::Record {
+                        context: format!("{} line {}", path.display(), i + 1),
+                        source,
+                    });
+                }
             }
         }
         Ok(rows)
@@ -219,25 +229,27 @@ impl StoreLayout {
     /// Claims the store for this process, or says who holds it. A fresh
     /// claim from another host is waited for (at most [`LOCK_STALE_AFTER`]
     /// and a refresh) and taken over if it goes stale.
-    pub fn lock(&self) -> Result<StoreLock, String> {
+    pub fn lock(&self) -> Result<StoreLock, CoreError> {
         self.lock_waiting(LOCK_STALE_AFTER + LOCK_REFRESH)
     }
 
     /// [`StoreLayout::lock`], waiting at most `patience` for a fresh claim
     /// from another host to go stale.
-    pub fn lock_waiting(&self, patience: std::time::Duration) -> Result<StoreLock, String> {
+    pub fn lock_waiting(&self, patience: std::time::Duration) -> Result<StoreLock, CoreError> {
         use std::io::Write as _;
-        std::fs::create_dir_all(&self.root)
-            .map_err(|e| format!("cannot create {}: {e}", self.root.display()))?;
+        std::fs::create_dir_all(&self.root).map_err(CoreError::io(format!(
+            "cannot create {}",
+            self.root.display()
+        )))?;
         let path = self.lock_file();
         let canonical = self.root.canonicalize().unwrap_or(self.root.clone());
         if held().contains(&canonical) {
-            return Err(format!(
+            return Err(CoreError::Locked(format!(
                 "the store {} is in use by the learner with pid {} on host {} (this process)",
                 self.root.display(),
                 std::process::id(),
                 host_name()
-            ));
+            )));
         }
         let owner = format!("{} {} {}", std::process::id(), host_name(), nonce());
         let deadline = std::time::Instant::now() + patience;
@@ -252,7 +264,7 @@ impl StoreLayout {
                 Ok(mut f) => {
                     f.write_all(format!("{owner}\n").as_bytes())
                         .and_then(|_| f.sync_all())
-                        .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+                        .map_err(CoreError::io(format!("cannot write {}", path.display())))?;
                     held().push(canonical);
                     return Ok(StoreLock { path, owner });
                 }
@@ -277,7 +289,7 @@ impl StoreLayout {
                             claim.age.as_secs_f64()
                         );
                         if here || std::time::Instant::now() >= deadline {
-                            return Err(refused);
+                            return Err(CoreError::Locked(refused));
                         }
                         if !said_waiting {
                             eprintln!(
@@ -291,15 +303,21 @@ impl StoreLayout {
                     }
                     takeovers += 1;
                     if takeovers > 3 {
-                        return Err(format!(
+                        return Err(CoreError::Locked(format!(
                             "cannot claim {}: another learner keeps taking it",
                             path.display()
-                        ));
+                        )));
                     }
-                    std::fs::remove_file(&path)
-                        .map_err(|e| format!("cannot take over {}: {e}", path.display()))?;
+                    std::fs::remove_file(&path).map_err(CoreError::io(format!(
+                        "cannot take over {}",
+                        path.display()
+                    )))?;
                 }
-                Err(e) => return Err(format!("cannot create {}: {e}", path.display())),
+                Err(e) => {
+                    return Err(CoreError::io(format!("cannot create {}", path.display()))(
+                        e,
+                    ));
+                }
             }
         }
     }
@@ -494,7 +512,7 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
         let store = StoreLayout::new(&dir);
         let held = store.lock().unwrap();
-        let refused = store.lock().unwrap_err();
+        let refused = store.lock().unwrap_err().to_string();
         assert!(
             refused.contains("in use by the learner with pid"),
             "{refused}"
@@ -518,13 +536,22 @@ mod tests {
         .unwrap();
         let taken = store.lock().unwrap();
         // Held by this process: a second claim is refused.
-        assert!(store.lock().unwrap_err().contains("this process"));
+        assert!(
+            store
+                .lock()
+                .unwrap_err()
+                .to_string()
+                .contains("this process")
+        );
         assert!(taken.refresh());
         drop(taken);
         // A fresh claim from another host is not taken (here without
         // waiting); one not refreshed for LOCK_STALE_AFTER is.
         std::fs::write(store.lock_file(), "1 some-other-host x\n").unwrap();
-        let refused = store.lock_waiting(std::time::Duration::ZERO).unwrap_err();
+        let refused = store
+            .lock_waiting(std::time::Duration::ZERO)
+            .unwrap_err()
+            .to_string();
         assert!(refused.contains("some-other-host"), "{refused}");
         let old = std::time::SystemTime::now() - LOCK_STALE_AFTER * 2;
         std::fs::OpenOptions::new()

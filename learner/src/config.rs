@@ -2,6 +2,7 @@
 //! configured it). Every knob can be set from TOML; a
 //! missing key keeps its default and an unknown key is an error.
 
+use crate::error::{LearnerError, invalid};
 use serde::{Deserialize, Serialize};
 
 /// PPO hyper-parameters.
@@ -64,7 +65,7 @@ impl Default for PpoConfig {
 
 impl PpoConfig {
     /// Checks ranges; the message names the knob.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), LearnerError> {
         let positive = [
             ("update_interval", self.update_interval as f32),
             ("minibatch_size", self.minibatch_size as f32),
@@ -74,7 +75,7 @@ impl PpoConfig {
         ];
         for (name, v) in positive {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("ppo.{name} must be positive, got {v}"));
+                return Err(invalid(format!("ppo.{name} must be positive, got {v}")));
             }
         }
         for (name, v) in [
@@ -84,7 +85,7 @@ impl PpoConfig {
             ("gae_lambda", self.gae_lambda),
         ] {
             if !(0.0..=1.0).contains(&v) {
-                return Err(format!("ppo.{name} must be in [0, 1], got {v}"));
+                return Err(invalid(format!("ppo.{name} must be in [0, 1], got {v}")));
             }
         }
         for (name, v) in [
@@ -95,14 +96,16 @@ impl PpoConfig {
             ("reward_scale", self.reward_scale),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("ppo.{name} must be a non-negative number, got {v}"));
+                return Err(invalid(format!(
+                    "ppo.{name} must be a non-negative number, got {v}"
+                )));
             }
         }
         if self.minibatch_size > self.update_interval {
-            return Err(format!(
+            return Err(invalid(format!(
                 "ppo.minibatch_size ({}) exceeds ppo.update_interval ({})",
                 self.minibatch_size, self.update_interval
-            ));
+            )));
         }
         Ok(())
     }

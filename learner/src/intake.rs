@@ -7,6 +7,8 @@
 //! used ([`FragmentCheck::Stale`]).
 
 use nudge_core::{EpisodeStats, Fragment, within_policy_lag};
+
+use crate::error::{LearnerError, invalid};
 use nudge_policy::Architecture;
 use serde::{Deserialize, Serialize};
 
@@ -33,15 +35,15 @@ impl Default for IntakeLimits {
 
 impl IntakeLimits {
     /// Checks the limits themselves.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), LearnerError> {
         for (name, v) in [
             ("max_abs_reward", self.max_abs_reward),
             ("max_abs_observation", self.max_abs_observation),
         ] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!(
+                return Err(invalid(format!(
                     "limits.{name} must be a finite number > 0, got {v}"
-                ));
+                )));
             }
         }
         Ok(())
@@ -102,7 +104,7 @@ impl IntakeRules<'_> {
         let arch = self.architecture;
         fragment
             .validate(arch.obs_dim, arch.act_dim)
-            .map_err(invalid)?;
+            .map_err(|e| invalid(e.to_string()))?;
         if fragment.len() > self.max_fragment_length {
             return Err(invalid(format!(
                 "fragment holds {} transitions, a round of this job makes at most {}",
@@ -152,28 +154,31 @@ impl IntakeRules<'_> {
         }
     }
 
-    fn check_episode(&self, e: &EpisodeStats) -> Result<(), String> {
+    fn check_episode(&self, e: &EpisodeStats) -> Result<(), Refusal> {
         if e.length == 0 || e.length > self.max_episode_length {
-            return Err(format!(
+            return Err(Refusal::InvalidArgument(format!(
                 "length {} is outside 1..={}",
                 e.length, self.max_episode_length
-            ));
+            )));
         }
         let bound = self.limits.max_abs_reward as f64 * e.length as f64;
         if !e.episode_return.is_finite() || e.episode_return.abs() > bound {
-            return Err(format!(
+            return Err(Refusal::InvalidArgument(format!(
                 "return {} is not finite or beyond ±{bound} for {} steps",
                 e.episode_return, e.length
-            ));
+            )));
         }
         if e.nominal_goals > e.length || e.adversarial_goals > e.length {
-            return Err(format!("more goals than its {} steps", e.length));
+            return Err(Refusal::InvalidArgument(format!(
+                "more goals than its {} steps",
+                e.length
+            )));
         }
         if e.extreme_actions > 2 * e.length {
-            return Err(format!(
+            return Err(Refusal::InvalidArgument(format!(
                 "{} extreme action components in {} steps of two",
                 e.extreme_actions, e.length
-            ));
+            )));
         }
         Ok(())
     }

@@ -20,6 +20,7 @@ use nudge_core::{
 use nudge_policy::{ActorCritic, Architecture, Checkpoint};
 use serde::{Deserialize, Serialize};
 
+use crate::error::{LearnerError, invalid, io};
 use crate::{IntakeLimits, LearnerCore, LearnerSetup, PpoConfig};
 
 /// A training job. Read it with [`JobConfig::from_toml`] or
@@ -111,42 +112,45 @@ pub const ADVERSARY_LAG: u64 = 3;
 
 impl JobConfig {
     /// Reads and checks a TOML job file.
-    pub fn load(path: &Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-        Self::from_toml(&text).map_err(|e| format!("{}: {e}", path.display()))
+    pub fn load(path: &Path) -> Result<Self, LearnerError> {
+        let text =
+            std::fs::read_to_string(path).map_err(io(format!("cannot read {}", path.display())))?;
+        Self::from_toml(&text).map_err(|e| LearnerError::JobFile {
+            path: path.to_path_buf(),
+            source: Box::new(e),
+        })
     }
 
     /// Parses and checks a job file's text.
-    pub fn from_toml(text: &str) -> Result<Self, String> {
-        let mut table: toml::Table = toml::from_str(text).map_err(|e| e.message().to_string())?;
+    pub fn from_toml(text: &str) -> Result<Self, LearnerError> {
+        let mut table: toml::Table = toml::from_str(text).map_err(|e| invalid(e.message()))?;
         let name = |table: &mut toml::Table, key: &str| match table.remove(key) {
             None => Ok(None),
             Some(toml::Value::String(s)) => Ok(Some(s)),
-            Some(other) => Err(format!("`{key}` must be a string, not {other}")),
+            Some(other) => Err(invalid(format!("`{key}` must be a string, not {other}"))),
         };
         let kind = name(&mut table, "kind")?.unwrap_or_else(|| "nominal".into());
         let variant = name(&mut table, "variant")?;
         let mut job: JobConfig = toml::Value::Table(table)
             .try_into()
-            .map_err(|e: toml::de::Error| e.message().to_string())?;
+            .map_err(|e: toml::de::Error| invalid(e.message()))?;
         job.kind = JobKind::from_names(&kind, variant.as_deref())?;
         job.finish()?;
         Ok(job)
     }
 
     /// The job file's text (what [`JobConfig::from_toml`] reads back).
-    pub fn to_toml(&self) -> Result<String, String> {
-        let mut table = toml::Table::try_from(self).map_err(|e| e.to_string())?;
+    pub fn to_toml(&self) -> Result<String, LearnerError> {
+        let mut table = toml::Table::try_from(self).map_err(|e| invalid(e.to_string()))?;
         table.insert("kind".into(), self.kind.kind_name().into());
         if let Some(v) = self.kind.variant_name() {
             table.insert("variant".into(), v.into());
         }
-        toml::to_string(&table).map_err(|e| e.to_string())
+        toml::to_string(&table).map_err(|e| invalid(e.to_string()))
     }
 
     /// Fills derived defaults and checks every field.
-    pub fn finish(&mut self) -> Result<(), String> {
+    pub fn finish(&mut self) -> Result<(), LearnerError> {
         let robot = self.robot.name();
         if self.job_id.is_empty() {
             self.job_id = match self.kind {
@@ -160,24 +164,32 @@ impl JobConfig {
         }
         match self.kind {
             JobKind::Adversary(_) if self.victim.is_none() => {
-                return Err("an adversary job needs `victim`, the victim's checkpoint".into());
+                return Err(invalid(
+                    "an adversary job needs `victim`, the victim's checkpoint",
+                ));
             }
             JobKind::Robust(Defence::Finetune) if self.victim.is_none() => {
-                return Err("a finetune job needs `victim`, the π_nom to start from".into());
+                return Err(invalid(
+                    "a finetune job needs `victim`, the π_nom to start from",
+                ));
             }
             JobKind::Robust(d) if d != Defence::Tandem && self.attacker.is_none() => {
-                return Err(format!(
+                return Err(invalid(format!(
                     "a {d} job needs `attacker`, the frozen π_adv's checkpoint"
-                ));
+                )));
             }
             _ => {}
         }
         if let Some(log_std) = self.finetune_log_std {
             if self.kind != JobKind::Robust(Defence::Finetune) {
-                return Err("finetune_log_std applies only to robust finetune jobs".into());
+                return Err(invalid(
+                    "finetune_log_std applies only to robust finetune jobs",
+                ));
             }
             if !(-5.0..=2.0).contains(&log_std) {
-                return Err(format!("finetune_log_std {log_std} is outside [-5, 2]"));
+                return Err(invalid(format!(
+                    "finetune_log_std {log_std} is outside [-5, 2]"
+                )));
             }
         }
         if self.curriculum_steps > 0 {
@@ -185,11 +197,11 @@ impl JobConfig {
                 ("curriculum_start", self.curriculum_start),
                 ("curriculum_end", self.curriculum_end),
             ] {
-                Budget::new(Norm::Linf, e).map_err(|m| format!("{name}: {m}"))?;
+                Budget::new(Norm::Linf, e).map_err(|m| invalid(format!("{name}: {m}")))?;
             }
         }
         if self.actors == 0 || self.envs == 0 {
-            return Err("actors and envs must be at least 1".into());
+            return Err(invalid("actors and envs must be at least 1"));
         }
         self.ppo.validate()?;
         self.limits.validate()?;
@@ -197,14 +209,14 @@ impl JobConfig {
         // (`fragment_length`); a remainder would be silently rounded away.
         let copies = self.actors * self.envs;
         if !self.ppo.update_interval.is_multiple_of(copies) {
-            return Err(format!(
+            return Err(invalid(format!(
                 "actors × envs ({copies}) must divide ppo.update_interval ({})",
                 self.ppo.update_interval
-            ));
+            )));
         }
-        check_max_policy_lag(self.max_policy_lag).map_err(|e| e.to_string())?;
+        check_max_policy_lag(self.max_policy_lag)?;
         check_goal_separation(self.min_goal_separation, PLACEMENT_HALF_EXTENT)
-            .map_err(|e| format!("min_goal_separation: {e}"))?;
+            .map_err(|e| invalid(format!("min_goal_separation: {e}")))?;
         Ok(())
     }
 
@@ -278,18 +290,18 @@ pub struct JobSlot {
 /// `STORE/adversary`). Writes the job file into the store. A finetune job
 /// starts from its victim's weights, with the log std reset when
 /// `finetune_log_std` is set.
-pub fn open_job(job: &JobConfig, resume: bool) -> Result<Vec<JobSlot>, String> {
+pub fn open_job(job: &JobConfig, resume: bool) -> Result<Vec<JobSlot>, LearnerError> {
     // Every input read (the finetune victim among them) before anything is
     // written: a job that cannot start leaves no file behind.
     let setups = Slot::of(job.kind)
         .iter()
         .map(|&slot| Ok((slot, slot_setup(job, slot)?)))
-        .collect::<Result<Vec<_>, String>>()?;
+        .collect::<Result<Vec<_>, LearnerError>>()?;
     let store = job.store();
     std::fs::create_dir_all(store.root())
-        .map_err(|e| format!("cannot create {}: {e}", store.root().display()))?;
+        .map_err(io(format!("cannot create {}", store.root().display())))?;
     std::fs::write(store.job_file(), job.to_toml()?)
-        .map_err(|e| format!("cannot write {}: {e}", store.job_file().display()))?;
+        .map_err(io(format!("cannot write {}", store.job_file().display())))?;
     setups
         .into_iter()
         .map(|(slot, setup)| {
@@ -303,7 +315,7 @@ pub fn open_job(job: &JobConfig, resume: bool) -> Result<Vec<JobSlot>, String> {
 /// id, robot, step budget, PPO knobs and limits; they differ in what is
 /// trained (role, networks, start), its seed, its store and how far its
 /// fragments may trail.
-fn slot_setup(job: &JobConfig, slot: Slot) -> Result<LearnerSetup, String> {
+fn slot_setup(job: &JobConfig, slot: Slot) -> Result<LearnerSetup, LearnerError> {
     let (role, seed, max_policy_lag, store, architecture, initial) = match slot {
         Slot::Trained => (
             job.kind.trained_role(),
@@ -361,14 +373,17 @@ fn slot_setup(job: &JobConfig, slot: Slot) -> Result<LearnerSetup, String> {
 
 /// π_nom's start in a finetune job: the victim's weights, log std reset
 /// when the job asks.
-fn finetune_start(job: &JobConfig) -> Result<ActorCritic, String> {
-    let path = job.victim.as_ref().ok_or("a finetune job needs `victim`")?;
-    let c = Checkpoint::load(path).map_err(|e| e.to_string())?;
+fn finetune_start(job: &JobConfig) -> Result<ActorCritic, LearnerError> {
+    let path = job
+        .victim
+        .as_ref()
+        .ok_or_else(|| invalid("a finetune job needs `victim`"))?;
+    let c = Checkpoint::load(path)?;
     if c.model.architecture() != job.architecture() {
-        return Err(format!(
+        return Err(invalid(format!(
             "{} is not a π_nom of the job's sizes",
             path.display()
-        ));
+        )));
     }
     let mut model = c.model;
     if let Some(log_std) = job.finetune_log_std {
@@ -388,9 +403,21 @@ mod tests {
             kind: JobKind::Robust(Defence::Finetune),
             ..JobConfig::default()
         };
-        assert!(job.clone().finish().unwrap_err().contains("victim"));
+        assert!(
+            job.clone()
+                .finish()
+                .unwrap_err()
+                .to_string()
+                .contains("victim")
+        );
         job.victim = Some("v.safetensors".into());
-        assert!(job.clone().finish().unwrap_err().contains("attacker"));
+        assert!(
+            job.clone()
+                .finish()
+                .unwrap_err()
+                .to_string()
+                .contains("attacker")
+        );
         job.attacker = Some("a.safetensors".into());
         job.curriculum_steps = 4096;
         job.curriculum_start = 0.5;
@@ -400,6 +427,7 @@ mod tests {
             job.clone()
                 .finish()
                 .unwrap_err()
+                .to_string()
                 .contains("finetune_log_std")
         );
         job.finetune_log_std = Some(0.0);
@@ -422,7 +450,7 @@ mod tests {
             finetune_log_std: Some(0.0),
             ..tandem.clone()
         };
-        let refused = reset_on_tandem.clone().finish().unwrap_err();
+        let refused = reset_on_tandem.clone().finish().unwrap_err().to_string();
         assert!(refused.contains("only to robust finetune"));
     }
 
@@ -453,7 +481,7 @@ mod tests {
             ("budget = \"linf:-1\"\n", "ε"),
             ("colour = \"red\"\n", "colour"),
         ] {
-            let e = JobConfig::from_toml(bad).unwrap_err();
+            let e = JobConfig::from_toml(bad).unwrap_err().to_string();
             assert!(e.contains(says), "{bad:?} gave {e:?}");
         }
     }

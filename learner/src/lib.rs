@@ -10,6 +10,7 @@
 
 pub mod adam;
 pub mod config;
+mod error;
 pub mod gae;
 pub mod intake;
 pub mod job;
@@ -18,6 +19,7 @@ pub mod role;
 
 pub use adam::{Adam, Grads};
 pub use config::PpoConfig;
+pub use error::LearnerError;
 pub use gae::gae;
 pub use intake::{FragmentCheck, IntakeLimits, IntakeRules, Refusal};
 pub use job::{JobConfig, JobSlot, open_job};

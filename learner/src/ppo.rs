@@ -25,6 +25,7 @@ use rand_pcg::Pcg64Mcg;
 
 use crate::adam::{Adam, Grads};
 use crate::config::PpoConfig;
+use crate::error::{LearnerError, invalid};
 use crate::gae::gae;
 use nudge_core::Fragment;
 
@@ -103,7 +104,7 @@ pub struct Ppo {
 
 impl Ppo {
     /// A fresh learner for `model`.
-    pub fn new(config: PpoConfig, model: &ActorCritic, seed: u64) -> Result<Self, String> {
+    pub fn new(config: PpoConfig, model: &ActorCritic, seed: u64) -> Result<Self, LearnerError> {
         config.validate()?;
         let adam = Adam::new(
             model,
@@ -128,7 +129,7 @@ impl Ppo {
         seed: u64,
         updates: u64,
         optimizer: OptimizerState,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, LearnerError> {
         let mut ppo = Ppo::new(config, model, seed)?;
         if optimizer.first_moment.len() != model.param_sizes().len()
             || optimizer
@@ -137,7 +138,7 @@ impl Ppo {
                 .zip(model.param_sizes())
                 .any(|(m, n)| m.len() != n)
         {
-            return Err("optimizer state does not match the networks".into());
+            return Err(invalid("optimizer state does not match the networks"));
         }
         ppo.adam.state = optimizer;
         ppo.updates = updates;
@@ -169,16 +170,16 @@ impl Ppo {
         &mut self,
         model: &mut ActorCritic,
         fragments: &[Fragment],
-    ) -> Result<UpdateStats, String> {
+    ) -> Result<UpdateStats, LearnerError> {
         let obs_dim = model.obs_dim();
         let act_dim = model.act_dim();
         for (i, f) in fragments.iter().enumerate() {
             f.validate(obs_dim, act_dim)
-                .map_err(|e| format!("fragment {i}: {e}"))?;
+                .map_err(|e| invalid(format!("fragment {i}: {e}")))?;
         }
         let n: usize = fragments.iter().map(Fragment::len).sum();
         if n == 0 {
-            return Err("an update needs at least one transition".into());
+            return Err(invalid("an update needs at least one transition"));
         }
         let cfg = self.config.clone();
         let ws = &mut self.ws;

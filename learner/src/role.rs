@@ -18,6 +18,7 @@ use nudge_core::{
 use nudge_policy::checkpoint::now_rfc3339;
 use nudge_policy::{ActorCritic, Architecture, Checkpoint, CheckpointMeta};
 
+use crate::error::{LearnerError, invalid, io};
 use crate::intake::{IntakeLimits, IntakeRules};
 use crate::{Ppo, PpoConfig, UpdateStats};
 
@@ -74,7 +75,7 @@ impl LearnerSetup {
 /// PPO state and env steps; `None` for an empty store. A newest file that
 /// does not load (torn, non-finite, of other sizes) is passed over, with a
 /// warning, for the newest numbered snapshot that does.
-type ResumePoint = Result<(ActorCritic, Ppo, u64), String>;
+type ResumePoint = Result<(ActorCritic, Ppo, u64), LearnerError>;
 
 fn resume_point(setup: &LearnerSetup) -> Option<ResumePoint> {
     let mut candidates = vec![setup.store.latest()];
@@ -101,33 +102,35 @@ fn resume_point(setup: &LearnerSetup) -> Option<ResumePoint> {
                 }
                 return Some(Ok(point));
             }
-            Err(e) => reasons.push(e),
+            Err(e) => reasons.push(e.to_string()),
         }
     }
-    Some(Err(format!(
+    Some(Err(invalid(format!(
         "no checkpoint in {} can be resumed from: {}",
         setup.store.root().display(),
         reasons.join("; ")
-    )))
+    ))))
 }
 
 fn resume_from(
     setup: &LearnerSetup,
     path: &std::path::Path,
-) -> Result<(ActorCritic, Ppo, u64), String> {
-    let ckpt = Checkpoint::load(path).map_err(|e| e.to_string())?;
+) -> Result<(ActorCritic, Ppo, u64), LearnerError> {
+    let ckpt = Checkpoint::load(path)?;
     if ckpt.model.architecture() != setup.architecture {
-        return Err(format!(
+        return Err(invalid(format!(
             "{} holds networks {:?}, the job needs {:?}",
             path.display(),
             ckpt.model.architecture(),
             setup.architecture
-        ));
+        )));
     }
-    let optimizer = ckpt
-        .optimizer
-        .clone()
-        .ok_or_else(|| format!("{} has no optimiser state to resume from", path.display()))?;
+    let optimizer = ckpt.optimizer.clone().ok_or_else(|| {
+        invalid(format!(
+            "{} has no optimiser state to resume from",
+            path.display()
+        ))
+    })?;
     let env_steps = trained_env_steps(&ckpt);
     let ppo = Ppo::resume(
         setup.ppo.clone(),
@@ -222,12 +225,14 @@ impl LearnerCore {
     /// A fresh learner, or with `resume` the one in the store (an empty store
     /// starts fresh). Writes version 0 (or re-reads the newest) before
     /// returning, so a subscriber always has a checkpoint to fetch.
-    pub fn open(setup: LearnerSetup, resume: bool) -> Result<Self, String> {
+    pub fn open(setup: LearnerSetup, resume: bool) -> Result<Self, LearnerError> {
         setup.ppo.validate()?;
         setup.limits.validate()?;
         let lock = setup.store.lock()?;
-        std::fs::create_dir_all(setup.store.snapshots())
-            .map_err(|e| format!("cannot create {}: {e}", setup.store.root().display()))?;
+        std::fs::create_dir_all(setup.store.snapshots()).map_err(io(format!(
+            "cannot create {}",
+            setup.store.root().display()
+        )))?;
         let (model, ppo, env_steps) = match resume.then(|| resume_point(&setup)).flatten() {
             Some(point) => point?,
             None => {
@@ -303,12 +308,12 @@ impl LearnerCore {
         &mut self,
         fragment: Fragment,
         episodes: &[EpisodeStats],
-    ) -> Result<Option<Published>, String> {
+    ) -> Result<Option<Published>, LearnerError> {
         if self.status.finished {
             return Ok(None);
         }
         if self.unpublished.is_some() {
-            return Err("the store has not taken the last update yet".into());
+            return Err(LearnerError::Unpublished);
         }
         for e in episodes {
             self.recent.push_back(*e);
@@ -338,7 +343,7 @@ impl LearnerCore {
         !self.status.finished && self.pending_transitions < self.setup.ppo.update_interval
     }
 
-    fn update(&mut self) -> Result<Option<Published>, String> {
+    fn update(&mut self) -> Result<Option<Published>, LearnerError> {
         let batch = std::mem::take(&mut self.pending);
         // Drop what went stale while the batch filled.
         let (batch, stale): (Vec<Fragment>, Vec<Fragment>) = batch
@@ -401,7 +406,7 @@ impl LearnerCore {
     /// [`LearnerCore::accept`] made but could not write (a full or
     /// read-only disk): what a learner calls, with a pause between tries,
     /// until the store takes it. `Ok(None)`: nothing was waiting.
-    pub fn retry_publish(&mut self) -> Result<Option<Published>, String> {
+    pub fn retry_publish(&mut self) -> Result<Option<Published>, LearnerError> {
         if self.unpublished.is_none() {
             return Ok(None);
         }
@@ -420,7 +425,7 @@ impl LearnerCore {
         self.unpublished.is_some()
     }
 
-    fn publish(&mut self) -> Result<Published, String> {
+    fn publish(&mut self) -> Result<Published, LearnerError> {
         let Some(pending) = self.unpublished.take() else {
             return Ok(self.current.clone());
         };
@@ -445,7 +450,7 @@ impl LearnerCore {
         }
     }
 
-    fn write_metrics(&self, stats: &UpdateStats) -> Result<(), String> {
+    fn write_metrics(&self, stats: &UpdateStats) -> Result<(), LearnerError> {
         let s = &self.status;
         let recent = |v: f64| {
             if self.recent.is_empty() {
@@ -455,7 +460,7 @@ impl LearnerCore {
             }
         };
         let stat = |v: f32| finite(v as f64);
-        self.setup.store.append_metrics(&MetricsRow {
+        Ok(self.setup.store.append_metrics(&MetricsRow {
             update: s.updates,
             env_steps: s.env_steps,
             wall_time: self.started.elapsed().as_secs_f64(),
@@ -475,12 +480,12 @@ impl LearnerCore {
             log_std: stat(stats.log_std),
             stale_fragments: s.stale_fragments,
             refused_updates: s.refused_updates,
-        })
+        })?)
     }
 
     /// Writes the newest version atomically (and a numbered snapshot when
     /// due) and returns its bytes.
-    fn write_checkpoint(&self) -> Result<Published, String> {
+    fn write_checkpoint(&self) -> Result<Published, LearnerError> {
         let mut extra = self.setup.extra.clone();
         extra.insert(ENV_STEPS_KEY.into(), self.env_steps.to_string());
         extra.insert("learner.seed".into(), self.setup.seed.to_string());
@@ -497,15 +502,15 @@ impl LearnerCore {
             model: self.model.clone(),
             optimizer: Some(self.ppo.optimizer_state().clone()),
         };
-        let bytes = ckpt.to_bytes().map_err(|e| e.to_string())?;
+        let bytes = ckpt.to_bytes()?;
         let latest = self.setup.store.latest();
         nudge_policy::checkpoint::write_atomically(&latest, &bytes)
-            .map_err(|e| format!("writing {}: {e}", latest.display()))?;
+            .map_err(io(format!("writing {}", latest.display())))?;
         let v = self.ppo.updates;
         if self.setup.snapshot_every > 0 && v.is_multiple_of(self.setup.snapshot_every) {
             let numbered = self.setup.store.snapshot(v);
             nudge_policy::checkpoint::write_atomically(&numbered, &bytes)
-                .map_err(|e| format!("writing {}: {e}", numbered.display()))?;
+                .map_err(io(format!("writing {}", numbered.display())))?;
         }
         Ok(Published { version: v, bytes })
     }

@@ -205,7 +205,8 @@ fn bad_fragments_are_refused_and_change_nothing() {
     ] {
         let e = ppo
             .update(&mut model, &[fragment(5, 30, false), bad])
-            .unwrap_err();
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("fragment 1") && e.contains(words), "{e}");
     }
     assert_eq!(model, before);
@@ -222,5 +223,10 @@ fn config_reads_toml_with_defaults_and_refuses_unknown_keys() {
         minibatch_size: 4096,
         ..PpoConfig::default()
     };
-    assert!(bad.validate().unwrap_err().contains("minibatch_size"));
+    assert!(
+        bad.validate()
+            .unwrap_err()
+            .to_string()
+            .contains("minibatch_size")
+    );
 }

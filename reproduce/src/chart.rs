@@ -12,6 +12,8 @@ use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
+use crate::error::{ReproduceError, figure, io};
+
 /// One line (or set of markers) of a panel.
 #[derive(Clone, Debug, Default)]
 pub struct Series {
@@ -161,48 +163,51 @@ impl Figure {
     }
 
     /// The figure as PNG bytes.
-    pub fn to_png(&self) -> Result<Vec<u8>, String> {
+    pub fn to_png(&self) -> Result<Vec<u8>, ReproduceError> {
         let (w, h) = self.size();
         let mut rgb = vec![255u8; (w * h * 3) as usize];
         {
             let root = BitMapBackend::with_buffer(&mut rgb, (w, h)).into_drawing_area();
             self.draw(&root)?;
-            root.present().map_err(|e| e.to_string())?;
+            root.present().map_err(figure)?;
         }
         let mut out = Vec::new();
         {
             let mut encoder = png::Encoder::new(&mut out, w, h);
             encoder.set_color(png::ColorType::Rgb);
             encoder.set_depth(png::BitDepth::Eight);
-            let mut writer = encoder.write_header().map_err(|e| e.to_string())?;
-            writer.write_image_data(&rgb).map_err(|e| e.to_string())?;
+            let mut writer = encoder.write_header().map_err(figure)?;
+            writer.write_image_data(&rgb).map_err(figure)?;
         }
         Ok(out)
     }
 
     /// The figure as an SVG document.
-    pub fn to_svg(&self) -> Result<String, String> {
+    pub fn to_svg(&self) -> Result<String, ReproduceError> {
         let mut text = String::new();
         {
             let root = SVGBackend::with_string(&mut text, self.size()).into_drawing_area();
             self.draw(&root)?;
-            root.present().map_err(|e| e.to_string())?;
+            root.present().map_err(figure)?;
         }
         Ok(text)
     }
 
     /// Writes the figure to `path`: SVG for a `.svg` name, PNG otherwise.
-    pub fn save(&self, path: &Path) -> Result<(), String> {
+    pub fn save(&self, path: &Path) -> Result<(), ReproduceError> {
         let bytes = match path.extension().and_then(|e| e.to_str()) {
             Some("svg") => self.to_svg()?.into_bytes(),
             _ => self.to_png()?,
         };
-        std::fs::write(path, bytes).map_err(|e| format!("cannot write {}: {e}", path.display()))
+        std::fs::write(path, bytes).map_err(io(format!("cannot write {}", path.display())))
     }
 
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+    ) -> Result<(), ReproduceError> {
         register_font();
-        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        root.fill(&WHITE).map_err(figure)?;
         let (top, body) = root.split_vertically(TITLE_BAND);
         let (w, _) = top.dim_in_pixel();
         let title = fit(&self.title, 18, w);
@@ -214,7 +219,7 @@ impl Figure {
                 .color(&BLACK)
                 .pos(Pos::new(HPos::Center, VPos::Center)),
         ))
-        .map_err(|e| e.to_string())?;
+        .map_err(figure)?;
         let columns = self.columns.clamp(1, self.panels.len().max(1));
         let rows = self.panels.len().div_ceil(columns).max(1);
         for (panel, area) in self.panels.iter().zip(body.split_evenly((rows, columns))) {
@@ -282,7 +287,7 @@ fn data_ranges(panel: &Panel) -> (Range<f64>, Range<f64>) {
 fn draw_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     panel: &Panel,
-) -> Result<(), String> {
+) -> Result<(), ReproduceError> {
     if let Some(map) = &panel.heatmap {
         return draw_heatmap(area, &panel.title, map);
     }
@@ -301,8 +306,8 @@ fn draw_heatmap<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     title: &str,
     map: &Heatmap,
-) -> Result<(), String> {
-    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+) -> Result<(), ReproduceError> {
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| figure(e);
     let (w, h) = area.dim_in_pixel();
     let (w, h) = (w as i32, h as i32);
     let centred = |size: u32| {
@@ -382,13 +387,13 @@ fn draw_on<DB, X>(
     panel: &Panel,
     x: X,
     y: Range<f64>,
-) -> Result<(), String>
+) -> Result<(), ReproduceError>
 where
     DB: DrawingBackend,
     X: AsRangedCoord<Value = f64>,
     X::CoordDescType: ValueFormatter<f64>,
 {
-    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| figure(e);
     let (w, _) = area.dim_in_pixel();
     let mut chart = ChartBuilder::on(area)
         .caption(fit(&panel.title, 15, w), (FONT, 15).into_font())

@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use super::grid::{DefendedNominal, GridSize, Run, checkpoint, names};
 use super::schedule::{RunState, run_state};
+use crate::error::{ReproduceError, io};
 
 /// Episodes per d_G (the paper's 10).
 pub const EPISODES: usize = 10;
@@ -282,12 +283,10 @@ fn modified(p: &Path) -> Option<std::time::SystemTime> {
 }
 
 /// Runs one evaluation (the seed of the episodes is 1000 + the π_nom seed).
-fn evaluate(spec: &Spec, runs: &Path) -> Result<CachedEvaluation, String> {
-    let victim = Checkpoint::load(&checkpoint(runs, &spec.victim)).map_err(|e| e.to_string())?;
+fn evaluate(spec: &Spec, runs: &Path) -> Result<CachedEvaluation, ReproduceError> {
+    let victim = Checkpoint::load(&checkpoint(runs, &spec.victim))?;
     let attacker_ckpt = match &spec.attacker {
-        Who::Run(name) => {
-            Some(Checkpoint::load(&checkpoint(runs, name)).map_err(|e| e.to_string())?)
-        }
+        Who::Run(name) => Some(Checkpoint::load(&checkpoint(runs, name))?),
         Who::Baseline(_) => None,
     };
     let attacker = match (&spec.attacker, &attacker_ckpt) {
@@ -297,7 +296,11 @@ fn evaluate(spec: &Spec, runs: &Path) -> Result<CachedEvaluation, String> {
             ActMode::Sample,
         ),
         (Who::Baseline(b), _) => Attacker::Baseline(*b),
-        (Who::Run(_), None) => return Err("the attacker's checkpoint is missing".into()),
+        (Who::Run(_), None) => {
+            return Err(ReproduceError::Invalid(
+                "the attacker's checkpoint is missing".into(),
+            ));
+        }
     };
     let evaluation = AttackEvaluation {
         victim: &victim.model,
@@ -343,9 +346,8 @@ pub fn evaluate_all(
     evals: &Path,
     threads: usize,
     quiet: bool,
-) -> Result<Vec<String>, String> {
-    std::fs::create_dir_all(evals)
-        .map_err(|e| format!("cannot create {}: {e}", evals.display()))?;
+) -> Result<Vec<String>, ReproduceError> {
+    std::fs::create_dir_all(evals).map_err(io(format!("cannot create {}", evals.display())))?;
     let todo: Vec<&Spec> = specs
         .iter()
         .filter(|s| {

@@ -13,6 +13,7 @@ use nudge_core::{Defence, Metric, Robot, Variant};
 use crate::chart::{
     Figure, Heatmap, PALETTE, Panel, Series, budget_panel, budget_x, unbounded_position,
 };
+use crate::error::{ReproduceError, io};
 use crate::findings::Findings;
 use crate::grid::{checkpoint, names};
 use crate::records::Records;
@@ -29,9 +30,9 @@ pub struct FigureContext<'a> {
 }
 
 /// Writes every figure and links them under "## Figures".
-pub fn write(md: &mut String, ctx: &FigureContext<'_>, f: &Findings) -> Result<(), String> {
+pub fn write(md: &mut String, ctx: &FigureContext<'_>, f: &Findings) -> Result<(), ReproduceError> {
     std::fs::create_dir_all(ctx.figures)
-        .map_err(|e| format!("cannot create {}: {e}", ctx.figures.display()))?;
+        .map_err(io(format!("cannot create {}", ctx.figures.display())))?;
     let _ = writeln!(md, "\n## Figures\n");
     for &robot in &f.robots {
         let name = robot.name();
@@ -150,7 +151,7 @@ fn add(
     file: &str,
     alt: &str,
     figure: &Figure,
-) -> Result<(), String> {
+) -> Result<(), ReproduceError> {
     figure.save(&ctx.figures.join(file))?;
     let _ = writeln!(md, "![{alt}](figures/{file})\n");
     Ok(())
@@ -324,7 +325,8 @@ fn budget_sweep(f: &Findings) -> Figure {
 
 /// The first 400 steps of one attacked episode: the robot's path, the
 /// adversarial goals it was sent to and the nominal goals it was after.
-fn episode(runs: &Path, robot: Robot, seed: u64) -> Result<Option<Figure>, String> {
+fn episode(runs: &Path, robot: Robot, seed: u64) -> Result<Option<Figure>, ReproduceError> {
+    use nudge_actor::ActorError;
     use nudge_actor::{AttackGame, Phase, game_env_config};
     use nudge_policy::{ActMode, ActWorkspace, Checkpoint};
     use rand::SeedableRng;
@@ -339,7 +341,7 @@ fn episode(runs: &Path, robot: Robot, seed: u64) -> Result<Option<Figure>, Strin
     };
     let config = game_env_config(robot, 0.5, Phase::Evaluation);
     let mut game = AttackGame::new(&config, Variant::StateUnaware, 1, 1000 + seed)
-        .map_err(|e| e.to_string())?;
+        .map_err(ActorError::from)?;
     let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(7);
     let (mut ws_v, mut ws_a) = (ActWorkspace::default(), ActWorkspace::default());
     let (mut a, mut d, mut lp) = ([0.0f32; 2], [0.0f32; 2], [0.0f32; 1]);
@@ -377,7 +379,7 @@ fn episode(runs: &Path, robot: Robot, seed: u64) -> Result<Option<Figure>, Strin
             None,
             &mut ws_a,
         );
-        game.step(&a, &d).map_err(|e| e.to_string())?;
+        game.step(&a, &d).map_err(ActorError::from)?;
         let o = game.outcomes()[0];
         if o.adversarial_reached || o.nominal_reached {
             note_goals(&game);

@@ -11,6 +11,8 @@ use std::path::{Path, PathBuf};
 use nudge_core::{Defence, JobKind, Robot, StoreLayout, Variant};
 use nudge_learner::JobConfig;
 
+use crate::error::ReproduceError;
+
 /// How big the grid is.
 #[derive(Clone, Debug)]
 pub struct GridSize {
@@ -173,7 +175,7 @@ pub fn checkpoint(runs: &Path, name: &str) -> PathBuf {
 }
 
 /// Every run of the grid, dependencies before dependants.
-pub fn plan(size: &GridSize, runs: &Path) -> Result<Vec<Run>, String> {
+pub fn plan(size: &GridSize, runs: &Path) -> Result<Vec<Run>, ReproduceError> {
     let mut out = Vec::new();
     for &robot in &size.robots {
         for &seed in &size.seeds {
@@ -196,7 +198,7 @@ pub fn plan(size: &GridSize, runs: &Path) -> Result<Vec<Run>, String> {
                     needs,
                     stage,
                 });
-                Ok::<_, String>(())
+                Ok::<_, ReproduceError>(())
             };
             add(
                 nominal.clone(),

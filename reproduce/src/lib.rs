@@ -14,6 +14,7 @@ pub mod bars;
 pub mod chart;
 pub mod defences;
 pub mod diagnosis;
+mod error;
 pub mod evaluations;
 pub mod figures;
 pub mod findings;
@@ -30,6 +31,7 @@ pub mod sessions;
 pub mod tables;
 pub mod transfer;
 
+pub use error::ReproduceError;
 pub use schedule::TrainCommand;
 
 use std::path::PathBuf;
@@ -69,7 +71,7 @@ pub struct StudyOptions {
 
 /// Runs the study as `args` says: trains (each run a process that `train`
 /// makes), evaluates, writes the report.
-pub fn reproduce(args: StudyOptions, train: &dyn TrainCommand) -> Result<(), String> {
+pub fn reproduce(args: StudyOptions, train: &dyn TrainCommand) -> Result<(), ReproduceError> {
     let robots = args.robots.clone();
     let seeds = args.seeds.unwrap_or(if args.quick { 1 } else { 5 });
     let steps = args
@@ -94,7 +96,8 @@ pub fn reproduce(args: StudyOptions, train: &dyn TrainCommand) -> Result<(), Str
         })
     });
     let runs = out.join("runs");
-    std::fs::create_dir_all(&runs).map_err(|e| format!("cannot create {}: {e}", runs.display()))?;
+    std::fs::create_dir_all(&runs)
+        .map_err(error::io(format!("cannot create {}", runs.display())))?;
     let plan = grid::plan(&size, &runs)?;
     let parallel = args.jobs.unwrap_or_else(|| {
         std::thread::available_parallelism()

@@ -14,6 +14,7 @@ use std::path::Path;
 use nudge_core::{Defence, Variant};
 use serde::Deserialize;
 
+use crate::error::{ReproduceError, io, record};
 use crate::findings::Findings;
 use crate::grid::DefendedNominal;
 
@@ -43,16 +44,16 @@ pub struct PreviousFinding {
 
 impl PreviousGrid {
     /// Reads `DIR/previous-grid.json`; `Ok(None)` when there is none.
-    pub fn load(dir: &Path) -> Result<Option<PreviousGrid>, String> {
+    pub fn load(dir: &Path) -> Result<Option<PreviousGrid>, ReproduceError> {
         let path = dir.join(FILE);
         let text = match std::fs::read_to_string(&path) {
             Ok(t) => t,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-            Err(e) => return Err(format!("cannot read {}: {e}", path.display())),
+            Err(e) => return Err(io(format!("cannot read {}", path.display()))(e)),
         };
         serde_json::from_str(&text)
             .map(Some)
-            .map_err(|e| format!("{}: {e}", path.display()))
+            .map_err(record(path.display().to_string()))
     }
 
     /// The line under finding `n`: each figure then and now, the verdict

@@ -8,6 +8,7 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
+use crate::error::{ReproduceError, io};
 use crate::figures::FigureContext;
 use crate::findings::Findings;
 use crate::grid::GridSize;
@@ -26,7 +27,7 @@ pub struct ReportContext<'a> {
 }
 
 /// Writes REPORT.md and the figures into `dir`.
-pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
+pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), ReproduceError> {
     let runs = dir.join("runs");
     let plan = grid::plan(ctx.size, &runs).unwrap_or_default();
     let records = Records::load(dir, &plan, &evaluations::plan(ctx.size));
@@ -51,7 +52,7 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), String> {
     };
     figures::write(&mut md, &figure_context, &findings)?;
     let path = dir.join("REPORT.md");
-    std::fs::write(&path, md).map_err(|e| format!("cannot write {}: {e}", path.display()))
+    std::fs::write(&path, md).map_err(io(format!("cannot write {}", path.display())))
 }
 
 /// What made the study, whether it is complete, how long it trained.

@@ -14,6 +14,7 @@ use nudge_policy::Checkpoint;
 
 use super::grid::{Run, checkpoint};
 use super::sessions::SessionLog;
+use crate::error::{ReproduceError, io};
 
 /// Where a run stands on disk.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -77,8 +78,8 @@ pub fn train_all(
     quiet: bool,
     session: &SessionLog,
     train: &dyn TrainCommand,
-) -> Result<Vec<String>, String> {
-    std::fs::create_dir_all(logs).map_err(|e| format!("cannot create {}: {e}", logs.display()))?;
+) -> Result<Vec<String>, ReproduceError> {
+    std::fs::create_dir_all(logs).map_err(io(format!("cannot create {}", logs.display())))?;
     let mut s = Scheduler {
         runs_dir,
         logs,
@@ -143,7 +144,7 @@ struct Scheduler<'a> {
 impl Scheduler<'_> {
     /// Starts the first pending run whose needs are all finished; false
     /// when none is ready.
-    fn start_next(&mut self, train: &dyn TrainCommand) -> Result<bool, String> {
+    fn start_next(&mut self, train: &dyn TrainCommand) -> Result<bool, ReproduceError> {
         let ready = self.pending.iter().position(|r| {
             r.needs.iter().all(|n| self.finished.contains(n))
                 && !r.needs.iter().any(|n| self.failed.contains(n))
@@ -155,19 +156,21 @@ impl Scheduler<'_> {
         let job_file = self.runs_dir.join(format!("{}.toml", run.name));
         let text = run.job.to_toml()?;
         std::fs::write(&job_file, text)
-            .map_err(|e| format!("cannot write {}: {e}", job_file.display()))?;
+            .map_err(io(format!("cannot write {}", job_file.display())))?;
         let resume = matches!(run_state(self.runs_dir, &run), RunState::Partial(_));
         let log = self.logs.join(format!("{}.log", run.name));
-        let out = std::fs::File::create(&log)
-            .map_err(|e| format!("cannot create {}: {e}", log.display()))?;
-        let err = out.try_clone().map_err(|e| e.to_string())?;
+        let out =
+            std::fs::File::create(&log).map_err(io(format!("cannot create {}", log.display())))?;
+        let err = out
+            .try_clone()
+            .map_err(io(format!("cannot share {}", log.display())))?;
         let child = train
             .command(&job_file, resume)
             .stdin(Stdio::null())
             .stdout(out)
             .stderr(err)
             .spawn()
-            .map_err(|e| format!("cannot start {}: {e}", run.name))?;
+            .map_err(io(format!("cannot start {}", run.name)))?;
         if !self.quiet {
             eprintln!(
                 "reproduce: {} {}",
@@ -189,7 +192,7 @@ impl Scheduler<'_> {
     }
 
     /// Takes the runs that ended: finished (a line in `session`) or failed.
-    fn reap(&mut self, session: &SessionLog) -> Result<(), String> {
+    fn reap(&mut self, session: &SessionLog) -> Result<(), ReproduceError> {
         let mut still = Vec::new();
         for mut r in std::mem::take(&mut self.running) {
             let status = match r.child.try_wait() {
@@ -198,7 +201,7 @@ impl Scheduler<'_> {
                     still.push(r);
                     continue;
                 }
-                Err(e) => return Err(format!("waiting for {}: {e}", r.run.name)),
+                Err(e) => return Err(io(format!("waiting for {}", r.run.name))(e)),
             };
             if status.success() && run_state(self.runs_dir, &r.run) == RunState::Finished {
                 self.finished.insert(r.run.name.clone());

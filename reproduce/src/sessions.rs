@@ -18,6 +18,8 @@
 use std::path::{Path, PathBuf};
 use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
+use crate::error::{ReproduceError, io, record};
+
 /// The log's file name in the study's folder.
 pub const SCHEDULE_LOG: &str = "schedule.jsonl";
 
@@ -44,10 +46,10 @@ pub struct SessionLog {
 impl SessionLog {
     /// Starts a session of `jobs` runs at a time in `dir` and writes its
     /// first line.
-    pub fn start(dir: &Path, jobs: usize) -> Result<Self, String> {
+    pub fn start(dir: &Path, jobs: usize) -> Result<Self, ReproduceError> {
         let started = SystemTime::now()
             .duration_since(UNIX_EPOCH)
-            .map_err(|e| format!("the clock is before 1970: {e}"))?
+            .map_err(|e| ReproduceError::Invalid(format!("the clock is before 1970: {e}")))?
             .as_secs_f64();
         let log = SessionLog {
             path: dir.join(SCHEDULE_LOG),
@@ -60,20 +62,20 @@ impl SessionLog {
     }
 
     /// Appends the session's length so far.
-    pub fn touch(&self) -> Result<(), String> {
+    pub fn touch(&self) -> Result<(), ReproduceError> {
         use std::io::Write as _;
         let line = Line {
             started: Some(self.started),
             seconds: self.clock.elapsed().as_secs_f64(),
             jobs: self.jobs,
         };
-        let text = serde_json::to_string(&line).map_err(|e| e.to_string())? + "\n";
+        let text = serde_json::to_string(&line).map_err(record("a session line"))? + "\n";
         std::fs::OpenOptions::new()
             .create(true)
             .append(true)
             .open(&self.path)
             .and_then(|mut f| f.write_all(text.as_bytes()))
-            .map_err(|e| format!("cannot write {}: {e}", self.path.display()))
+            .map_err(io(format!("cannot write {}", self.path.display())))
     }
 }
 

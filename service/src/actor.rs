@@ -23,6 +23,7 @@ use super::convert::{
 };
 use super::metrics::Telemetry;
 use super::security::{AuthChannel, ClientSecurity};
+use crate::error::{ServiceError, invalid, unavailable};
 
 /// How an actor is started.
 #[derive(Clone, Debug)]
@@ -79,10 +80,10 @@ async fn frozen_client(
         return Ok(None);
     };
     let url = options.policy_server.clone().ok_or_else(|| {
-        Retry::Fatal(format!(
+        Retry::Fatal(invalid(format!(
             "this job needs its frozen {}: pass --policy-server URL",
             frozen.describe()
-        ))
+        )))
     })?;
     let channel = connect(&url, &options.security, stop)
         .await
@@ -94,29 +95,29 @@ async fn frozen_client(
         Ok(d) if d.get_ref().obs_dim as usize == frozen.obs_dim() => Ok(Some(client)),
         // Another shape (a server restarted on the wrong file, say): wait
         // for it to serve the right policy rather than give up.
-        Ok(d) => Err(Retry::Later(format!(
+        Ok(d) => Err(Retry::Later(invalid(format!(
             "the policy server's policy reads {} values, this job's frozen {} must read {}",
             d.get_ref().obs_dim,
             frozen.describe(),
             frozen.obs_dim()
-        ))),
-        Err(e) if is_final(e.code()) => Err(Retry::Fatal(format!(
+        )))),
+        Err(e) if is_final(e.code()) => Err(Retry::Fatal(unavailable(format!(
             "policy server {url}: {}",
             e.message()
-        ))),
-        Err(e) => Err(Retry::Later(format!(
+        )))),
+        Err(e) => Err(Retry::Later(unavailable(format!(
             "policy server Describe: {}",
             e.message()
-        ))),
+        )))),
     }
 }
 
 /// Why a connection attempt did not give a working session.
 enum Retry {
     /// Try again after a backoff.
-    Later(String),
+    Later(ServiceError),
     /// Give up: the actor cannot do this job.
-    Fatal(String),
+    Fatal(ServiceError),
 }
 
 /// Answers a round's questions through the policy server.
@@ -129,7 +130,10 @@ struct Answerer {
 impl Answerer {
     /// Plays one round to its end, asking the policy server whatever the
     /// round asks. An RPC failure ends the round (the caller reconnects).
-    async fn play(&mut self, mut round: Round<'_>) -> Result<Result<RoundOutput, String>, String> {
+    async fn play(
+        &mut self,
+        mut round: Round<'_>,
+    ) -> Result<Result<RoundOutput, ServiceError>, ServiceError> {
         loop {
             let (request, victim) = match round.next_step()? {
                 RoundStep::Done(out) => return Ok(Ok(out)),
@@ -155,11 +159,18 @@ impl Answerer {
                 }
             };
             let Some(client) = self.client.as_mut() else {
-                return Err("the round asked a frozen policy this job does not have".into());
+                return Err(invalid(
+                    "the round asked a frozen policy this job does not have",
+                ));
             };
             let answer = match client.act(request).await {
                 Ok(r) => r.into_inner(),
-                Err(e) => return Ok(Err(format!("policy server Act: {}", e.message()))),
+                Err(e) => {
+                    return Ok(Err(unavailable(format!(
+                        "policy server Act: {}",
+                        e.message()
+                    ))));
+                }
             };
             let taken = if victim {
                 round.answer_victim(&answer.actions)
@@ -171,7 +182,7 @@ impl Answerer {
                 )
             };
             if let Err(e) = taken {
-                return Ok(Err(e));
+                return Ok(Err(e.into()));
             }
         }
     }
@@ -209,7 +220,10 @@ fn round_messages(
 }
 
 /// Runs an actor until the job finishes or `stop` turns true.
-pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Result<(), String> {
+pub async fn run_actor(
+    options: ActorOptions,
+    stop: watch::Receiver<bool>,
+) -> Result<(), ServiceError> {
     let session = new_session();
     let metrics = options.telemetry.actor();
     let ready = options.telemetry.readiness("actor");
@@ -247,7 +261,7 @@ pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Re
             worker = Some((job.job_id.clone(), new_worker(&job, &options, seed)?));
         }
         let Some((_, worker)) = worker.as_mut() else {
-            return Err("no rollout worker".into());
+            return Err(invalid("no rollout worker"));
         };
         answerer.client = match frozen_client(&job, &options, &stop).await {
             Ok(client) => client,
@@ -261,10 +275,10 @@ pub async fn run_actor(options: ActorOptions, stop: watch::Receiver<bool>) -> Re
         // Wait for the first weights.
         while latest_rx.borrow().is_none() {
             if latest_rx.changed().await.is_err() {
-                return Err(format!(
+                return Err(invalid(format!(
                     "{}: cannot follow the learner's checkpoints (see the log)",
                     options.actor_id
-                ));
+                )));
             }
         }
         ready.set(true);
@@ -321,7 +335,7 @@ enum SessionEnd {
     /// The job finished, or the actor was told to stop.
     Done,
     /// A call failed: reconnect.
-    Lost(String),
+    Lost(ServiceError),
 }
 
 /// One connected session's rounds: everything a round needs.
@@ -340,7 +354,7 @@ struct Rounds<'a> {
 
 impl Rounds<'_> {
     /// Plays rounds and pushes them until a call fails or the job ends.
-    async fn play(mut self) -> Result<SessionEnd, String> {
+    async fn play(mut self) -> Result<SessionEnd, ServiceError> {
         let max_lag = self.job.max_policy_lag;
         let mut target_version = 0u64;
         loop {
@@ -358,7 +372,7 @@ impl Rounds<'_> {
             // π_adv's fragments cover the same steps).
             let steps: usize = messages
                 .iter()
-                .filter(|m| slot_from_proto(m.slot) == Ok(Slot::Trained))
+                .filter(|m| matches!(slot_from_proto(m.slot), Ok(Slot::Trained)))
                 .map(|m| m.rewards.len())
                 .sum();
             let s = match self
@@ -368,9 +382,18 @@ impl Rounds<'_> {
             {
                 Ok(summary) => summary.into_inner(),
                 Err(e) if is_final(e.code()) => {
-                    return Err(format!("learner {}: {}", self.options.learner, e.message()));
+                    return Err(unavailable(format!(
+                        "learner {}: {}",
+                        self.options.learner,
+                        e.message()
+                    )));
                 }
-                Err(e) => return Ok(SessionEnd::Lost(format!("PushRollouts: {}", e.message()))),
+                Err(e) => {
+                    return Ok(SessionEnd::Lost(unavailable(format!(
+                        "PushRollouts: {}",
+                        e.message()
+                    ))));
+                }
             };
             self.metrics.env_steps.inc_by(steps as u64);
             *self.backoff = Duration::from_millis(100);
@@ -405,7 +428,7 @@ impl Rounds<'_> {
     async fn weights_for(
         &mut self,
         target_version: u64,
-    ) -> Result<(u64, Arc<ActorCritic>), String> {
+    ) -> Result<(u64, Arc<ActorCritic>), ServiceError> {
         loop {
             if let Some((v, m)) = self.latest_rx.borrow().clone()
                 && within_policy_lag(target_version, v, self.job.max_policy_lag)
@@ -413,7 +436,7 @@ impl Rounds<'_> {
                 return Ok((v, m));
             }
             if self.latest_rx.changed().await.is_err() {
-                return Err("weight watcher stopped".into());
+                return Err(unavailable("weight watcher stopped"));
             }
         }
     }
@@ -426,7 +449,7 @@ async fn fetch_job(
     learner: &mut LearnerServiceClient<AuthChannel>,
     options: &ActorOptions,
     session: &str,
-) -> Result<Option<(ActorJob, u64)>, String> {
+) -> Result<Option<(ActorJob, u64)>, ServiceError> {
     let request = GetJobRequest {
         actor_id: options.actor_id.clone(),
         session: session.to_string(),
@@ -436,9 +459,11 @@ async fn fetch_job(
             let seed = options.seed.unwrap_or(j.get_ref().actor_seed);
             Ok(Some((job_from_proto(j.get_ref())?, seed)))
         }
-        Err(e) if is_final(e.code()) => {
-            Err(format!("learner {}: {}", options.learner, e.message()))
-        }
+        Err(e) if is_final(e.code()) => Err(unavailable(format!(
+            "learner {}: {}",
+            options.learner,
+            e.message()
+        ))),
         Err(e) => {
             tracing::warn!("GetJob: {}; retrying", e.message());
             Ok(None)
@@ -447,7 +472,11 @@ async fn fetch_job(
 }
 
 /// The rollout worker for a job this actor has not played before.
-fn new_worker(job: &ActorJob, options: &ActorOptions, seed: u64) -> Result<RolloutWorker, String> {
+fn new_worker(
+    job: &ActorJob,
+    options: &ActorOptions,
+    seed: u64,
+) -> Result<RolloutWorker, ServiceError> {
     eprintln!(
         "actor {}: job {}, seed {seed} ({})",
         options.actor_id,
@@ -458,5 +487,5 @@ fn new_worker(job: &ActorJob, options: &ActorOptions, seed: u64) -> Result<Rollo
             "assigned by the learner"
         }
     );
-    RolloutWorker::for_job(job, options.envs, seed).map_err(|e| e.to_string())
+    RolloutWorker::for_job(job, options.envs, seed).map_err(|e| invalid(e.to_string()))
 }

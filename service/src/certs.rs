@@ -11,6 +11,8 @@ use rcgen::{
     KeyUsagePurpose,
 };
 
+use crate::error::{ServiceError, invalid, io};
+
 /// One certificate and its private key, PEM.
 #[derive(Clone)]
 pub struct Pem {
@@ -40,9 +42,10 @@ impl std::fmt::Debug for DevCerts {
 }
 
 /// A random token: 32 bytes from the OS, as hex.
-pub fn random_token() -> Result<String, String> {
+pub fn random_token() -> Result<String, ServiceError> {
     let mut bytes = [0u8; 32];
-    getrandom::fill(&mut bytes).map_err(|e| format!("no OS randomness for a token: {e}"))?;
+    getrandom::fill(&mut bytes)
+        .map_err(|e| invalid(format!("no OS randomness for a token: {e}")))?;
     Ok(bytes.iter().map(|b| format!("{b:02x}")).collect())
 }
 
@@ -72,15 +75,14 @@ impl DevCerts {
     /// certificate instead (so any server answers as 127.0.0.1). Server
     /// certificates may also act as clients (a policy server following a
     /// learner that requires client certificates).
-    pub fn generate(hosts: &[String], days: u32) -> Result<Self, String> {
-        let err = |e: rcgen::Error| format!("certificate: {e}");
+    pub fn generate(hosts: &[String], days: u32) -> Result<Self, ServiceError> {
+        let err = |e: rcgen::Error| invalid(format!("certificate: {e}"));
         let (local, names): (Vec<&String>, Vec<&String>) =
             hosts.iter().partition(|h| is_address(h));
         if names.is_empty() {
-            return Err(
-                "--hosts names no server (localhost and IP addresses only go into certificates)"
-                    .into(),
-            );
+            return Err(invalid(
+                "--hosts names no server (localhost and IP addresses only go into certificates)",
+            ));
         }
         for h in &names {
             if h.is_empty()
@@ -88,7 +90,9 @@ impl DevCerts {
                     .chars()
                     .all(|c| c.is_ascii_alphanumeric() || "-.".contains(c))
             {
-                return Err(format!("host name {h:?}: letters, digits, - and . only"));
+                return Err(invalid(format!(
+                    "host name {h:?}: letters, digits, - and . only"
+                )));
             }
         }
         let mut ca_params = CertificateParams::new(Vec::<String>::new()).map_err(err)?;
@@ -102,32 +106,33 @@ impl DevCerts {
         let ca_cert = ca_params.self_signed(&ca_key).map_err(err)?;
         let issuer = Issuer::new(ca_params, ca_key);
 
-        let leaf = |common_name: &str, sans: Vec<String>, server: bool| -> Result<Pem, String> {
-            let mut params = CertificateParams::new(sans).map_err(err)?;
-            params
-                .distinguished_name
-                .push(DnType::CommonName, common_name);
-            params.use_authority_key_identifier_extension = true;
-            params.key_usages = vec![
-                KeyUsagePurpose::DigitalSignature,
-                KeyUsagePurpose::KeyEncipherment,
-            ];
-            params.extended_key_usages = if server {
-                vec![
-                    ExtendedKeyUsagePurpose::ServerAuth,
-                    ExtendedKeyUsagePurpose::ClientAuth,
-                ]
-            } else {
-                vec![ExtendedKeyUsagePurpose::ClientAuth]
+        let leaf =
+            |common_name: &str, sans: Vec<String>, server: bool| -> Result<Pem, ServiceError> {
+                let mut params = CertificateParams::new(sans).map_err(err)?;
+                params
+                    .distinguished_name
+                    .push(DnType::CommonName, common_name);
+                params.use_authority_key_identifier_extension = true;
+                params.key_usages = vec![
+                    KeyUsagePurpose::DigitalSignature,
+                    KeyUsagePurpose::KeyEncipherment,
+                ];
+                params.extended_key_usages = if server {
+                    vec![
+                        ExtendedKeyUsagePurpose::ServerAuth,
+                        ExtendedKeyUsagePurpose::ClientAuth,
+                    ]
+                } else {
+                    vec![ExtendedKeyUsagePurpose::ClientAuth]
+                };
+                validity(&mut params, days);
+                let key = KeyPair::generate().map_err(err)?;
+                let cert = params.signed_by(&key, &issuer).map_err(err)?;
+                Ok(Pem {
+                    cert: cert.pem(),
+                    key: key.serialize_pem(),
+                })
             };
-            validity(&mut params, days);
-            let key = KeyPair::generate().map_err(err)?;
-            let cert = params.signed_by(&key, &issuer).map_err(err)?;
-            Ok(Pem {
-                cert: cert.pem(),
-                key: key.serialize_pem(),
-            })
-        };
         let mut servers = Vec::new();
         for name in &names {
             let sans = std::iter::once(*name)
@@ -148,7 +153,7 @@ impl DevCerts {
     /// Writes ca.pem, HOST.pem and HOST.key, client.pem and client.key,
     /// and token into `dir` (keys and token readable by the owner only);
     /// refuses to replace files unless `force`. Returns the paths written.
-    pub fn write(&self, dir: &Path, force: bool) -> Result<Vec<PathBuf>, String> {
+    pub fn write(&self, dir: &Path, force: bool) -> Result<Vec<PathBuf>, ServiceError> {
         let mut files: Vec<(String, &str, bool)> = vec![("ca.pem".into(), &self.ca, false)];
         for (host, pem) in &self.servers {
             files.push((format!("{host}.pem"), &pem.cert, false));
@@ -158,19 +163,19 @@ impl DevCerts {
         files.push(("client.key".into(), &self.client.key, true));
         let token = format!("{}\n", self.token);
         files.push(("token".into(), &token, true));
-        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        std::fs::create_dir_all(dir).map_err(io(dir.display().to_string()))?;
         if !force && let Some((name, _, _)) = files.iter().find(|(n, _, _)| dir.join(n).exists()) {
-            return Err(format!(
+            return Err(invalid(format!(
                 "{} exists; pass --force to replace the files in {}",
                 dir.join(name).display(),
                 dir.display()
-            ));
+            )));
         }
         let mut written = Vec::new();
         for (name, content, secret) in &files {
             let path = dir.join(name);
             write_file(&path, content.as_bytes(), *secret)
-                .map_err(|e| format!("{}: {e}", path.display()))?;
+                .map_err(|e| invalid(format!("{}: {e}", path.display())))?;
             written.push(path);
         }
         Ok(written)

@@ -12,6 +12,7 @@ use nudge_proto::v1::learner_service_client::LearnerServiceClient;
 use tokio::sync::watch;
 
 use crate::convert::{MAX_MESSAGE_BYTES, sha256_hex, slot_to_proto};
+use crate::error::{ServiceError, unavailable};
 use crate::security::{AuthChannel, ClientSecurity};
 
 /// Connects to `url`, retrying with backoff until it answers or `stop`.
@@ -21,14 +22,14 @@ pub async fn connect(
     url: &str,
     security: &ClientSecurity,
     stop: &watch::Receiver<bool>,
-) -> Result<AuthChannel, String> {
+) -> Result<AuthChannel, ServiceError> {
     let endpoint = security
         .endpoint(url)?
         .connect_timeout(Duration::from_secs(2));
     let mut delay = Duration::from_millis(50);
     loop {
         if *stop.borrow() {
-            return Err("stopped".into());
+            return Err(unavailable("stopped"));
         }
         match endpoint.connect().await {
             Ok(channel) => return Ok(security.wrap(channel)),

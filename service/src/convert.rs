@@ -13,6 +13,8 @@ use nudge_proto::v1;
 use sha2::{Digest, Sha256};
 use tonic::Status;
 
+use crate::error::{ServiceError, invalid};
+
 /// Largest message a server accepts or sends (bytes): a checkpoint of the
 /// largest networks plus room; anything bigger is refused by tonic.
 pub const MAX_MESSAGE_BYTES: usize = 16 * 1024 * 1024;
@@ -26,11 +28,11 @@ pub fn slot_to_proto(slot: Slot) -> v1::PolicySlot {
 }
 
 /// The slot a wire field names (unspecified: the trained one).
-pub fn slot_from_proto(slot: i32) -> Result<Slot, String> {
+pub fn slot_from_proto(slot: i32) -> Result<Slot, ServiceError> {
     match v1::PolicySlot::try_from(slot) {
         Ok(v1::PolicySlot::Unspecified | v1::PolicySlot::Trained) => Ok(Slot::Trained),
         Ok(v1::PolicySlot::Adversary) => Ok(Slot::Adversary),
-        Err(_) => Err(format!("unknown policy slot {slot}")),
+        Err(_) => Err(invalid(format!("unknown policy slot {slot}"))),
     }
 }
 
@@ -43,11 +45,11 @@ pub fn role_to_proto(role: Role) -> v1::Role {
 }
 
 /// The role a wire field names.
-pub fn role_from_proto(role: i32) -> Result<Role, String> {
+pub fn role_from_proto(role: i32) -> Result<Role, ServiceError> {
     match v1::Role::try_from(role) {
         Ok(v1::Role::Nominal) => Ok(Role::Nominal),
         Ok(v1::Role::Adversary) => Ok(Role::Adversary),
-        _ => Err(format!("unknown role {role}")),
+        _ => Err(invalid(format!("unknown role {role}"))),
     }
 }
 
@@ -60,11 +62,40 @@ pub fn act_mode_to_proto(mode: ActMode) -> v1::ActionMode {
 }
 
 /// The action mode a wire field names (unspecified: sampled, the paper's).
-pub fn act_mode_from_proto(mode: i32) -> Result<ActMode, String> {
+pub fn act_mode_from_proto(mode: i32) -> Result<ActMode, ServiceError> {
     match v1::ActionMode::try_from(mode) {
         Ok(v1::ActionMode::Unspecified | v1::ActionMode::Sampled) => Ok(ActMode::Sample),
         Ok(v1::ActionMode::Mean) => Ok(ActMode::Mean),
-        Err(_) => Err(format!("unknown action mode {mode}")),
+        Err(_) => Err(invalid(format!("unknown action mode {mode}"))),
+    }
+}
+
+/// An error as the gRPC status a server answers with: what the caller
+/// sent (or named) does not check, INVALID_ARGUMENT; a peer that cannot be
+/// reached, UNAVAILABLE; a call out of order or a store held by another
+/// learner, FAILED_PRECONDITION; a cancelled evaluation, CANCELLED; the
+/// server's own files, INTERNAL.
+pub fn error_status(error: impl Into<ServiceError>) -> Status {
+    use nudge_actor::ActorError;
+    use nudge_core::CoreError;
+    let error = error.into();
+    let message = error.to_string();
+    match error {
+        ServiceError::Invalid(_)
+        | ServiceError::Checkpoint(_)
+        | ServiceError::Core(CoreError::UnknownName { .. } | CoreError::Invalid(_))
+        | ServiceError::Actor(ActorError::Invalid(_) | ActorError::Sim(_)) => {
+            Status::invalid_argument(message)
+        }
+        ServiceError::Unavailable(_) => Status::unavailable(message),
+        ServiceError::Actor(ActorError::OutOfOrder(_))
+        | ServiceError::Core(CoreError::Locked(_)) => Status::failed_precondition(message),
+        ServiceError::Actor(ActorError::Cancelled) => Status::cancelled(message),
+        ServiceError::Io { .. }
+        | ServiceError::Learner(_)
+        | ServiceError::Core(CoreError::Io { .. } | CoreError::Record { .. }) => {
+            Status::internal(message)
+        }
     }
 }
 
@@ -85,12 +116,12 @@ pub fn robot_to_proto(robot: Robot) -> v1::Robot {
 }
 
 /// The robot a wire field names; `None` when unspecified.
-pub fn robot_from_proto(robot: i32) -> Result<Option<Robot>, String> {
+pub fn robot_from_proto(robot: i32) -> Result<Option<Robot>, ServiceError> {
     match v1::Robot::try_from(robot) {
         Ok(v1::Robot::Unspecified) => Ok(None),
         Ok(v1::Robot::Point) => Ok(Some(Robot::Point)),
         Ok(v1::Robot::Car) => Ok(Some(Robot::Car)),
-        Err(_) => Err(format!("unknown robot {robot}")),
+        Err(_) => Err(invalid(format!("unknown robot {robot}"))),
     }
 }
 
@@ -102,13 +133,13 @@ pub fn variant_to_proto(variant: Variant) -> v1::AttackVariant {
     }
 }
 
-fn variant_from_proto(variant: i32) -> Result<Variant, String> {
+fn variant_from_proto(variant: i32) -> Result<Variant, ServiceError> {
     match v1::AttackVariant::try_from(variant) {
         Ok(v1::AttackVariant::StateUnaware) => Ok(Variant::StateUnaware),
         Ok(v1::AttackVariant::StateAware) => Ok(Variant::StateAware),
-        _ => Err(format!(
+        _ => Err(invalid(format!(
             "an adversary job needs an attack variant, got {variant}"
-        )),
+        ))),
     }
 }
 
@@ -120,14 +151,14 @@ fn defence_to_proto(defence: Defence) -> v1::Defence {
     }
 }
 
-fn defence_from_proto(defence: i32) -> Result<Defence, String> {
+fn defence_from_proto(defence: i32) -> Result<Defence, ServiceError> {
     match v1::Defence::try_from(defence) {
         Ok(v1::Defence::Tandem) => Ok(Defence::Tandem),
         Ok(v1::Defence::Scratch) => Ok(Defence::Scratch),
         Ok(v1::Defence::Finetune) => Ok(Defence::Finetune),
-        _ => Err(format!(
+        _ => Err(invalid(format!(
             "a robust job needs a defence scheme, got {defence}"
-        )),
+        ))),
     }
 }
 
@@ -144,7 +175,7 @@ pub fn budget_to_proto(b: Budget) -> v1::Budget {
 }
 
 /// The budget a wire field names (unset: unbounded), checked.
-pub fn budget_from_proto(b: Option<&v1::Budget>) -> Result<Budget, String> {
+pub fn budget_from_proto(b: Option<&v1::Budget>) -> Result<Budget, ServiceError> {
     let Some(b) = b else {
         return Ok(Budget::UNBOUNDED);
     };
@@ -152,9 +183,9 @@ pub fn budget_from_proto(b: Option<&v1::Budget>) -> Result<Budget, String> {
         Ok(v1::Norm::Unbounded) => Norm::Unbounded,
         Ok(v1::Norm::Linf) => Norm::Linf,
         Ok(v1::Norm::L2) => Norm::L2,
-        Err(_) => return Err(format!("unknown budget norm {}", b.norm)),
+        Err(_) => return Err(invalid(format!("unknown budget norm {}", b.norm))),
     };
-    Budget::new(norm, b.epsilon)
+    Ok(Budget::new(norm, b.epsilon)?)
 }
 
 /// A baseline on the wire.
@@ -167,12 +198,12 @@ pub fn baseline_to_proto(b: Baseline) -> v1::Baseline {
 }
 
 /// The baseline a wire field names (unspecified: none).
-pub fn baseline_from_proto(b: i32) -> Result<Baseline, String> {
+pub fn baseline_from_proto(b: i32) -> Result<Baseline, ServiceError> {
     match v1::Baseline::try_from(b) {
         Ok(v1::Baseline::Unspecified | v1::Baseline::None) => Ok(Baseline::None),
         Ok(v1::Baseline::Random) => Ok(Baseline::Random),
         Ok(v1::Baseline::Oracle) => Ok(Baseline::Oracle),
-        Err(_) => Err(format!("unknown baseline {b}")),
+        Err(_) => Err(invalid(format!("unknown baseline {b}"))),
     }
 }
 
@@ -212,14 +243,14 @@ pub fn job_to_proto(job: &ActorJob) -> v1::Job {
 }
 
 /// The job a `GetJob` answer describes, checked.
-pub fn job_from_proto(job: &v1::Job) -> Result<ActorJob, String> {
+pub fn job_from_proto(job: &v1::Job) -> Result<ActorJob, ServiceError> {
     let kind = match v1::JobKind::try_from(job.kind) {
         Ok(v1::JobKind::Nominal) => JobKind::Nominal,
         Ok(v1::JobKind::Adversary) => JobKind::Adversary(variant_from_proto(job.attack_variant)?),
         Ok(v1::JobKind::Robust) => JobKind::Robust(defence_from_proto(job.defence)?),
-        _ => return Err(format!("unknown job kind {}", job.kind)),
+        _ => return Err(invalid(format!("unknown job kind {}", job.kind))),
     };
-    let robot = robot_from_proto(job.robot)?.ok_or("the job names no robot")?;
+    let robot = robot_from_proto(job.robot)?.ok_or_else(|| invalid("the job names no robot"))?;
     Ok(ActorJob {
         job_id: job.job_id.clone(),
         kind,
@@ -228,7 +259,7 @@ pub fn job_from_proto(job: &v1::Job) -> Result<ActorJob, String> {
         fragment_length: (job.fragment_length as usize).max(1),
         max_policy_lag: {
             let lag = u64::from(job.max_policy_lag);
-            nudge_core::check_max_policy_lag(lag).map_err(|e| e.to_string())?;
+            nudge_core::check_max_policy_lag(lag)?;
             lag
         },
         min_goal_separation: job.min_goal_separation,
@@ -383,14 +414,14 @@ pub fn report_to_proto(r: &EvaluationReport) -> v1::EvaluationReport {
 }
 
 /// The report a wire message carries, checked.
-pub fn report_from_proto(r: &v1::EvaluationReport) -> Result<EvaluationReport, String> {
+pub fn report_from_proto(r: &v1::EvaluationReport) -> Result<EvaluationReport, ServiceError> {
     let attacker = if r.attack_variant != 0 {
         AttackerChoice::Policy(variant_from_proto(r.attack_variant)?)
     } else {
         AttackerChoice::Baseline(baseline_from_proto(r.baseline)?)
     };
     Ok(EvaluationReport {
-        robot: robot_from_proto(r.robot)?.ok_or("the report names no robot")?,
+        robot: robot_from_proto(r.robot)?.ok_or_else(|| invalid("the report names no robot"))?,
         attacker,
         episodes: r.episodes,
         steps_per_episode: r.steps_per_episode,
@@ -452,13 +483,18 @@ mod tests {
                     batch_transitions: 2048,
                 },
             };
-            assert_eq!(job_from_proto(&job_to_proto(&job)), Ok(job));
+            assert_eq!(job_from_proto(&job_to_proto(&job)).unwrap(), job);
         }
         let nameless = v1::Job {
             kind: v1::JobKind::Adversary as i32,
             robot: v1::Robot::Point as i32,
             ..v1::Job::default()
         };
-        assert!(job_from_proto(&nameless).unwrap_err().contains("variant"));
+        assert!(
+            job_from_proto(&nameless)
+                .unwrap_err()
+                .to_string()
+                .contains("variant")
+        );
     }
 }

@@ -19,6 +19,7 @@ use super::metrics::Telemetry;
 use super::policy_server::{PolicyServer, ServedPolicy};
 use super::security::{ClientSecurity, ServerSecurity};
 use super::{bind, serve};
+use crate::error::{ServiceError, invalid};
 
 /// How the in-process roles talk to each other.
 #[derive(Clone, Debug, Default)]
@@ -37,7 +38,7 @@ pub async fn train(
     quiet: bool,
     telemetry: &Telemetry,
     loopback: &Loopback,
-) -> Result<nudge_learner::LearnerStatus, String> {
+) -> Result<nudge_learner::LearnerStatus, ServiceError> {
     let scheme = if loopback.client.tls() {
         "https"
     } else {
@@ -118,7 +119,7 @@ pub async fn train(
     let _ = stop_tx.send(true);
     for a in actors {
         match tokio::time::timeout(Duration::from_secs(5), a).await {
-            Ok(Ok(Err(e))) if !interrupted => return Err(format!("actor failed: {e}")),
+            Ok(Ok(Err(e))) if !interrupted => return Err(invalid(format!("actor failed: {e}"))),
             _ => {}
         }
     }
@@ -145,7 +146,7 @@ pub async fn train(
 /// The frozen policy the job's policy server serves (the victim, or a
 /// fixed attacker), loaded and checked against the job's shape; `None`
 /// when the job needs none (or, in tandem, follows the learner's π_adv).
-fn load_frozen(job: &JobConfig) -> Result<Option<ServedPolicy>, String> {
+fn load_frozen(job: &JobConfig) -> Result<Option<ServedPolicy>, ServiceError> {
     let frozen_file = match job.kind.frozen_policy() {
         None | Some(FrozenPolicy::LearningAttacker) => None,
         Some(f @ FrozenPolicy::Victim) => Some((job.victim.clone(), f)),
@@ -155,17 +156,17 @@ fn load_frozen(job: &JobConfig) -> Result<Option<ServedPolicy>, String> {
         Some((Some(path), f)) => {
             let policy = ServedPolicy::load(&path)?;
             if policy.model.obs_dim() != f.obs_dim() {
-                return Err(format!(
+                return Err(invalid(format!(
                     "the {} {} reads {} values, this job needs {}",
                     f.describe(),
                     path.display(),
                     policy.model.obs_dim(),
                     f.obs_dim()
-                ));
+                )));
             }
             Ok(Some(policy))
         }
-        Some((None, f)) => Err(format!("this job needs its {}", f.describe())),
+        Some((None, f)) => Err(invalid(format!("this job needs its {}", f.describe()))),
         None => Ok(None),
     }
 }

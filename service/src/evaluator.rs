@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use std::pin::Pin;
 use std::sync::Arc;
 
-use nudge_actor::{AttackEvaluation, Attacker, Baseline, EvaluationError, PAPER_SEPARATIONS};
+use nudge_actor::{ActorError, AttackEvaluation, Attacker, Baseline, PAPER_SEPARATIONS};
 use nudge_core::{Budget, Robot, StoreLayout, Variant};
 use nudge_policy::{ActMode, Checkpoint};
 use nudge_proto::v1;
@@ -25,7 +25,8 @@ use tokio_stream::Stream;
 use tonic::{Request, Response, Status};
 
 use super::convert::{
-    MAX_MESSAGE_BYTES, baseline_from_proto, budget_from_proto, report_to_proto, robot_from_proto,
+    MAX_MESSAGE_BYTES, baseline_from_proto, budget_from_proto, error_status, report_to_proto,
+    robot_from_proto,
 };
 use super::metrics::{EvaluatorMetrics, Telemetry};
 
@@ -103,7 +104,7 @@ fn read_checkpoint(path: &Path, what: &str) -> Result<Checkpoint, Status> {
             "the {what} checkpoint is {size} bytes; the evaluator reads at most {MAX_CHECKPOINT_BYTES}"
         )));
     }
-    Checkpoint::load(path).map_err(|e| Status::invalid_argument(e.to_string()))
+    Checkpoint::load(path).map_err(error_status)
 }
 
 /// Loads the checkpoint a source names. A `path:` outside the allowed
@@ -137,7 +138,7 @@ fn load_source(
                     bytes.len()
                 )));
             }
-            Checkpoint::from_bytes(bytes, what).map_err(|e| Status::invalid_argument(e.to_string()))
+            Checkpoint::from_bytes(bytes, what).map_err(error_status)
         }
         Some(Source::Store(s)) => {
             let plain = !s.run.is_empty()
@@ -204,14 +205,14 @@ fn prepare(
         match &spec.attacker {
             Some(A::Policy(source)) => {
                 let a = load_source(source, runs, allowed, "attacker")?;
-                let variant = Variant::from_obs_dim(a.model.obs_dim()).map_err(invalid)?;
+                let variant = Variant::from_obs_dim(a.model.obs_dim()).map_err(error_status)?;
                 attacker = Some((a, variant));
             }
-            Some(A::Baseline(b)) => baseline = baseline_from_proto(*b).map_err(invalid)?,
+            Some(A::Baseline(b)) => baseline = baseline_from_proto(*b).map_err(error_status)?,
             None => {}
         }
     }
-    let robot = match robot_from_proto(req.robot).map_err(invalid)? {
+    let robot = match robot_from_proto(req.robot).map_err(error_status)? {
         Some(robot) => robot,
         None => victim
             .meta
@@ -251,7 +252,7 @@ fn prepare(
             "the request asks for {total} env steps (d_G × episodes × steps); at most {MAX_REQUEST_STEPS}"
         )));
     }
-    let budget = budget_from_proto(req.budget.as_ref()).map_err(invalid)?;
+    let budget = budget_from_proto(req.budget.as_ref()).map_err(error_status)?;
     Ok(Prepared {
         victim,
         attacker,
@@ -357,8 +358,8 @@ impl EvaluationService for EvaluatorServer {
             metrics.running.dec();
             let outcome_name = match &outcome {
                 Ok(_) => "completed",
-                Err(EvaluationError::Cancelled) => "cancelled",
-                Err(EvaluationError::Invalid(_)) => "failed",
+                Err(ActorError::Cancelled) => "cancelled",
+                Err(_) => "failed",
             };
             count(&metrics, outcome_name);
             match outcome {
@@ -369,11 +370,11 @@ impl EvaluationService for EvaluatorServer {
                         ))),
                     }));
                 }
-                Err(EvaluationError::Cancelled) => {
+                Err(ActorError::Cancelled) => {
                     tracing::info!("evaluation cancelled by the client");
                 }
-                Err(EvaluationError::Invalid(m)) => {
-                    let _ = tx.blocking_send(Err(Status::invalid_argument(m)));
+                Err(e) => {
+                    let _ = tx.blocking_send(Err(error_status(e)));
                 }
             }
         });

@@ -12,12 +12,15 @@ pub mod certs;
 pub mod client;
 pub mod convert;
 pub mod embedded;
+mod error;
 pub mod evaluator;
 pub mod learner;
 pub mod leases;
 pub mod metrics;
 pub mod policy_server;
 pub mod security;
+
+pub use error::ServiceError;
 
 use std::net::SocketAddr;
 
@@ -26,6 +29,8 @@ use tokio::sync::watch;
 use tonic::service::interceptor::InterceptedService;
 
 use security::ServerSecurity;
+
+use crate::error::{invalid, io, unavailable};
 
 /// Serves `service` plus health and reflection on `listener` until `stop`
 /// turns true, with `security`'s TLS and token: the token guards `service`
@@ -36,7 +41,7 @@ pub async fn serve<S>(
     name: &'static str,
     security: ServerSecurity,
     stop: watch::Receiver<bool>,
-) -> Result<(), String>
+) -> Result<(), ServiceError>
 where
     S: tonic::codegen::Service<
             tonic::codegen::http::Request<tonic::body::Body>,
@@ -60,10 +65,10 @@ where
     };
     let reflection_v1 = reflection()
         .build_v1()
-        .map_err(|e| format!("reflection: {e}"))?;
+        .map_err(|e| invalid(format!("reflection: {e}")))?;
     let reflection_v1alpha = reflection()
         .build_v1alpha()
-        .map_err(|e| format!("reflection: {e}"))?;
+        .map_err(|e| invalid(format!("reflection: {e}")))?;
     // Small request/response messages: without TCP_NODELAY, Nagle's
     // algorithm and delayed ACKs add ~40 ms to every Act round trip. TCP
     // keepalive is set here because tonic ignores `Server::tcp_keepalive`
@@ -95,14 +100,14 @@ where
         .serve_with_incoming_shutdown(incoming, stopped(stop.clone()));
     tokio::pin!(server);
     tokio::select! {
-        done = &mut server => return done.map_err(|e| format!("{name} server: {e}")),
+        done = &mut server => return done.map_err(|e| unavailable(format!("{name} server: {e}"))),
         _ = stopped(stop) => {}
     }
     // Asked to stop: tonic refuses new calls and lets open ones finish. A
     // call that does not (a stream that runs for ever, a client that reads
     // nothing) is cut when the grace period ends, so the process exits.
     match tokio::time::timeout(SHUTDOWN_GRACE, server).await {
-        Ok(done) => done.map_err(|e| format!("{name} server: {e}")),
+        Ok(done) => done.map_err(|e| unavailable(format!("{name} server: {e}"))),
         Err(_) => {
             tracing::info!("{name} server: open calls cut after {SHUTDOWN_GRACE:?}");
             Ok(())
@@ -122,10 +127,12 @@ pub async fn stopped(mut stop: watch::Receiver<bool>) {
 }
 
 /// Binds a listener, with a one-line error naming the address.
-pub async fn bind(address: &str) -> Result<(TcpListener, SocketAddr), String> {
+pub async fn bind(address: &str) -> Result<(TcpListener, SocketAddr), ServiceError> {
     let listener = TcpListener::bind(address)
         .await
-        .map_err(|e| format!("cannot listen on {address}: {e}"))?;
-    let local = listener.local_addr().map_err(|e| e.to_string())?;
+        .map_err(|e| unavailable(format!("cannot listen on {address}: {e}")))?;
+    let local = listener
+        .local_addr()
+        .map_err(io(format!("the address of {address}")))?;
     Ok((listener, local))
 }

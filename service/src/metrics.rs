@@ -26,6 +26,8 @@ use prometheus_client::registry::Registry;
 use tokio::net::TcpListener;
 use tokio::sync::watch;
 
+use crate::error::{ServiceError, unavailable};
+
 /// A label set of one pair (`code`, `state`, `outcome`, `slot`).
 pub type Label = [(&'static str, &'static str); 1];
 
@@ -428,7 +430,7 @@ impl Telemetry {
         self,
         listener: TcpListener,
         stop: watch::Receiver<bool>,
-    ) -> Result<(), String> {
+    ) -> Result<(), ServiceError> {
         use axum::http::{StatusCode, header};
         use axum::routing::get;
         let metrics = self.clone();
@@ -469,7 +471,7 @@ impl Telemetry {
         axum::serve(listener, app)
             .with_graceful_shutdown(super::stopped(stop))
             .await
-            .map_err(|e| format!("metrics server: {e}"))
+            .map_err(|e| unavailable(format!("metrics server: {e}")))
     }
 
     /// Binds `address` and serves there in the background; prints the
@@ -478,7 +480,7 @@ impl Telemetry {
         &self,
         address: &str,
         stop: watch::Receiver<bool>,
-    ) -> Result<std::net::SocketAddr, String> {
+    ) -> Result<std::net::SocketAddr, ServiceError> {
         let (listener, addr) = super::bind(address).await?;
         println!("metrics on http://{addr}/metrics");
         let telemetry = self.clone();

@@ -22,6 +22,7 @@ use tonic::{Request, Response, Status};
 use super::convert::{MAX_MESSAGE_BYTES, robot_to_proto, role_to_proto};
 use super::metrics::{PolicyMetrics, Telemetry};
 use super::security::ClientSecurity;
+use crate::error::{ServiceError, invalid};
 
 /// Largest batch one `Act` call may carry.
 pub const MAX_ACT_BATCH: usize = 65_536;
@@ -42,17 +43,15 @@ pub struct ServedPolicy {
 
 impl ServedPolicy {
     /// Loads a checkpoint file.
-    pub fn load(path: &Path) -> Result<Self, String> {
-        Ok(Self::from_checkpoint(
-            Checkpoint::load(path).map_err(|e| e.to_string())?,
-        ))
+    pub fn load(path: &Path) -> Result<Self, ServiceError> {
+        Ok(Self::from_checkpoint(Checkpoint::load(path)?))
     }
 
     /// Reads checkpoint bytes (`source` names them in errors).
-    pub fn from_bytes(bytes: &[u8], source: &str) -> Result<Self, String> {
-        Ok(Self::from_checkpoint(
-            Checkpoint::from_bytes(bytes, source).map_err(|e| e.to_string())?,
-        ))
+    pub fn from_bytes(bytes: &[u8], source: &str) -> Result<Self, ServiceError> {
+        Ok(Self::from_checkpoint(Checkpoint::from_bytes(
+            bytes, source,
+        )?))
     }
 
     /// What a checkpoint serves.
@@ -157,7 +156,7 @@ impl PolicyServer {
     /// policy of another shape (observation or action width, robot) is
     /// refused, counted and the old one kept: its clients were built for
     /// what it serves.
-    pub fn swap(&self, policy: ServedPolicy) -> Result<(), String> {
+    pub fn swap(&self, policy: ServedPolicy) -> Result<(), ServiceError> {
         let mut guard = self.current.write().unwrap_or_else(|e| e.into_inner());
         let (old, new) = (&guard.model, &policy.model);
         if (old.obs_dim(), old.act_dim()) != (new.obs_dim(), new.act_dim())
@@ -165,7 +164,7 @@ impl PolicyServer {
         {
             self.refused_swaps
                 .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-            return Err(format!(
+            return Err(invalid(format!(
                 "version {} reads {} and writes {} values for {:?}; this server serves {} and {} for {:?}: kept the old version",
                 policy.version,
                 new.obs_dim(),
@@ -174,7 +173,7 @@ impl PolicyServer {
                 old.obs_dim(),
                 old.act_dim(),
                 guard.robot
-            ));
+            )));
         }
         *guard = Arc::new(policy);
         Ok(())

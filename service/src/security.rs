@@ -27,6 +27,7 @@ use tonic::transport::{
 use tonic::{Request, Status};
 
 use super::KEEPALIVE;
+use crate::error::{ServiceError, invalid, io};
 
 /// Installs rustls's ring provider as the process default, once. tonic
 /// names ring itself, but a dependency that enables another provider would
@@ -65,33 +66,36 @@ impl Token {
     /// Reads a token file: printable ASCII without spaces, surrounding
     /// whitespace (a trailing newline) ignored. The error names the file,
     /// never its content.
-    pub fn from_file(path: &Path) -> Result<Self, String> {
+    pub fn from_file(path: &Path) -> Result<Self, ServiceError> {
         let shown = path.display();
         let size = std::fs::metadata(path)
-            .map_err(|e| format!("token file {shown}: {e}"))?
+            .map_err(|e| invalid(format!("token file {shown}: {e}")))?
             .len();
         if size > MAX_TOKEN_BYTES {
-            return Err(format!(
+            return Err(invalid(format!(
                 "token file {shown}: {size} bytes; a token has at most {MAX_TOKEN_BYTES}"
-            ));
+            )));
         }
-        let text = std::fs::read(path).map_err(|e| format!("token file {shown}: {e}"))?;
-        let text = String::from_utf8(text)
-            .map_err(|_| format!("token file {shown}: not text (printable ASCII expected)"))?;
-        Self::new(text.trim()).map_err(|e| format!("token file {shown}: {e}"))
+        let text = std::fs::read(path).map_err(io(format!("token file {shown}")))?;
+        let text = String::from_utf8(text).map_err(|_| {
+            invalid(format!(
+                "token file {shown}: not text (printable ASCII expected)"
+            ))
+        })?;
+        Self::new(text.trim()).map_err(|e| invalid(format!("token file {shown}: {e}")))
     }
 
     /// A token from its text.
-    pub fn new(token: &str) -> Result<Self, String> {
+    pub fn new(token: &str) -> Result<Self, ServiceError> {
         if token.is_empty() {
-            return Err("the token is empty".into());
+            return Err(invalid("the token is empty"));
         }
         if !token.bytes().all(|b| b.is_ascii_graphic()) {
-            return Err("a token is printable ASCII without spaces".into());
+            return Err(invalid("a token is printable ASCII without spaces"));
         }
         let header = format!("Bearer {token}")
             .parse()
-            .map_err(|_| "the token cannot be sent as a header".to_string())?;
+            .map_err(|_| invalid("the token cannot be sent as a header"))?;
         Ok(Token {
             header,
             digest: Sha256::digest(token.as_bytes()).into(),
@@ -161,11 +165,14 @@ pub struct ServerFiles {
     pub token_file: Option<PathBuf>,
 }
 
-fn read_pem(path: &Path, flag: &str) -> Result<Vec<u8>, String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("{flag} {}: {e}", path.display()))?;
+fn read_pem(path: &Path, flag: &str) -> Result<Vec<u8>, ServiceError> {
+    let bytes = std::fs::read(path).map_err(io(format!("{flag} {}", path.display())))?;
     if !bytes.starts_with(b"-----BEGIN") && !String::from_utf8_lossy(&bytes).contains("-----BEGIN")
     {
-        return Err(format!("{flag} {}: not a PEM file", path.display()));
+        return Err(invalid(format!(
+            "{flag} {}: not a PEM file",
+            path.display()
+        )));
     }
     Ok(bytes)
 }
@@ -177,7 +184,7 @@ impl ServerSecurity {
     }
 
     /// Reads the files; every mistake is a one-line error naming the flag.
-    pub fn from_files(files: &ServerFiles) -> Result<Self, String> {
+    pub fn from_files(files: &ServerFiles) -> Result<Self, ServiceError> {
         install_crypto_provider();
         let tls = match (&files.tls_cert, &files.tls_key) {
             (Some(cert), Some(key)) => {
@@ -192,14 +199,14 @@ impl ServerSecurity {
                 // start-up with its flag's name, not at the first handshake.
                 Server::builder()
                     .tls_config(config.clone())
-                    .map_err(|e| format!("--tls-cert/--tls-key: {}", source_chain(&e)))?;
+                    .map_err(|e| invalid(format!("--tls-cert/--tls-key: {}", source_chain(&e))))?;
                 Some(config)
             }
             (None, None) if files.tls_client_ca.is_some() => {
-                return Err("--tls-client-ca needs --tls-cert and --tls-key".into());
+                return Err(invalid("--tls-client-ca needs --tls-cert and --tls-key"));
             }
             (None, None) => None,
-            _ => return Err("give both --tls-cert and --tls-key".into()),
+            _ => return Err(invalid("give both --tls-cert and --tls-key")),
         };
         let token = match &files.token_file {
             Some(path) => Some(Arc::new(Token::from_file(path)?)),
@@ -227,11 +234,11 @@ impl ServerSecurity {
     }
 
     /// A server builder with TLS, when set.
-    pub(crate) fn builder(&self) -> Result<Server, String> {
+    pub(crate) fn builder(&self) -> Result<Server, ServiceError> {
         match &self.tls {
             Some(config) => Server::builder()
                 .tls_config(config.clone())
-                .map_err(|e| format!("TLS: {}", source_chain(&e))),
+                .map_err(|e| invalid(format!("TLS: {}", source_chain(&e)))),
             None => Ok(Server::builder()),
         }
     }
@@ -287,7 +294,7 @@ impl ClientSecurity {
     }
 
     /// Reads the files; every mistake is a one-line error naming the flag.
-    pub fn from_files(files: &ClientFiles) -> Result<Self, String> {
+    pub fn from_files(files: &ClientFiles) -> Result<Self, ServiceError> {
         install_crypto_provider();
         let wants_tls =
             files.tls_cert.is_some() || files.tls_key.is_some() || files.tls_domain.is_some();
@@ -303,7 +310,7 @@ impl ClientSecurity {
                         ));
                     }
                     (None, None) => {}
-                    _ => return Err("give both --tls-cert and --tls-key".into()),
+                    _ => return Err(invalid("give both --tls-cert and --tls-key")),
                 }
                 if let Some(domain) = &files.tls_domain {
                     config = config.domain_name(domain.clone());
@@ -311,7 +318,9 @@ impl ClientSecurity {
                 Some(config)
             }
             None if wants_tls => {
-                return Err("--tls-cert, --tls-key and --tls-domain need --tls-ca FILE".into());
+                return Err(invalid(
+                    "--tls-cert, --tls-key and --tls-domain need --tls-ca FILE",
+                ));
             }
             None => None,
         };
@@ -336,26 +345,28 @@ impl ClientSecurity {
     /// Checks that `url` suits these settings: `https://` with TLS,
     /// `http://` without. tonic would otherwise connect in plaintext to an
     /// `http://` URL without a word, TLS flags or not.
-    pub fn check_url(&self, url: &str) -> Result<(), String> {
+    pub fn check_url(&self, url: &str) -> Result<(), ServiceError> {
         let scheme = url.split("://").next().unwrap_or("");
         match (scheme, self.tls.is_some()) {
-            ("http", true) => Err(format!(
+            ("http", true) => Err(invalid(format!(
                 "{url}: TLS options given for an http:// URL (plaintext); use https://"
-            )),
-            ("https", false) => Err(format!("{url}: an https:// URL needs --tls-ca FILE")),
+            ))),
+            ("https", false) => Err(invalid(format!(
+                "{url}: an https:// URL needs --tls-ca FILE"
+            ))),
             ("http" | "https", _) => Ok(()),
-            _ => Err(format!(
+            _ => Err(invalid(format!(
                 "{url}: expected an http:// or https:// URL (http://host:port)"
-            )),
+            ))),
         }
     }
 
     /// An endpoint for `url` with TLS (when set), HTTP/2 keepalive pings
     /// (also while idle: a stopped server is noticed) and TCP keepalive.
-    pub fn endpoint(&self, url: &str) -> Result<Endpoint, String> {
+    pub fn endpoint(&self, url: &str) -> Result<Endpoint, ServiceError> {
         self.check_url(url)?;
         let mut endpoint = Endpoint::from_shared(url.to_string())
-            .map_err(|e| format!("bad URL {url:?}: {e}"))?
+            .map_err(|e| invalid(format!("bad URL {url:?}: {e}")))?
             .tcp_nodelay(true)
             .tcp_keepalive(Some(KEEPALIVE))
             .http2_keep_alive_interval(KEEPALIVE)
@@ -364,19 +375,19 @@ impl ClientSecurity {
         if let Some(tls) = &self.tls {
             endpoint = endpoint
                 .tls_config(tls.clone())
-                .map_err(|e| format!("{url}: TLS: {}", source_chain(&e)))?;
+                .map_err(|e| invalid(format!("{url}: TLS: {}", source_chain(&e))))?;
         }
         Ok(endpoint)
     }
 
     /// Connects once, within `timeout`.
-    pub async fn connect(&self, url: &str, timeout: Duration) -> Result<AuthChannel, String> {
+    pub async fn connect(&self, url: &str, timeout: Duration) -> Result<AuthChannel, ServiceError> {
         let channel = self
             .endpoint(url)?
             .connect_timeout(timeout)
             .connect()
             .await
-            .map_err(|e| format!("{url}: unreachable ({})", source_chain(&e)))?;
+            .map_err(|e| invalid(format!("{url}: unreachable ({})", source_chain(&e))))?;
         Ok(self.wrap(channel))
     }
 
@@ -472,7 +483,7 @@ mod tests {
             tls: Some(ClientTlsConfig::new()),
             token: None,
         };
-        let e = tls.check_url("http://127.0.0.1:1").unwrap_err();
+        let e = tls.check_url("http://127.0.0.1:1").unwrap_err().to_string();
         assert!(e.contains("https://"), "{e}");
         assert!(tls.check_url("https://learner:50051").is_ok());
     }

@@ -9,7 +9,7 @@ use nudge_core::{Budget, Norm, Robot, Slot, Variant};
 
 /// `unbounded`, `linf:EPS` or `l2:EPS`.
 pub fn parse_budget(s: &str) -> Result<Budget, String> {
-    s.parse()
+    s.parse().map_err(|e: nudge_core::CoreError| e.to_string())
 }
 
 /// Parses a domain type from one of `values` (which `--help` lists).

@@ -22,7 +22,8 @@ pub fn sim(args: BenchSimArgs) -> CommandResult {
     let robot = args.robot;
     let envs = args.envs as usize;
     let config = EnvConfig::new(robot);
-    let mut vec_env = VecEnv::new(&config, envs, args.seed).map_err(|e| e.to_string())?;
+    let mut vec_env =
+        VecEnv::new(&config, envs, args.seed).map_err(|e| anyhow::Error::msg(e.to_string()))?;
     let mut rng = Pcg64Mcg::seed_from_u64(args.seed ^ 0xA5A5);
     let mut actions = vec![0.0f32; envs * ACTION_DIM];
     let mut checksum = 0.0f64;
@@ -32,7 +33,9 @@ pub fn sim(args: BenchSimArgs) -> CommandResult {
         for a in actions.iter_mut() {
             *a = rng.random_range(-1.0..1.0);
         }
-        vec_env.step(&actions).map_err(|e| e.to_string())?;
+        vec_env
+            .step(&actions)
+            .map_err(|e| anyhow::Error::msg(e.to_string()))?;
         // Read the results so the work cannot be optimised away.
         checksum += vec_env.outcomes()[0].reward as f64;
     }
@@ -145,7 +148,7 @@ pub fn ppo(args: crate::cli::BenchPpoArgs) -> CommandResult {
 }
 
 /// A fresh π_nom checkpoint in `dir` (a victim for speed measurements).
-fn fresh_victim(dir: &std::path::Path) -> Result<std::path::PathBuf, String> {
+fn fresh_victim(dir: &std::path::Path) -> anyhow::Result<std::path::PathBuf> {
     use nudge_policy::{ActorCritic, Architecture, Checkpoint, CheckpointMeta};
     let path = dir.join("victim.safetensors");
     Checkpoint {
@@ -158,7 +161,7 @@ fn fresh_victim(dir: &std::path::Path) -> Result<std::path::PathBuf, String> {
         optimizer: None,
     }
     .save(&path)
-    .map_err(|e| e.to_string())?;
+    .map_err(|e| anyhow::Error::msg(e.to_string()))?;
     Ok(path)
 }
 
@@ -168,7 +171,7 @@ fn fresh_victim(dir: &std::path::Path) -> Result<std::path::PathBuf, String> {
 fn bench_configurations(
     secured: crate::cli::BenchSecurityArgs,
     dir: &std::path::Path,
-) -> Result<Vec<(String, Loopback)>, String> {
+) -> anyhow::Result<Vec<(String, Loopback)>> {
     let mut configurations = vec![("plaintext".to_string(), Loopback::default())];
     if !secured.tls && !secured.token {
         return Ok(configurations);
@@ -209,7 +212,8 @@ fn median(values: &[f64]) -> f64 {
 /// (plaintext, and with `--tls`/`--token` the secured path beside it).
 pub fn train(args: crate::cli::BenchTrainArgs) -> CommandResult {
     let dir = std::env::temp_dir().join(format!("nudge-bench-train-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+    std::fs::create_dir_all(&dir)
+        .map_err(|e| anyhow::Error::msg(format!("cannot create {}: {e}", dir.display())))?;
     let measured = measure_training(&args, &dir);
     let _ = std::fs::remove_dir_all(&dir);
     let (kind, configurations) = measured?;
@@ -218,7 +222,7 @@ pub fn train(args: crate::cli::BenchTrainArgs) -> CommandResult {
         .and_then(|c| c.runs.last())
         .map(|r| r.status.clone())
     else {
-        return Err("no run".into());
+        return Err(anyhow::Error::msg("no run"));
     };
     if !args.json {
         print_training(&args, kind, &configurations, &last);
@@ -284,7 +288,7 @@ impl Configuration {
 fn measure_training(
     args: &crate::cli::BenchTrainArgs,
     dir: &std::path::Path,
-) -> Result<(nudge_core::JobKind, Vec<Configuration>), String> {
+) -> anyhow::Result<(nudge_core::JobKind, Vec<Configuration>)> {
     use crate::cli::BenchJob;
     use nudge_core::{JobKind, Variant};
     let (kind, victim) = match args.job {
@@ -333,7 +337,7 @@ fn measure_training(
 async fn time_training(
     job: nudge_learner::JobConfig,
     loopback: &Loopback,
-) -> Result<TrainRun, String> {
+) -> anyhow::Result<TrainRun> {
     let start = Instant::now();
     let status =
         nudge_service::embedded::train(job.clone(), false, true, &Telemetry::new(), loopback)
@@ -396,7 +400,7 @@ async fn act_on_loopback(
     batch: u32,
     calls: u32,
     clients: u32,
-) -> Result<(Vec<f64>, f64), String> {
+) -> anyhow::Result<(Vec<f64>, f64)> {
     use nudge_proto::v1::ActRequest;
     use nudge_proto::v1::policy_service_client::PolicyServiceClient;
     let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
@@ -432,7 +436,7 @@ async fn act_on_loopback(
         client
             .act(request.clone())
             .await
-            .map_err(|e| e.to_string())?;
+            .map_err(|e| anyhow::Error::msg(e.to_string()))?;
     }
     let mut latencies = Vec::with_capacity(calls as usize);
     for _ in 0..calls {
@@ -440,7 +444,7 @@ async fn act_on_loopback(
         client
             .act(request.clone())
             .await
-            .map_err(|e| e.to_string())?;
+            .map_err(|e| anyhow::Error::msg(e.to_string()))?;
         latencies.push(t.elapsed().as_secs_f64());
     }
     let t = Instant::now();
@@ -450,13 +454,16 @@ async fn act_on_loopback(
         let r = request.clone();
         tasks.push(tokio::spawn(async move {
             for _ in 0..calls {
-                c.act(r.clone()).await.map_err(|e| e.to_string())?;
+                c.act(r.clone())
+                    .await
+                    .map_err(|e| anyhow::Error::msg(e.to_string()))?;
             }
-            Ok::<(), String>(())
+            Ok::<(), anyhow::Error>(())
         }));
     }
     for task in tasks {
-        task.await.map_err(|e| e.to_string())??;
+        task.await
+            .map_err(|e| anyhow::Error::msg(e.to_string()))??;
     }
     let throughput = (clients * calls) as f64 / t.elapsed().as_secs_f64();
     let _ = stop_tx.send(true);
@@ -469,9 +476,10 @@ async fn act_on_loopback(
 /// with `--tls`/`--token` the secured path beside it).
 pub fn act(args: crate::cli::BenchActArgs) -> CommandResult {
     let dir = std::env::temp_dir().join(format!("nudge-bench-act-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+    std::fs::create_dir_all(&dir)
+        .map_err(|e| anyhow::Error::msg(format!("cannot create {}: {e}", dir.display())))?;
     let victim = fresh_victim(&dir)?;
-    let victim_bytes = std::fs::read(&victim).map_err(|e| e.to_string())?;
+    let victim_bytes = std::fs::read(&victim).map_err(|e| anyhow::Error::msg(e.to_string()))?;
     let configurations = bench_configurations(args.secured, &dir)?;
     let (batch, calls, clients) = (args.batch, args.calls, args.clients);
     let runtime = super::train::runtime()?;
@@ -563,22 +571,22 @@ fn quantile(values: &[f64], q: f64) -> f64 {
 /// Latencies (s) of `calls` sequential calls of `batch` rows to a policy
 /// server in its own process while `load_clients` clients send
 /// `load_batch` rows each, back to back.
-fn act_under_load(checkpoint: &[u8], args: &crate::cli::BenchActArgs) -> Result<Vec<f64>, String> {
+fn act_under_load(checkpoint: &[u8], args: &crate::cli::BenchActArgs) -> anyhow::Result<Vec<f64>> {
     use nudge_proto::v1::ActRequest;
     use nudge_proto::v1::policy_service_client::PolicyServiceClient;
     use std::io::BufRead as _;
     let dir = std::env::temp_dir().join(format!("nudge-bench-load-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(&dir).map_err(|e| anyhow::Error::msg(e.to_string()))?;
     let file = dir.join("victim.safetensors");
-    std::fs::write(&file, checkpoint).map_err(|e| e.to_string())?;
-    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    std::fs::write(&file, checkpoint).map_err(|e| anyhow::Error::msg(e.to_string()))?;
+    let exe = std::env::current_exe().map_err(|e| anyhow::Error::msg(e.to_string()))?;
     let mut child = std::process::Command::new(exe)
         .args(["policy-server", "--listen", "127.0.0.1:0", "--checkpoint"])
         .arg(&file)
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::null())
         .spawn()
-        .map_err(|e| format!("cannot start a policy server: {e}"))?;
+        .map_err(|e| anyhow::Error::msg(format!("cannot start a policy server: {e}")))?;
     let mut line = String::new();
     if let Some(out) = child.stdout.take() {
         let _ = std::io::BufReader::new(out).read_line(&mut line);
@@ -602,7 +610,9 @@ fn act_under_load(checkpoint: &[u8], args: &crate::cli::BenchActArgs) -> Result<
                 }
                 tokio::time::sleep(Duration::from_millis(50)).await;
             }
-            Err(format!("cannot reach the policy server at {url}"))
+            Err(anyhow::Error::msg(format!(
+                "cannot reach the policy server at {url}"
+            )))
         };
         let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
         let mut load = Vec::new();
@@ -622,14 +632,17 @@ fn act_under_load(checkpoint: &[u8], args: &crate::cli::BenchActArgs) -> Result<
         let mut latencies = Vec::with_capacity(calls as usize);
         for _ in 0..calls {
             let t = Instant::now();
-            client.act(r.clone()).await.map_err(|e| e.to_string())?;
+            client
+                .act(r.clone())
+                .await
+                .map_err(|e| anyhow::Error::msg(e.to_string()))?;
             latencies.push(t.elapsed().as_secs_f64());
         }
         let _ = stop_tx.send(true);
         for task in load {
             task.abort();
         }
-        Ok::<_, String>(latencies)
+        Ok::<_, anyhow::Error>(latencies)
     });
     let _ = child.kill();
     let _ = child.wait();

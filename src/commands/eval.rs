@@ -17,7 +17,7 @@ use crate::cli::EvalNominalArgs;
 
 pub fn nominal(args: EvalNominalArgs) -> CommandResult {
     let checkpoint = match &args.checkpoint {
-        Some(path) => Some(Checkpoint::load(path).map_err(|e| e.to_string())?),
+        Some(path) => Some(Checkpoint::load(path).map_err(|e| anyhow::Error::msg(e.to_string()))?),
         None => None,
     };
     let robot = match &checkpoint {
@@ -25,17 +25,17 @@ pub fn nominal(args: EvalNominalArgs) -> CommandResult {
         None => args
             .protocol
             .robot
-            .ok_or("--policy pursuit needs --robot")?,
+            .ok_or_else(|| anyhow::Error::msg("--policy pursuit needs --robot"))?,
     };
     let mode = ActMode::deterministic(args.protocol.deterministic);
     let (controller, who) = match &checkpoint {
         Some(c) => {
             if c.model.obs_dim() != OBS_DIM || c.model.act_dim() != 2 {
-                return Err(format!(
+                return Err(anyhow::Error::msg(format!(
                     "the checkpoint's policy reads {} values and writes {}, the nominal task needs {OBS_DIM} and 2",
                     c.model.obs_dim(),
                     c.model.act_dim()
-                ));
+                )));
             }
             (
                 Controller::Policy(&c.model, mode),
@@ -54,7 +54,7 @@ pub fn nominal(args: EvalNominalArgs) -> CommandResult {
         args.protocol.steps,
         args.protocol.seed,
     )
-    .map_err(|e| e.to_string())?;
+    .map_err(|e| anyhow::Error::msg(e.to_string()))?;
     let goals: Vec<f64> = report.nominal_goals.iter().map(|&g| g as f64).collect();
     let extreme: Vec<f64> = report.extreme_actions.iter().map(|&g| g as f64).collect();
     let (goals_mean, goals_std) = mean_std(&goals);
@@ -96,17 +96,17 @@ pub fn nominal(args: EvalNominalArgs) -> CommandResult {
 /// `nudge eval attack`: the one attack protocol
 /// ([`nudge_actor::AttackEvaluation`]), in this process.
 pub fn attack(args: crate::cli::EvalAttackArgs) -> CommandResult {
-    let victim = Checkpoint::load(&args.nominal).map_err(|e| e.to_string())?;
+    let victim = Checkpoint::load(&args.nominal).map_err(|e| anyhow::Error::msg(e.to_string()))?;
     if victim.model.obs_dim() != OBS_DIM {
-        return Err(format!(
+        return Err(anyhow::Error::msg(format!(
             "{} is not a π_nom: it reads {} values",
             args.nominal.display(),
             victim.model.obs_dim()
-        ));
+        )));
     }
     let robot = super::checkpoint_robot(&victim, args.protocol.robot)?;
     let adversary = match &args.adversary {
-        Some(p) => Some(Checkpoint::load(p).map_err(|e| e.to_string())?),
+        Some(p) => Some(Checkpoint::load(p).map_err(|e| anyhow::Error::msg(e.to_string()))?),
         None => None,
     };
     let mode = ActMode::deterministic(args.protocol.deterministic);
@@ -146,7 +146,8 @@ fn print_report(
     json: bool,
 ) -> CommandResult {
     if json {
-        let mut out = serde_json::to_value(report).map_err(|e| e.to_string())?;
+        let mut out =
+            serde_json::to_value(report).map_err(|e| anyhow::Error::msg(e.to_string()))?;
         out["nominal"] = victim.into();
         out["adversary"] = attacker.into();
         println!("{out}");
@@ -156,7 +157,7 @@ fn print_report(
     Ok(())
 }
 
-fn remote_source(spec: &str) -> Result<nudge_proto::v1::PolicySource, String> {
+fn remote_source(spec: &str) -> anyhow::Result<nudge_proto::v1::PolicySource> {
     use nudge_proto::v1::policy_source::Source;
     let source = if let Some(path) = spec.strip_prefix("path:") {
         Source::Path(path.to_string())
@@ -164,8 +165,9 @@ fn remote_source(spec: &str) -> Result<nudge_proto::v1::PolicySource, String> {
         let (run, version) = match run.split_once('@') {
             Some((r, v)) => (
                 r,
-                v.parse::<u64>()
-                    .map_err(|_| format!("bad version {v:?} in {spec:?}: expected a number"))?,
+                v.parse::<u64>().map_err(|_| {
+                    anyhow::Error::msg(format!("bad version {v:?} in {spec:?}: expected a number"))
+                })?,
             ),
             None => (run, 0),
         };
@@ -175,7 +177,8 @@ fn remote_source(spec: &str) -> Result<nudge_proto::v1::PolicySource, String> {
         })
     } else {
         let path = spec.strip_prefix("file:").unwrap_or(spec);
-        let bytes = std::fs::read(path).map_err(|e| format!("cannot read {path}: {e}"))?;
+        let bytes = std::fs::read(path)
+            .map_err(|e| anyhow::Error::msg(format!("cannot read {path}: {e}")))?;
         Source::Checkpoint(bytes)
     };
     Ok(nudge_proto::v1::PolicySource {
@@ -219,14 +222,19 @@ pub fn remote(args: crate::cli::EvalRemoteArgs) -> CommandResult {
         let channel = security
             .connect(&args.server, std::time::Duration::from_secs(10))
             .await
-            .map_err(|e| format!("cannot reach the evaluator: {e}"))?;
+            .map_err(|e| anyhow::Error::msg(format!("cannot reach the evaluator: {e}")))?;
         let mut client = v1::evaluation_service_client::EvaluationServiceClient::new(channel)
             .max_decoding_message_size(MAX_MESSAGE_BYTES)
             .max_encoding_message_size(MAX_MESSAGE_BYTES);
         let mut stream = client
             .evaluate(request)
             .await
-            .map_err(|e| format!("Evaluate: {}", nudge_service::security::call_error(&e)))?
+            .map_err(|e| {
+                anyhow::Error::msg(format!(
+                    "Evaluate: {}",
+                    nudge_service::security::call_error(&e)
+                ))
+            })?
             .into_inner();
         loop {
             match stream.message().await {
@@ -238,12 +246,16 @@ pub fn remote(args: crate::cli::EvalRemoteArgs) -> CommandResult {
                         if !args.quiet {
                             eprintln!();
                         }
-                        return report_from_proto(&r);
+                        return Ok(report_from_proto(&r)?);
                     }
                     _ => {}
                 },
-                Ok(None) => return Err("the evaluator ended the call without a report".to_string()),
-                Err(e) => return Err(format!("Evaluate: {}", e.message())),
+                Ok(None) => {
+                    return Err(anyhow::Error::msg(
+                        "the evaluator ended the call without a report",
+                    ));
+                }
+                Err(e) => return Err(anyhow::Error::msg(format!("Evaluate: {}", e.message()))),
             }
         }
     })?;
@@ -261,10 +273,10 @@ pub fn sweep(args: crate::cli::EvalSweepArgs) -> CommandResult {
         Figure, PALETTE, Series, budget_panel, budget_x, unbounded_position,
     };
 
-    let victim = Checkpoint::load(&args.nominal).map_err(|e| e.to_string())?;
+    let victim = Checkpoint::load(&args.nominal).map_err(|e| anyhow::Error::msg(e.to_string()))?;
     let robot = super::checkpoint_robot(&victim, None)?;
     let adversary = match &args.adversary {
-        Some(p) => Some(Checkpoint::load(p).map_err(|e| e.to_string())?),
+        Some(p) => Some(Checkpoint::load(p).map_err(|e| anyhow::Error::msg(e.to_string()))?),
         None => None,
     };
     let mut budgets = args
@@ -300,7 +312,7 @@ pub fn sweep(args: crate::cli::EvalSweepArgs) -> CommandResult {
             evaluation.budget = b;
             let report = evaluation.run(&mut |_, _| true)?;
             let Some(r) = report.results.first() else {
-                return Err("the evaluation returned no results".into());
+                return Err(anyhow::Error::msg("the evaluation returned no results"));
             };
             points.push((budget_x(&b, unbounded), r.adversarial_goals.mean));
             rows.push(serde_json::json!({

@@ -12,19 +12,23 @@ mod train;
 use crate::cli::{BenchCommand, Cli, Command, EvalCommand, SimCommand};
 
 /// A failure a verb reports to the user: one line, no backtrace.
-pub type CommandResult = Result<(), String>;
+pub type CommandResult = anyhow::Result<()>;
 
 /// The robot a verb runs: `--robot` when given (it must match the
 /// checkpoint's, when the checkpoint names one), else the checkpoint's.
 pub fn checkpoint_robot(
     checkpoint: &nudge_policy::Checkpoint,
     flag: Option<nudge_core::Robot>,
-) -> Result<nudge_core::Robot, String> {
+) -> anyhow::Result<nudge_core::Robot> {
     match (flag, checkpoint.meta.robot) {
-        (Some(r), Some(c)) if r != c => Err(format!("the checkpoint was trained on {c}, not {r}")),
+        (Some(r), Some(c)) if r != c => Err(anyhow::Error::msg(format!(
+            "the checkpoint was trained on {c}, not {r}"
+        ))),
         (Some(r), _) => Ok(r),
         (None, Some(c)) => Ok(c),
-        (None, None) => Err("the checkpoint names no robot; pass --robot".into()),
+        (None, None) => Err(anyhow::Error::msg(
+            "the checkpoint names no robot; pass --robot",
+        )),
     }
 }
 

@@ -13,10 +13,10 @@ pub fn plot(args: PlotArgs) -> CommandResult {
         let store = StoreLayout::new(dir);
         let rows = store.read_metrics()?;
         if rows.is_empty() {
-            return Err(format!(
+            return Err(anyhow::Error::msg(format!(
                 "{} holds no metrics yet",
                 store.metrics().display()
-            ));
+            )));
         }
         let label = dir
             .file_name()

@@ -35,7 +35,8 @@ pub fn reproduce(args: ReproduceArgs) -> CommandResult {
         .collect::<Vec<_>>()
         .join(" ");
     let train = NudgeTrain {
-        exe: std::env::current_exe().map_err(|e| format!("cannot find this binary: {e}"))?,
+        exe: std::env::current_exe()
+            .map_err(|e| anyhow::Error::msg(format!("cannot find this binary: {e}")))?,
     };
     let options = nudge_reproduce::StudyOptions {
         quick: args.quick,
@@ -49,5 +50,5 @@ pub fn reproduce(args: ReproduceArgs) -> CommandResult {
         quiet: args.quiet,
         command,
     };
-    nudge_reproduce::reproduce(options, &train)
+    Ok(nudge_reproduce::reproduce(options, &train)?)
 }

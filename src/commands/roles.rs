@@ -18,7 +18,7 @@ use nudge_service::security::{ClientFiles, ClientSecurity, ServerSecurity, call_
 use nudge_service::{bind, serve};
 
 /// The process's telemetry, served when `--metrics-listen` is given.
-async fn telemetry(args: &MetricsArgs, stop: &watch::Receiver<bool>) -> Result<Telemetry, String> {
+async fn telemetry(args: &MetricsArgs, stop: &watch::Receiver<bool>) -> anyhow::Result<Telemetry> {
     let telemetry = Telemetry::new();
     if let Some(address) = &args.metrics_listen {
         telemetry.spawn(address, stop.clone()).await?;
@@ -114,7 +114,7 @@ pub fn learner(args: LearnerArgs) -> CommandResult {
         let waiting = server.clone();
         let _ =
             tokio::task::spawn_blocking(move || waiting.wait_stopped(Duration::from_secs(5))).await;
-        served
+        Ok(served?)
     })
 }
 
@@ -142,7 +142,11 @@ pub fn policy_server(args: PolicyServerArgs) -> CommandResult {
         let policy = match (from_file, &args.follow_learner) {
             (Some(p), _) => p,
             (None, Some(url)) => first_broadcast(url, args.slot, &follower, &stop).await?,
-            (None, None) => return Err("give --checkpoint FILE or --follow-learner URL".into()),
+            (None, None) => {
+                return Err(anyhow::Error::msg(
+                    "give --checkpoint FILE or --follow-learner URL",
+                ));
+            }
         };
         let server = PolicyServer::new(policy, &telemetry).with_max_batch(args.max_batch);
         if let Some(path) = &args.checkpoint {
@@ -154,14 +158,14 @@ pub fn policy_server(args: PolicyServerArgs) -> CommandResult {
         let (listener, addr) = bind(&args.listen).await?;
         println!("policy server listening on {addr}");
         ready.set(true);
-        serve(
+        Ok(serve(
             listener,
             server.into_service(),
             "policy server",
             security,
             stop,
         )
-        .await
+        .await?)
     })
 }
 
@@ -171,7 +175,7 @@ async fn first_broadcast(
     slot: nudge_core::Slot,
     security: &ClientSecurity,
     stop: &watch::Receiver<bool>,
-) -> Result<ServedPolicy, String> {
+) -> anyhow::Result<ServedPolicy> {
     use nudge_proto::v1::WatchRequest;
     use nudge_proto::v1::learner_service_client::LearnerServiceClient;
     loop {
@@ -186,7 +190,10 @@ async fn first_broadcast(
         match client.watch_checkpoints(request).await {
             Ok(response) => {
                 if let Ok(Some(update)) = response.into_inner().message().await {
-                    return ServedPolicy::from_bytes(&update.checkpoint, "learner stream");
+                    return Ok(ServedPolicy::from_bytes(
+                        &update.checkpoint,
+                        "learner stream",
+                    )?);
                 }
             }
             Err(e)
@@ -195,7 +202,7 @@ async fn first_broadcast(
                     tonic::Code::NotFound | tonic::Code::Unauthenticated
                 ) =>
             {
-                return Err(format!("{url}: {}", e.message()));
+                return Err(anyhow::Error::msg(format!("{url}: {}", e.message())));
             }
             Err(_) => {}
         }
@@ -228,7 +235,7 @@ pub fn actor(args: ActorArgs) -> CommandResult {
     run(async move {
         let stop = stop_on_signal();
         options.telemetry = telemetry(&metrics, &stop).await?;
-        run_actor(options, stop).await
+        Ok(run_actor(options, stop).await?)
     })
 }
 
@@ -247,7 +254,7 @@ pub fn evaluator(args: EvaluatorArgs) -> CommandResult {
         let (listener, addr) = bind(&args.listen).await?;
         println!("evaluator listening on {addr}");
         telemetry.readiness("evaluator").set(true);
-        serve(listener, server.into_service(), "evaluator", security, stop).await
+        Ok(serve(listener, server.into_service(), "evaluator", security, stop).await?)
     })
 }
 
@@ -255,8 +262,8 @@ pub fn evaluator(args: EvaluatorArgs) -> CommandResult {
 async fn channel(
     url: &str,
     security: &ClientSecurity,
-) -> Result<nudge_service::security::AuthChannel, String> {
-    security.connect(url, Duration::from_secs(5)).await
+) -> anyhow::Result<nudge_service::security::AuthChannel> {
+    Ok(security.connect(url, Duration::from_secs(5)).await?)
 }
 
 pub fn health(args: crate::cli::HealthArgs) -> CommandResult {
@@ -275,7 +282,7 @@ pub fn health(args: crate::cli::HealthArgs) -> CommandResult {
             .check(request)
             .await
             .map(|r| r.into_inner().status)
-            .map_err(|e| format!("{}: {}", args.server, call_error(&e)))
+            .map_err(|e| anyhow::Error::msg(format!("{}: {}", args.server, call_error(&e))))
     })?;
     let name = ServingStatus::try_from(status)
         .map(|s| s.as_str_name())
@@ -284,7 +291,7 @@ pub fn health(args: crate::cli::HealthArgs) -> CommandResult {
         println!("{url}: {name}");
         Ok(())
     } else {
-        Err(format!("{url}: {name}"))
+        Err(anyhow::Error::msg(format!("{url}: {name}")))
     }
 }
 
@@ -299,7 +306,7 @@ pub fn status(args: crate::cli::StatusArgs) -> CommandResult {
             .status(StatusRequest {})
             .await
             .map(|r| r.into_inner())
-            .map_err(|e| format!("{}: {}", args.learner, call_error(&e)))
+            .map_err(|e| anyhow::Error::msg(format!("{}: {}", args.learner, call_error(&e))))
     })?;
     let lease_state = |a: &nudge_proto::v1::ActorLease| match a.state() {
         nudge_proto::v1::LeaseState::Live => "live",

@@ -18,7 +18,8 @@ pub fn rollout(args: RolloutArgs) -> CommandResult {
     let robot = args.robot;
     let actions = match (&args.action, &args.actions) {
         (Some(text), _) => {
-            let action = parse_action(text).map_err(|e| format!("--action {text:?}: {e}"))?;
+            let action = parse_action(text)
+                .map_err(|e| anyhow::Error::msg(format!("--action {text:?}: {e}")))?;
             let steps = args.steps.unwrap_or(DEFAULT_ROLLOUT_STEPS);
             vec![action; steps as usize]
         }
@@ -26,17 +27,21 @@ pub fn rollout(args: RolloutArgs) -> CommandResult {
             let mut rows = read_actions_csv(path)?;
             if let Some(steps) = args.steps {
                 if steps as usize > rows.len() {
-                    return Err(format!(
+                    return Err(anyhow::Error::msg(format!(
                         "--steps {steps} asks for more steps than {} holds ({} rows)",
                         path.display(),
                         rows.len()
-                    ));
+                    )));
                 }
                 rows.truncate(steps as usize);
             }
             rows
         }
-        (None, None) => return Err("give --action A,B or --actions FILE.csv".into()),
+        (None, None) => {
+            return Err(anyhow::Error::msg(
+                "give --action A,B or --actions FILE.csv",
+            ));
+        }
     };
 
     let rows = open_loop_rollout(RobotParams::calibrated(robot), &actions);
@@ -78,26 +83,28 @@ pub fn rollout(args: RolloutArgs) -> CommandResult {
         Ok(()) => Ok(()),
         // A closed pipe (`| head`) is the reader's choice, not a failure.
         Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
-        Err(e) => Err(format!("writing the rollout: {e}")),
+        Err(e) => Err(anyhow::Error::msg(format!("writing the rollout: {e}"))),
     }
 }
 
 /// Parses "A,B" into a finite action.
-fn parse_action(text: &str) -> Result<[f32; 2], String> {
+fn parse_action(text: &str) -> anyhow::Result<[f32; 2]> {
     let parts: Vec<&str> = text.split(',').map(str::trim).collect();
     if parts.len() != 2 {
-        return Err(format!(
+        return Err(anyhow::Error::msg(format!(
             "expected two numbers \"a0,a1\", got {} fields",
             parts.len()
-        ));
+        )));
     }
     let mut action = [0.0; 2];
     for (i, p) in parts.iter().enumerate() {
         let v: f32 = p
             .parse()
-            .map_err(|_| format!("component {i} ({p:?}) is not a number"))?;
+            .map_err(|_| anyhow::Error::msg(format!("component {i} ({p:?}) is not a number")))?;
         if !v.is_finite() {
-            return Err(format!("component {i} is not finite ({v})"));
+            return Err(anyhow::Error::msg(format!(
+                "component {i} is not finite ({v})"
+            )));
         }
         action[i] = v;
     }
@@ -106,9 +113,9 @@ fn parse_action(text: &str) -> Result<[f32; 2], String> {
 
 /// Reads one "a0,a1" action per line; blank lines and '#' comments are
 /// skipped, and a first line that is not numeric is taken as a header.
-fn read_actions_csv(path: &Path) -> Result<Vec<[f32; 2]>, String> {
+fn read_actions_csv(path: &Path) -> anyhow::Result<Vec<[f32; 2]>> {
     let text = std::fs::read_to_string(path)
-        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        .map_err(|e| anyhow::Error::msg(format!("cannot read {}: {e}", path.display())))?;
     let mut rows = Vec::new();
     for (number, line) in text.lines().enumerate() {
         let line = line.split('#').next().unwrap_or("").trim();
@@ -121,11 +128,20 @@ fn read_actions_csv(path: &Path) -> Result<Vec<[f32; 2]>, String> {
             Err(_)
                 if rows.is_empty() && line.split(',').all(|f| f.trim().parse::<f32>().is_err()) => {
             }
-            Err(e) => return Err(format!("{} line {}: {e}", path.display(), number + 1)),
+            Err(e) => {
+                return Err(anyhow::Error::msg(format!(
+                    "{} line {}: {e}",
+                    path.display(),
+                    number + 1
+                )));
+            }
         }
     }
     if rows.is_empty() {
-        return Err(format!("{} holds no actions", path.display()));
+        return Err(anyhow::Error::msg(format!(
+            "{} holds no actions",
+            path.display()
+        )));
     }
     Ok(rows)
 }
@@ -135,7 +151,7 @@ pub fn render(args: RenderArgs) -> CommandResult {
     let mut config = EnvConfig::new(robot);
     config.min_goal_separation = args.min_goal_separation;
     config.episode_steps = args.steps;
-    let mut env = Env::new(config, args.seed).map_err(|e| e.to_string())?;
+    let mut env = Env::new(config, args.seed).map_err(|e| anyhow::Error::msg(e.to_string()))?;
     let caption = format!(
         "{robot}, seed {}, {} steps, pursuit controller toward the nominal goal",
         args.seed, args.steps
@@ -144,7 +160,9 @@ pub fn render(args: RenderArgs) -> CommandResult {
     let params = env.config().params;
     for step in 1..=args.steps {
         let action = pursuit_action(&params, env.state(), env.nominal_goal());
-        let outcome = env.step(action).map_err(|e| e.to_string())?;
+        let outcome = env
+            .step(action)
+            .map_err(|e| anyhow::Error::msg(e.to_string()))?;
         trace.record(
             &env,
             step,
@@ -153,7 +171,7 @@ pub fn render(args: RenderArgs) -> CommandResult {
         );
     }
     std::fs::write(&args.out, trace.to_svg())
-        .map_err(|e| format!("cannot write {}: {e}", args.out.display()))?;
+        .map_err(|e| anyhow::Error::msg(format!("cannot write {}: {e}", args.out.display())))?;
     println!(
         "wrote {}: {} nominal goals reached in {} steps ({robot}, seed {})",
         args.out.display(),

@@ -10,11 +10,11 @@ use super::CommandResult;
 use crate::cli::{TrainAdversaryArgs, TrainArgs, TrainCommand, TrainNominalArgs};
 
 /// A tokio runtime for the roles: one worker thread per core.
-pub fn runtime() -> Result<tokio::runtime::Runtime, String> {
+pub fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
     tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()
-        .map_err(|e| format!("cannot start the async runtime: {e}"))
+        .map_err(|e| anyhow::Error::msg(format!("cannot start the async runtime: {e}")))
 }
 
 pub fn train(args: TrainArgs) -> CommandResult {
@@ -28,9 +28,11 @@ pub fn train(args: TrainArgs) -> CommandResult {
             (adversary_job(a)?, false, quiet)
         }
         None => {
-            let path = args
-                .config
-                .ok_or("give --config FILE.toml, or `nudge train nominal|adversary ...`")?;
+            let path = args.config.ok_or_else(|| {
+                anyhow::Error::msg(
+                    "give --config FILE.toml, or `nudge train nominal|adversary ...`",
+                )
+            })?;
             (JobConfig::load(&path)?, args.resume, args.quiet)
         }
     };
@@ -57,7 +59,7 @@ pub fn train(args: TrainArgs) -> CommandResult {
     Ok(())
 }
 
-fn nominal_job(a: TrainNominalArgs) -> Result<JobConfig, String> {
+fn nominal_job(a: TrainNominalArgs) -> anyhow::Result<JobConfig> {
     let mut job = match &a.config {
         Some(path) => JobConfig::load(path)?,
         None => JobConfig::default(),
@@ -81,8 +83,8 @@ fn nominal_job(a: TrainNominalArgs) -> Result<JobConfig, String> {
     Ok(job)
 }
 
-fn adversary_job(a: TrainAdversaryArgs) -> Result<JobConfig, String> {
-    let victim = Checkpoint::load(&a.victim).map_err(|e| e.to_string())?;
+fn adversary_job(a: TrainAdversaryArgs) -> anyhow::Result<JobConfig> {
+    let victim = Checkpoint::load(&a.victim).map_err(|e| anyhow::Error::msg(e.to_string()))?;
     let robot = super::checkpoint_robot(&victim, a.robot)?;
     let mut job = JobConfig {
         kind: JobKind::Adversary(a.variant),

@@ -45,7 +45,10 @@ use push::PushTally;
 use slot::{PolicySlot, SlotView};
 use thread::{learner_thread, sweep_leases};
 
-use crate::convert::{MAX_MESSAGE_BYTES, job_to_proto, slot_from_proto, slot_to_proto};
+use crate::convert::{
+    MAX_MESSAGE_BYTES, error_status, job_to_proto, slot_from_proto, slot_to_proto,
+};
+use crate::error::{ServiceError, invalid, io};
 use crate::leases::{DEFAULT_LEASE, Heard, LeaseRefusal, Leases};
 use crate::metrics::{LearnerMetrics, Telemetry};
 
@@ -109,7 +112,7 @@ impl Shared {
 
 /// A slot on the wire.
 fn parse_slot(slot: i32) -> Result<Slot, Status> {
-    slot_from_proto(slot).map_err(Status::invalid_argument)
+    slot_from_proto(slot).map_err(error_status)
 }
 
 /// The `LearnerService` implementation (cheap to clone).
@@ -128,9 +131,9 @@ impl LearnerServer {
         slots: Vec<JobSlot>,
         stop: watch::Receiver<bool>,
         telemetry: &Telemetry,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, ServiceError> {
         if slots.first().is_none_or(|s| s.slot != Slot::Trained) {
-            return Err("a learner needs the job's trained slot first".into());
+            return Err(invalid("a learner needs the job's trained slot first"));
         }
         let (intake_tx, intake_rx) = std::sync::mpsc::channel::<Intake>();
         let metrics = telemetry.learner();
@@ -152,7 +155,7 @@ impl LearnerServer {
         let thread = std::thread::Builder::new()
             .name("learner".into())
             .spawn(move || learner_thread(policies, intake_rx, thread_shared))
-            .map_err(|e| format!("cannot start the learner thread: {e}"))?;
+            .map_err(io("cannot start the learner thread"))?;
         if let Ok(mut t) = shared.thread.lock() {
             *t = Some(thread);
         }

@@ -180,7 +180,8 @@ impl PolicySlot {
             Err(e) => {
                 retry.next_try = now + retry.pause;
                 retry.pause = (retry.pause * 2).min(STORE_RETRY_MAX);
-                self.view.set_status(|s| s.store_error = Some(e));
+                self.view
+                    .set_status(|s| s.store_error = Some(e.to_string()));
             }
         }
     }
@@ -192,7 +193,7 @@ impl PolicySlot {
         match accepted {
             Ok(Some(published)) => self.publish(published),
             Ok(None) => self.copy_counters(),
-            Err(e) if self.core.unpublished() => self.hold(e),
+            Err(e) if self.core.unpublished() => self.hold(e.to_string()),
             Err(e) => tracing::error!("the {} slot's update failed: {e}", self.slot()),
         }
     }

@@ -1,0 +1,56 @@
+//! The one error type of `nudge-learner`.
+
+use std::path::PathBuf;
+
+use nudge_core::CoreError;
+use nudge_policy::CheckpointError;
+
+/// Why a job could not be read or opened, or an update not made or kept.
+#[derive(Debug, thiserror::Error)]
+pub enum LearnerError {
+    /// A job's field, a PPO knob or a limit out of range, or values that
+    /// do not fit together; the message names it.
+    #[error("{0}")]
+    Invalid(String),
+    /// A value of the shared vocabulary refused (a name, a budget), or a
+    /// store's record or lock.
+    #[error(transparent)]
+    Core(#[from] CoreError),
+    /// A checkpoint that does not load (a resume, a finetune start) or
+    /// cannot be encoded.
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+    /// A file that cannot be read or written.
+    #[error("{context}: {source}")]
+    Io {
+        /// What was being done, and to which file.
+        context: String,
+        /// Why it failed.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A job file that does not read; the cause says why.
+    #[error("{}: {source}", path.display())]
+    JobFile {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: Box<LearnerError>,
+    },
+    /// The store has not taken the last update's files yet: nothing more
+    /// is taken until it does ([`crate::LearnerCore::retry_publish`]).
+    #[error("the store has not taken the last update yet")]
+    Unpublished,
+}
+
+/// An [`LearnerError::Invalid`] with `message`.
+pub(crate) fn invalid(message: impl Into<String>) -> LearnerError {
+    LearnerError::Invalid(message.into())
+}
+
+/// Maps an I/O error to [`LearnerError::Io`] with `context`.
+pub(crate) fn io(context: impl Into<String>) -> impl FnOnce(std::io::Error) -> LearnerError {
+    let context = context.into();
+    move |source| LearnerError::Io { context, source }
+}

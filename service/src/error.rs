@@ -1,0 +1,58 @@
+//! The one error type of `nudge-service`. Refusals a server sends become
+//! gRPC statuses in `convert.rs`; these are the errors of starting,
+//! connecting and running the roles.
+
+use nudge_actor::ActorError;
+use nudge_core::CoreError;
+use nudge_learner::LearnerError;
+use nudge_policy::CheckpointError;
+
+/// Why a role could not start, connect, or go on.
+#[derive(Debug, thiserror::Error)]
+pub enum ServiceError {
+    /// A flag, a file's contents, a URL or a wire message that does not
+    /// check; the message says which and why.
+    #[error("{0}")]
+    Invalid(String),
+    /// A file that cannot be read or written.
+    #[error("{context}: {source}")]
+    Io {
+        /// What was being done, and to which file.
+        context: String,
+        /// Why it failed.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A server that cannot be reached, bound or served, or that refused a
+    /// call for good (a wrong token, an id another actor holds).
+    #[error("{0}")]
+    Unavailable(String),
+    /// A job that does not check, or a learner core that cannot open.
+    #[error(transparent)]
+    Learner(#[from] LearnerError),
+    /// A round or an evaluation the protocol refused.
+    #[error(transparent)]
+    Actor(#[from] ActorError),
+    /// A checkpoint that does not load.
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+    /// A value of the shared vocabulary refused.
+    #[error(transparent)]
+    Core(#[from] CoreError),
+}
+
+/// A [`ServiceError::Invalid`] with `message`.
+pub(crate) fn invalid(message: impl Into<String>) -> ServiceError {
+    ServiceError::Invalid(message.into())
+}
+
+/// Maps an I/O error to [`ServiceError::Io`] with `context`.
+pub(crate) fn io(context: impl Into<String>) -> impl FnOnce(std::io::Error) -> ServiceError {
+    let context = context.into();
+    move |source| ServiceError::Io { context, source }
+}
+
+/// A [`ServiceError::Unavailable`] with `message`.
+pub(crate) fn unavailable(message: impl Into<String>) -> ServiceError {
+    ServiceError::Unavailable(message.into())
+}
