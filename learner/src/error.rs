@@ -38,6 +38,18 @@ pub enum LearnerError {
         #[source]
         source: Box<LearnerError>,
     },
+    /// The store refused update `version`'s files (a full or read-only
+    /// disk): the update is held in memory, and
+    /// [`crate::LearnerCore::retry_publish`] writes it once the store
+    /// takes it.
+    #[error("the store refused update {version}: {source}")]
+    StoreRefused {
+        /// The held update's version.
+        version: u64,
+        /// Why the store refused it.
+        #[source]
+        source: Box<LearnerError>,
+    },
     /// The store has not taken the last update's files yet: nothing more
     /// is taken until it does ([`crate::LearnerCore::retry_publish`]).
     #[error("the store has not taken the last update yet")]

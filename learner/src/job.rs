@@ -454,6 +454,30 @@ mod tests {
         assert!(refused.contains("only to robust finetune"));
     }
 
+    /// The rules a job file is checked by once, in `finish`: every
+    /// planned env copy fills a round of the batch exactly, the lag fits
+    /// its bound, and d_G fits the arena's diagonal (5.657 m), not a
+    /// rounded literal.
+    #[test]
+    fn a_job_checks_its_plan_lag_and_goal_separation() {
+        let job = |text: &str| JobConfig::from_toml(text).map_err(|e| e.to_string());
+        let e = job("actors = 3\nenvs = 8\n").unwrap_err();
+        assert!(
+            e.contains("actors × envs (24) must divide ppo.update_interval (2048)"),
+            "{e}"
+        );
+        assert!(job("actors = 2\nenvs = 8\n").is_ok());
+        let e = job("max_policy_lag = 1001\n").unwrap_err();
+        assert!(e.contains("max_policy_lag 1001 is above 1000"), "{e}");
+        assert!(job("max_policy_lag = 1000\n").is_ok());
+        assert!(job("min_goal_separation = 5.65\n").is_ok());
+        let e = job("min_goal_separation = 5.66\n").unwrap_err();
+        assert!(
+            e.contains("min_goal_separation: d_G 5.66 is outside [0, 5.657)"),
+            "{e}"
+        );
+    }
+
     #[test]
     fn job_files_parse_once_with_old_names_as_aliases() {
         let old = "kind = \"adversary\"\nvariant = \"state-action\"\nrobot = \"car\"\nvictim = \"v.safetensors\"\nbudget = \"linf:0.5\"\n";

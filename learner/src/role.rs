@@ -420,18 +420,20 @@ impl LearnerCore {
         self.lock.refresh()
     }
 
-    /// Whether an update waits to be written (the store refused it).
-    pub fn unpublished(&self) -> bool {
-        self.unpublished.is_some()
-    }
-
+    /// Writes the held update's metrics row and checkpoint; a refusal is
+    /// [`LearnerError::StoreRefused`], and the update stays held.
     fn publish(&mut self) -> Result<Published, LearnerError> {
         let Some(pending) = self.unpublished.take() else {
             return Ok(self.current.clone());
         };
+        let refused = |source| LearnerError::StoreRefused {
+            version: self.ppo.updates,
+            source: Box::new(source),
+        };
         if !pending.metrics_written
             && let Err(e) = self.write_metrics(&pending.stats)
         {
+            let e = refused(e);
             self.unpublished = Some(pending);
             return Err(e);
         }
@@ -441,6 +443,7 @@ impl LearnerCore {
                 Ok(self.current.clone())
             }
             Err(e) => {
+                let e = refused(e);
                 self.unpublished = Some(Unpublished {
                     metrics_written: true,
                     ..pending

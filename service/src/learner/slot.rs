@@ -15,7 +15,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use nudge_core::{EpisodeStats, Fragment, Slot};
-use nudge_learner::{JobSlot, LearnerCore, LearnerSetup, LearnerStatus, Published};
+use nudge_learner::{JobSlot, LearnerCore, LearnerError, LearnerSetup, LearnerStatus, Published};
 use tokio::sync::watch;
 
 use crate::metrics::{LearnerMetrics, SlotMetrics};
@@ -193,7 +193,7 @@ impl PolicySlot {
         match accepted {
             Ok(Some(published)) => self.publish(published),
             Ok(None) => self.copy_counters(),
-            Err(e) if self.core.unpublished() => self.hold(e.to_string()),
+            Err(e @ LearnerError::StoreRefused { .. }) => self.hold(e.to_string()),
             Err(e) => tracing::error!("the {} slot's update failed: {e}", self.slot()),
         }
     }
@@ -201,11 +201,7 @@ impl PolicySlot {
     /// The store refused the update's files: keep it, say so in Status,
     /// and retry after a pause.
     fn hold(&mut self, error: String) {
-        tracing::error!(
-            "the store refused the {} slot's update {}: {error}; retrying",
-            self.slot(),
-            self.core.status().version
-        );
+        tracing::error!("the {} slot: {error}; retrying", self.slot());
         self.clock.store_failing(true);
         self.view.set_status(|s| s.store_error = Some(error));
         self.retry = Some(StoreRetry {
