@@ -204,18 +204,10 @@ fn a_store_that_refuses_writes_holds_the_job_until_it_takes_them() {
                     .map(|r| r.into_inner())
             })
         };
-        let start = Instant::now();
-        let broken = loop {
-            let s = status(&mut c).await;
-            if !s.store_error.is_empty() {
-                break s;
-            }
-            assert!(
-                start.elapsed() < Duration::from_secs(20),
-                "no store error in Status"
-            );
-            tokio::time::sleep(Duration::from_millis(50)).await;
-        };
+        let broken = wait_until(&mut c, "no store error in Status", |s| {
+            !s.store_error.is_empty()
+        })
+        .await;
         assert_eq!(
             broken.version, 0,
             "nothing published the store did not take"
@@ -236,11 +228,7 @@ fn a_store_that_refuses_writes_holds_the_job_until_it_takes_them() {
         c.push_rollouts(tokio_stream::iter(vec![rollout_fragment(JOB, 64, 1); 4]))
             .await
             .unwrap();
-        let start = Instant::now();
-        while status(&mut c).await.version < 2 {
-            assert!(start.elapsed() < Duration::from_secs(20), "the job stopped");
-            tokio::time::sleep(Duration::from_millis(50)).await;
-        }
+        wait_until(&mut c, "the job stopped", |s| s.version >= 2).await;
     });
     std::fs::remove_dir_all(&dir).ok();
 }

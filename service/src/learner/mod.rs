@@ -11,7 +11,7 @@
 //! slot) and π_adv (the adversary slot, served to actors by a policy
 //! server that follows this learner's adversary stream). Each slot has its
 //! own core, store, version, broadcast and counters, and every slot is
-//! handled by the same code ([`slot`]); fragments say which slot they feed.
+//! handled by the same code (`slot`); fragments say which slot they feed.
 //!
 //! Actors hold leases on their ids ([`crate::leases`]); the learner thread
 //! sweeps them every second, so a stopped actor is noticed within a second
