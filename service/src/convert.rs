@@ -8,6 +8,8 @@ use nudge_core::{
     Robot, Role, Slot, Variant,
 };
 use nudge_learner::Refusal;
+
+use crate::leases::LeaseRefusal;
 use nudge_policy::ActMode;
 use nudge_proto::v1;
 use sha2::{Digest, Sha256};
@@ -88,6 +90,13 @@ pub fn error_status(error: impl Into<ServiceError>) -> Status {
             Status::invalid_argument(message)
         }
         ServiceError::Unavailable(_) => Status::unavailable(message),
+        ServiceError::NotFound(_) => Status::not_found(message),
+        ServiceError::Taken(_) => Status::already_exists(message),
+        ServiceError::Exhausted(_) => Status::resource_exhausted(message),
+        ServiceError::TimedOut(_) => Status::deadline_exceeded(message),
+        ServiceError::Precondition(_) => Status::failed_precondition(message),
+        ServiceError::Call(status) => status,
+        ServiceError::Task(_) => Status::internal(message),
         ServiceError::Actor(ActorError::OutOfOrder(_))
         | ServiceError::Core(CoreError::Locked(_)) => Status::failed_precondition(message),
         ServiceError::Actor(ActorError::Cancelled) => Status::cancelled(message),
@@ -99,11 +108,37 @@ pub fn error_status(error: impl Into<ServiceError>) -> Status {
     }
 }
 
-/// A refusal as its gRPC status.
-pub fn refusal_status(r: Refusal) -> Status {
-    match r {
-        Refusal::InvalidArgument(m) => Status::invalid_argument(m),
-        Refusal::FailedPrecondition(m) => Status::failed_precondition(m),
+/// A refused fragment as the service's error.
+impl From<Refusal> for ServiceError {
+    fn from(r: Refusal) -> Self {
+        match r {
+            Refusal::InvalidArgument(m) => ServiceError::Invalid(m),
+            Refusal::FailedPrecondition(m) => ServiceError::Precondition(m),
+        }
+    }
+}
+
+/// A refused lease as the service's error.
+impl From<LeaseRefusal> for ServiceError {
+    fn from(refusal: LeaseRefusal) -> Self {
+        let message = refusal.to_string();
+        match refusal {
+            LeaseRefusal::TooLong(..) => ServiceError::Invalid(message),
+            LeaseRefusal::Full => ServiceError::Exhausted(message),
+            LeaseRefusal::HeldByAnother(_) => ServiceError::Taken(message),
+        }
+    }
+}
+
+/// A message the wire layer could not read, as gRPC names it: too large
+/// is `RESOURCE_EXHAUSTED` (tonic says `OUT_OF_RANGE`), undecodable bytes
+/// `INVALID_ARGUMENT` (tonic says `INTERNAL`); any other status (a call
+/// cut) is passed on.
+pub fn wire_error(status: Status) -> ServiceError {
+    match status.code() {
+        tonic::Code::OutOfRange => ServiceError::Exhausted(status.message().to_string()),
+        tonic::Code::Internal => ServiceError::Invalid(status.message().to_string()),
+        _ => ServiceError::Call(status),
     }
 }
 

@@ -27,6 +27,31 @@ pub enum ServiceError {
     /// call for good (a wrong token, an id another actor holds).
     #[error("{0}")]
     Unavailable(String),
+    /// Something the caller named that this server does not have (a job,
+    /// a slot, a run).
+    #[error("{0}")]
+    NotFound(String),
+    /// An actor id another live session holds.
+    #[error("{0}")]
+    Taken(String),
+    /// Over a bound the server keeps (fragments or transitions a push,
+    /// leases, message size, evaluations at once).
+    #[error("{0}")]
+    Exhausted(String),
+    /// A caller that went quiet in the middle of a call.
+    #[error("{0}")]
+    TimedOut(String),
+    /// A call at the wrong time: data too old to use from an actor whose
+    /// lease ran out, a version the learner has not published.
+    #[error("{0}")]
+    Precondition(String),
+    /// Work the server started that did not come back (a task that
+    /// panicked or was dropped).
+    #[error("{0}")]
+    Task(String),
+    /// A call that failed with this status (the wire layer's, passed on).
+    #[error("{}", .0.message())]
+    Call(tonic::Status),
     /// A job that does not check, or a learner core that cannot open.
     #[error(transparent)]
     Learner(#[from] LearnerError),

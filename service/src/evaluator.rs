@@ -29,6 +29,7 @@ use super::convert::{
     robot_from_proto,
 };
 use super::metrics::{EvaluatorMetrics, Telemetry};
+use crate::ServiceError;
 
 /// The largest checkpoint the evaluator reads, from a file or as bytes
 /// (a checkpoint of the largest networks is about 200 kB).
@@ -97,14 +98,14 @@ fn confined(path: &Path, allowed: &[PathBuf]) -> Option<PathBuf> {
 }
 
 /// Reads a checkpoint file of at most [`MAX_CHECKPOINT_BYTES`].
-fn read_checkpoint(path: &Path, what: &str) -> Result<Checkpoint, Status> {
+fn read_checkpoint(path: &Path, what: &str) -> Result<Checkpoint, ServiceError> {
     let size = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
     if size > MAX_CHECKPOINT_BYTES {
-        return Err(Status::invalid_argument(format!(
+        return Err(ServiceError::Invalid(format!(
             "the {what} checkpoint is {size} bytes; the evaluator reads at most {MAX_CHECKPOINT_BYTES}"
         )));
     }
-    Checkpoint::load(path).map_err(error_status)
+    Ok(Checkpoint::load(path)?)
 }
 
 /// Loads the checkpoint a source names. A `path:` outside the allowed
@@ -116,15 +117,15 @@ fn load_source(
     runs: &Path,
     allowed: &[PathBuf],
     what: &str,
-) -> Result<Checkpoint, Status> {
+) -> Result<Checkpoint, ServiceError> {
     use v1::policy_source::Source;
     let not_found = |name: &str| {
-        Status::not_found(format!(
+        ServiceError::NotFound(format!(
             "the evaluator has no {what} checkpoint {name} (it serves files under its runs folder and the folders it was allowed)"
         ))
     };
     match &source.source {
-        None => Err(Status::invalid_argument(format!(
+        None => Err(ServiceError::Invalid(format!(
             "the {what} has no source: give a path, a store version or the checkpoint bytes"
         ))),
         Some(Source::Path(p)) => {
@@ -133,12 +134,12 @@ fn load_source(
         }
         Some(Source::Checkpoint(bytes)) => {
             if bytes.len() as u64 > MAX_CHECKPOINT_BYTES {
-                return Err(Status::invalid_argument(format!(
+                return Err(ServiceError::Invalid(format!(
                     "the {what} checkpoint is {} bytes; the evaluator reads at most {MAX_CHECKPOINT_BYTES}",
                     bytes.len()
                 )));
             }
-            Checkpoint::from_bytes(bytes, what).map_err(error_status)
+            Ok(Checkpoint::from_bytes(bytes, what)?)
         }
         Some(Source::Store(s)) => {
             let plain = !s.run.is_empty()
@@ -147,7 +148,7 @@ fn load_source(
                     .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
                 && !s.run.starts_with('.');
             if !plain {
-                return Err(Status::invalid_argument(format!(
+                return Err(ServiceError::Invalid(format!(
                     "run name {:?} must be a plain folder name (letters, digits, - _ .)",
                     s.run
                 )));
@@ -191,8 +192,8 @@ fn prepare(
     req: &v1::EvaluateRequest,
     runs: &Path,
     allowed: &[PathBuf],
-) -> Result<Prepared, Status> {
-    let invalid = |m: String| Status::invalid_argument(m);
+) -> Result<Prepared, ServiceError> {
+    let invalid = ServiceError::Invalid;
     let victim_source = req
         .victim
         .as_ref()
@@ -205,14 +206,14 @@ fn prepare(
         match &spec.attacker {
             Some(A::Policy(source)) => {
                 let a = load_source(source, runs, allowed, "attacker")?;
-                let variant = Variant::from_obs_dim(a.model.obs_dim()).map_err(error_status)?;
+                let variant = Variant::from_obs_dim(a.model.obs_dim())?;
                 attacker = Some((a, variant));
             }
-            Some(A::Baseline(b)) => baseline = baseline_from_proto(*b).map_err(error_status)?,
+            Some(A::Baseline(b)) => baseline = baseline_from_proto(*b)?,
             None => {}
         }
     }
-    let robot = match robot_from_proto(req.robot).map_err(error_status)? {
+    let robot = match robot_from_proto(req.robot)? {
         Some(robot) => robot,
         None => victim
             .meta
@@ -252,7 +253,7 @@ fn prepare(
             "the request asks for {total} env steps (d_G × episodes × steps); at most {MAX_REQUEST_STEPS}"
         )));
     }
-    let budget = budget_from_proto(req.budget.as_ref()).map_err(error_status)?;
+    let budget = budget_from_proto(req.budget.as_ref())?;
     Ok(Prepared {
         victim,
         attacker,
@@ -306,10 +307,10 @@ impl EvaluationService for EvaluatorServer {
         // now rather than a queue that grows without bound.
         let permit = self.running.clone().try_acquire_owned().map_err(|_| {
             self.count("refused");
-            Status::resource_exhausted(format!(
+            error_status(ServiceError::Exhausted(format!(
                 "the evaluator runs at most {} evaluations at once; try again later",
                 self.max_running
-            ))
+            )))
         })?;
         let req = request.into_inner();
         let runs = self.runs.clone();
@@ -318,13 +319,13 @@ impl EvaluationService for EvaluatorServer {
         // is a status on the call, not a stream that fails later.
         let prepared = tokio::task::spawn_blocking(move || {
             let p = prepare(&req, &runs, &allowed)?;
-            p.evaluation()
-                .validate()
-                .map_err(|e| Status::invalid_argument(e.to_string()))?;
-            Ok::<_, Status>(p)
+            p.evaluation().validate()?;
+            Ok::<_, ServiceError>(p)
         })
         .await
-        .map_err(|e| Status::internal(format!("evaluator task: {e}")))?
+        .map_err(|e| ServiceError::Task(format!("evaluator task: {e}")))
+        .and_then(|prepared| prepared)
+        .map_err(error_status)
         .inspect_err(|_| self.count("refused"))?;
         let metrics = self.metrics.clone();
         metrics.running.inc();

@@ -19,10 +19,10 @@ use rand_pcg::Pcg64Mcg;
 use tokio::sync::Semaphore;
 use tonic::{Request, Response, Status};
 
-use super::convert::{MAX_MESSAGE_BYTES, robot_to_proto, role_to_proto};
+use super::convert::{MAX_MESSAGE_BYTES, error_status, robot_to_proto, role_to_proto};
 use super::metrics::{PolicyMetrics, Telemetry};
 use super::security::ClientSecurity;
-use crate::error::{ServiceError, invalid};
+use crate::error::{ServiceError, invalid, unavailable};
 
 /// Largest batch one `Act` call may carry.
 pub const MAX_ACT_BATCH: usize = 65_536;
@@ -260,23 +260,23 @@ impl PolicyService for PolicyServer {
         let obs_dim = policy.model.obs_dim();
         let batch = req.batch as usize;
         if batch == 0 || batch > self.max_batch {
-            return Err(Status::invalid_argument(format!(
+            return Err(error_status(invalid(format!(
                 "batch must be in 1..={}, got {batch}",
                 self.max_batch
-            )));
+            ))));
         }
         if req.observations.len() != batch * obs_dim {
-            return Err(Status::invalid_argument(format!(
+            return Err(error_status(invalid(format!(
                 "{} observation values for a batch of {batch}: this policy reads {obs_dim} per row",
                 req.observations.len()
-            )));
+            ))));
         }
         if let Some(i) = req.observations.iter().position(|v| !v.is_finite()) {
-            return Err(Status::invalid_argument(format!(
+            return Err(error_status(invalid(format!(
                 "observation value {i} (row {}, column {}) is not finite",
                 i / obs_dim,
                 i % obs_dim
-            )));
+            ))));
         }
         // Small batches (an actor's one row per env copy) are computed
         // right here: a few microseconds, cheaper than a thread handoff.
@@ -284,23 +284,22 @@ impl PolicyService for PolicyServer {
         // so a flood of maximum batches cannot take the async workers that
         // carry every other call, nor more cores than the lane allows.
         let version = policy.version;
-        let (actions, log_probs) = if batch <= SMALL_BATCH {
-            infer(&policy, &req, batch, &self.workspaces)
-        } else {
-            let permit = self
-                .large_lane
-                .clone()
-                .acquire_owned()
+        let (actions, log_probs) =
+            if batch <= SMALL_BATCH {
+                infer(&policy, &req, batch, &self.workspaces)
+            } else {
+                let permit =
+                    self.large_lane.clone().acquire_owned().await.map_err(|_| {
+                        error_status(unavailable("the policy server is shutting down"))
+                    })?;
+                let workspaces = self.workspaces.clone();
+                tokio::task::spawn_blocking(move || {
+                    let _permit = permit;
+                    infer(&policy, &req, batch, &workspaces)
+                })
                 .await
-                .map_err(|_| Status::unavailable("the policy server is shutting down"))?;
-            let workspaces = self.workspaces.clone();
-            tokio::task::spawn_blocking(move || {
-                let _permit = permit;
-                infer(&policy, &req, batch, &workspaces)
-            })
-            .await
-            .map_err(|e| Status::internal(format!("inference task: {e}")))?
-        };
+                .map_err(|e| error_status(ServiceError::Task(format!("inference task: {e}"))))?
+            };
         self.metrics.act_rows.inc_by(batch as u64);
         self.metrics
             .act_seconds

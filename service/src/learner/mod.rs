@@ -49,7 +49,7 @@ use crate::convert::{
     MAX_MESSAGE_BYTES, error_status, job_to_proto, slot_from_proto, slot_to_proto,
 };
 use crate::error::{ServiceError, invalid, io};
-use crate::leases::{DEFAULT_LEASE, Heard, LeaseRefusal, Leases};
+use crate::leases::{DEFAULT_LEASE, Heard, Leases};
 use crate::metrics::{LearnerMetrics, Telemetry};
 
 /// What handlers queue to the learner thread.
@@ -111,8 +111,8 @@ impl Shared {
 }
 
 /// A slot on the wire.
-fn parse_slot(slot: i32) -> Result<Slot, Status> {
-    slot_from_proto(slot).map_err(error_status)
+fn parse_slot(slot: i32) -> Result<Slot, ServiceError> {
+    slot_from_proto(slot)
 }
 
 /// The `LearnerService` implementation (cheap to clone).
@@ -231,14 +231,8 @@ impl LearnerServer {
     }
 
     /// Notes a call from `actor_id` in `session` (renewing its lease).
-    fn hear(&self, actor_id: &str, session: &str) -> Result<Heard, Status> {
-        self.leases()
-            .hear(actor_id, session, Instant::now())
-            .map_err(|refusal| match refusal {
-                LeaseRefusal::TooLong(..) => Status::invalid_argument(refusal.to_string()),
-                LeaseRefusal::Full => Status::resource_exhausted(refusal.to_string()),
-                LeaseRefusal::HeldByAnother(_) => Status::already_exists(refusal.to_string()),
-            })
+    fn hear(&self, actor_id: &str, session: &str) -> Result<Heard, ServiceError> {
+        Ok(self.leases().hear(actor_id, session, Instant::now())?)
     }
 
     /// Counts a refused push of `fragments` fragments under its code.
@@ -269,17 +263,6 @@ fn code_label(code: tonic::Code) -> &'static str {
     }
 }
 
-/// A message the wire layer could not read, as gRPC names it: too large
-/// is `RESOURCE_EXHAUSTED` (tonic says `OUT_OF_RANGE`), undecodable bytes
-/// `INVALID_ARGUMENT` (tonic says `INTERNAL`).
-fn wire_status(status: Status) -> Status {
-    match status.code() {
-        tonic::Code::OutOfRange => Status::resource_exhausted(status.message().to_string()),
-        tonic::Code::Internal => Status::invalid_argument(status.message().to_string()),
-        _ => status,
-    }
-}
-
 type CheckpointStream = Pin<Box<dyn Stream<Item = Result<CheckpointUpdate, Status>> + Send>>;
 
 #[tonic::async_trait]
@@ -289,16 +272,19 @@ impl LearnerService for LearnerServer {
         request: Request<Streaming<RolloutFragment>>,
     ) -> Result<Response<PushSummary>, Status> {
         let mut push = PushTally::default();
-        let result = self.take_push(request, &mut push).await;
-        match &result {
+        match self.take_push(request, &mut push).await {
             Ok(summary) => {
                 let s = summary.get_ref();
                 self.leases()
                     .credit(&push.actor_id, s.accepted_fragments, s.stale_fragments);
+                Ok(summary)
             }
-            Err(status) => self.refused(&push.actor_id, push.fragments, status),
+            Err(e) => {
+                let status = error_status(e);
+                self.refused(&push.actor_id, push.fragments, &status);
+                Err(status)
+            }
         }
-        result
     }
 
     type WatchCheckpointsStream = CheckpointStream;
@@ -307,11 +293,13 @@ impl LearnerService for LearnerServer {
         &self,
         request: Request<WatchRequest>,
     ) -> Result<Response<Self::WatchCheckpointsStream>, Status> {
-        self.watch(request).await
+        self.watch(request).await.map_err(error_status)
     }
 
     async fn get_job(&self, request: Request<GetJobRequest>) -> Result<Response<Job>, Status> {
-        let heard = self.hear(&request.get_ref().actor_id, &request.get_ref().session)?;
+        let heard = self
+            .hear(&request.get_ref().actor_id, &request.get_ref().session)
+            .map_err(error_status)?;
         let mut job = job_to_proto(&self.shared.job.actor_job());
         job.actor_seed = heard.seed_index;
         Ok(Response::new(job))

@@ -9,15 +9,17 @@ use nudge_core::{EpisodeStats, Fragment};
 use nudge_learner::FragmentCheck;
 use nudge_proto::v1::{CheckpointUpdate, PushSummary, RolloutFragment, WatchRequest};
 use tokio::sync::oneshot;
-use tonic::{Request, Response, Status, Streaming};
+use tonic::{Request, Response, Streaming};
 
 use nudge_core::Slot;
 
 use super::{
     CheckpointStream, Intake, LearnerServer, MAX_PUSH_BATCHES, MAX_PUSH_FRAGMENTS, SyncReply,
-    parse_slot, wire_status,
+    parse_slot,
 };
-use crate::convert::{fragment_from_proto, refusal_status, sha256_hex, slot_to_proto};
+use crate::ServiceError;
+use crate::convert::{error_status, fragment_from_proto, sha256_hex, slot_to_proto, wire_error};
+use crate::error::{invalid, unavailable};
 
 /// A push read and checked, not yet queued.
 #[derive(Default)]
@@ -47,7 +49,7 @@ impl LearnerServer {
         &self,
         request: Request<Streaming<RolloutFragment>>,
         push: &mut PushTally,
-    ) -> Result<Response<PushSummary>, Status> {
+    ) -> Result<Response<PushSummary>, ServiceError> {
         let checked = self.read_push(request.into_inner(), push).await?;
         let stale_total: u64 = checked.stale.values().sum();
         if checked.was_expired && stale_total > 0 {
@@ -84,7 +86,7 @@ impl LearnerServer {
         &self,
         mut stream: Streaming<RolloutFragment>,
         push: &mut PushTally,
-    ) -> Result<CheckedPush, Status> {
+    ) -> Result<CheckedPush, ServiceError> {
         let mut checked = CheckedPush::default();
         // A client that stops sending mid-push holds a call and its
         // fragments: after `idle_timeout` without a message the call ends.
@@ -93,11 +95,11 @@ impl LearnerServer {
             let next = tokio::time::timeout(idle, stream.message())
                 .await
                 .map_err(|_| {
-                    Status::deadline_exceeded(format!(
+                    ServiceError::TimedOut(format!(
                         "no message for {idle:?} in the middle of a push; the push is dropped"
                     ))
                 })?;
-            let Some(message) = next.map_err(wire_status)? else {
+            let Some(message) = next.map_err(wire_error)? else {
                 return Ok(checked);
             };
             push.fragments += 1;
@@ -113,16 +115,16 @@ impl LearnerServer {
         &self,
         message: RolloutFragment,
         checked: &mut CheckedPush,
-    ) -> Result<(), Status> {
+    ) -> Result<(), ServiceError> {
         let shared = &self.shared;
         if message.job_id != shared.job.job_id {
-            return Err(Status::not_found(format!(
+            return Err(ServiceError::NotFound(format!(
                 "unknown job {:?}: this learner runs {:?}",
                 message.job_id, shared.job.job_id
             )));
         }
         if checked.taken.len() >= MAX_PUSH_FRAGMENTS {
-            return Err(Status::invalid_argument(format!(
+            return Err(invalid(format!(
                 "a push carries at most {MAX_PUSH_FRAGMENTS} fragments"
             )));
         }
@@ -130,17 +132,16 @@ impl LearnerServer {
         checked.was_expired |= heard.was_expired;
         let slot = parse_slot(message.slot)?;
         let view = shared.slot(slot).ok_or_else(|| {
-            Status::invalid_argument(format!(
+            invalid(format!(
                 "job {:?} trains no {slot} slot: its fragments have no learner",
                 shared.job.job_id
             ))
         })?;
         let arch = &view.setup.architecture;
-        let (fragment, episodes) =
-            fragment_from_proto(message, arch.obs_dim, arch.act_dim).map_err(refusal_status)?;
+        let (fragment, episodes) = fragment_from_proto(message, arch.obs_dim, arch.act_dim)?;
         let version = view.version.load(Ordering::SeqCst);
         let rules = view.setup.intake_rules(version);
-        match rules.check(&fragment, &episodes).map_err(refusal_status)? {
+        match rules.check(&fragment, &episodes)? {
             FragmentCheck::Stale => *checked.stale.entry(slot).or_default() += 1,
             FragmentCheck::Take => {
                 checked
@@ -149,7 +150,7 @@ impl LearnerServer {
                 checked.transitions += fragment.len();
                 let most = MAX_PUSH_BATCHES * shared.job.ppo.update_interval;
                 if checked.transitions > most {
-                    return Err(Status::invalid_argument(format!(
+                    return Err(invalid(format!(
                         "a push carries at most {most} transitions ({MAX_PUSH_BATCHES} batches)"
                     )));
                 }
@@ -164,7 +165,7 @@ impl LearnerServer {
     /// knows to fetch the newest weights before it plays again. The stale
     /// fragments are counted (before the answer, so Status agrees with
     /// it); nothing of the push is used.
-    async fn refuse_expired(&self, stale: &BTreeMap<Slot, u64>, total: u64) -> Status {
+    async fn refuse_expired(&self, stale: &BTreeMap<Slot, u64>, total: u64) -> ServiceError {
         let intake = &self.shared.intake;
         for (&slot, &n) in stale {
             let _ = intake.send(Intake::Stale(slot, n));
@@ -173,16 +174,16 @@ impl LearnerServer {
         if intake.send(Intake::Sync(reply_tx)).is_ok() {
             let _ = reply_rx.await;
         }
-        Status::failed_precondition(format!(
+        ServiceError::Precondition(format!(
             "{total} fragments older than max_policy_lag allows, from an actor whose lease ran out: fetch the newest weights"
         ))
     }
 
     /// Queues a checked push's fragments and stale counts to the learner
     /// thread, and waits for its state after taking them.
-    async fn queue(&self, checked: CheckedPush) -> Result<SyncReply, Status> {
+    async fn queue(&self, checked: CheckedPush) -> Result<SyncReply, ServiceError> {
         let intake = &self.shared.intake;
-        let gone = || Status::unavailable("the learner is shutting down");
+        let gone = || unavailable("the learner is shutting down");
         for (slot, fragment, episodes) in checked.taken {
             intake
                 .send(Intake::Fragment(slot, fragment, episodes))
@@ -200,20 +201,19 @@ impl LearnerServer {
     pub(super) async fn watch(
         &self,
         request: Request<WatchRequest>,
-    ) -> Result<Response<CheckpointStream>, Status> {
+    ) -> Result<Response<CheckpointStream>, ServiceError> {
         // A watcher without a session (a policy server following this
         // learner) holds no lease and is not an actor; an actor's watch
         // renews its lease like any call.
         let watch = request.get_ref();
         if watch.session.is_empty() {
-            crate::leases::check_id(&watch.actor_id)
-                .map_err(|refusal| Status::invalid_argument(refusal.to_string()))?;
+            crate::leases::check_id(&watch.actor_id)?;
         } else {
             self.hear(&watch.actor_id, &watch.session)?;
         }
         let slot = parse_slot(request.get_ref().slot)?;
         let view = self.shared.slot(slot).ok_or_else(|| {
-            Status::not_found(format!(
+            ServiceError::NotFound(format!(
                 "job {:?} trains no {slot} slot",
                 self.shared.job.job_id
             ))
@@ -242,7 +242,9 @@ impl LearnerServer {
                 }
             }
             let _ = tx
-                .send(Err(Status::unavailable("the learner is shutting down")))
+                .send(Err(error_status(unavailable(
+                    "the learner is shutting down",
+                ))))
                 .await;
         });
         let stream = tokio_stream::wrappers::ReceiverStream::new(rx);
