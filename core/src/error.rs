@@ -19,14 +19,8 @@ pub enum CoreError {
     #[error("{0}")]
     Invalid(String),
     /// A file of a store that cannot be read or written.
-    #[error("{context}: {source}")]
-    Io {
-        /// What was being done, and to which file.
-        context: String,
-        /// Why it failed.
-        #[source]
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Io(#[from] IoError),
     /// A record of a store that does not read (or cannot be written).
     #[error("{context}: {source}")]
     Record {
@@ -41,10 +35,21 @@ pub enum CoreError {
     Locked(String),
 }
 
-impl CoreError {
-    /// An [`CoreError::Io`] error of `context`.
-    pub fn io(context: impl Into<String>) -> impl FnOnce(std::io::Error) -> CoreError {
-        let context = context.into();
-        move |source| CoreError::Io { context, source }
-    }
+/// A file (or a process) that could not be read, written or made: what
+/// was being done, to which file, and the cause. Every crate's error enum
+/// carries it as its `Io` variant.
+#[derive(Debug, thiserror::Error)]
+#[error("{context}: {source}")]
+pub struct IoError {
+    /// What was being done, and to which file.
+    pub context: String,
+    /// Why it failed.
+    #[source]
+    pub source: std::io::Error,
+}
+
+/// Maps an I/O error to an [`IoError`] with `context` (for `map_err`).
+pub fn io(context: impl Into<String>) -> impl FnOnce(std::io::Error) -> IoError {
+    let context = context.into();
+    move |source| IoError { context, source }
 }

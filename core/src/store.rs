@@ -95,7 +95,8 @@ impl StoreLayout {
             .append(true)
             .open(&path)
             .and_then(|mut f| f.write_all(line.as_bytes()))
-            .map_err(CoreError::io(format!("writing {}", path.display())))
+            .map_err(crate::io(format!("writing {}", path.display())))?;
+        Ok(())
     }
 
     /// Every row of the metrics log, in order; a missing log is empty, and
@@ -105,7 +106,7 @@ impl StoreLayout {
         let text = match std::fs::read_to_string(&path) {
             Ok(t) => t,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
-            Err(e) => return Err(CoreError::io(format!("cannot read {}", path.display()))(e)),
+            Err(e) => return Err(crate::io(format!("cannot read {}", path.display()))(e).into()),
         };
         let lines: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
         let mut rows = Vec::with_capacity(lines.len());

@@ -2,7 +2,10 @@
 
 use std::path::PathBuf;
 
-use nudge_core::CoreError;
+use nudge_core::{CoreError, IoError};
+
+/// I/O errors with their context, as every crate makes them.
+pub(crate) use nudge_core::io;
 use nudge_policy::CheckpointError;
 
 /// Why a job could not be read or opened, or an update not made or kept.
@@ -21,14 +24,8 @@ pub enum LearnerError {
     #[error(transparent)]
     Checkpoint(#[from] CheckpointError),
     /// A file that cannot be read or written.
-    #[error("{context}: {source}")]
-    Io {
-        /// What was being done, and to which file.
-        context: String,
-        /// Why it failed.
-        #[source]
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Io(#[from] IoError),
     /// A job file that does not read; the cause says why.
     #[error("{}: {source}", path.display())]
     JobFile {
@@ -59,10 +56,4 @@ pub enum LearnerError {
 /// An [`LearnerError::Invalid`] with `message`.
 pub(crate) fn invalid(message: impl Into<String>) -> LearnerError {
     LearnerError::Invalid(message.into())
-}
-
-/// Maps an I/O error to [`LearnerError::Io`] with `context`.
-pub(crate) fn io(context: impl Into<String>) -> impl FnOnce(std::io::Error) -> LearnerError {
-    let context = context.into();
-    move |source| LearnerError::Io { context, source }
 }

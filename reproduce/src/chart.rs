@@ -199,7 +199,8 @@ impl Figure {
             Some("svg") => self.to_svg()?.into_bytes(),
             _ => self.to_png()?,
         };
-        std::fs::write(path, bytes).map_err(io(format!("cannot write {}", path.display())))
+        std::fs::write(path, bytes).map_err(io(format!("cannot write {}", path.display())))?;
+        Ok(())
     }
 
     fn draw<DB: DrawingBackend>(

@@ -1,7 +1,10 @@
 //! The one error type of `nudge-reproduce`.
 
 use nudge_actor::ActorError;
-use nudge_core::CoreError;
+use nudge_core::{CoreError, IoError};
+
+/// I/O errors with their context, as every crate makes them.
+pub(crate) use nudge_core::io;
 use nudge_learner::LearnerError;
 use nudge_policy::CheckpointError;
 
@@ -9,14 +12,8 @@ use nudge_policy::CheckpointError;
 #[derive(Debug, thiserror::Error)]
 pub enum ReproduceError {
     /// A file or a process that could not be made, written or read.
-    #[error("{context}: {source}")]
-    Io {
-        /// What was being done, and to which file or run.
-        context: String,
-        /// Why it failed.
-        #[source]
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Io(#[from] IoError),
     /// A record (an evaluation, a session line, the previous grid) that
     /// does not read or cannot be written.
     #[error("{context}: {source}")]
@@ -45,12 +42,6 @@ pub enum ReproduceError {
     /// Anything else that does not fit; the message says what.
     #[error("{0}")]
     Invalid(String),
-}
-
-/// Maps an I/O error to [`ReproduceError::Io`] with `context`.
-pub(crate) fn io(context: impl Into<String>) -> impl FnOnce(std::io::Error) -> ReproduceError {
-    let context = context.into();
-    move |source| ReproduceError::Io { context, source }
 }
 
 /// Maps a drawing or encoding error to [`ReproduceError::Figure`].

@@ -49,7 +49,7 @@ impl PreviousGrid {
         let text = match std::fs::read_to_string(&path) {
             Ok(t) => t,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-            Err(e) => return Err(io(format!("cannot read {}", path.display()))(e)),
+            Err(e) => return Err(io(format!("cannot read {}", path.display()))(e).into()),
         };
         serde_json::from_str(&text)
             .map(Some)

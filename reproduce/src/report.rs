@@ -52,7 +52,8 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), ReproduceError> 
     };
     figures::write(&mut md, &figure_context, &findings)?;
     let path = dir.join("REPORT.md");
-    std::fs::write(&path, md).map_err(io(format!("cannot write {}", path.display())))
+    std::fs::write(&path, md).map_err(io(format!("cannot write {}", path.display())))?;
+    Ok(())
 }
 
 /// What made the study, whether it is complete, how long it trained.

@@ -201,7 +201,7 @@ impl Scheduler<'_> {
                     still.push(r);
                     continue;
                 }
-                Err(e) => return Err(io(format!("waiting for {}", r.run.name))(e)),
+                Err(e) => return Err(io(format!("waiting for {}", r.run.name))(e).into()),
             };
             if status.success() && run_state(self.runs_dir, &r.run) == RunState::Finished {
                 self.finished.insert(r.run.name.clone());

@@ -75,7 +75,8 @@ impl SessionLog {
             .append(true)
             .open(&self.path)
             .and_then(|mut f| f.write_all(text.as_bytes()))
-            .map_err(io(format!("cannot write {}", self.path.display())))
+            .map_err(io(format!("cannot write {}", self.path.display())))?;
+        Ok(())
     }
 }
 

@@ -100,9 +100,9 @@ pub fn error_status(error: impl Into<ServiceError>) -> Status {
         ServiceError::Actor(ActorError::OutOfOrder(_))
         | ServiceError::Core(CoreError::Locked(_)) => Status::failed_precondition(message),
         ServiceError::Actor(ActorError::Cancelled) => Status::cancelled(message),
-        ServiceError::Io { .. }
+        ServiceError::Io(_)
         | ServiceError::Learner(_)
-        | ServiceError::Core(CoreError::Io { .. } | CoreError::Record { .. }) => {
+        | ServiceError::Core(CoreError::Io(_) | CoreError::Record { .. }) => {
             Status::internal(message)
         }
     }

@@ -3,7 +3,10 @@
 //! connecting and running the roles.
 
 use nudge_actor::ActorError;
-use nudge_core::CoreError;
+use nudge_core::{CoreError, IoError};
+
+/// I/O errors with their context, as every crate makes them.
+pub(crate) use nudge_core::io;
 use nudge_learner::LearnerError;
 use nudge_policy::CheckpointError;
 
@@ -15,14 +18,8 @@ pub enum ServiceError {
     #[error("{0}")]
     Invalid(String),
     /// A file that cannot be read or written.
-    #[error("{context}: {source}")]
-    Io {
-        /// What was being done, and to which file.
-        context: String,
-        /// Why it failed.
-        #[source]
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Io(#[from] IoError),
     /// A server that cannot be reached, bound or served, or that refused a
     /// call for good (a wrong token, an id another actor holds).
     #[error("{0}")]
@@ -69,12 +66,6 @@ pub enum ServiceError {
 /// A [`ServiceError::Invalid`] with `message`.
 pub(crate) fn invalid(message: impl Into<String>) -> ServiceError {
     ServiceError::Invalid(message.into())
-}
-
-/// Maps an I/O error to [`ServiceError::Io`] with `context`.
-pub(crate) fn io(context: impl Into<String>) -> impl FnOnce(std::io::Error) -> ServiceError {
-    let context = context.into();
-    move |source| ServiceError::Io { context, source }
 }
 
 /// A [`ServiceError::Unavailable`] with `message`.

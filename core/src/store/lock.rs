@@ -106,10 +106,8 @@ impl StoreLayout {
     /// from another host to go stale.
     pub fn lock_waiting(&self, patience: std::time::Duration) -> Result<StoreLock, CoreError> {
         use std::io::Write as _;
-        std::fs::create_dir_all(&self.root).map_err(CoreError::io(format!(
-            "cannot create {}",
-            self.root.display()
-        )))?;
+        std::fs::create_dir_all(&self.root)
+            .map_err(crate::io(format!("cannot create {}", self.root.display())))?;
         let path = self.lock_file();
         let canonical = self.root.canonicalize().unwrap_or(self.root.clone());
         if held().contains(&canonical) {
@@ -133,7 +131,7 @@ impl StoreLayout {
                 Ok(mut f) => {
                     f.write_all(format!("{owner}\n").as_bytes())
                         .and_then(|_| f.sync_all())
-                        .map_err(CoreError::io(format!("cannot write {}", path.display())))?;
+                        .map_err(crate::io(format!("cannot write {}", path.display())))?;
                     held().push(canonical);
                     return Ok(StoreLock { path, owner });
                 }
@@ -177,15 +175,11 @@ impl StoreLayout {
                             path.display()
                         )));
                     }
-                    std::fs::remove_file(&path).map_err(CoreError::io(format!(
-                        "cannot take over {}",
-                        path.display()
-                    )))?;
+                    std::fs::remove_file(&path)
+                        .map_err(crate::io(format!("cannot take over {}", path.display())))?;
                 }
                 Err(e) => {
-                    return Err(CoreError::io(format!("cannot create {}", path.display()))(
-                        e,
-                    ));
+                    return Err(crate::io(format!("cannot create {}", path.display()))(e).into());
                 }
             }
         }
