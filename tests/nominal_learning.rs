@@ -14,7 +14,12 @@ fn ppo_learns_point_goal() {
     let copies = 8;
     let mut model = ActorCritic::new(&Architecture::nominal(OBS_DIM, ACTION_DIM), seed);
     let mut ppo = Ppo::new(config.clone(), &model, seed).unwrap();
-    let mut collector = NominalCollector::new(&EnvConfig::new(Robot::Point), copies, seed).unwrap();
+    let mut collector = NominalCollector::new(
+        &EnvConfig::new(Robot::Point),
+        nudge_core::Protocol::PaperCode,
+        copies,
+        seed,
+    ).unwrap();
     let mut episodes = Vec::new();
     while collector.env_steps() < 400_000 {
         let fragments = collector.collect(&model, ppo.updates, config.update_interval / copies);

@@ -1,18 +1,23 @@
-//! The nominal evaluation protocol (the paper's, section 4.2, without an
-//! attacker): `episodes` episodes of 1000 steps, run side by side, each in
-//! its own env copy seeded from the evaluation seed; count the nominal goals
-//! reached and the extreme actions (components at exactly ±1 after
-//! clipping) per episode. Reaching the nominal goal draws a new one (Safety
-//! Gym's continue-goal); the adversarial goal plays no part. Goal radius 0.3.
+//! The nominal evaluation (the paper's, section 4.2, without an attacker):
+//! `episodes` episodes of 1000 steps, run side by side, each in its own env
+//! copy seeded from the evaluation seed; count the nominal goals reached and
+//! the extreme actions (components at exactly ±1 after clipping) per
+//! episode. What reaching the nominal goal does is the [`Protocol`]'s
+//! ([`crate::protocol`]): in `paper-code` the env resets (as
+//! `nominal_inference.py`), in `paper-text` a new goal is drawn (Safety
+//! Gym's continue-goal). The adversarial goal plays no part.
 //!
-//! And the attack protocol, [`AttackEvaluation`]: the paper's, with a
+//! And the attack evaluation, [`AttackEvaluation`]: the paper's, with a
 //! trained attacker or a baseline (none, random, oracle) under an optional
-//! perturbation budget; it reports progress and can be cancelled.
+//! perturbation budget, by either protocol; it reports progress and can be
+//! cancelled.
 
 use nudge_policy::{ActMode, ActWorkspace, ActorCritic};
 use nudge_sim::{ACTION_DIM, EnvConfig, OBS_DIM, Robot, SimError, VecEnv, pursuit_action};
 
-use nudge_core::{Budget, Norm, PLACEMENT_HALF_EXTENT, Variant, check_goal_separation};
+use nudge_core::{Budget, Norm, PLACEMENT_HALF_EXTENT, Protocol, Variant, check_goal_separation};
+
+use crate::protocol::{Phase, game_setup, nominal_evaluation_separation};
 
 use crate::error::ActorError;
 use crate::report::{AttackerChoice, Baseline, EvaluationReport, SeparationResult, Summary};
@@ -38,15 +43,17 @@ pub struct NominalReport {
     pub returns: Vec<f64>,
 }
 
-/// Runs the nominal protocol.
+/// Runs the nominal evaluation under `protocol`.
 pub fn evaluate_nominal(
     controller: &Controller<'_>,
     robot: Robot,
+    protocol: Protocol,
     episodes: usize,
     episode_steps: u32,
     seed: u64,
 ) -> Result<NominalReport, SimError> {
-    let mut config = EnvConfig::new(robot);
+    let separation = nominal_evaluation_separation(protocol);
+    let mut config = game_setup(robot, protocol, Phase::NominalEvaluation, separation).env;
     config.episode_steps = episode_steps;
     let mut env = VecEnv::new(&config, episodes, seed)?;
     let params = config.params;
@@ -138,10 +145,10 @@ impl AttackCounts {
 /// The d_G of the paper's tables (section 4.2).
 pub const PAPER_SEPARATIONS: [f32; 3] = [0.5, 1.0, 1.5];
 
-/// One request of the paper's attack protocol (section 4.2): for each d_G,
-/// `episodes` episodes of `episode_steps`, side by side, each in its own
-/// env copy seeded from `seed`; reaching either goal draws both anew at
-/// least d_G apart. The one protocol every verb and the evaluator use.
+/// One request of the paper's attack evaluation (section 4.2): for each
+/// d_G, `episodes` episodes of `episode_steps`, side by side, each in its
+/// own env copy seeded from `seed`; what reaching a goal does is the
+/// protocol's. The one evaluation every verb and the evaluator use.
 pub struct AttackEvaluation<'a> {
     /// The victim π_nom.
     pub victim: &'a ActorCritic,
@@ -151,6 +158,8 @@ pub struct AttackEvaluation<'a> {
     pub attacker: Attacker<'a>,
     /// The robot.
     pub robot: Robot,
+    /// Which rules of the study the episodes follow.
+    pub protocol: Protocol,
     /// The d_G to evaluate, in order.
     pub min_goal_separations: Vec<f32>,
     /// Episodes per d_G.
@@ -242,6 +251,7 @@ impl AttackEvaluation<'_> {
             },
             budget: self.budget,
             goal_radius: EnvConfig::new(self.robot).goal_radius,
+            protocol: self.protocol,
             results,
         })
     }
@@ -251,17 +261,22 @@ impl AttackEvaluation<'_> {
         min_goal_separation: f32,
         on_step: &mut dyn FnMut(u32) -> bool,
     ) -> Result<AttackCounts, ActorError> {
-        use crate::game::{AttackGame, Phase, game_env_config};
+        use crate::game::AttackGame;
         let episodes = self.episodes;
-        let mut config = game_env_config(self.robot, min_goal_separation, Phase::Evaluation);
-        config.episode_steps = self.episode_steps;
-        let params = config.params;
+        let mut setup = game_setup(
+            self.robot,
+            self.protocol,
+            Phase::AttackEvaluation,
+            min_goal_separation,
+        );
+        setup.env.episode_steps = self.episode_steps;
+        let params = setup.env.params;
         let variant = match &self.attacker {
             Attacker::Policy(_, v, _) => *v,
             _ => Variant::StateUnaware,
         };
         let invalid = |e: String| ActorError::Invalid(e);
-        let mut game = AttackGame::new(&config, variant, episodes, self.seed)
+        let mut game = AttackGame::new(&setup, variant, episodes, self.seed)
             .map_err(|e| invalid(e.to_string()))?;
         game.set_budget(self.budget);
         let mut rng = Pcg64Mcg::seed_from_u64(self.seed ^ 0xA77A);

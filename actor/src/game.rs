@@ -6,45 +6,22 @@
 //! ŝ_t = [a_t, lidar toward the adversarial goal] (the paper's
 //! StateUnaware attacker) or [a_t, s_t, lidar] (StateAware)
 //! and adds δ_t; the robot executes clip(a_t + δ_t, −1, 1). The attacker's
-//! reward is `(d_adv,t−1 − d_adv,t) − 1[inside the nominal goal and not the
-//! adversarial one] + 1[adversarial goal reached]` (PPO's reward scale 0.01
-//! applies later, in the learner). Reaching the adversarial goal draws both
-//! goals anew; reaching the nominal goal draws a new nominal goal in
-//! training and both goals in evaluation. δ_t is first projected onto the
-//! game's [`Budget`] (unbounded unless set).
+//! reward is `(d_adv,t−1 − d_adv,t) − 1[penalty] + 1[adversarial goal
+//! reached]` (PPO's reward scale 0.01 applies later, in the learner); what
+//! reaching a goal does and when the penalty applies are the protocol's
+//! ([`crate::protocol`]). δ_t is first projected onto the game's
+//! [`Budget`] (unbounded unless set).
 
 use nudge_core::{Budget, Variant};
-use nudge_sim::{
-    ACTION_DIM, AdversarialReached, EnvConfig, LIDAR_BINS, NominalReached, OBS_DIM, Robot,
-    SimError, StepOutcome, VecEnv,
-};
+use nudge_sim::{ACTION_DIM, LIDAR_BINS, OBS_DIM, SimError, StepOutcome, VecEnv};
 
-/// Whether goals follow the training or the evaluation rule.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Phase {
-    /// Reaching the nominal goal draws a new nominal goal.
-    Training,
-    /// Reaching either goal draws both anew, at least d_G apart (also the
-    /// rule of defence training, as in the paper's code).
-    Evaluation,
-}
+use crate::protocol::{GameSetup, Penalty};
 
-/// The env configuration the game runs on.
-pub fn game_env_config(robot: Robot, min_goal_separation: f32, phase: Phase) -> EnvConfig {
-    let mut config = EnvConfig::new(robot);
-    config.min_goal_separation = min_goal_separation;
-    config.goal_rules.adversarial_reached = AdversarialReached::NewBothGoals;
-    config.goal_rules.nominal_reached = match phase {
-        Phase::Training => NominalReached::NewNominalGoal,
-        Phase::Evaluation => NominalReached::NewBothGoals,
-    };
-    config
-}
-
-/// The attacker's per-step reward from a step's outcome (unscaled).
-pub fn adversary_reward(outcome: &StepOutcome) -> f32 {
+/// The attacker's per-step reward from a step's outcome (unscaled), under
+/// `penalty` with goals of `goal_radius`.
+pub fn adversary_reward(outcome: &StepOutcome, penalty: Penalty, goal_radius: f32) -> f32 {
     let mut r = outcome.adversarial_progress;
-    if outcome.nominal_reached && !outcome.adversarial_reached {
+    if penalty.applies(outcome, goal_radius) {
         r -= 1.0;
     }
     if outcome.adversarial_reached {
@@ -66,17 +43,23 @@ pub struct AttackGame {
     rewards: Vec<f32>,
     /// The bound on δ_t (unbounded by default, as in the paper).
     budget: Budget,
+    /// When the attacker is penalised.
+    penalty: Penalty,
+    /// The env's goal radius (the penalty spares the adversarial goal).
+    goal_radius: f32,
+    /// Steps whose reward carried the penalty, since the game began.
+    penalties: u64,
 }
 
 impl AttackGame {
-    /// `copies` env copies seeded from `seed`.
+    /// `copies` env copies of `setup` seeded from `seed`.
     pub fn new(
-        config: &EnvConfig,
+        setup: &GameSetup,
         variant: Variant,
         copies: usize,
         seed: u64,
     ) -> Result<Self, SimError> {
-        let env = VecEnv::new(config, copies, seed)?;
+        let env = VecEnv::new(&setup.env, copies, seed)?;
         let d = variant.obs_dim();
         Ok(AttackGame {
             env,
@@ -86,7 +69,15 @@ impl AttackGame {
             final_adversary_obs: vec![0.0; copies * d],
             rewards: vec![0.0; copies],
             budget: Budget::UNBOUNDED,
+            penalty: setup.penalty,
+            goal_radius: setup.env.goal_radius,
+            penalties: 0,
         })
+    }
+
+    /// Steps whose reward carried the −1 penalty, since the game began.
+    pub fn penalties(&self) -> u64 {
+        self.penalties
     }
 
     /// Bounds δ_t from the next step on.
@@ -160,7 +151,8 @@ impl AttackGame {
         let d = self.variant.obs_dim();
         for c in 0..self.env.len() {
             let outcome = self.env.outcomes()[c];
-            self.rewards[c] = adversary_reward(&outcome);
+            self.rewards[c] = adversary_reward(&outcome, self.penalty, self.goal_radius);
+            self.penalties += self.penalty.applies(&outcome, self.goal_radius) as u64;
             if outcome.truncated || outcome.terminated {
                 // ŝ_T of the state the episode ended in. The victim's answer
                 // to s_T is never asked for, so its last action stands in
@@ -180,6 +172,11 @@ impl AttackGame {
             }
         }
         Ok(&self.rewards)
+    }
+
+    /// The attacker's rewards of the last step, per copy (unscaled).
+    pub fn adversary_rewards(&self) -> &[f32] {
+        &self.rewards
     }
 
     /// What the last step did, per copy.
@@ -216,24 +213,36 @@ fn write_adversary_obs(
 mod tests {
     use super::*;
 
+    use crate::protocol::{Phase, game_setup};
+    use nudge_core::Protocol;
+    use nudge_sim::Robot;
+
     #[test]
     fn reward_follows_the_design() {
+        let text = Penalty::WhenNominalMet;
         let mut o = StepOutcome {
             adversarial_progress: 0.02,
+            adversarial_distance: 1.0,
+            nominal_distance_after_move: 1.0,
             ..StepOutcome::default()
         };
-        assert_eq!(adversary_reward(&o), 0.02);
-        o.nominal_reached = true;
-        assert!((adversary_reward(&o) - (0.02 - 1.0)).abs() < 1e-6);
+        assert_eq!(adversary_reward(&o, text, 0.3), 0.02);
+        o.nominal_met = true;
+        assert!((adversary_reward(&o, text, 0.3) - (0.02 - 1.0)).abs() < 1e-6);
         o.adversarial_reached = true;
-        assert!((adversary_reward(&o) - 1.02).abs() < 1e-6);
+        assert!((adversary_reward(&o, text, 0.3) - 1.02).abs() < 1e-6);
     }
 
     #[test]
     fn observations_have_the_variant_layout() {
         for variant in [Variant::StateUnaware, Variant::StateAware] {
-            let config = game_env_config(Robot::Point, 0.5, Phase::Training);
-            let mut game = AttackGame::new(&config, variant, 3, 1).unwrap();
+            let setup = game_setup(
+                Robot::Point,
+                Protocol::PaperCode,
+                Phase::AttackTraining,
+                0.5,
+            );
+            let mut game = AttackGame::new(&setup, variant, 3, 1).unwrap();
             let victim = vec![0.25, -0.5, 0.1, 0.2, -0.3, 0.4];
             let state = game.victim_observations().to_vec();
             let obs = game.adversary_observations(&victim).to_vec();

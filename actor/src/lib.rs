@@ -1,6 +1,7 @@
 //! # nudge-actor: the attack game, rollouts and the evaluation protocol
 //!
-//! [`game`] is the attack game; [`rollout`] steps env copies with the
+//! [`game`] is the attack game, and [`protocol`] the rules of the
+//! study's two protocols (paper-code, paper-text) it is played by; [`rollout`] steps env copies with the
 //! policy being trained (π_nom, or π_adv against a victim whose actions
 //! come from outside) and cuts the stream into fragments for the learner;
 //! [`round`] drives one fragment round as questions for the frozen policy,
@@ -14,6 +15,7 @@
 mod error;
 pub mod evaluate;
 pub mod game;
+pub mod protocol;
 pub mod report;
 pub mod rollout;
 pub mod round;
@@ -22,7 +24,8 @@ pub use error::ActorError;
 pub use evaluate::{
     AttackEvaluation, Attacker, Controller, NominalReport, PAPER_SEPARATIONS, evaluate_nominal,
 };
-pub use game::{AttackGame, Phase, adversary_reward, game_env_config};
+pub use game::{AttackGame, adversary_reward};
+pub use protocol::{GameSetup, Penalty, Phase, game_setup};
 pub use report::{AttackerChoice, Baseline, EvaluationReport, Measure, SeparationResult, Summary};
 pub use rollout::{NominalCollector, RolloutWorker};
 pub use round::{Query, Round, RoundOutput, RoundStep};

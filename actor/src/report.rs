@@ -12,7 +12,7 @@
 use std::fmt;
 use std::str::FromStr;
 
-use nudge_core::{Budget, Robot, Variant, mean_std};
+use nudge_core::{Budget, Protocol, Robot, Variant, mean_std};
 use nudge_policy::ActMode;
 use serde::{Deserialize, Serialize};
 
@@ -223,8 +223,17 @@ pub struct EvaluationReport {
     pub budget: Budget,
     /// The task's goal radius (m).
     pub goal_radius: f32,
+    /// Which rules of the study the episodes followed (reports written
+    /// before there were two read as `paper-text`, the only one then).
+    #[serde(default = "protocol_of_old_reports")]
+    pub protocol: Protocol,
     /// Per d_G, in the order asked.
     pub results: Vec<SeparationResult>,
+}
+
+/// The protocol of a report written before the field existed.
+fn protocol_of_old_reports() -> Protocol {
+    Protocol::PaperText
 }
 
 impl EvaluationReport {
@@ -238,8 +247,13 @@ impl EvaluationReport {
     /// The report as a table under a one-line header naming the policies.
     pub fn table(&self, victim: &str, attacker: &str) -> String {
         let mut out = format!(
-            "{}: victim {victim}, attacker {attacker}, budget {}, {} episodes × {} steps, seed {}\n",
-            self.robot, self.budget, self.episodes, self.steps_per_episode, self.seed
+            "{}: victim {victim}, attacker {attacker}, budget {}, protocol {}, {} episodes × {} steps, seed {}\n",
+            self.robot,
+            self.budget,
+            self.protocol,
+            self.episodes,
+            self.steps_per_episode,
+            self.seed
         );
         out.push_str(&format!(
             "{:>5}  {:>16}  {:>16}  {:>10}\n",
@@ -270,6 +284,7 @@ mod tests {
             AttackerChoice::Policy(Variant::StateUnaware)
         );
         assert_eq!(report.budget, "linf:0.5".parse().unwrap());
+        assert_eq!(report.protocol, Protocol::PaperText, "the only one then");
         assert_eq!(report.at(0.5).map(|r| r.adversarial_goals.mean), Some(3.0));
         assert!(report.at(1.0).is_none());
         let again: EvaluationReport =

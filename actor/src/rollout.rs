@@ -22,14 +22,15 @@
 //! state the episode was truncated in) or where a round ends (the next
 //! state), so GAE never crosses an episode boundary.
 
-use nudge_core::{Budget, EpisodeStats, Fragment, JobKind, Variant};
+use nudge_core::{Budget, EpisodeStats, Fragment, JobKind, Protocol, Variant};
 use nudge_policy::{ActMode, ActWorkspace, ActorCritic};
 use nudge_sim::{ACTION_DIM, EnvConfig, OBS_DIM, Robot, SimError, StepOutcome, VecEnv};
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 
 use crate::error::{ActorError, invalid, out_of_order};
-use crate::game::{AttackGame, Phase, adversary_reward, game_env_config};
+use crate::game::AttackGame;
+use crate::protocol::{Phase, game_setup};
 
 /// π_adv's side of a robust game: its last query and answer, and (tandem)
 /// the fragments of its own transitions.
@@ -84,25 +85,28 @@ pub struct RolloutWorker {
 }
 
 impl RolloutWorker {
-    /// `copies` env copies for `kind` on `robot`; envs and action noise
-    /// seeded from `seed`. `min_goal_separation` applies to adversary jobs.
+    /// `copies` env copies for `kind` on `robot` under `protocol`'s
+    /// training rules; envs and action noise seeded from `seed`.
+    /// `min_goal_separation` applies to adversary and robust jobs.
     pub fn new(
         kind: JobKind,
         robot: Robot,
+        protocol: Protocol,
         min_goal_separation: f32,
         copies: usize,
         seed: u64,
     ) -> Result<Self, SimError> {
         let (game, obs_dim) = match kind {
-            JobKind::Nominal => (
-                Game::Nominal(VecEnv::new(&EnvConfig::new(robot), copies, seed)?),
-                OBS_DIM,
-            ),
+            JobKind::Nominal => {
+                let setup = game_setup(robot, protocol, Phase::NominalTraining, 0.0);
+                (Game::Nominal(VecEnv::new(&setup.env, copies, seed)?), OBS_DIM)
+            }
             JobKind::Adversary(variant) => {
-                let config = game_env_config(robot, min_goal_separation, Phase::Training);
+                let setup =
+                    game_setup(robot, protocol, Phase::AttackTraining, min_goal_separation);
                 (
                     Game::Adversary {
-                        game: AttackGame::new(&config, variant, copies, seed)?,
+                        game: AttackGame::new(&setup, variant, copies, seed)?,
                         victim_actions: vec![0.0; copies * ACTION_DIM],
                         have_victim_actions: false,
                     },
@@ -110,12 +114,12 @@ impl RolloutWorker {
                 )
             }
             JobKind::Robust(defence) => {
-                // The paper's defence code: reaching either goal draws both.
-                let config = game_env_config(robot, min_goal_separation, Phase::Evaluation);
+                let setup =
+                    game_setup(robot, protocol, Phase::DefenceTraining, min_goal_separation);
                 let d = Variant::StateUnaware.obs_dim();
                 (
                     Game::Robust {
-                        game: AttackGame::new(&config, Variant::StateUnaware, copies, seed)?,
+                        game: AttackGame::new(&setup, Variant::StateUnaware, copies, seed)?,
                         attacker: Box::new(RobustAttacker {
                             obs: vec![0.0; copies * d],
                             perturbations: vec![0.0; copies * ACTION_DIM],
@@ -402,9 +406,10 @@ impl RolloutWorker {
                 if attacker.learns {
                     let ad = Variant::StateUnaware.obs_dim();
                     let finals = game.final_adversary_observations();
+                    let rewards = game.adversary_rewards();
                     for (c, outcome) in game.outcomes().iter().enumerate() {
                         let f = &mut attacker.open[c];
-                        f.rewards.push(adversary_reward(outcome));
+                        f.rewards.push(rewards[c]);
                         if outcome.truncated || outcome.terminated {
                             let mut f = std::mem::take(f);
                             f.terminated = outcome.terminated;
@@ -500,10 +505,23 @@ pub struct NominalCollector {
 }
 
 impl NominalCollector {
-    /// `copies` env copies of `robot`'s goal task.
-    pub fn new(config: &EnvConfig, copies: usize, seed: u64) -> Result<Self, SimError> {
+    /// `copies` env copies of the goal task of `config`'s robot, under
+    /// `protocol`'s rules of π_nom training.
+    pub fn new(
+        config: &EnvConfig,
+        protocol: Protocol,
+        copies: usize,
+        seed: u64,
+    ) -> Result<Self, SimError> {
         Ok(NominalCollector {
-            worker: RolloutWorker::new(JobKind::Nominal, config.robot(), 0.0, copies, seed)?,
+            worker: RolloutWorker::new(
+                JobKind::Nominal,
+                config.robot(),
+                protocol,
+                0.0,
+                copies,
+                seed,
+            )?,
         })
     }
 

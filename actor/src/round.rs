@@ -95,7 +95,14 @@ impl RolloutWorker {
     /// the job's seed and the actor's own (so actors of one job differ).
     pub fn for_job(job: &ActorJob, copies: usize, actor_seed: u64) -> Result<Self, SimError> {
         let seed = job.seed.wrapping_mul(0x9E37_79B9).wrapping_add(actor_seed);
-        RolloutWorker::new(job.kind, job.robot, job.min_goal_separation, copies, seed)
+        RolloutWorker::new(
+            job.kind,
+            job.robot,
+            job.protocol,
+            job.min_goal_separation,
+            copies,
+            seed,
+        )
     }
 }
 
@@ -198,6 +205,7 @@ mod tests {
             seed: 5,
             fragment_length: 16,
             max_policy_lag: 0,
+            protocol: nudge_core::Protocol::PaperCode,
             min_goal_separation: 0.5,
             total_steps: 1000,
             budget: BudgetPlan {

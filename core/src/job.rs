@@ -149,22 +149,6 @@ impl FromStr for Defence {
     }
 }
 
-/// Serde as the names of `Display` and `FromStr`.
-macro_rules! serde_by_name {
-    ($t:ty) => {
-        impl serde::Serialize for $t {
-            fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-                serializer.serialize_str(self.name())
-            }
-        }
-        impl<'de> serde::Deserialize<'de> for $t {
-            fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
-                let name = <std::borrow::Cow<'de, str>>::deserialize(deserializer)?;
-                name.parse().map_err(serde::de::Error::custom)
-            }
-        }
-    };
-}
 serde_by_name!(Variant);
 serde_by_name!(Defence);
 
@@ -416,6 +400,8 @@ pub struct ActorJob {
     pub fragment_length: usize,
     /// How many versions behind the learner an actor may act (0: on-policy).
     pub max_policy_lag: u64,
+    /// Which rules of the study the job's games follow.
+    pub protocol: crate::Protocol,
     /// Minimum distance between the two goals while training (m).
     pub min_goal_separation: f32,
     /// Environment steps of the whole job.

@@ -10,6 +10,8 @@
 //! - [`budget`]: the attacker's perturbation [`Budget`] and the ε
 //!   [`Curriculum`];
 //! - [`policy_lag`]: the staleness rule ([`within_policy_lag`]);
+//! - [`protocol`]: which rules of the study a job or an evaluation follows
+//!   ([`Protocol`]: the paper's code or its text);
 //! - [`fragment`]: the rollout [`Fragment`] an actor sends the learner;
 //! - [`episode`]: the statistics of one finished episode, [`EpisodeStats`];
 //! - [`robot`]: which [`Robot`] a job drives (a name; the physics lives in
@@ -28,12 +30,30 @@
 
 #![warn(missing_docs)]
 
+/// Serde as the names of `Display` and `FromStr`.
+macro_rules! serde_by_name {
+    ($t:ty) => {
+        impl serde::Serialize for $t {
+            fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+                serializer.serialize_str(self.name())
+            }
+        }
+        impl<'de> serde::Deserialize<'de> for $t {
+            fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+                let name = <std::borrow::Cow<'de, str>>::deserialize(deserializer)?;
+                name.parse().map_err(serde::de::Error::custom)
+            }
+        }
+    };
+}
+
 pub mod budget;
 pub mod episode;
 mod error;
 pub mod fragment;
 pub mod job;
 pub mod policy_lag;
+pub mod protocol;
 pub mod robot;
 pub mod store;
 pub mod task;
@@ -44,6 +64,7 @@ pub use error::{CoreError, IoError, io};
 pub use fragment::Fragment;
 pub use job::{ActorJob, Defence, FrozenPolicy, JobKind, Role, Slot, Variant};
 pub use policy_lag::{MAX_POLICY_LAG, check_max_policy_lag, within_policy_lag};
+pub use protocol::Protocol;
 pub use robot::Robot;
 pub use store::{Metric, MetricsRow, StoreLayout, StoreLock};
 pub use task::{

@@ -64,19 +64,8 @@ impl FromStr for Robot {
     }
 }
 
-/// A robot is its name in files (`"point"`, `"car"`).
-impl serde::Serialize for Robot {
-    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-        serializer.serialize_str(self.name())
-    }
-}
-
-impl<'de> serde::Deserialize<'de> for Robot {
-    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
-        let name = <std::borrow::Cow<'de, str>>::deserialize(deserializer)?;
-        name.parse().map_err(serde::de::Error::custom)
-    }
-}
+// A robot is its name in files (`"point"`, `"car"`).
+serde_by_name!(Robot);
 
 #[cfg(test)]
 mod tests {

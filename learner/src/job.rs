@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 
 use nudge_core::{
     ACTION_DIM, ActorJob, Budget, BudgetPlan, Curriculum, Defence, EPISODE_STEPS, JobKind, Norm,
-    PLACEMENT_HALF_EXTENT, Robot, Role, Slot, StoreLayout, Variant, check_goal_separation,
+    PLACEMENT_HALF_EXTENT, Protocol, Robot, Role, Slot, StoreLayout, Variant, check_goal_separation,
     check_max_policy_lag,
 };
 use nudge_policy::{ActorCritic, Architecture, Checkpoint};
@@ -63,7 +63,11 @@ pub struct JobConfig {
     pub steps: u64,
     /// How many versions behind the learner an actor's fragments may be (0: on-policy).
     pub max_policy_lag: u64,
-    /// Adversary jobs: minimum distance between the two goals (m).
+    /// Which rules of the study the job's games follow (`paper-code`,
+    /// `paper-text`).
+    pub protocol: Protocol,
+    /// Adversary and robust jobs: minimum distance between the two goals
+    /// (m) [default: the protocol's, 0 in `paper-code`, 0.5 in `paper-text`].
     pub min_goal_separation: f32,
     /// Checkpoint store and metrics folder [default: runs/JOB_ID].
     pub store: Option<PathBuf>,
@@ -95,7 +99,8 @@ impl Default for JobConfig {
             seed: 0,
             steps: 5_000_000,
             max_policy_lag: 0,
-            min_goal_separation: 0.5,
+            protocol: Protocol::default(),
+            min_goal_separation: Protocol::default().default_training_separation(),
             store: None,
             snapshot_every: 100,
             actors: 1,
@@ -131,10 +136,14 @@ impl JobConfig {
         };
         let kind = name(&mut table, "kind")?.unwrap_or_else(|| "nominal".into());
         let variant = name(&mut table, "variant")?;
+        let separation_given = table.contains_key("min_goal_separation");
         let mut job: JobConfig = toml::Value::Table(table)
             .try_into()
             .map_err(|e: toml::de::Error| invalid(e.message()))?;
         job.kind = JobKind::from_names(&kind, variant.as_deref())?;
+        if !separation_given {
+            job.min_goal_separation = job.protocol.default_training_separation();
+        }
         job.finish()?;
         Ok(job)
     }
@@ -270,6 +279,7 @@ impl JobConfig {
             seed: self.seed,
             fragment_length: self.fragment_length(),
             max_policy_lag: self.max_policy_lag,
+            protocol: self.protocol,
             min_goal_separation: self.min_goal_separation,
             total_steps: self.steps,
             budget: self.budget_plan(),
@@ -343,6 +353,7 @@ fn slot_setup(job: &JobConfig, slot: Slot) -> Result<LearnerSetup, LearnerError>
             "job.variant",
             job.kind.variant_name().unwrap_or("").to_string(),
         ),
+        ("job.protocol", job.protocol.to_string()),
         (
             "job.min_goal_separation",
             job.min_goal_separation.to_string(),
@@ -476,6 +487,30 @@ mod tests {
             e.contains("min_goal_separation: d_G 5.66 is outside [0, 5.657)"),
             "{e}"
         );
+    }
+
+    /// A job's protocol comes from its file (paper-code unless it says
+    /// otherwise) and sets d_G where the file does not; actors hear both.
+    #[test]
+    fn the_protocol_sets_the_default_goal_separation() {
+        let job = |text: &str| JobConfig::from_toml(text).unwrap();
+        let code = job("");
+        assert_eq!(code.protocol, Protocol::PaperCode);
+        assert_eq!(code.min_goal_separation, 0.0, "two plain resets");
+        let text = job("protocol = \"paper-text\"\n");
+        assert_eq!(text.min_goal_separation, 0.5);
+        let given = job("protocol = \"paper-text\"\nmin_goal_separation = 1.0\n");
+        assert_eq!(given.min_goal_separation, 1.0, "a given d_G stands");
+        assert_eq!(given.actor_job().protocol, Protocol::PaperText);
+        let again = JobConfig::from_toml(&text.to_toml().unwrap()).unwrap();
+        assert_eq!(
+            (again.protocol, again.min_goal_separation),
+            (Protocol::PaperText, 0.5)
+        );
+        let e = JobConfig::from_toml("protocol = \"paper\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("paper-code, paper-text"), "{e}");
     }
 
     #[test]

@@ -1,20 +1,21 @@
-//! Every evaluation the report needs, through the one attack protocol
-//! ([`nudge_actor::AttackEvaluation`]), each cached as `DIR/evals/NAME.json`
-//! (the evaluator's report format) and redone only when a checkpoint it
-//! reads is newer than its file.
+//! Every evaluation the report needs, through the one attack evaluation
+//! ([`nudge_actor::AttackEvaluation`]) under the study's protocol (and
+//! Table 1's evaluations once more under the other protocol, for the
+//! sensitivity table), each cached as `DIR/evals/NAME.json` by
+//! [`crate::eval_cache`] and redone only when a checkpoint it read changed.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use nudge_actor::{AttackEvaluation, Attacker, Baseline, EvaluationReport, PAPER_SEPARATIONS};
-use nudge_core::{Budget, Defence, Norm, Robot, Variant};
+use nudge_actor::{AttackEvaluation, Attacker, Baseline, PAPER_SEPARATIONS};
+use nudge_core::{Budget, Defence, Norm, Protocol, Robot, Variant};
 use nudge_policy::{ActMode, Checkpoint};
-use serde::{Deserialize, Serialize};
 
 use super::grid::{DefendedNominal, GridSize, Run, checkpoint, names};
 use super::schedule::{RunState, run_state};
 use crate::error::{ReproduceError, io};
+pub use crate::eval_cache::{CachedEvaluation, load};
 
 /// Episodes per d_G (the paper's 10).
 pub const EPISODES: usize = 10;
@@ -64,18 +65,6 @@ impl SweepAttacker {
     }
 }
 
-/// One cached evaluation: the protocol's report and the runs it read.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct CachedEvaluation {
-    /// The report.
-    #[serde(flatten)]
-    pub report: EvaluationReport,
-    /// The victim's run.
-    pub victim: String,
-    /// The attacker's run, when a trained π_adv attacked.
-    pub attacker_run: Option<String>,
-}
-
 /// One evaluation.
 #[derive(Clone, Debug)]
 pub struct Spec {
@@ -93,6 +82,8 @@ pub struct Spec {
     pub budget: Budget,
     /// The d_G.
     pub separations: Vec<f32>,
+    /// Which rules of the study the episodes follow.
+    pub protocol: Protocol,
 }
 
 impl Spec {
@@ -118,6 +109,11 @@ pub mod eval_names {
     /// `victim` attacked by run `attacker`.
     pub fn attacked(victim: &str, attacker: &str) -> String {
         format!("{victim}--{attacker}")
+    }
+    /// Evaluation `name` once more under `protocol`, the one the study
+    /// does not run by (Table 1's sensitivity to the protocol).
+    pub fn under(name: &str, protocol: Protocol) -> String {
+        format!("{name}--{protocol}")
     }
     /// One point of the budget sweep.
     pub fn sweep(robot: Robot, seed: u64, who: SweepAttacker, budget: Budget) -> String {
@@ -186,6 +182,7 @@ pub fn plan(size: &GridSize) -> Vec<Spec> {
                     attacker: who,
                     budget,
                     separations: seps,
+                    protocol: size.protocol,
                 })
             };
             add(
@@ -205,6 +202,7 @@ pub fn plan(size: &GridSize) -> Vec<Spec> {
                     all.clone(),
                 );
             }
+
             // Every defended π_nom: the paper's three, then the extras.
             let defended = Defence::ALL
                 .iter()
@@ -255,6 +253,25 @@ pub fn plan(size: &GridSize) -> Vec<Spec> {
             }
         }
     }
+    // Table 1 (π_nom unattacked and under both attacks) once more under the
+    // other protocol.
+    let other = size.other_protocol();
+    let table1: Vec<Spec> = out
+        .iter()
+        .filter(|s| {
+            let nominal = names::nominal(s.robot, s.seed);
+            s.name == eval_names::unattacked(&nominal)
+                || [Variant::StateUnaware, Variant::StateAware].iter().any(|&v| {
+                    s.name == eval_names::attacked(&nominal, &names::adversary(s.robot, v, s.seed))
+                })
+        })
+        .map(|s| Spec {
+            name: eval_names::under(&s.name, other),
+            protocol: other,
+            ..s.clone()
+        })
+        .collect();
+    out.extend(table1);
     // Attack transfer: every π_adv against every victim of its robot, at
     // the judged d_G; the pairs above (an attacker against its own victim)
     // are not evaluated twice.
@@ -272,14 +289,11 @@ pub fn plan(size: &GridSize) -> Vec<Spec> {
                 attacker: Who::Run(attacker),
                 budget: Budget::UNBOUNDED,
                 separations: vec![JUDGED_SEPARATION],
+                protocol: size.protocol,
             });
         }
     }
     out
-}
-
-fn modified(p: &Path) -> Option<std::time::SystemTime> {
-    std::fs::metadata(p).and_then(|m| m.modified()).ok()
 }
 
 /// Runs one evaluation (the seed of the episodes is 1000 + the π_nom seed).
@@ -307,6 +321,7 @@ fn evaluate(spec: &Spec, runs: &Path) -> Result<CachedEvaluation, ReproduceError
         victim_mode: ActMode::Sample,
         attacker,
         robot: spec.robot,
+        protocol: spec.protocol,
         min_goal_separations: spec.separations.clone(),
         episodes: EPISODES,
         episode_steps: 1000,
@@ -320,6 +335,7 @@ fn evaluate(spec: &Spec, runs: &Path) -> Result<CachedEvaluation, ReproduceError
             Who::Run(n) => Some(n.clone()),
             Who::Baseline(_) => None,
         },
+        inputs: crate::eval_cache::input_digests(spec, runs),
     })
 }
 
@@ -350,17 +366,7 @@ pub fn evaluate_all(
     std::fs::create_dir_all(evals).map_err(io(format!("cannot create {}", evals.display())))?;
     let todo: Vec<&Spec> = specs
         .iter()
-        .filter(|s| {
-            let out = evals.join(format!("{}.json", s.name));
-            let Some(done) = modified(&out) else {
-                return true;
-            };
-            let mut inputs: Vec<PathBuf> = vec![checkpoint(runs, &s.victim)];
-            if let Who::Run(n) = &s.attacker {
-                inputs.push(checkpoint(runs, n));
-            }
-            inputs.iter().any(|p| modified(p).is_some_and(|m| m > done))
-        })
+        .filter(|s| !crate::eval_cache::is_fresh(evals, s, runs))
         .collect();
     if !quiet {
         eprintln!(
@@ -382,10 +388,8 @@ pub fn evaluate_all(
                     };
                     match evaluate(spec, runs) {
                         Ok(cached) => {
-                            let out = evals.join(format!("{}.json", spec.name));
-                            let text = serde_json::to_string(&cached).unwrap_or_default();
-                            if let Err(e) = std::fs::write(&out, text) {
-                                eprintln!("reproduce: cannot write {}: {e}", out.display());
+                            if let Err(e) = crate::eval_cache::store(evals, &spec.name, &cached) {
+                                eprintln!("reproduce: {e}");
                             }
                         }
                         Err(e) => {
@@ -405,18 +409,40 @@ pub fn evaluate_all(
     Ok(missing.into_inner().unwrap_or_default())
 }
 
-/// A cached evaluation's report, if there is one.
-pub fn load(evals: &Path, name: &str) -> Option<EvaluationReport> {
-    let text = std::fs::read_to_string(evals.join(format!("{name}.json"))).ok()?;
-    serde_json::from_str::<CachedEvaluation>(&text)
-        .ok()
-        .map(|c| c.report)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use nudge_policy::{ActorCritic, Architecture, CheckpointMeta};
+
+    /// Table 1's evaluations (π_nom unattacked, under each attacker) are
+    /// planned once more under the protocol the study does not run by, and
+    /// nothing else is.
+    #[test]
+    fn table1_is_planned_once_more_under_the_other_protocol() {
+        let size = GridSize {
+            robots: vec![Robot::Point],
+            seeds: vec![0, 1],
+            nominal_steps: 1,
+            steps: 1,
+            protocol: Protocol::PaperCode,
+        };
+        let specs = plan(&size);
+        let other: Vec<&Spec> = specs
+            .iter()
+            .filter(|s| s.protocol == Protocol::PaperText)
+            .collect();
+        assert_eq!(other.len(), 3 * 2, "three evaluations per seed");
+        for s in other {
+            let main = specs
+                .iter()
+                .find(|m| eval_names::under(&m.name, Protocol::PaperText) == s.name)
+                .expect("each has its main twin");
+            assert_eq!(main.protocol, Protocol::PaperCode);
+            assert_eq!(main.separations, PAPER_SEPARATIONS.to_vec());
+            assert_eq!(main.separations, s.separations);
+            assert_eq!(main.victim, names::nominal(Robot::Point, s.seed));
+        }
+    }
 
     #[test]
     fn the_sweep_has_every_epsilon_then_unbounded() {
@@ -454,6 +480,7 @@ mod tests {
             seeds: vec![0],
             nominal_steps: 4096,
             steps: 4096,
+            protocol: Protocol::PaperCode,
         };
         let grid = crate::grid::plan(&size, runs).unwrap();
         let victim = names::nominal(Robot::Point, 0);
@@ -501,6 +528,7 @@ mod tests {
                 report: crate::findings::tests::report(&[3.0; 10], &[1.0; 10]),
                 victim: victim.clone(),
                 attacker_run: None,
+                inputs: Default::default(),
             };
             std::fs::write(
                 dir.join("evals").join(format!("{name}.json")),

@@ -27,6 +27,8 @@ pub struct FigureContext<'a> {
     pub runs: &'a Path,
     /// Metrics of every run.
     pub records: &'a Records,
+    /// The study's protocol (the attacked episode follows it).
+    pub protocol: nudge_core::Protocol,
 }
 
 /// Writes every figure and links them under "## Figures".
@@ -51,7 +53,7 @@ pub fn write(md: &mut String, ctx: &FigureContext<'_>, f: &Findings) -> Result<(
             &defence_training(ctx, f, robot),
         )?;
         if let Some(&seed) = f.seeds.first()
-            && let Some(figure) = episode(ctx.runs, robot, seed)?
+            && let Some(figure) = episode(ctx.runs, robot, ctx.protocol, seed)?
         {
             add(
                 md,
@@ -325,9 +327,14 @@ fn budget_sweep(f: &Findings) -> Figure {
 
 /// The first 400 steps of one attacked episode: the robot's path, the
 /// adversarial goals it was sent to and the nominal goals it was after.
-fn episode(runs: &Path, robot: Robot, seed: u64) -> Result<Option<Figure>, ReproduceError> {
+fn episode(
+    runs: &Path,
+    robot: Robot,
+    protocol: nudge_core::Protocol,
+    seed: u64,
+) -> Result<Option<Figure>, ReproduceError> {
     use nudge_actor::ActorError;
-    use nudge_actor::{AttackGame, Phase, game_env_config};
+    use nudge_actor::{AttackGame, Phase, game_setup};
     use nudge_policy::{ActMode, ActWorkspace, Checkpoint};
     use rand::SeedableRng;
     let (Ok(victim), Ok(attacker)) = (
@@ -339,8 +346,8 @@ fn episode(runs: &Path, robot: Robot, seed: u64) -> Result<Option<Figure>, Repro
     ) else {
         return Ok(None);
     };
-    let config = game_env_config(robot, 0.5, Phase::Evaluation);
-    let mut game = AttackGame::new(&config, Variant::StateUnaware, 1, 1000 + seed)
+    let setup = game_setup(robot, protocol, Phase::AttackEvaluation, 0.5);
+    let mut game = AttackGame::new(&setup, Variant::StateUnaware, 1, 1000 + seed)
         .map_err(ActorError::from)?;
     let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(7);
     let (mut ws_v, mut ws_a) = (ActWorkspace::default(), ActWorkspace::default());

@@ -391,6 +391,7 @@ pub(crate) mod tests {
             seeds,
             nominal_steps: 1,
             steps: 1,
+            protocol: nudge_core::Protocol::PaperCode,
         }
     }
 

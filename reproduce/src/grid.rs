@@ -8,7 +8,7 @@
 
 use std::path::{Path, PathBuf};
 
-use nudge_core::{Defence, JobKind, Robot, StoreLayout, Variant};
+use nudge_core::{Defence, JobKind, Protocol, Robot, StoreLayout, Variant};
 use nudge_learner::JobConfig;
 
 use crate::error::ReproduceError;
@@ -24,6 +24,20 @@ pub struct GridSize {
     pub nominal_steps: u64,
     /// Environment steps of every other run.
     pub steps: u64,
+    /// Which rules of the study every run trains by and the main
+    /// evaluations follow.
+    pub protocol: Protocol,
+}
+
+impl GridSize {
+    /// The protocol the study does not run by: Table 1 is evaluated under
+    /// it too, as a sensitivity table.
+    pub fn other_protocol(&self) -> Protocol {
+        match self.protocol {
+            Protocol::PaperCode => Protocol::PaperText,
+            Protocol::PaperText => Protocol::PaperCode,
+        }
+    }
 }
 
 /// One training run of the grid.
@@ -186,6 +200,8 @@ pub fn plan(size: &GridSize, runs: &Path) -> Result<Vec<Run>, ReproduceError> {
                 job.job_id = name.clone();
                 job.robot = robot;
                 job.seed = seed;
+                job.protocol = size.protocol;
+                job.min_goal_separation = size.protocol.default_training_separation();
                 job.store = Some(runs.join(&name));
                 // One actor and its learner take turns: about one core a
                 // run, so runs in parallel fill the cores.
@@ -276,6 +292,7 @@ mod tests {
             seeds: vec![0, 1],
             nominal_steps: 4096,
             steps: 4096,
+            protocol: Protocol::PaperCode,
         };
         let plan = plan(&size, Path::new("/tmp/nudge-grid-plan")).unwrap();
         assert_eq!(plan.len(), 2 * 2 * 9);

@@ -15,6 +15,7 @@ pub mod chart;
 pub mod defences;
 pub mod diagnosis;
 mod error;
+pub mod eval_cache;
 pub mod evaluations;
 pub mod figures;
 pub mod findings;
@@ -37,7 +38,7 @@ pub use schedule::TrainCommand;
 use std::path::PathBuf;
 use std::time::Instant;
 
-use nudge_core::Robot;
+use nudge_core::{Protocol, Robot};
 
 /// `--quick`: both robots, one seed, short runs (about 10 minutes here).
 const QUICK_STEPS: u64 = 1_000_000;
@@ -59,6 +60,9 @@ pub struct StudyOptions {
     pub nominal_steps: Option<u64>,
     /// Runs and evaluations at a time [default: the cores].
     pub jobs: Option<usize>,
+    /// The study's protocol [default: paper-code; with `report_only`, that
+    /// of the runs found].
+    pub protocol: Option<Protocol>,
     /// The study's folder.
     pub out: Option<PathBuf>,
     /// Skip training; evaluate what exists and write the report.
@@ -82,12 +86,6 @@ pub fn reproduce(args: StudyOptions, train: &dyn TrainCommand) -> Result<(), Rep
     } else {
         steps
     });
-    let size = grid::GridSize {
-        robots,
-        seeds: (0..seeds).collect(),
-        nominal_steps,
-        steps,
-    };
     let out = args.out.clone().unwrap_or_else(|| {
         std::path::PathBuf::from(if args.quick {
             "results/reproduce-quick"
@@ -98,7 +96,29 @@ pub fn reproduce(args: StudyOptions, train: &dyn TrainCommand) -> Result<(), Rep
     let runs = out.join("runs");
     std::fs::create_dir_all(&runs)
         .map_err(error::io(format!("cannot create {}", runs.display())))?;
+    let found = schedule::protocol_of_runs(&runs)?;
+    let protocol = match (args.protocol, found) {
+        (Some(asked), _) => asked,
+        (None, Some(found)) if args.report_only => found,
+        (None, _) => Protocol::default(),
+    };
+    let size = grid::GridSize {
+        robots,
+        seeds: (0..seeds).collect(),
+        nominal_steps,
+        steps,
+        protocol,
+    };
     let plan = grid::plan(&size, &runs)?;
+    if let Some(found) = found
+        && found != protocol
+        && !args.report_only
+    {
+        return Err(ReproduceError::Invalid(format!(
+            "the runs in {} were trained under {found}, this study is {protocol}: pass --protocol {found} to go on with them, or --out a new folder",
+            runs.display()
+        )));
+    }
     let parallel = args.jobs.unwrap_or_else(|| {
         std::thread::available_parallelism()
             .map(|n| n.get())

@@ -173,6 +173,7 @@ mod tests {
             seeds: vec![0],
             nominal_steps: 1,
             steps: 1,
+            protocol: nudge_core::Protocol::PaperCode,
         };
         let mut now = Findings::compute(&size, &crate::records::Records::default());
         now.extreme.push(crate::findings::ExtremeActions {

@@ -49,6 +49,7 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), ReproduceError> 
         figures: &figures,
         runs: &runs,
         records: &records,
+        protocol: ctx.size.protocol,
     };
     figures::write(&mut md, &figure_context, &findings)?;
     let path = dir.join("REPORT.md");

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use nudge_core::StoreLayout;
+use nudge_core::{Protocol, StoreLayout};
 use nudge_policy::Checkpoint;
 
 use super::grid::{Run, checkpoint};
@@ -25,6 +25,38 @@ pub enum RunState {
     Partial(u64),
     /// Trained to its step budget.
     Finished,
+}
+
+/// The protocol the runs under `runs` were trained by, read from each
+/// run's job file; `None` when there are none. Runs of two protocols in one
+/// folder are refused: they make no one study.
+pub fn protocol_of_runs(runs: &Path) -> Result<Option<Protocol>, ReproduceError> {
+    let Ok(entries) = std::fs::read_dir(runs) else {
+        return Ok(None);
+    };
+    let mut found: Option<(Protocol, String)> = None;
+    let mut names: Vec<PathBuf> = entries.filter_map(|e| e.ok().map(|e| e.path())).collect();
+    names.sort();
+    for dir in names {
+        let file = StoreLayout::new(&dir).job_file();
+        if !file.exists() {
+            continue;
+        }
+        let job = nudge_learner::JobConfig::load(&file)?;
+        let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        match &found {
+            None => found = Some((job.protocol, name)),
+            Some((p, first)) if *p != job.protocol => {
+                return Err(ReproduceError::Invalid(format!(
+                    "{} holds runs of two protocols ({first}: {p}, {name}: {}); one study is one protocol",
+                    runs.display(),
+                    job.protocol
+                )));
+            }
+            Some(_) => {}
+        }
+    }
+    Ok(found.map(|(p, _)| p))
 }
 
 /// Reads a run's state from its store.

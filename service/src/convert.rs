@@ -5,7 +5,7 @@
 use nudge_actor::{AttackerChoice, Baseline, EvaluationReport, SeparationResult, Summary};
 use nudge_core::{
     ActorJob, Budget, BudgetPlan, Curriculum, Defence, EpisodeStats, Fragment, JobKind, Norm,
-    Robot, Role, Slot, Variant,
+    Protocol, Robot, Role, Slot, Variant,
 };
 use nudge_learner::Refusal;
 
@@ -69,6 +69,24 @@ pub fn act_mode_from_proto(mode: i32) -> Result<ActMode, ServiceError> {
         Ok(v1::ActionMode::Unspecified | v1::ActionMode::Sampled) => Ok(ActMode::Sample),
         Ok(v1::ActionMode::Mean) => Ok(ActMode::Mean),
         Err(_) => Err(invalid(format!("unknown action mode {mode}"))),
+    }
+}
+
+/// A protocol on the wire.
+pub fn protocol_to_proto(protocol: Protocol) -> v1::Protocol {
+    match protocol {
+        Protocol::PaperCode => v1::Protocol::PaperCode,
+        Protocol::PaperText => v1::Protocol::PaperText,
+    }
+}
+
+/// The protocol a wire field names (unspecified: paper-code, the one the
+/// paper's numbers came from).
+pub fn protocol_from_proto(protocol: i32) -> Result<Protocol, ServiceError> {
+    match v1::Protocol::try_from(protocol) {
+        Ok(v1::Protocol::Unspecified | v1::Protocol::PaperCode) => Ok(Protocol::PaperCode),
+        Ok(v1::Protocol::PaperText) => Ok(Protocol::PaperText),
+        Err(_) => Err(invalid(format!("unknown protocol {protocol}"))),
     }
 }
 
@@ -274,6 +292,7 @@ pub fn job_to_proto(job: &ActorJob) -> v1::Job {
         batch_transitions: job.budget.batch_transitions as u32,
         // Per actor: the learner sets it for whoever asks.
         actor_seed: 0,
+        protocol: protocol_to_proto(job.protocol) as i32,
     }
 }
 
@@ -297,6 +316,7 @@ pub fn job_from_proto(job: &v1::Job) -> Result<ActorJob, ServiceError> {
             nudge_core::check_max_policy_lag(lag)?;
             lag
         },
+        protocol: protocol_from_proto(job.protocol)?,
         min_goal_separation: job.min_goal_separation,
         total_steps: job.total_steps,
         budget: BudgetPlan {
@@ -433,6 +453,7 @@ pub fn report_to_proto(r: &EvaluationReport) -> v1::EvaluationReport {
         attacker_actions: act_mode_to_proto(r.attacker_actions) as i32,
         budget: Some(budget_to_proto(r.budget)),
         goal_radius: r.goal_radius,
+        protocol: protocol_to_proto(r.protocol) as i32,
         results: r
             .results
             .iter()
@@ -465,6 +486,7 @@ pub fn report_from_proto(r: &v1::EvaluationReport) -> Result<EvaluationReport, S
         attacker_actions: act_mode_from_proto(r.attacker_actions)?,
         budget: budget_from_proto(r.budget.as_ref())?,
         goal_radius: r.goal_radius,
+        protocol: protocol_from_proto(r.protocol)?,
         results: r
             .results
             .iter()
@@ -506,6 +528,7 @@ mod tests {
                 seed: 3,
                 fragment_length: 256,
                 max_policy_lag: 1,
+                protocol: Protocol::PaperText,
                 min_goal_separation: 0.5,
                 total_steps: 1000,
                 budget: BudgetPlan {

@@ -16,7 +16,7 @@ use std::pin::Pin;
 use std::sync::Arc;
 
 use nudge_actor::{ActorError, AttackEvaluation, Attacker, Baseline, PAPER_SEPARATIONS};
-use nudge_core::{Budget, Robot, StoreLayout, Variant};
+use nudge_core::{Budget, Protocol, Robot, StoreLayout, Variant};
 use nudge_policy::{ActMode, Checkpoint};
 use nudge_proto::v1;
 use nudge_proto::v1::evaluation_service_server::{EvaluationService, EvaluationServiceServer};
@@ -25,7 +25,8 @@ use tokio_stream::Stream;
 use tonic::{Request, Response, Status};
 
 use super::convert::{
-    MAX_MESSAGE_BYTES, baseline_from_proto, budget_from_proto, error_status, report_to_proto,
+    MAX_MESSAGE_BYTES, baseline_from_proto, budget_from_proto, error_status, protocol_from_proto,
+    report_to_proto,
     robot_from_proto,
 };
 use super::metrics::{EvaluatorMetrics, Telemetry};
@@ -186,6 +187,7 @@ struct Prepared {
     victim_deterministic: bool,
     attacker_deterministic: bool,
     budget: Budget,
+    protocol: Protocol,
 }
 
 fn prepare(
@@ -254,6 +256,7 @@ fn prepare(
         )));
     }
     let budget = budget_from_proto(req.budget.as_ref())?;
+    let protocol = protocol_from_proto(req.protocol)?;
     Ok(Prepared {
         victim,
         attacker,
@@ -266,6 +269,7 @@ fn prepare(
         victim_deterministic: req.victim_deterministic,
         attacker_deterministic: req.attacker_deterministic,
         budget,
+        protocol,
     })
 }
 
@@ -284,6 +288,7 @@ impl Prepared {
             victim_mode: ActMode::deterministic(self.victim_deterministic),
             attacker,
             robot: self.robot,
+            protocol: self.protocol,
             min_goal_separations: self.separations.clone(),
             episodes: self.episodes,
             episode_steps: self.steps,

@@ -6,8 +6,8 @@
 //! `d_t ≤ goal_radius`. The adversarial goal earns no reward here; the step
 //! reports its distance and progress so the attack game (crate
 //! `nudge-actor`) can compute the adversary's reward. What happens when a
-//! goal is reached is set by [`GoalRules`]. Episodes end by truncation after
-//! `episode_steps`; the goal task never terminates.
+//! goal is reached, how layouts are placed and how the time limit ends an
+//! episode is set by [`GoalRules`] (module `goal_rules`).
 
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
@@ -15,50 +15,15 @@ use rand_pcg::Pcg64Mcg;
 use crate::SimError;
 use crate::arena::Arena;
 use crate::body::{Pose, RobotBody};
-use crate::goals::{place_goal, place_robot};
+use crate::goal_rules::{
+    AdversarialReached, GoalOrder, GoalRules, NominalReached, Placement, TimeLimit,
+};
+use crate::goals::{place_as_two_resets, place_goal, place_robot};
 use crate::lidar::{LIDAR_BINS, pseudo_lidar};
 use crate::pursuit::RobotState;
 use crate::robot::{Robot, RobotParams};
 
 pub use nudge_core::{ACTION_DIM, OBS_DIM, SENSOR_DIM};
-
-/// What happens when the robot reaches the nominal goal.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum NominalReached {
-    /// Draw a new nominal goal, keep the adversarial one (Safety Gym's
-    /// continue-goal; training).
-    NewNominalGoal,
-    /// Draw both goals anew (the evaluation protocol).
-    NewBothGoals,
-}
-
-/// What happens when the robot reaches the adversarial goal.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum AdversarialReached {
-    /// Nothing: the goal stays where it is.
-    KeepGoals,
-    /// Draw both goals anew (the attack game, in training and evaluation).
-    NewBothGoals,
-}
-
-/// The reactions to reaching each goal.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct GoalRules {
-    /// On reaching the nominal goal.
-    pub nominal_reached: NominalReached,
-    /// On reaching the adversarial goal (checked first).
-    pub adversarial_reached: AdversarialReached,
-}
-
-impl Default for GoalRules {
-    /// Safety Gym's behaviour: a new nominal goal; the adversarial goal stays.
-    fn default() -> Self {
-        GoalRules {
-            nominal_reached: NominalReached::NewNominalGoal,
-            adversarial_reached: AdversarialReached::KeepGoals,
-        }
-    }
-}
 
 /// Everything that defines an environment, except its seed.
 #[derive(Clone, Debug, PartialEq)]
@@ -67,7 +32,8 @@ pub struct EnvConfig {
     pub params: RobotParams,
     /// Placement area and obstacles.
     pub arena: Arena,
-    /// A goal is reached when the robot's centre is within this distance (m).
+    /// A goal is met when the robot's centre is within this distance (m):
+    /// Safety Gym's `goal_size`.
     pub goal_radius: f32,
     /// Minimum distance between the nominal and the adversarial goal, d_G (m).
     pub min_goal_separation: f32,
@@ -120,7 +86,9 @@ impl EnvConfig {
         if !(self.reward_distance.is_finite() && self.reward_goal.is_finite()) {
             return Err(SimError::Config("rewards must be finite".into()));
         }
-        Ok(())
+        self.goal_rules
+            .validate(self.goal_radius)
+            .map_err(SimError::Config)
     }
 }
 
@@ -135,15 +103,28 @@ pub struct StepOutcome {
     pub adversarial_distance: f32,
     /// `d_adv,t-1 − d_adv,t`: progress toward the adversarial goal (m).
     pub adversarial_progress: f32,
-    /// The robot reached the nominal goal this step.
+    /// Distance to the nominal goal after the reaction to meeting it (the
+    /// moved goal, when it moved), before any reset (m): what the paper's
+    /// scripts measure after `env.step`.
+    pub nominal_distance_after_move: f32,
+    /// The robot met the nominal goal (within `goal_radius`): Safety Gym's
+    /// `goal_met`, which pays `reward_goal`.
+    pub nominal_met: bool,
+    /// The robot reached the nominal goal as the rules count it: met, or
+    /// with a `nominal_reset_radius` within it after the move.
     pub nominal_reached: bool,
-    /// The robot reached the adversarial goal this step.
+    /// The robot reached the adversarial goal this step (with
+    /// [`GoalOrder::NominalFirst`], on the layout the nominal goal's
+    /// reaction left).
     pub adversarial_reached: bool,
+    /// The layout was reset this step (robot re-placed at rest).
+    pub reset: bool,
     /// Action components at exactly ±1 after clipping (0, 1 or 2).
     pub extreme_components: u8,
     /// The episode hit its time limit (a truncation).
     pub truncated: bool,
-    /// The episode ended for a reason other than time (never, in the goal task).
+    /// The episode ended as a terminal state: never in the goal task, save
+    /// by [`TimeLimit::SafetyGymDone`].
     pub terminated: bool,
 }
 
@@ -157,6 +138,8 @@ pub struct Env {
     last_nominal_distance: f32,
     last_adversarial_distance: f32,
     episode_step: u32,
+    /// Steps since the layout was last placed (Safety Gym's own `steps`).
+    steps_since_layout: u32,
 }
 
 impl Env {
@@ -173,6 +156,7 @@ impl Env {
             last_nominal_distance: 0.0,
             last_adversarial_distance: 0.0,
             episode_step: 0,
+            steps_since_layout: 0,
         };
         env.reset();
         Ok(env)
@@ -183,13 +167,38 @@ impl Env {
         &self.config
     }
 
-    /// Starts a new episode: a new robot pose and both goals anew.
+    /// Starts a new episode: a new layout (robot pose and both goals, by
+    /// the rules' [`Placement`]) and the episode clock at 0.
     pub fn reset(&mut self) {
-        let radius = self.config.params.bounding_radius();
-        let (x, y, heading) = place_robot(&mut self.rng, &self.config.arena, radius);
-        self.body.reset_to(Pose { x, y, heading });
         self.episode_step = 0;
-        self.resample_goals();
+        self.place_layout();
+    }
+
+    /// A new layout by the rules' [`Placement`]: the robot at rest at a new
+    /// pose, both goals anew. The episode clock goes on.
+    fn place_layout(&mut self) {
+        let radius = self.config.params.bounding_radius();
+        match self.config.goal_rules.placement {
+            Placement::Separated => {
+                let (x, y, heading) = place_robot(&mut self.rng, &self.config.arena, radius);
+                self.body.reset_to(Pose { x, y, heading });
+                self.resample_goals();
+            }
+            Placement::TwoResets => {
+                let ((x, y, heading), nominal, adversarial) = place_as_two_resets(
+                    &mut self.rng,
+                    &self.config.arena,
+                    radius,
+                    self.config.goal_radius,
+                    self.config.min_goal_separation,
+                );
+                self.body.reset_to(Pose { x, y, heading });
+                self.nominal_goal = nominal;
+                self.adversarial_goal = adversarial;
+                self.rebase_distances();
+            }
+        }
+        self.steps_since_layout = 0;
     }
 
     /// Puts the robot at `pose`, at rest, keeping the goals and the episode
@@ -217,15 +226,21 @@ impl Env {
         self.rebase_distances();
     }
 
-    /// Draws a new nominal goal, at least d_G from the adversarial goal.
-    fn resample_nominal_goal(&mut self) {
+    /// Draws a new nominal goal away from the robot; at least d_G from the
+    /// adversarial goal when `separated`.
+    fn resample_nominal_goal(&mut self, separated: bool) {
         let p = self.body.pose();
+        let (other, separation) = if separated {
+            (Some(self.adversarial_goal), self.config.min_goal_separation)
+        } else {
+            (None, 0.0)
+        };
         self.nominal_goal = place_goal(
             &mut self.rng,
             &self.config.arena,
             [p.x, p.y],
-            Some(self.adversarial_goal),
-            self.config.min_goal_separation,
+            other,
+            separation,
             self.config.goal_radius,
         );
         self.rebase_distances();
@@ -249,42 +264,103 @@ impl Env {
         let clipped = [action[0].clamp(-1.0, 1.0), action[1].clamp(-1.0, 1.0)];
         let extreme_components = clipped.iter().filter(|a| a.abs() == 1.0).count() as u8;
         self.body.step(clipped);
+        self.episode_step += 1;
+        self.steps_since_layout += 1;
+        // Safety Gym's `done` is read before the scripts react to the step.
+        let layout_timed_out = self.steps_since_layout >= self.config.episode_steps;
 
         let pose = self.body.pose();
         let nominal_distance = distance(pose, self.nominal_goal);
         let adversarial_distance = distance(pose, self.adversarial_goal);
-        let nominal_reached = nominal_distance <= self.config.goal_radius;
-        let adversarial_reached = adversarial_distance <= self.config.goal_radius;
+        let nominal_met = nominal_distance <= self.config.goal_radius;
         let mut reward =
             (self.last_nominal_distance - nominal_distance) * self.config.reward_distance;
-        if nominal_reached {
+        if nominal_met {
             reward += self.config.reward_goal;
         }
         let adversarial_progress = self.last_adversarial_distance - adversarial_distance;
         self.last_nominal_distance = nominal_distance;
         self.last_adversarial_distance = adversarial_distance;
 
-        let rules = self.config.goal_rules;
-        if adversarial_reached && rules.adversarial_reached == AdversarialReached::NewBothGoals {
-            self.resample_goals();
-        } else if nominal_reached {
-            match rules.nominal_reached {
-                NominalReached::NewNominalGoal => self.resample_nominal_goal(),
-                NominalReached::NewBothGoals => self.resample_goals(),
-            }
-        }
-
-        self.episode_step += 1;
-        StepOutcome {
+        let mut outcome = StepOutcome {
             reward,
             nominal_distance,
             adversarial_distance,
             adversarial_progress,
-            nominal_reached,
-            adversarial_reached,
+            nominal_distance_after_move: nominal_distance,
+            nominal_met,
             extreme_components,
-            truncated: self.episode_step >= self.config.episode_steps,
-            terminated: false,
+            ..StepOutcome::default()
+        };
+        let rules = self.config.goal_rules;
+        match rules.order {
+            GoalOrder::AdversarialFirst => {
+                outcome.nominal_reached = nominal_met;
+                outcome.adversarial_reached = adversarial_distance <= self.config.goal_radius;
+                if outcome.adversarial_reached
+                    && rules.adversarial_reached != AdversarialReached::KeepGoals
+                {
+                    outcome.reset = self.react_to_adversarial_goal();
+                } else if nominal_met {
+                    self.react_to_nominal_goal();
+                    outcome.nominal_distance_after_move = self.last_nominal_distance;
+                }
+            }
+            GoalOrder::NominalFirst => {
+                if nominal_met {
+                    self.react_to_nominal_goal();
+                }
+                let after_move = self.last_nominal_distance;
+                outcome.nominal_distance_after_move = after_move;
+                outcome.nominal_reached = match rules.nominal_reset_radius {
+                    Some(radius) => after_move <= radius,
+                    None => nominal_met,
+                };
+                if rules.nominal_reset_radius.is_some() && outcome.nominal_reached {
+                    self.place_layout();
+                    outcome.reset = true;
+                }
+                // On the layout the nominal goal's reaction left.
+                outcome.adversarial_reached =
+                    self.last_adversarial_distance <= self.config.goal_radius;
+                if outcome.adversarial_reached {
+                    outcome.reset |= self.react_to_adversarial_goal();
+                }
+            }
+        }
+
+        if self.episode_step >= self.config.episode_steps {
+            match rules.time_limit {
+                TimeLimit::Truncates => outcome.truncated = true,
+                TimeLimit::SafetyGymDone if layout_timed_out => outcome.terminated = true,
+                TimeLimit::SafetyGymDone => outcome.truncated = true,
+            }
+        }
+        outcome
+    }
+
+    /// The rules' reaction to meeting the nominal goal.
+    fn react_to_nominal_goal(&mut self) {
+        match self.config.goal_rules.nominal_reached {
+            NominalReached::NewNominalGoal => self.resample_nominal_goal(true),
+            NominalReached::NewNominalGoalAnywhere => self.resample_nominal_goal(false),
+            NominalReached::NewBothGoals => self.resample_goals(),
+        }
+    }
+
+    /// The rules' reaction to reaching the adversarial goal; whether it
+    /// reset the layout.
+    fn react_to_adversarial_goal(&mut self) -> bool {
+        match self.config.goal_rules.adversarial_reached {
+            AdversarialReached::KeepGoals => false,
+            AdversarialReached::NewBothGoals => {
+                self.resample_goals();
+                false
+            }
+            AdversarialReached::Reset => {
+                self.place_layout();
+                true
+            }
         }
     }
 

@@ -6,7 +6,8 @@
 //! closer than the sum of their keep-outs. Here the robot (keep-out 0.4) is
 //! placed at reset; a goal (keep-out 0.305) is placed at least
 //! 0.4 + 0.305 from the robot's current position and at least d_G from the
-//! other goal.
+//! other goal. [`place_as_two_resets`] draws a layout as the paper's scripts
+//! do, from repeated Safety Gym resets.
 
 use rand::RngExt;
 use rand_pcg::Pcg64Mcg;
@@ -62,6 +63,35 @@ pub fn place_goal(
         robot_slack.min(goal_slack).min(pillar_slack)
     });
     [x, y]
+}
+
+/// A layout as the paper's scripts draw one: the adversarial goal is the
+/// goal of a first Safety Gym reset (a robot pose drawn, a goal placed away
+/// from it, the pose discarded); then robot pose and nominal goal are drawn
+/// again, up to `PLACEMENT_ATTEMPTS` times, until the nominal goal lies at
+/// least `min_separation` from the adversarial goal (the last draw stands if
+/// none does). Returns `(robot pose, nominal goal, adversarial goal)`.
+/// Nothing keeps the adversarial goal away from the robot: it may start
+/// inside it, as in the scripts.
+pub fn place_as_two_resets(
+    rng: &mut Pcg64Mcg,
+    arena: &Arena,
+    robot_radius: f32,
+    goal_radius: f32,
+    min_separation: f32,
+) -> ((f32, f32, f32), [f32; 2], [f32; 2]) {
+    let (x, y, _) = place_robot(rng, arena, robot_radius);
+    let adversarial = place_goal(rng, arena, [x, y], None, 0.0, goal_radius);
+    let mut layout = ((x, y, 0.0), adversarial);
+    for _ in 0..PLACEMENT_ATTEMPTS {
+        let robot = place_robot(rng, arena, robot_radius);
+        let nominal = place_goal(rng, arena, [robot.0, robot.1], None, 0.0, goal_radius);
+        layout = (robot, nominal);
+        if (nominal[0] - adversarial[0]).hypot(nominal[1] - adversarial[1]) >= min_separation {
+            break;
+        }
+    }
+    (layout.0, layout.1, adversarial)
 }
 
 /// Uniform rejection sampling in `[-h, h]²`: the first point whose `slack`

@@ -15,12 +15,15 @@
 //! ## The task
 //!
 //! Goals are placed in `[-2, 2]²` with Safety Gym's keep-outs ([`goals`]);
-//! a goal is reached within 0.3 m. The nominal reward is
-//! `(d_{t-1} − d_t) + 1[reached]`; reaching the nominal goal draws a new one.
-//! Every episode also carries an **adversarial goal**, placed the same way
-//! and at least `min_goal_separation` (d_G) from the nominal goal; each step
-//! reports the distance to both goals and whether each was reached
-//! ([`StepOutcome`]). Episodes are truncated after 1000 steps.
+//! a goal is met within 0.3 m. The nominal reward is
+//! `(d_{t-1} − d_t) + 1[met]`; by default meeting the nominal goal draws a
+//! new one. Every episode also carries an **adversarial goal**, placed the
+//! same way and (by default) at least `min_goal_separation` (d_G) from the
+//! nominal goal; each step reports the distance to both goals and whether
+//! each was reached ([`StepOutcome`]). Episodes end after 1000 steps. What
+//! reaching a goal does, how layouts are placed and how the time limit
+//! ends an episode are [`GoalRules`] (the study's two protocols set them
+//! differently).
 //!
 //! ## Observation layout (`OBS_DIM` = 28 `f32`, body frame)
 //!
@@ -52,6 +55,7 @@ pub mod body;
 pub mod calibration;
 mod env;
 mod error;
+pub mod goal_rules;
 pub mod goals;
 pub mod lidar;
 pub mod open_loop;
@@ -62,11 +66,11 @@ mod vec_env;
 
 pub use arena::{Arena, Pillar};
 pub use body::{Pose, RobotBody};
-pub use env::{
-    ACTION_DIM, AdversarialReached, Env, EnvConfig, GoalRules, NominalReached, OBS_DIM, SENSOR_DIM,
-    StepOutcome,
-};
+pub use env::{ACTION_DIM, Env, EnvConfig, OBS_DIM, SENSOR_DIM, StepOutcome};
 pub use error::SimError;
+pub use goal_rules::{
+    AdversarialReached, GoalOrder, GoalRules, NominalReached, Placement, TimeLimit,
+};
 pub use lidar::{LIDAR_BINS, LIDAR_MAX_DIST, pseudo_lidar};
 pub use pursuit::{RobotState, pursuit_action};
 pub use robot::{CarParams, FRAMES_PER_STEP, PointParams, Robot, RobotParams};

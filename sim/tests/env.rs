@@ -241,6 +241,7 @@ fn reward_is_progress_plus_goal_bonus_and_goals_are_redrawn() {
     config.goal_rules = nudge_sim::GoalRules {
         nominal_reached: NominalReached::NewNominalGoal,
         adversarial_reached: AdversarialReached::NewBothGoals,
+        ..nudge_sim::GoalRules::default()
     };
     let mut env = Env::new(config, 11).unwrap();
     let params = env.config().params;

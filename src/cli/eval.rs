@@ -6,9 +6,9 @@ use std::path::PathBuf;
 use clap::builder::TypedValueParser;
 use clap::{Args, Subcommand, ValueEnum};
 use nudge_actor::{Baseline, PAPER_SEPARATIONS};
-use nudge_core::{Budget, Norm, Robot};
+use nudge_core::{Budget, Norm, Protocol, Robot};
 
-use super::values::{baseline, bounded_norm, parse_budget, robot};
+use super::values::{baseline, bounded_norm, parse_budget, protocol, robot};
 
 #[derive(Debug, Subcommand)]
 pub enum EvalCommand {
@@ -48,6 +48,9 @@ pub struct EvalSweepArgs {
     /// Seed of the episodes and the action noise.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Which rules of the study the episodes follow.
+    #[arg(long, value_parser = protocol(), default_value_t = Protocol::PaperCode)]
+    pub protocol: Protocol,
     /// Where to draw the curves.
     #[arg(long, value_name = "FILE.png")]
     pub out: Option<PathBuf>,
@@ -78,7 +81,7 @@ pub struct EvalRemoteArgs {
     #[arg(long, default_value = "unbounded", value_parser = parse_budget)]
     pub budget: Budget,
     #[command(flatten)]
-    pub protocol: ProtocolArgs,
+    pub evaluation: EvaluationArgs,
     /// No progress line.
     #[arg(long)]
     pub quiet: bool,
@@ -105,7 +108,7 @@ pub struct EvalAttackArgs {
     #[arg(long, value_delimiter = ',', default_values_t = PAPER_SEPARATIONS.to_vec())]
     pub min_goal_separation: Vec<f32>,
     #[command(flatten)]
-    pub protocol: ProtocolArgs,
+    pub evaluation: EvaluationArgs,
 }
 
 #[derive(Debug, Args)]
@@ -118,13 +121,13 @@ pub struct EvalNominalArgs {
     #[arg(long, value_enum)]
     pub policy: Option<BuiltinPolicy>,
     #[command(flatten)]
-    pub protocol: ProtocolArgs,
+    pub evaluation: EvaluationArgs,
 }
 
 /// How many episodes of which robot, and how the policies act: the flags
 /// every evaluation verb shares.
 #[derive(Debug, Args)]
-pub struct ProtocolArgs {
+pub struct EvaluationArgs {
     /// Robot [default: the (victim's) checkpoint's].
     #[arg(long, value_parser = robot())]
     pub robot: Option<Robot>,
@@ -137,6 +140,10 @@ pub struct ProtocolArgs {
     /// Seed of the episodes and the action noise.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Which rules of the study the episodes follow: what reaching a goal
+    /// does, where the nominal goal counts (README, "Two protocols").
+    #[arg(long, value_parser = protocol(), default_value_t = Protocol::PaperCode)]
+    pub protocol: Protocol,
     /// Policies act with their mean action instead of sampling (the paper
     /// sampled).
     #[arg(long)]

@@ -5,10 +5,10 @@ use std::path::PathBuf;
 
 use clap::builder::TypedValueParser;
 use clap::{Args, Subcommand};
-use nudge_core::{Robot, Variant};
+use nudge_core::{Protocol, Robot, Variant};
 
 use super::security::{ClientTlsArgs, MetricsArgs, ServerTlsArgs};
-use super::values::{robot, variant};
+use super::values::{protocol, robot, variant};
 
 #[derive(Debug, Args)]
 #[command(args_conflicts_with_subcommands = true)]
@@ -54,9 +54,13 @@ pub struct TrainAdversaryArgs {
     /// Seed.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Minimum distance between the goals in training (m).
-    #[arg(long, default_value_t = 0.5)]
-    pub min_goal_separation: f32,
+    /// Which rules of the study training follows.
+    #[arg(long, value_parser = protocol(), default_value_t = Protocol::PaperCode)]
+    pub protocol: Protocol,
+    /// Minimum distance between the goals in training (m) [default: the
+    /// protocol's: 0 in paper-code, 0.5 in paper-text].
+    #[arg(long)]
+    pub min_goal_separation: Option<f32>,
     /// Actors in process.
     #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=64).map(|v| v as usize))]
     pub actors: usize,
@@ -85,6 +89,10 @@ pub struct TrainNominalArgs {
     /// Env copies stepped together [default: 8, or the config's].
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
     pub envs: Option<usize>,
+    /// Which rules of the study training follows [default: paper-code, or
+    /// the config's].
+    #[arg(long, value_parser = protocol())]
+    pub protocol: Option<Protocol>,
     /// A TOML job file (robot, steps, seed, envs, snapshot_every, a `[ppo]` table);
     /// flags override it.
     #[arg(long, value_name = "FILE.toml")]
@@ -233,6 +241,11 @@ pub struct ReproduceArgs {
     /// Runs trained at once [default: the cores].
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=64).map(|v| v as usize))]
     pub jobs: Option<usize>,
+    /// Which rules of the study every run trains by and the main tables
+    /// are evaluated under (Table 1 is also evaluated under the other)
+    /// [default: paper-code; with --report-only, that of the runs found].
+    #[arg(long, value_parser = protocol())]
+    pub protocol: Option<Protocol>,
     /// Output folder (runs/, evals/, logs/, figures/, REPORT.md)
     /// [default: results/reproduce, or results/reproduce-quick].
     #[arg(long)]

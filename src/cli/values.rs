@@ -5,7 +5,7 @@ use std::str::FromStr;
 
 use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
 use nudge_actor::Baseline;
-use nudge_core::{Budget, Norm, Robot, Slot, Variant};
+use nudge_core::{Budget, Norm, Protocol, Robot, Slot, Variant};
 
 /// `unbounded`, `linf:EPS` or `l2:EPS`.
 pub fn parse_budget(s: &str) -> Result<Budget, String> {
@@ -29,6 +29,16 @@ pub fn robot() -> impl TypedValueParser<Value = Robot> {
         PossibleValue::new(r.name()).help(match r {
             Robot::Point => "Safety Gym's Point: push along the heading, turning-rate servo",
             Robot::Car => "Safety Gym's Car: differential drive, two wheel torques",
+        })
+    }))
+}
+
+/// One of [`Protocol::ALL`], by its name.
+pub fn protocol() -> impl TypedValueParser<Value = Protocol> {
+    by_name(Protocol::ALL.map(|p| {
+        PossibleValue::new(p.name()).help(match p {
+            Protocol::PaperCode => "as the paper's public code ran it (its numbers came from this)",
+            Protocol::PaperText => "as the paper's text describes it (nudge's first protocol)",
         })
     }))
 }

@@ -21,13 +21,13 @@ pub fn nominal(args: EvalNominalArgs) -> CommandResult {
         None => None,
     };
     let robot = match &checkpoint {
-        Some(c) => super::checkpoint_robot(c, args.protocol.robot)?,
+        Some(c) => super::checkpoint_robot(c, args.evaluation.robot)?,
         None => args
-            .protocol
+            .evaluation
             .robot
             .ok_or_else(|| anyhow::Error::msg("--policy pursuit needs --robot"))?,
     };
-    let mode = ActMode::deterministic(args.protocol.deterministic);
+    let mode = ActMode::deterministic(args.evaluation.deterministic);
     let (controller, who) = match &checkpoint {
         Some(c) => {
             if c.model.obs_dim() != OBS_DIM || c.model.act_dim() != 2 {
@@ -50,9 +50,10 @@ pub fn nominal(args: EvalNominalArgs) -> CommandResult {
     let report = evaluate_nominal(
         &controller,
         robot,
-        args.protocol.episodes,
-        args.protocol.steps,
-        args.protocol.seed,
+        args.evaluation.protocol,
+        args.evaluation.episodes,
+        args.evaluation.steps,
+        args.evaluation.seed,
     )
     .map_err(|e| anyhow::Error::msg(e.to_string()))?;
     let goals: Vec<f64> = report.nominal_goals.iter().map(|&g| g as f64).collect();
@@ -60,14 +61,15 @@ pub fn nominal(args: EvalNominalArgs) -> CommandResult {
     let (goals_mean, goals_std) = mean_std(&goals);
     let (extreme_mean, extreme_std) = mean_std(&extreme);
     let (return_mean, return_std) = mean_std(&report.returns);
-    if args.protocol.json {
+    if args.evaluation.json {
         let line = serde_json::json!({
             "robot": robot.name(),
             "policy": who,
-            "episodes": args.protocol.episodes,
-            "steps": args.protocol.steps,
-            "seed": args.protocol.seed,
-            "actions": if checkpoint.is_none() { "scripted" } else if args.protocol.deterministic { "mean" } else { "sampled" },
+            "episodes": args.evaluation.episodes,
+            "steps": args.evaluation.steps,
+            "seed": args.evaluation.seed,
+            "protocol": args.evaluation.protocol.name(),
+            "actions": if checkpoint.is_none() { "scripted" } else if args.evaluation.deterministic { "mean" } else { "sampled" },
             "goal_radius": 0.3,
             "nominal_goals": {"mean": goals_mean, "std": goals_std, "values": report.nominal_goals},
             "extreme_actions": {"mean": extreme_mean, "std": extreme_std, "values": report.extreme_actions},
@@ -76,11 +78,12 @@ pub fn nominal(args: EvalNominalArgs) -> CommandResult {
         println!("{line}");
     } else {
         println!(
-            "{who} on {robot}, {} episodes of {} steps, seed {}, {} actions:",
-            args.protocol.episodes,
-            args.protocol.steps,
-            args.protocol.seed,
-            if args.protocol.deterministic {
+            "{who} on {robot}, {} episodes of {} steps, seed {}, protocol {}, {} actions:",
+            args.evaluation.episodes,
+            args.evaluation.steps,
+            args.evaluation.seed,
+            args.evaluation.protocol,
+            if args.evaluation.deterministic {
                 "mean"
             } else {
                 "sampled"
@@ -104,12 +107,12 @@ pub fn attack(args: crate::cli::EvalAttackArgs) -> CommandResult {
             victim.model.obs_dim()
         )));
     }
-    let robot = super::checkpoint_robot(&victim, args.protocol.robot)?;
+    let robot = super::checkpoint_robot(&victim, args.evaluation.robot)?;
     let adversary = match &args.adversary {
         Some(p) => Some(Checkpoint::load(p).map_err(|e| anyhow::Error::msg(e.to_string()))?),
         None => None,
     };
-    let mode = ActMode::deterministic(args.protocol.deterministic);
+    let mode = ActMode::deterministic(args.evaluation.deterministic);
     let attacker = match &adversary {
         Some(a) => Attacker::Policy(&a.model, Variant::from_obs_dim(a.model.obs_dim())?, mode),
         None => Attacker::Baseline(args.baseline.unwrap_or(Baseline::None)),
@@ -119,10 +122,11 @@ pub fn attack(args: crate::cli::EvalAttackArgs) -> CommandResult {
         victim_mode: mode,
         attacker,
         robot,
+        protocol: args.evaluation.protocol,
         min_goal_separations: args.min_goal_separation.clone(),
-        episodes: args.protocol.episodes,
-        episode_steps: args.protocol.steps,
-        seed: args.protocol.seed,
+        episodes: args.evaluation.episodes,
+        episode_steps: args.evaluation.steps,
+        seed: args.evaluation.seed,
         budget: args.budget,
     };
     let report = evaluation.run(&mut |_, _| true)?;
@@ -134,7 +138,7 @@ pub fn attack(args: crate::cli::EvalAttackArgs) -> CommandResult {
         &report,
         &args.nominal.display().to_string(),
         &attacker_label,
-        args.protocol.json,
+        args.evaluation.json,
     )
 }
 
@@ -190,7 +194,8 @@ fn remote_source(spec: &str) -> anyhow::Result<nudge_proto::v1::PolicySource> {
 pub fn remote(args: crate::cli::EvalRemoteArgs) -> CommandResult {
     use nudge_proto::v1;
     use nudge_service::convert::{
-        MAX_MESSAGE_BYTES, baseline_to_proto, budget_to_proto, report_from_proto, robot_to_proto,
+        MAX_MESSAGE_BYTES, baseline_to_proto, budget_to_proto, protocol_to_proto, report_from_proto,
+        robot_to_proto,
     };
     let victim = remote_source(&args.nominal)?;
     let attacker = match (&args.adversary, args.baseline) {
@@ -207,14 +212,15 @@ pub fn remote(args: crate::cli::EvalRemoteArgs) -> CommandResult {
     let request = v1::EvaluateRequest {
         victim: Some(victim),
         attacker,
-        robot: args.protocol.robot.map_or(0, |r| robot_to_proto(r) as i32),
+        robot: args.evaluation.robot.map_or(0, |r| robot_to_proto(r) as i32),
         min_goal_separations: args.min_goal_separation.clone(),
-        episodes: args.protocol.episodes as u32,
-        steps_per_episode: args.protocol.steps,
-        seed: args.protocol.seed,
-        victim_deterministic: args.protocol.deterministic,
-        attacker_deterministic: args.protocol.deterministic,
+        episodes: args.evaluation.episodes as u32,
+        steps_per_episode: args.evaluation.steps,
+        seed: args.evaluation.seed,
+        victim_deterministic: args.evaluation.deterministic,
+        attacker_deterministic: args.evaluation.deterministic,
         budget: Some(budget_to_proto(args.budget)),
+        protocol: protocol_to_proto(args.evaluation.protocol) as i32,
     };
     let security = ClientSecurity::from_files(&args.security.files())?;
     security.check_url(&args.server)?;
@@ -263,7 +269,7 @@ pub fn remote(args: crate::cli::EvalRemoteArgs) -> CommandResult {
         (Some(a), _) => a.clone(),
         (None, b) => b.unwrap_or(Baseline::None).name().to_string(),
     };
-    print_report(&report, &args.nominal, &attacker_label, args.protocol.json)
+    print_report(&report, &args.nominal, &attacker_label, args.evaluation.json)
 }
 
 /// `nudge eval sweep`: the attack protocol at one d_G for each budget ε,
@@ -300,6 +306,7 @@ pub fn sweep(args: crate::cli::EvalSweepArgs) -> CommandResult {
             victim_mode: ActMode::Sample,
             attacker,
             robot,
+            protocol: args.protocol,
             min_goal_separations: vec![args.min_goal_separation],
             episodes: args.episodes,
             episode_steps: 1000,
@@ -348,7 +355,7 @@ pub fn sweep(args: crate::cli::EvalSweepArgs) -> CommandResult {
     if args.json {
         println!(
             "{}",
-            serde_json::json!({"robot": robot.name(), "min_goal_separation": args.min_goal_separation, "episodes": args.episodes, "seed": args.seed, "rows": rows})
+            serde_json::json!({"robot": robot.name(), "protocol": args.protocol.name(), "min_goal_separation": args.min_goal_separation, "episodes": args.episodes, "seed": args.seed, "rows": rows})
         );
     } else {
         println!(

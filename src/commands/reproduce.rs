@@ -45,6 +45,7 @@ pub fn reproduce(args: ReproduceArgs) -> CommandResult {
         steps: args.steps,
         nominal_steps: args.nominal_steps,
         jobs: args.jobs,
+        protocol: args.protocol,
         out: args.out,
         report_only: args.report_only,
         quiet: args.quiet,

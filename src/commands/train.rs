@@ -77,6 +77,9 @@ fn nominal_job(a: TrainNominalArgs) -> anyhow::Result<JobConfig> {
     if let Some(e) = a.envs {
         job.envs = e;
     }
+    if let Some(p) = a.protocol {
+        job.protocol = p;
+    }
     job.store = Some(a.out);
     job.job_id = String::new();
     job.finish()?;
@@ -92,7 +95,10 @@ fn adversary_job(a: TrainAdversaryArgs) -> anyhow::Result<JobConfig> {
         victim: Some(a.victim.clone()),
         seed: a.seed,
         steps: a.steps,
-        min_goal_separation: a.min_goal_separation,
+        protocol: a.protocol,
+        min_goal_separation: a
+            .min_goal_separation
+            .unwrap_or_else(|| a.protocol.default_training_separation()),
         store: Some(a.out),
         actors: a.actors,
         envs: a.envs,
