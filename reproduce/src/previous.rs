@@ -3,10 +3,16 @@
 //! A study folder may hold `previous-grid.json`: the figures a finding's
 //! verdict rested on in an earlier grid (written by hand from that grid's
 //! REPORT.md when the study is rerun on changed code), its verdicts, and,
-//! once the new grid is in, a sentence per finding on why the figures
+//! once the new grid is in, a paragraph per finding on why the figures
 //! moved. The report prints, under each finding, every figure then and
 //! now; the figures of this grid come from [`Findings::headline`] under
 //! the same names.
+//!
+//! A "why" paragraph is typed by hand and quotes the grid it was written
+//! for, so it carries `why_written_for` (which grid, e.g. "the grid of
+//! 2026-12-17") and is printed with it, beside this grid's own figures. A
+//! paragraph without that date is not printed: the report says one is on
+//! file but undated, rather than pass its numbers off as this grid's.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -40,6 +46,25 @@ pub struct PreviousFinding {
     /// Why the figures moved, once known.
     #[serde(default)]
     pub why: Option<String>,
+    /// The grid `why` was written for, whose figures it quotes.
+    #[serde(default)]
+    pub why_written_for: Option<String>,
+}
+
+impl PreviousFinding {
+    /// The "why" sentence as the report prints it: dated, or flagged and
+    /// withheld when undated.
+    fn why_it_moved(&self) -> String {
+        match (&self.why, &self.why_written_for) {
+            (Some(why), Some(grid)) => format!(
+                "Why it moved (written for {grid}; the figures above are this grid's): {why}"
+            ),
+            (Some(_), None) => format!(
+                "Why it moved: {FILE} holds a paragraph that does not say which grid it was written for (no \"why_written_for\"), so it is not printed: its numbers may not be this grid's."
+            ),
+            (None, _) => "Why it moved: not yet explained (the grid is not complete).".into(),
+        }
+    }
 }
 
 impl PreviousGrid {
@@ -77,14 +102,11 @@ impl PreviousGrid {
             })
             .collect();
         Some(format!(
-            "Against {}: {}; the verdict was: {}. Why it moved: {}",
+            "Against {}: {}; the verdict was: {}. {}",
             self.label,
             figures.join(", "),
             previous.verdict,
-            previous
-                .why
-                .as_deref()
-                .unwrap_or("not yet explained (the grid is not complete)."),
+            previous.why_it_moved(),
         ))
     }
 }
@@ -167,7 +189,7 @@ mod tests {
             r#"{"label": "the grid of 2026-12-15", "findings": {"3": {"verdict": "reproduces", "figures": {"point r": -0.9, "car r": -0.43}}}}"#,
         )
         .unwrap();
-        let previous = PreviousGrid::load(&dir).unwrap().unwrap();
+        let previous = PreviousGrid::load(&dir).unwrap().expect("a file");
         let size = crate::grid::GridSize {
             robots: vec![],
             seeds: vec![0],
@@ -190,5 +212,51 @@ mod tests {
         std::fs::write(dir.join(FILE), "{").unwrap();
         assert!(PreviousGrid::load(&dir).is_err());
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_why_paragraph_is_printed_with_its_grid_and_withheld_without() {
+        let finding = |why_written_for: Option<&str>| PreviousFinding {
+            verdict: "reproduces".into(),
+            figures: BTreeMap::from([("car r".to_string(), -0.43)]),
+            why: Some("r flattens to −0.09 over these five seeds".into()),
+            why_written_for: why_written_for.map(str::to_string),
+        };
+        let grid = |finding| PreviousGrid {
+            label: "the grid of 2026-12-15".into(),
+            findings: BTreeMap::from([(3, finding)]),
+        };
+        let size = crate::grid::GridSize {
+            robots: vec![],
+            seeds: vec![0],
+            nominal_steps: 1,
+            steps: 1,
+        };
+        let now = Findings::compute(&size, &crate::records::Records::default());
+        let dated = grid(finding(Some("the grid of 2026-12-17")))
+            .moved(3, &now)
+            .expect("finding 3");
+        assert!(
+            dated.contains(
+                "Why it moved (written for the grid of 2026-12-17; the figures above are this grid's): r flattens"
+            ),
+            "{dated}"
+        );
+        let undated = grid(finding(None)).moved(3, &now).expect("finding 3");
+        assert!(!undated.contains("r flattens"), "{undated}");
+        assert!(
+            undated.contains("does not say which grid it was written for"),
+            "{undated}"
+        );
+        // The committed file dates every paragraph it holds.
+        let committed: PreviousGrid =
+            serde_json::from_str(include_str!("../../results/reproduce/previous-grid.json"))
+                .expect("the committed previous-grid.json parses");
+        for (n, finding) in &committed.findings {
+            assert!(
+                finding.why.is_none() || finding.why_written_for.is_some(),
+                "finding {n}'s paragraph is undated"
+            );
+        }
     }
 }
