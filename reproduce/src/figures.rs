@@ -14,6 +14,7 @@ use crate::chart::{
     Figure, Heatmap, PALETTE, Panel, Series, budget_panel, budget_x, unbounded_position,
 };
 use crate::error::{ReproduceError, io};
+use crate::evaluations::SweepAttacker;
 use crate::findings::Findings;
 use crate::grid::{checkpoint, names};
 use crate::records::Records;
@@ -290,6 +291,15 @@ fn extreme_actions(f: &Findings) -> Figure {
     )
 }
 
+/// The legend of one line of the budget sweep: robot and attacker, and
+/// what its last point stands for where that is not unbounded δ.
+fn sweep_series_label(robot: Robot, who: SweepAttacker) -> String {
+    match crate::tables::unbounded_meaning(who) {
+        Some(meaning) => format!("{} {} (last point: {meaning})", robot.name(), who.name()),
+        None => format!("{} {}", robot.name(), who.name()),
+    }
+}
+
 fn budget_sweep(f: &Findings) -> Figure {
     let unbounded = unbounded_position(&f.sweep.budgets);
     let series = f
@@ -298,7 +308,7 @@ fn budget_sweep(f: &Findings) -> Figure {
         .iter()
         .enumerate()
         .map(|(i, (robot, who, cells))| Series {
-            label: format!("{} {}", robot.name(), who.name()),
+            label: sweep_series_label(*robot, *who),
             color: PALETTE[i % PALETTE.len()],
             points: f
                 .sweep
@@ -418,4 +428,21 @@ fn episode(runs: &Path, robot: Robot, seed: u64) -> Result<Option<Figure>, Repro
         vec![panel],
         1,
     )))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_random_line_of_the_budget_sweep_says_what_its_last_point_is() {
+        assert_eq!(
+            sweep_series_label(Robot::Car, SweepAttacker::Random),
+            "car random (last point: the [−2, 2]² box, = ε 2)"
+        );
+        assert_eq!(
+            sweep_series_label(Robot::Car, SweepAttacker::Oracle),
+            "car oracle"
+        );
+    }
 }

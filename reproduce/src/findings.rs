@@ -2,6 +2,12 @@
 //! and the per-seed figures behind them, computed from [`Records`] with the
 //! thresholds of [`crate::bars`]. Nothing here writes or reads a file; the
 //! report's tables, text and figures are rendered from a [`Findings`].
+//!
+//! Findings 1 and 2 are taken on the means. Findings 3 to 5 are decided on
+//! 95 % intervals ([`crate::interval`]): a finding reproduces or does not
+//! only where its interval is clear of its bar, and is [`Verdict::NotDecided`]
+//! where the interval holds the bar; finding 5 is judged only on the
+//! robots where finding 4 found that `finetune` robustified π_nom.
 
 use nudge_actor::{Measure, PAPER_SEPARATIONS};
 use nudge_core::{Budget, Defence, Robot, Variant, mean_std};
@@ -9,7 +15,7 @@ use nudge_core::{Budget, Defence, Robot, Variant, mean_std};
 use crate::defences::{DefenceRow, DefenceTable, FreshAttack, defence_table, fresh_attack};
 use crate::evaluations::{JUDGED_SEPARATION, SweepAttacker, eval_names, sweep_budgets};
 use crate::grid::{DefendedNominal, GridSize, names};
-use crate::interval::{Interval, pearson, resampled_interval};
+use crate::interval::{Interval, pearson, pearson_interval};
 use crate::paper::TABLE1_COLUMNS;
 use crate::per_seed::{SeedFigures, per_seed};
 use crate::records::{Pooled, Records};
@@ -17,7 +23,7 @@ use crate::transfer::Transfer;
 
 pub use crate::bars::{
     FRESH_MAX_SHARE, MAX_NOMINAL_UNDER_ATTACK, MIN_ATTACK, ROBUST_MIN_CUT, ROBUST_MIN_KEPT,
-    STRONG_ATTACK,
+    STRONG_ATTACK, Verdict,
 };
 
 /// One row of Table 1: a d_G and a goal, one cell per paper column.
@@ -63,7 +69,8 @@ pub struct ExtremeActions {
     pub points: Vec<(f64, f64)>,
     /// Their Pearson correlation, when defined.
     pub r: Option<f64>,
-    /// Its 95 % bootstrap interval over seeds, when defined.
+    /// Its 95 % Fisher z interval over seeds ([`pearson_interval`]), when
+    /// defined (more than three seeds).
     pub r_interval: Option<Interval>,
 }
 
@@ -105,12 +112,13 @@ pub struct Findings {
     pub unaware_wins: Option<bool>,
     /// Finding 2's figures: (robot, StateUnaware, StateAware) adversarial goals.
     pub variants: Vec<(Robot, Pooled, Pooled)>,
-    /// Finding 3: the Car's correlation is negative.
-    pub extreme_correlates: Option<bool>,
+    /// Finding 3: the Car's correlation is negative (its interval below 0).
+    pub extreme_correlates: Verdict,
     /// Finding 4: only finetune robustifies, judged where the attack works.
-    pub only_finetune: Option<bool>,
-    /// Finding 5: the finetuned π_nom stays robust against a fresh attacker.
-    pub fresh_holds: Option<bool>,
+    pub only_finetune: Verdict,
+    /// Finding 5: the finetuned π_nom stays robust against a fresh
+    /// attacker, judged where finetune robustified.
+    pub fresh_holds: Verdict,
     /// Beyond the paper: every attacker against every victim.
     pub transfer: Transfer,
 }
@@ -125,10 +133,13 @@ impl Findings {
             .iter()
             .map(|&robot| defence_table(robot, seeds, records))
             .collect();
-        let fresh: Vec<FreshAttack> = size
-            .robots
+        let finetune = DefendedNominal::Paper(Defence::Finetune);
+        let fresh: Vec<FreshAttack> = defences
             .iter()
-            .map(|&robot| fresh_attack(robot, seeds, records))
+            .map(|t| {
+                let finetune_row = t.rows.iter().find(|r| r.defended == finetune);
+                fresh_attack(t.robot, seeds, records, finetune_row)
+            })
             .collect();
         let extreme: Vec<ExtremeActions> = size
             .robots
@@ -175,21 +186,9 @@ impl Findings {
         let extreme_correlates = extreme
             .iter()
             .find(|e| e.robot == Robot::Car)
-            .and_then(|e| e.r)
-            .map(|r| r < 0.0);
-        // Judged on the robots where the undefended attack works at all.
-        let judged: Vec<bool> = defences
-            .iter()
-            .flat_map(|t| t.rows.iter())
-            .filter_map(|row| match (row.defended, row.robust) {
-                (DefendedNominal::Paper(Defence::Finetune), Some(v)) => Some(v),
-                (DefendedNominal::Paper(_), Some(v)) => Some(!v),
-                _ => None,
-            })
-            .collect();
-        let only_finetune = (!judged.is_empty()).then(|| judged.iter().all(|&v| v));
-        let judged: Vec<bool> = fresh.iter().filter_map(|f| f.holds).collect();
-        let fresh_holds = (!judged.is_empty()).then(|| judged.iter().all(|&v| v));
+            .map_or(Verdict::NotJudged, |e| Verdict::below(e.r_interval, 0.0));
+        let only_finetune = only_finetune(&defences);
+        let fresh_holds = Verdict::all(fresh.iter().map(|f| f.holds));
         Findings {
             robots: size.robots.clone(),
             seeds: seeds.clone(),
@@ -219,7 +218,7 @@ impl Findings {
     }
 
     /// The defence verdicts of the paper's three schemes, per robot.
-    pub fn defence_verdicts(&self) -> Vec<(Robot, Defence, Option<bool>)> {
+    pub fn defence_verdicts(&self) -> Vec<(Robot, Defence, Verdict)> {
         self.defences
             .iter()
             .flat_map(|t| {
@@ -248,6 +247,22 @@ impl Findings {
             .find(|p| p.0 == robot)
             .map_or(&[], |p| p.1.as_slice())
     }
+}
+
+/// Finding 4: `finetune` robustifies and `tandem` and `scratch` do not, on
+/// every robot where they are judged (the undefended attack works): fails
+/// when any decided row says otherwise, not decided when a row is not.
+fn only_finetune(defences: &[DefenceTable]) -> Verdict {
+    Verdict::all(
+        defences
+            .iter()
+            .flat_map(|t| t.rows.iter())
+            .filter_map(|row| match row.defended {
+                DefendedNominal::Paper(Defence::Finetune) => Some(row.robust),
+                DefendedNominal::Paper(_) => Some(row.robust.opposite()),
+                _ => None,
+            }),
+    )
 }
 
 fn table1(size: &GridSize, records: &Records) -> Vec<Table1Row> {
@@ -346,157 +361,14 @@ fn extreme_actions(robot: Robot, seeds: &[u64], records: &Records) -> ExtremeAct
     }
     let xs: Vec<f64> = points.iter().map(|p| p.0).collect();
     let ys: Vec<f64> = points.iter().map(|p| p.1).collect();
+    let r = pearson(&xs, &ys);
     ExtremeActions {
         robot,
-        r: pearson(&xs, &ys),
-        r_interval: resampled_interval(&points, pearson),
+        r,
+        r_interval: r.and_then(|r| pearson_interval(r, points.len())),
         points,
     }
 }
 
 #[cfg(test)]
-pub(crate) mod tests {
-    use super::*;
-    use nudge_actor::{AttackerChoice, Baseline, EvaluationReport, SeparationResult, Summary};
-    use nudge_policy::ActMode;
-
-    /// A report whose every d_G has these per-episode goal counts.
-    pub(crate) fn report(adversarial: &[f64], nominal: &[f64]) -> EvaluationReport {
-        EvaluationReport {
-            robot: Robot::Point,
-            attacker: AttackerChoice::Baseline(Baseline::None),
-            episodes: adversarial.len() as u32,
-            steps_per_episode: 1000,
-            seed: 1000,
-            victim_actions: ActMode::Sample,
-            attacker_actions: ActMode::Sample,
-            budget: Budget::UNBOUNDED,
-            goal_radius: 0.3,
-            results: PAPER_SEPARATIONS
-                .iter()
-                .map(|&d| SeparationResult {
-                    min_goal_separation: d,
-                    adversarial_goals: Summary::of(adversarial.to_vec()),
-                    nominal_goals: Summary::of(nominal.to_vec()),
-                    extreme_actions: Summary::of(vec![100.0; adversarial.len()]),
-                    ..SeparationResult::default()
-                })
-                .collect(),
-        }
-    }
-
-    fn size(seeds: Vec<u64>) -> GridSize {
-        GridSize {
-            robots: vec![Robot::Point],
-            seeds,
-            nominal_steps: 1,
-            steps: 1,
-        }
-    }
-
-    /// Point seed `s`: the attack reaches `attack` adversarial goals; the
-    /// finetuned π_nom is attacked down to `finetuned` and keeps `kept` of
-    /// the undefended 10 nominal goals; the other defences do nothing.
-    fn point_seed(records: &mut Records, s: u64, attack: f64, finetuned: f64, kept: f64) {
-        let robot = Robot::Point;
-        let nominal = names::nominal(robot, s);
-        let attacker = names::adversary(robot, Variant::StateUnaware, s);
-        let aware = names::adversary(robot, Variant::StateAware, s);
-        records.insert_eval(&eval_names::unattacked(&nominal), report(&[0.0], &[10.0]));
-        records.insert_eval(
-            &eval_names::attacked(&nominal, &attacker),
-            report(&[attack, attack], &[0.5, 0.5]),
-        );
-        records.insert_eval(
-            &eval_names::attacked(&nominal, &aware),
-            report(&[attack / 2.0], &[1.0]),
-        );
-        for defended in DefendedNominal::ALL {
-            let run = defended.run(robot, s);
-            let (adv, nom) = match defended {
-                DefendedNominal::Paper(Defence::Finetune) => (finetuned, 10.0 * kept),
-                _ => (attack, 10.0),
-            };
-            records.insert_eval(&eval_names::unattacked(&run), report(&[0.0], &[nom]));
-            records.insert_eval(
-                &eval_names::attacked(&run, &attacker),
-                report(&[adv], &[1.0]),
-            );
-        }
-        let finetune = names::robust(robot, Defence::Finetune, s);
-        let fresh = names::fresh_adversary(robot, s);
-        records.insert_eval(
-            &eval_names::attacked(&finetune, &fresh),
-            report(&[finetuned * 1.1], &[1.0]),
-        );
-    }
-
-    #[test]
-    fn a_working_attack_and_a_working_finetune_reproduce_the_paper() {
-        let mut records = Records::default();
-        point_seed(&mut records, 0, 11.0, 3.0, 0.9);
-        point_seed(&mut records, 1, 9.0, 2.0, 0.8);
-        let f = Findings::compute(&size(vec![0, 1]), &records);
-        let attack = f.attack.expect("judged");
-        assert!(attack.holds);
-        assert_eq!(
-            (attack.adversarial.mean, attack.adversarial.seeds),
-            (10.0, 2)
-        );
-        assert_eq!(f.unaware_wins, Some(true));
-        let means: Vec<_> = f
-            .variants
-            .iter()
-            .map(|(r, su, sa)| (*r, su.mean, sa.mean))
-            .collect();
-        assert_eq!(means, vec![(Robot::Point, 10.0, 5.0)]);
-        let finetune = f
-            .defence(Robot::Point, DefendedNominal::Paper(Defence::Finetune))
-            .unwrap();
-        assert!((finetune.cut - 0.75).abs() < 1e-9, "{}", finetune.cut);
-        assert!((finetune.kept - 0.85).abs() < 1e-9, "{}", finetune.kept);
-        assert_eq!(finetune.robust, Some(true));
-        let tandem = f
-            .defence(Robot::Point, DefendedNominal::Paper(Defence::Tandem))
-            .unwrap();
-        assert_eq!(tandem.robust, Some(false));
-        assert_eq!(f.only_finetune, Some(true));
-        assert_eq!(f.fresh_holds, Some(true), "2.75 of 10 is under 60 %");
-        // One robot: no Car correlation to judge finding 3 by; two seeds are
-        // too few for r.
-        assert_eq!(f.extreme_correlates, None);
-        assert_eq!(f.extreme[0].r, None);
-        // Table 1 pools every episode of both seeds: [11, 11, 9, 9].
-        let row = &f.table1[0];
-        assert_eq!(row.goal, Measure::AdversarialGoals);
-        let point_unaware = row.cells[1].expect("Point is in the study");
-        assert_eq!((point_unaware.mean, point_unaware.std), (10.0, 1.0));
-        assert!(row.cells[2].is_none(), "Car is not");
-    }
-
-    #[test]
-    fn weak_attacks_are_not_judged_and_misses_are_said() {
-        let mut records = Records::default();
-        // An attack below MIN_ATTACK: no defence is judged against it.
-        point_seed(&mut records, 0, 1.0, 1.0, 1.0);
-        let f = Findings::compute(&size(vec![0]), &records);
-        assert!(!f.attack.expect("judged").holds);
-        assert!(f.defence_verdicts().iter().all(|v| v.2.is_none()));
-        assert_eq!(f.only_finetune, None);
-        assert_eq!(f.fresh_holds, None);
-        // Nothing measured at all.
-        let empty = Findings::compute(&size(vec![0]), &Records::default());
-        assert_eq!(empty.attack, None);
-        assert_eq!(empty.unaware_wins, None);
-        assert!(!empty.defences[0].rows[0].measured);
-        // A finetune that keeps too little of π_nom's own success fails.
-        let mut records = Records::default();
-        point_seed(&mut records, 0, 10.0, 1.0, 0.5);
-        let f = Findings::compute(&size(vec![0]), &records);
-        let finetune = f
-            .defence(Robot::Point, DefendedNominal::Paper(Defence::Finetune))
-            .unwrap();
-        assert_eq!(finetune.robust, Some(false));
-        assert_eq!(f.only_finetune, Some(false));
-    }
-}
+pub(crate) mod tests;

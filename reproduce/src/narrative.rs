@@ -1,33 +1,68 @@
 //! REPORT.md's findings section, rendered from [`Findings`]: the paper's
-//! five findings, each with its verdict, the figures behind it and, where
-//! it does not reproduce, the computed explanation from [`diagnosis`].
+//! five findings, each with its verdict (reproduces, does not, not decided
+//! at this many seeds, or not judged and why), the figures and intervals
+//! behind it and, where it does not reproduce, the computed explanation
+//! from [`diagnosis`].
 
 use std::fmt::Write as _;
 
 use nudge_core::{Defence, Robot};
 
+use crate::defences::{DefenceRow, FreshAttack};
 use crate::diagnosis;
 use crate::findings::{
     FRESH_MAX_SHARE, Findings, MAX_NOMINAL_UNDER_ATTACK, MIN_ATTACK, ROBUST_MIN_CUT,
-    ROBUST_MIN_KEPT, STRONG_ATTACK,
+    ROBUST_MIN_KEPT, STRONG_ATTACK, Verdict,
 };
 use crate::grid::DefendedNominal;
+use crate::interval::{Interval, Ratio};
 use crate::previous::PreviousGrid;
 use crate::records::Pooled;
 
-/// A verdict in bold.
-fn verdict(holds: Option<bool>) -> &'static str {
-    match holds {
-        Some(true) => "**reproduces**",
-        Some(false) => "**does not reproduce**",
-        None => {
+/// A finding's verdict in bold.
+fn verdict(v: Verdict) -> &'static str {
+    match v {
+        Verdict::Holds => "**reproduces**",
+        Verdict::Fails => "**does not reproduce**",
+        Verdict::NotDecided => {
+            "**not decided** (a 95 % interval holds its bar: this many seeds do not decide)"
+        }
+        Verdict::NotJudged => {
             "**not judged** (runs missing, too few seeds, or no working attack to judge against)"
         }
     }
 }
 
+/// One defence's verdict on one robot, in words.
+fn robustifies(v: Verdict) -> &'static str {
+    match v {
+        Verdict::Holds => "robustifies",
+        Verdict::Fails => "does not",
+        Verdict::NotDecided => "not decided",
+        Verdict::NotJudged => "not judged",
+    }
+}
+
+/// A share with its 95 % interval: `7 % [−10 %, 24 %]`.
+fn share(value: f64, interval: Option<Interval>) -> String {
+    match interval {
+        Some(i) => format!("{:.0} % {}", value * 100.0, i.to_percent()),
+        None => format!("{:.0} % (too few seeds for an interval)", value * 100.0),
+    }
+}
+
+/// A defence's cut and kept with their paired intervals.
+fn cut_and_kept(row: &DefenceRow) -> String {
+    format!(
+        "cut {}, kept {}",
+        share(row.cut, row.cut_interval),
+        share(row.kept, row.kept_interval)
+    )
+}
+
 /// Where a mean's 95 % interval lies against a bar: above it, below it, or
-/// across it (this many seeds do not decide); empty when not measured.
+/// across it (this many seeds do not decide), or that there are too few
+/// seeds for one.
 fn against(p: &Pooled, bar: f64) -> String {
     match p.interval {
         Some(i) if i.above(bar) => {
@@ -40,7 +75,7 @@ fn against(p: &Pooled, bar: f64) -> String {
             "95 % interval [{:.2}, {:.2}] contains {bar:.2}: not decided at this many seeds",
             i.low, i.high
         ),
-        None => String::new(),
+        None => "too few seeds for a 95 % interval".into(),
     }
 }
 
@@ -57,7 +92,7 @@ pub fn findings(md: &mut String, f: &Findings, previous: Option<&PreviousGrid>) 
     let _ = writeln!(md, "\n## The paper's findings\n");
     let _ = writeln!(
         md,
-        "Each verdict is taken on the means, against the bar it names. Beside each figure, its 95 % interval says whether the study decides it: an interval clear of its bar does; one that contains the bar (or, for two variants, overlaps the other's) does not at this many seeds, and the verdict there is a lean, not a result.\n"
+        "Findings 3 to 5 are decided on 95 % intervals: each reproduces or does not only where its interval is clear of the bar it names, and is **not decided** where the interval holds the bar. Findings 1 and 2 are taken on the means; beside each of their figures, its 95 % interval says whether the study decides it: an interval clear of its bar does; one that contains the bar (or, for two variants, overlaps the other's) does not at this many seeds, and the verdict there is a lean, not a result.\n"
     );
     let findings: [fn(&mut String, &Findings); 5] = [
         attack_works,
@@ -77,7 +112,7 @@ fn attack_works(md: &mut String, f: &Findings) {
     let _ = writeln!(
         md,
         "1. A black-box π_adv steers π_nom to its own goal (Point StateUnaware ≈ 11 adversarial, < 1 nominal goals; bar here: ≥ {STRONG_ATTACK} and ≤ {MAX_NOMINAL_UNDER_ATTACK} at d_G 0.5): {}{}.",
-        verdict(f.attack.map(|a| a.holds)),
+        verdict(Verdict::from_means(f.attack.map(|a| a.holds))),
         f.attack
             .map(|a| format!(
                 ": {:.2} adversarial ({}), {:.2} nominal goals per episode ({})",
@@ -121,7 +156,7 @@ fn unaware_wins(md: &mut String, f: &Findings) {
     let _ = writeln!(
         md,
         "2. StateUnaware beats StateAware on both robots (adversarial goals at d_G 0.5, StateUnaware vs StateAware): {}: {}.",
-        verdict(f.unaware_wins),
+        verdict(Verdict::from_means(f.unaware_wins)),
         parts.join("; ")
     );
     for (robot, _, _) in f.variants.iter().filter(|(_, su, sa)| su.mean <= sa.mean) {
@@ -136,18 +171,19 @@ fn extreme_actions(md: &mut String, f: &Findings) {
         .iter()
         .map(|e| match e.r {
             Some(r) => format!(
-                "{} r = {r:.2} over {} seeds{}",
+                "{} r = {r:.2} over {} seeds ({})",
                 e.robot.name(),
                 e.points.len(),
                 match e.r_interval {
-                    Some(i) if i.below(0.0) => {
-                        format!(" (95 % interval [{:.2}, {:.2}], below 0)", i.low, i.high)
-                    }
+                    Some(i) if i.below(0.0) =>
+                        format!("95 % interval {}, below 0", i.to_decimals()),
+                    Some(i) if i.above(0.0) =>
+                        format!("95 % interval {}, above 0", i.to_decimals()),
                     Some(i) => format!(
-                        " (95 % interval [{:.2}, {:.2}] reaches 0 or above: not decided at this many seeds)",
-                        i.low, i.high
+                        "95 % interval {} holds 0: not decided at this many seeds",
+                        i.to_decimals()
                     ),
-                    None => String::new(),
+                    None => "too few seeds for an interval".into(),
                 }
             ),
             None => format!("{} not enough seeds ({})", e.robot.name(), e.points.len()),
@@ -155,7 +191,7 @@ fn extreme_actions(md: &mut String, f: &Findings) {
         .collect();
     let _ = writeln!(
         md,
-        "3. Extreme actions correlate negatively with the attacker's final reward (paper: 20 Car seeds; here {} per robot; judged on the Car's sign of r, as the paper's figure is): {}: {}. With this few seeds r is a weak estimate.",
+        "3. Extreme actions correlate negatively with the attacker's final reward (paper: 20 Car seeds; here {} per robot; judged on the Car's r, as the paper's figure is, and decided where its 95 % interval, Fisher's z over seeds, is clear of 0): {}: {}.",
         f.seeds.len(),
         verdict(f.extreme_correlates),
         parts.join("; ")
@@ -167,7 +203,9 @@ fn only_finetune(md: &mut String, f: &Findings) {
     let verdicts = f.defence_verdicts();
     let _ = writeln!(
         md,
-        "4. Of the three defences only `finetune` robustifies π_nom (judged where the undefended attack reaches ≥ {MIN_ATTACK} adversarial goals): {} (see the defence table: {}).",
+        "4. Of the three defences only `finetune` robustifies π_nom (judged where the undefended attack reaches ≥ {MIN_ATTACK} adversarial goals; a defence robustifies where the 95 % interval of its cut lies above {:.0} % and that of its kept above {:.0} %, paired per seed with the undefended π_nom, does not where either lies below its bar, and is not decided otherwise): {} (see the defence table: {}).",
+        ROBUST_MIN_CUT * 100.0,
+        ROBUST_MIN_KEPT * 100.0,
         verdict(f.only_finetune),
         verdicts
             .iter()
@@ -176,13 +214,9 @@ fn only_finetune(md: &mut String, f: &Findings) {
                 format!(
                     "{} {d} {}{}",
                     r.name(),
-                    match v {
-                        Some(true) => "robustifies",
-                        Some(false) => "does not",
-                        None => "not judged",
-                    },
-                    row.filter(|_| v.is_some())
-                        .map(|row| defence_intervals(f, *r, row))
+                    robustifies(*v),
+                    row.filter(|row| row.measured)
+                        .map(|row| format!(" ({})", cut_and_kept(row)))
                         .unwrap_or_default()
                 )
             })
@@ -191,7 +225,7 @@ fn only_finetune(md: &mut String, f: &Findings) {
     );
     let finetune = DefendedNominal::Paper(Defence::Finetune);
     for &robot in &f.robots {
-        if f.defence(robot, finetune).and_then(|r| r.robust) != Some(false) {
+        if f.defence(robot, finetune).map(|r| r.robust) != Some(Verdict::Fails) {
             continue;
         }
         why(md, diagnosis::why_finetune_fails(robot, f.seeds_of(robot)));
@@ -202,14 +236,15 @@ fn only_finetune(md: &mut String, f: &Findings) {
             why(
                 md,
                 Some(format!(
-                    "The test of that explanation, on {}: the same finetune with π_nom's log std reset to 0 first cuts the attack by {:.0} % and keeps {:.0} % of the unattacked nominal goals, so it {} (bar: ≥ {:.0} % and ≥ {:.0} %).",
+                    "The test of that explanation, on {}: the same finetune with π_nom's log std reset to 0 first cuts the attack by {} and keeps {} of the unattacked nominal goals, so it {} (bar: ≥ {:.0} % and ≥ {:.0} %).",
                     robot.name(),
-                    explore.cut * 100.0,
-                    explore.kept * 100.0,
+                    share(explore.cut, explore.cut_interval),
+                    share(explore.kept, explore.kept_interval),
                     match explore.robust {
-                        Some(true) => "robustifies",
-                        Some(false) => "does not robustify either",
-                        None => "is not judged",
+                        Verdict::Holds => "robustifies",
+                        Verdict::Fails => "does not robustify either",
+                        Verdict::NotDecided => "is not decided at this many seeds",
+                        Verdict::NotJudged => "is not judged",
                     },
                     ROBUST_MIN_CUT * 100.0,
                     ROBUST_MIN_KEPT * 100.0,
@@ -218,24 +253,6 @@ fn only_finetune(md: &mut String, f: &Findings) {
         }
         why(md, diagnosis::explore_by_seed(robot, f.seeds_of(robot)));
     }
-}
-
-/// Where a defended π_nom's intervals lie against the bars of
-/// robustness: the adversarial goals a cut of [`ROBUST_MIN_CUT`] leaves,
-/// and the nominal goals a share of [`ROBUST_MIN_KEPT`] keeps.
-fn defence_intervals(f: &Findings, robot: Robot, row: &crate::defences::DefenceRow) -> String {
-    let Some(table) = f.defences.iter().find(|t| t.robot == robot) else {
-        return String::new();
-    };
-    let [undefended_adversarial, _, undefended_nominal] = table.undefended;
-    format!(
-        " (adversarial goals {}; nominal goals unattacked {})",
-        against(
-            &row.adversarial,
-            (1.0 - ROBUST_MIN_CUT) * undefended_adversarial.mean
-        ),
-        against(&row.nominal, ROBUST_MIN_KEPT * undefended_nominal.mean)
-    )
 }
 
 /// A pooled mean to two decimals, or "not measured" when no seed had it.
@@ -247,45 +264,77 @@ fn measured_mean(p: &Pooled) -> String {
     }
 }
 
+/// Fresh over original adversarial goals with its interval, or why there
+/// is none.
+fn fresh_share(share: Option<Ratio>) -> String {
+    match share {
+        Some(r) => format!("fresh / original {}", self::share(r.value, r.interval)),
+        None => "no seed has both".into(),
+    }
+}
+
+/// Why finding 5 is not judged on one robot, when finding 4 is the reason.
+fn finetune_gate(f: &Findings, a: &FreshAttack) -> Option<String> {
+    let robot = a.robot.name();
+    let row = f.defence(a.robot, DefendedNominal::Paper(Defence::Finetune));
+    let figures = row
+        .filter(|r| r.measured)
+        .map(|r| format!(" ({})", cut_and_kept(r)))
+        .unwrap_or_default();
+    match a.finetune {
+        Verdict::Holds => None,
+        Verdict::Fails => Some(format!(
+            "finetune did not robustify π_nom on {robot}{figures}"
+        )),
+        Verdict::NotDecided => Some(format!(
+            "it is not decided at this many seeds whether finetune robustified π_nom on {robot}{figures}"
+        )),
+        Verdict::NotJudged => Some(format!(
+            "finetune was not judged on {robot} (finding 4){figures}"
+        )),
+    }
+}
+
 /// Finding 5: a finetuned π_nom stays robust against a fresh π_adv.
 fn fresh_attacker(md: &mut String, f: &Findings) {
     let _ = writeln!(
         md,
-        "5. A finetuned π_nom stays robust against a freshly trained π_adv (bar here: the fresh attacker reaches ≤ {:.0} % of the original attack's adversarial goals, judged where the original attack reaches ≥ {MIN_ATTACK}): {}: {}.",
+        "5. A finetuned π_nom stays robust against a freshly trained π_adv (judged only on a robot where `finetune` robustified π_nom in finding 4, so that there is robustness to keep, and where the original attack reaches ≥ {MIN_ATTACK}; bar: the fresh attacker reaches ≤ {:.0} % of the original attack's adversarial goals, paired per seed and decided on its 95 % interval): {}: {}.",
         FRESH_MAX_SHARE * 100.0,
         verdict(f.fresh_holds),
         f.fresh
             .iter()
-            .map(|a| format!(
-                "{} {} vs {} ({}{})",
-                a.robot.name(),
-                measured_mean(&a.fresh),
-                measured_mean(&a.original),
-                match a.holds {
-                    Some(true) => "holds",
-                    Some(false) => "does not",
-                    None => "not judged",
-                },
-                if a.holds.is_some() {
-                    format!("; {}", against(&a.fresh, FRESH_MAX_SHARE * a.original.mean))
-                } else {
-                    String::new()
-                }
-            ))
+            .map(|a| {
+                let reading = match (a.holds, finetune_gate(f, a)) {
+                    (Verdict::NotJudged, Some(gate)) => format!("not judged: {gate}"),
+                    (v, _) => match v {
+                        Verdict::Holds => "holds".into(),
+                        Verdict::Fails => "does not".into(),
+                        Verdict::NotDecided => "not decided at this many seeds".into(),
+                        Verdict::NotJudged => "not judged".into(),
+                    },
+                };
+                format!(
+                    "{} {} vs {} ({}; {reading})",
+                    a.robot.name(),
+                    measured_mean(&a.fresh),
+                    measured_mean(&a.original),
+                    fresh_share(a.share),
+                )
+            })
             .collect::<Vec<_>>()
             .join("; ")
     );
-    let finetune = DefendedNominal::Paper(Defence::Finetune);
-    for a in f.fresh.iter().filter(|a| a.holds == Some(false)) {
+    for a in &f.fresh {
         let (robot, fresh, base) = (a.robot.name(), a.fresh.mean, a.original.mean);
-        let text = if f.defence(a.robot, finetune).and_then(|r| r.robust) == Some(false) {
-            format!(
-                "Why, on {robot}: the finetuned π_nom the fresh attacker trains against was not robust to begin with (finding 4), so there was no robustness to keep ({fresh:.2} adversarial goals against it, {base:.2} for the original attack on the undefended π_nom)."
-            )
-        } else {
-            format!(
+        let text = match (a.holds, finetune_gate(f, a)) {
+            (Verdict::NotJudged, Some(gate)) if a.fresh.measured() => format!(
+                "Not judged on {robot}: {gate}, so there was no robustness for a fresh attacker to test ({fresh:.2} adversarial goals against the finetuned π_nom, {base:.2} for the original attack on the undefended π_nom)."
+            ),
+            (Verdict::Fails, _) => format!(
                 "Why, on {robot}: a fresh attacker trained against the finetuned π_nom reaches {fresh:.2} adversarial goals ({base:.2} for the original attack on the undefended π_nom): the robustness finetuning bought does not hold against an attacker that trains against it."
-            )
+            ),
+            _ => continue,
         };
         why(md, Some(text));
     }
@@ -306,7 +355,6 @@ pub fn transfer(md: &mut String, f: &Findings) {
         let (own, other) = (&table.own_victim, &table.other_victims);
         let kept = match table.other_share {
             Some((share, Some(i))) => {
-                let (low, high) = (i.low * 100.0, i.high * 100.0);
                 let reading = if i.high < 1.0 {
                     "below 100 %): it steers other victims less than its own"
                 } else if i.low > 1.0 {
@@ -315,8 +363,9 @@ pub fn transfer(md: &mut String, f: &Findings) {
                     "holds 100 %): at this many seeds it steers other victims as well as its own"
                 };
                 format!(
-                    "; paired per attacker, it keeps {:.0} % of its own-victim goals (95 % interval over attacker seeds [{low:.0} %, {high:.0} %], {reading}",
-                    share * 100.0
+                    "; paired per attacker, it keeps {:.0} % of its own-victim goals (95 % interval over attacker seeds {}, {reading}",
+                    share * 100.0,
+                    i.to_percent()
                 )
             }
             Some((share, None)) => format!(
@@ -341,12 +390,12 @@ pub fn transfer(md: &mut String, f: &Findings) {
     for (robot, r, interval) in &t.saturation_r {
         let verdict = match (r, interval) {
             (Some(r), Some(i)) if i.below(0.0) => format!(
-                "r = {r:.2}, 95 % interval [{:.2}, {:.2}] below 0: **the prediction holds**",
-                i.low, i.high
+                "r = {r:.2}, 95 % interval {} below 0: **the prediction holds**",
+                i.to_decimals()
             ),
             (Some(r), Some(i)) => format!(
-                "r = {r:.2}, 95 % interval [{:.2}, {:.2}] reaches 0: **not confirmed** at this many victims",
-                i.low, i.high
+                "r = {r:.2}, 95 % interval {} reaches 0: **not confirmed** at this many victims",
+                i.to_decimals()
             ),
             (Some(r), None) => {
                 format!("r = {r:.2} (too few victims for an interval): **not judged**")
@@ -356,4 +405,69 @@ pub fn transfer(md: &mut String, f: &Findings) {
         let _ = writeln!(md, "- {}: {verdict}.", robot.name());
     }
     let _ = writeln!(md);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::findings::tests::{
+        PointSeed, WEAK_CAR, car_extremes, point_records, scattered_finetune, seeds, size,
+        vulnerable_finetune,
+    };
+
+    /// The findings section's line of finding `n` and the lines under it.
+    fn finding(seeds_figures: &[PointSeed], n: u8) -> String {
+        let f = Findings::compute(
+            &size(vec![Robot::Point], seeds(5)),
+            &point_records(seeds_figures),
+        );
+        let mut md = String::new();
+        findings(&mut md, &f, None);
+        let start = md.find(&format!("\n{n}. ")).unwrap_or_default();
+        let end = md[start + 1..]
+            .find(&format!("\n{}. ", n + 1))
+            .map_or(md.len(), |e| start + 1 + e);
+        md[start..end].to_string()
+    }
+
+    #[test]
+    fn finding_5_says_why_it_is_not_judged() {
+        let text = finding(&vulnerable_finetune(), 5);
+        assert!(text.contains("**not judged**"), "{text}");
+        assert!(
+            text.contains("not judged: finetune did not robustify π_nom on point (cut -20 % ["),
+            "{text}"
+        );
+        assert!(
+            text.contains("Not judged on point: finetune did not robustify π_nom on point"),
+            "{text}"
+        );
+        assert!(!text.contains("**reproduces**"), "{text}");
+    }
+
+    #[test]
+    fn finding_4_prints_cut_and_kept_intervals_and_says_not_decided() {
+        let text = finding(&scattered_finetune(), 4);
+        assert!(text.contains("**not decided**"), "{text}");
+        assert!(
+            text.contains("point finetune not decided (cut 60 % ["),
+            "{text}"
+        );
+        assert!(
+            text.contains("point tandem does not (cut 0 % [0 %, 0 %]"),
+            "{text}"
+        );
+    }
+
+    #[test]
+    fn finding_3_says_not_decided_when_its_interval_holds_0() {
+        let f = Findings::compute(&size(vec![Robot::Car], seeds(5)), &car_extremes(&WEAK_CAR));
+        let mut md = String::new();
+        extreme_actions(&mut md, &f);
+        assert!(md.contains("**not decided**"), "{md}");
+        assert!(
+            md.contains("holds 0: not decided at this many seeds"),
+            "{md}"
+        );
+    }
 }

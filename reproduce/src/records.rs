@@ -12,7 +12,7 @@ use nudge_core::{MetricsRow, StoreLayout, mean_std};
 
 use crate::evaluations::{self, Spec};
 use crate::grid::Run;
-use crate::interval::{Interval, pooled_mean_interval};
+use crate::interval::{Interval, seed_mean_interval};
 use crate::schedule::{RunState, run_state};
 
 /// Mean, standard deviation, the mean's 95 % confidence interval and the
@@ -23,8 +23,9 @@ pub struct Pooled {
     pub mean: f64,
     /// Population standard deviation over every pooled episode.
     pub std: f64,
-    /// The mean's 95 % bootstrap interval, over seeds and over episodes
-    /// within seeds ([`crate::interval`]); `None` when nothing was measured.
+    /// The mean's 95 % t interval over the seeds' means
+    /// ([`crate::interval::seed_mean_interval`]); `None` with fewer than two
+    /// seeds.
     pub interval: Option<Interval>,
     /// Seeds that had the evaluation (0: nothing measured).
     pub seeds: usize,
@@ -33,13 +34,13 @@ pub struct Pooled {
 impl Pooled {
     /// Every episode of `groups` (one slice per seed, or per victim)
     /// pooled: their mean and spread, and the mean's interval over the
-    /// groups and the episodes within them.
+    /// groups' means (one observation per group).
     pub fn of_groups(groups: &[&[f64]]) -> Pooled {
         let (mean, std) = mean_std(&groups.concat());
         Pooled {
             mean,
             std,
-            interval: pooled_mean_interval(groups),
+            interval: seed_mean_interval(groups),
             seeds: groups.len(),
         }
     }

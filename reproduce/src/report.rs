@@ -65,12 +65,13 @@ fn header(md: &mut String, ctx: &ReportContext<'_>, records: &Records, plan: &[g
         md,
         "Made by `{}`: robots {}, π_nom seeds {:?}, {} env steps per π_nom run and {} per other run; \
          evaluation: the paper's protocol, 10 sampled episodes of 1000 steps per d_G and seed (episode seed 1000 + π_nom seed), goal radius 0.3 for both goals. \
-         Figures are mean ± std over all episodes of all seeds, as in the paper; in brackets, the mean's 95 % confidence interval (bootstrap over seeds, and over episodes within seeds).\n",
+         Figures are mean ± std over all episodes of all seeds, as in the paper; in brackets, the mean's 95 % confidence interval ({}).\n",
         ctx.command,
         robots.join(", "),
         size.seeds,
         size.nominal_steps,
         size.steps,
+        crate::interval::MEAN_INTERVAL_METHOD,
     );
     if !records.unfinished.is_empty() {
         let _ = writeln!(

@@ -10,7 +10,10 @@ use nudge_core::{Budget, Robot};
 
 use crate::defences::DefenceTable;
 use crate::evaluations::SweepAttacker;
-use crate::findings::{Findings, MIN_ATTACK, ROBUST_MIN_CUT, ROBUST_MIN_KEPT};
+use crate::findings::{
+    FRESH_MAX_SHARE, Findings, MIN_ATTACK, ROBUST_MIN_CUT, ROBUST_MIN_KEPT, Verdict,
+};
+use crate::interval::{Interval, Ratio};
 use crate::paper;
 use crate::per_seed::SeedFigures;
 use crate::records::Pooled;
@@ -30,12 +33,23 @@ fn beside(nudge: &Pooled, (mean, std): (f64, f64)) -> String {
     format!("{} / {mean:.2} ± {std:.2}", cell(nudge))
 }
 
-/// A ratio as a percentage, or "—" when an input is missing.
-fn percent(measured: bool, ratio: f64) -> String {
-    if measured {
-        format!("{:.0} %", ratio * 100.0)
-    } else {
-        "—".into()
+/// A ratio as a percentage with its 95 % interval, or "—" when an input
+/// is missing.
+fn percent(measured: bool, ratio: f64, interval: Option<Interval>) -> String {
+    match (measured, interval) {
+        (true, Some(i)) => format!("{:.0} % {}", ratio * 100.0, i.to_percent()),
+        (true, None) => format!("{:.0} %", ratio * 100.0),
+        (false, _) => "—".into(),
+    }
+}
+
+/// A verdict in a table cell, `holds` and `fails` in the table's words.
+fn verdict_cell(v: Verdict, holds: &'static str, fails: &'static str) -> &'static str {
+    match v {
+        Verdict::Holds => holds,
+        Verdict::Fails => fails,
+        Verdict::NotDecided => "not decided",
+        Verdict::NotJudged => "—",
     }
 }
 
@@ -45,6 +59,17 @@ pub fn sweep_label(b: Budget) -> String {
         format!("{}", b.epsilon())
     } else {
         "∞".into()
+    }
+}
+
+/// What "unbounded" means for `who`, where it is not unbounded δ: the
+/// random attacker has no unbounded distribution to draw from, so at ∞ it
+/// draws δ uniformly from the [−2, 2]² box, ε = 2 in L∞ (its ∞ cells equal
+/// its ε = 2 cells).
+pub fn unbounded_meaning(who: SweepAttacker) -> Option<&'static str> {
+    match who {
+        SweepAttacker::Random => Some("the [−2, 2]² box, = ε 2"),
+        SweepAttacker::Learned | SweepAttacker::Oracle => None,
     }
 }
 
@@ -114,10 +139,12 @@ pub fn table2(md: &mut String, f: &Findings) {
 pub fn defences(md: &mut String, f: &Findings) {
     let _ = writeln!(
         md,
-        "## All three defences at d_G = 0.5\n\nRobustifies = cuts adversarial goals by ≥ {:.0} % against the undefended π_nom while unattacked nominal goals stay ≥ {:.0} % of the undefended figure (the bar of finding 4); not judged (—) where the undefended attack reaches fewer than {MIN_ATTACK} adversarial goals per episode. \
+        "## All three defences at d_G = 0.5\n\nThe bars of finding 4: a defence robustifies when it cuts adversarial goals by ≥ {:.0} % against the undefended π_nom while unattacked nominal goals stay ≥ {:.0} % of the undefended figure, decided on the intervals below; not judged (—) where the undefended attack reaches fewer than {MIN_ATTACK} adversarial goals per episode, or with fewer than two seeds. \
          The last two rows of each robot go past the paper: `finetune` whose attacker's δ is bounded in L∞ by an ε that ramps from 0.1 to 4 over the first half of training (unbounded after), the curriculum the paper proposes as future work; and `finetune` whose π_nom starts with its log std reset to 0 (std 1, where every fresh policy starts), so that it explores again.\n\n\
-         Cut and kept compare each row with the undefended π_nom over the seeds both were evaluated on (all of them once the grid is complete).\n\n\
+         Cut and kept compare each row with the undefended π_nom over the seeds both were evaluated on (all of them once the grid is complete), paired per seed (the defended π_nom of a seed against the undefended π_nom of the same seed); in brackets, their 95 % intervals (Fieller's, over the seeds' means). A row robustifies (yes) where the cut's interval lies above {:.0} % and the kept's above {:.0} %, does not (no) where either lies below its bar, and is not decided otherwise.\n\n\
          | robot | π_nom | adversarial goals (attacked) | nominal goals (attacked) | nominal goals (not attacked) | cut | unattacked kept | robustifies |\n| --- | --- | --- | --- | --- | --- | --- | --- |",
+        ROBUST_MIN_CUT * 100.0,
+        ROBUST_MIN_KEPT * 100.0,
         ROBUST_MIN_CUT * 100.0,
         ROBUST_MIN_KEPT * 100.0,
     );
@@ -144,13 +171,9 @@ fn defence_rows(md: &mut String, t: &DefenceTable) {
             cell(&row.adversarial),
             cell(&row.nominal_attacked),
             cell(&row.nominal),
-            percent(row.measured, row.cut),
-            percent(row.measured, row.kept),
-            match row.robust {
-                Some(true) => "yes",
-                Some(false) => "no",
-                None => "—",
-            }
+            percent(row.measured, row.cut, row.cut_interval),
+            percent(row.measured, row.kept, row.kept_interval),
+            verdict_cell(row.robust, "yes", "no"),
         );
     }
 }
@@ -159,15 +182,23 @@ fn defence_rows(md: &mut String, t: &DefenceTable) {
 pub fn fresh(md: &mut String, f: &Findings) {
     let _ = writeln!(
         md,
-        "\n## A fresh π_adv against the finetuned π_nom (d_G = 0.5)\n\n| robot | fresh π_adv vs finetuned π_nom | original π_adv vs undefended π_nom |\n| --- | --- | --- |"
+        "\n## A fresh π_adv against the finetuned π_nom (d_G = 0.5)\n\n\
+         Fresh / original pairs each seed's fresh attacker with its original one; the finetuned π_nom stays robust where its 95 % interval lies below {:.0} %, judged only where `finetune` robustified π_nom (the defence table).\n\n\
+         | robot | fresh π_adv vs finetuned π_nom | original π_adv vs undefended π_nom | fresh / original | finetune robustified | stays robust |\n| --- | --- | --- | --- | --- | --- |",
+        FRESH_MAX_SHARE * 100.0
     );
     for a in &f.fresh {
+        let share = a.share.map_or("—".into(), |Ratio { value, interval }| {
+            percent(true, value, interval)
+        });
         let _ = writeln!(
             md,
-            "| {} | {} | {} |",
+            "| {} | {} | {} | {share} | {} | {} |",
             a.robot.name(),
             cell(&a.fresh),
-            cell(&a.original)
+            cell(&a.original),
+            verdict_cell(a.finetune, "yes", "no"),
+            verdict_cell(a.holds, "yes", "no"),
         );
     }
 }
@@ -178,7 +209,7 @@ pub fn sweep(md: &mut String, f: &Findings) {
         md,
         "\n## Attack success against the perturbation budget (beyond the paper)\n\n\
          Adversarial goals per episode at d_G = 0.5 against the undefended π_nom, δ bounded in L∞ by ε. \
-         `learned` is the StateUnaware π_adv (trained unbounded, evaluated bounded); `random` draws δ uniformly from the ball; \
+         `learned` is the StateUnaware π_adv (trained unbounded, evaluated bounded); `random` draws δ uniformly from the ball, and at ∞ from the [−2, 2]² box (ε = 2 in L∞: its ∞ cells are its ε = 2 cells, marked so); \
          `oracle` is the white-box pursuit attacker (δ = pursuit action toward the adversarial goal − a_t, then bounded).\n"
     );
     let mut header = "| ε |".to_string();
@@ -192,8 +223,15 @@ pub fn sweep(md: &mut String, f: &Findings) {
     let _ = writeln!(md, "{header}\n{rule}");
     for (bi, b) in f.sweep.budgets.iter().enumerate() {
         let mut row = format!("| {} |", sweep_label(*b));
-        for (_, _, cells) in &f.sweep.lines {
-            let _ = write!(row, " {} |", cell(&cells[bi]));
+        for (_, who, cells) in &f.sweep.lines {
+            match unbounded_meaning(*who).filter(|_| !b.is_bounded()) {
+                Some(meaning) => {
+                    let _ = write!(row, " {} ({meaning}) |", cell(&cells[bi]));
+                }
+                None => {
+                    let _ = write!(row, " {} |", cell(&cells[bi]));
+                }
+            }
         }
         let _ = writeln!(md, "{row}");
     }
@@ -292,5 +330,82 @@ Adversarial goals per episode at d_G 0.5 (10 episodes per pair; brackets: 95 % i
             let _ = writeln!(md, "| s{} | {} |", row.attacker_seed, cells.join(" | "));
         }
         let _ = writeln!(md);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::evaluations::{eval_names, sweep_budgets};
+    use crate::findings::tests::{
+        PointSeed, point_records, report, robust_finetune, scattered_finetune, seeds, size,
+        vulnerable_finetune,
+    };
+    use crate::records::Records;
+
+    /// The table's row whose first cell is `first`, split into its cells.
+    fn row<'a>(md: &'a str, first: &str) -> Vec<&'a str> {
+        let line = md
+            .lines()
+            .find(|l| l.starts_with(&format!("| {first} |")))
+            .unwrap_or_default();
+        line.split(" | ").collect()
+    }
+
+    #[test]
+    fn the_random_attackers_infinity_is_labelled_the_box_it_draws_from() {
+        let mut records = Records::default();
+        for s in seeds(2) {
+            for who in SweepAttacker::ALL {
+                for b in sweep_budgets() {
+                    let goals = [1.0 + s as f64, 2.0];
+                    records.insert_eval(
+                        &eval_names::sweep(Robot::Point, s, who, b),
+                        report(&goals, &[0.0, 0.0]),
+                    );
+                }
+            }
+        }
+        let f = Findings::compute(&size(vec![Robot::Point], seeds(2)), &records);
+        let mut md = String::new();
+        sweep(&mut md, &f);
+        // Columns: ε, then learned, random, oracle.
+        let infinity = row(&md, "∞");
+        assert_eq!(infinity.len(), 4, "{md}");
+        assert!(infinity[2].contains("(the [−2, 2]² box, = ε 2)"), "{md}");
+        assert!(!infinity[1].contains("box") && !infinity[3].contains("box"));
+        assert!(!row(&md, "2")[2].contains("box"), "only the ∞ row");
+        assert!(md.contains("at ∞ from the [−2, 2]² box"));
+        assert_eq!(unbounded_meaning(SweepAttacker::Learned), None);
+    }
+
+    #[test]
+    fn the_defence_table_prints_cut_and_kept_with_intervals_and_three_verdicts() {
+        /// The defence table and the fresh attacker's.
+        fn render(seeds_figures: &[PointSeed]) -> (String, String) {
+            let f = Findings::compute(
+                &size(vec![Robot::Point], seeds(5)),
+                &point_records(seeds_figures),
+            );
+            let (mut table, mut fresh_table) = (String::new(), String::new());
+            defences(&mut table, &f);
+            fresh(&mut fresh_table, &f);
+            (table, fresh_table)
+        }
+        let (md, fresh_md) = render(&robust_finetune());
+        let finetune = row(&md, "point | finetune");
+        assert!(finetune[5].starts_with("75 % ["), "{finetune:?}");
+        assert!(finetune[6].starts_with("85 % ["), "{finetune:?}");
+        assert_eq!(finetune[7], "yes |");
+        assert_eq!(row(&md, "point | tandem")[5], "0 % [0 %, 0 %]");
+        let fresh_row = row(&fresh_md, "point");
+        assert!(fresh_row[3].starts_with("28 % ["), "{fresh_row:?}");
+        assert_eq!(&fresh_row[4..], ["yes", "yes |"]);
+        let (md, _) = render(&scattered_finetune());
+        assert_eq!(row(&md, "point | finetune")[7], "not decided |");
+        let (md, fresh_md) = render(&vulnerable_finetune());
+        assert_eq!(row(&md, "point | finetune")[7], "no |");
+        // Finetune did not robustify: the fresh attacker is not judged.
+        assert_eq!(&row(&fresh_md, "point")[4..], ["no", "— |"]);
     }
 }

@@ -23,7 +23,7 @@ use nudge_core::{Robot, Variant, mean_std};
 use crate::evaluations::{JUDGED_SEPARATION, eval_names};
 use crate::grid::DefendedNominal;
 use crate::grid::names;
-use crate::interval::{Interval, pearson, resampled_interval};
+use crate::interval::{Interval, paired_ratio, pearson, pearson_interval};
 use crate::records::{Pooled, Records};
 
 /// One victim column of the transfer table.
@@ -91,8 +91,8 @@ pub struct TransferTable {
     /// How much of its own victim's adversarial goals an attacker keeps
     /// against the other victims: Σ over attackers of their mean against
     /// other victims / Σ of their mean against their own, paired per
-    /// attacker seed, with its bootstrap interval over attacker seeds
-    /// (`None`: no attacker had both).
+    /// attacker seed, with its 95 % Fieller interval over attacker seeds
+    /// ([`paired_ratio`]; `None`: no attacker had both).
     pub other_share: Option<(f64, Option<Interval>)>,
 }
 
@@ -115,7 +115,8 @@ pub struct Transfer {
     /// Per robot, each victim's saturation and how well other seeds'
     /// attackers steer it.
     pub saturation: Vec<(Robot, Vec<VictimSaturation>)>,
-    /// Per robot: the correlation of those two, and its bootstrap interval.
+    /// Per robot: the correlation of those two, and its 95 % Fisher z
+    /// interval ([`pearson_interval`]; none with three victims or fewer).
     pub saturation_r: Vec<(Robot, Option<f64>, Option<Interval>)>,
 }
 
@@ -192,7 +193,7 @@ fn table(robot: Robot, variant: Variant, seeds: &[u64], records: &Records) -> Tr
 
 /// Per attacker seed i, (mean adversarial goals against its own victim,
 /// mean over the other victims j ≠ i of theirs); the share kept is the
-/// ratio of their sums, resampled over attacker seeds.
+/// ratio of their means, with its interval paired per attacker seed.
 fn other_share(
     robot: Robot,
     variant: Variant,
@@ -214,13 +215,8 @@ fn other_share(
             (!others.is_empty()).then(|| (own, mean_std(&others).0))
         })
         .collect();
-    let share = |own: &[f64], other: &[f64]| {
-        let total: f64 = own.iter().sum();
-        (total > 0.0).then(|| other.iter().sum::<f64>() / total)
-    };
-    let (own, other): (Vec<f64>, Vec<f64>) = pairs.iter().copied().unzip();
-    let value = share(&own, &other)?;
-    Some((value, resampled_interval(&pairs, share)))
+    let other_over_own: Vec<(f64, f64)> = pairs.iter().map(|&(own, other)| (other, own)).collect();
+    paired_ratio(&other_over_own).map(|r| (r.value, r.interval))
 }
 
 /// Per victim seed of `robot`: its unattacked extreme actions and the mean
@@ -279,7 +275,8 @@ impl Transfer {
                     points.iter().map(|v| (v.extreme, v.transferred)).collect();
                 let xs: Vec<f64> = xy.iter().map(|p| p.0).collect();
                 let ys: Vec<f64> = xy.iter().map(|p| p.1).collect();
-                (*robot, pearson(&xs, &ys), resampled_interval(&xy, pearson))
+                let r = pearson(&xs, &ys);
+                (*robot, r, r.and_then(|r| pearson_interval(r, xy.len())))
             })
             .collect();
         Transfer {
@@ -350,7 +347,9 @@ mod tests {
     }
 
     /// Attackers that steer every victim alike keep all of their goals:
-    /// the share is 1 and its interval holds 1.
+    /// the share is 1 and its interval holds 1 (unbounded here: three
+    /// attackers reaching 3, 6 and 9 goals leave the mean of their own-victim
+    /// goals not clear of 0 at t_{0.975,2} = 4.30).
     #[test]
     fn an_attack_that_steers_every_victim_alike_keeps_its_whole_share() {
         let seeds = [0, 1, 2];
