@@ -3,8 +3,8 @@
 //! advance, tandem jobs cut fragments for both policies, bad answers are
 //! refused without changing anything, and a zero budget silences δ.
 
-use nudge_actor::{AttackGame, Phase, RolloutWorker, game_env_config};
-use nudge_core::{Budget, Defence, Fragment, JobKind, Variant};
+use nudge_actor::{AttackGame, Phase, RolloutWorker, game_setup};
+use nudge_core::{Budget, Defence, Fragment, JobKind, Protocol, Variant};
 use nudge_policy::{ActorCritic, Architecture};
 use nudge_sim::Robot;
 
@@ -14,6 +14,7 @@ fn tandem_workers_cut_fragments_for_both_policies() {
     let mut w = RolloutWorker::new(
         JobKind::Robust(Defence::Tandem),
         Robot::Point,
+        Protocol::PaperCode,
         0.5,
         copies,
         9,
@@ -58,7 +59,15 @@ fn tandem_workers_cut_fragments_for_both_policies() {
 #[test]
 fn scratch_and_finetune_workers_cut_no_adversary_fragments() {
     for defence in [Defence::Scratch, Defence::Finetune] {
-        let mut w = RolloutWorker::new(JobKind::Robust(defence), Robot::Car, 0.5, 2, 3).unwrap();
+        let mut w = RolloutWorker::new(
+            JobKind::Robust(defence),
+            Robot::Car,
+            Protocol::PaperCode,
+            0.5,
+            2,
+            3,
+        )
+        .unwrap();
         let nominal = ActorCritic::new(&Architecture::nominal(28, 2), 2);
         for _ in 0..5 {
             w.act(&nominal, 0).unwrap();
@@ -80,7 +89,12 @@ fn scratch_and_finetune_workers_cut_no_adversary_fragments() {
 
 #[test]
 fn a_zero_budget_silences_the_attacker() {
-    let config = game_env_config(Robot::Point, 0.5, Phase::Evaluation);
+    let config = game_setup(
+        Robot::Point,
+        Protocol::PaperCode,
+        Phase::AttackEvaluation,
+        0.5,
+    );
     let mut quiet = AttackGame::new(&config, Variant::StateUnaware, 2, 5).unwrap();
     let mut loud = AttackGame::new(&config, Variant::StateUnaware, 2, 5).unwrap();
     loud.set_budget("linf:0".parse::<Budget>().unwrap());
