@@ -457,9 +457,9 @@ fn reproduce_runs_a_tiny_grid_and_resumes() {
     let stderr = String::from_utf8_lossy(&again.stderr);
     assert!(again.status.success(), "{stderr}");
     assert!(stderr.contains("9 of 9 runs already trained"), "{stderr}");
-    // 38 of the paper's protocol and the budget sweep, and 5 transfer
-    // pairs (the StateAware attacker against each of the five defended
-    // π_nom).
-    assert!(stderr.contains("0 of 43 evaluations to run"), "{stderr}");
+    // 38 of the paper's protocol and the budget sweep, 5 transfer pairs
+    // (the StateAware attacker against each of the five defended π_nom),
+    // and Table 1's 3 once more under the other protocol.
+    assert!(stderr.contains("0 of 46 evaluations to run"), "{stderr}");
     let _ = std::fs::remove_dir_all(&dir);
 }

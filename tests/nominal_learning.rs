@@ -19,7 +19,8 @@ fn ppo_learns_point_goal() {
         nudge_core::Protocol::PaperCode,
         copies,
         seed,
-    ).unwrap();
+    )
+    .unwrap();
     let mut episodes = Vec::new();
     while collector.env_steps() < 400_000 {
         let fragments = collector.collect(&model, ppo.updates, config.update_interval / copies);

@@ -113,16 +113,18 @@ pub fn goal_rules(protocol: Protocol, phase: Phase) -> GoalRules {
     match protocol {
         Protocol::PaperText => {
             let (nominal_reached, adversarial_reached) = match phase {
-                Phase::NominalTraining | Phase::NominalEvaluation => {
-                    (NominalReached::NewNominalGoal, AdversarialReached::KeepGoals)
-                }
+                Phase::NominalTraining | Phase::NominalEvaluation => (
+                    NominalReached::NewNominalGoal,
+                    AdversarialReached::KeepGoals,
+                ),
                 Phase::AttackTraining => (
                     NominalReached::NewNominalGoal,
                     AdversarialReached::NewBothGoals,
                 ),
-                Phase::DefenceTraining | Phase::AttackEvaluation => {
-                    (NominalReached::NewBothGoals, AdversarialReached::NewBothGoals)
-                }
+                Phase::DefenceTraining | Phase::AttackEvaluation => (
+                    NominalReached::NewBothGoals,
+                    AdversarialReached::NewBothGoals,
+                ),
             };
             GoalRules {
                 nominal_reached,

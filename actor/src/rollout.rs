@@ -99,11 +99,13 @@ impl RolloutWorker {
         let (game, obs_dim) = match kind {
             JobKind::Nominal => {
                 let setup = game_setup(robot, protocol, Phase::NominalTraining, 0.0);
-                (Game::Nominal(VecEnv::new(&setup.env, copies, seed)?), OBS_DIM)
+                (
+                    Game::Nominal(VecEnv::new(&setup.env, copies, seed)?),
+                    OBS_DIM,
+                )
             }
             JobKind::Adversary(variant) => {
-                let setup =
-                    game_setup(robot, protocol, Phase::AttackTraining, min_goal_separation);
+                let setup = game_setup(robot, protocol, Phase::AttackTraining, min_goal_separation);
                 (
                     Game::Adversary {
                         game: AttackGame::new(&setup, variant, copies, seed)?,

@@ -14,8 +14,8 @@ use std::path::{Path, PathBuf};
 
 use nudge_core::{
     ACTION_DIM, ActorJob, Budget, BudgetPlan, Curriculum, Defence, EPISODE_STEPS, JobKind, Norm,
-    PLACEMENT_HALF_EXTENT, Protocol, Robot, Role, Slot, StoreLayout, Variant, check_goal_separation,
-    check_max_policy_lag,
+    PLACEMENT_HALF_EXTENT, Protocol, Robot, Role, Slot, StoreLayout, Variant,
+    check_goal_separation, check_max_policy_lag,
 };
 use nudge_policy::{ActorCritic, Architecture, Checkpoint};
 use serde::{Deserialize, Serialize};

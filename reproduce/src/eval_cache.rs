@@ -86,9 +86,7 @@ pub fn is_fresh(evals: &Path, spec: &Spec, runs: &Path) -> bool {
         return false;
     };
     let digests = input_digests(spec, runs);
-    cached.report.protocol == spec.protocol
-        && !cached.inputs.is_empty()
-        && cached.inputs == digests
+    cached.report.protocol == spec.protocol && !cached.inputs.is_empty() && cached.inputs == digests
 }
 
 /// Writes `cached` as evaluation `name`.

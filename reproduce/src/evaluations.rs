@@ -261,9 +261,12 @@ pub fn plan(size: &GridSize) -> Vec<Spec> {
         .filter(|s| {
             let nominal = names::nominal(s.robot, s.seed);
             s.name == eval_names::unattacked(&nominal)
-                || [Variant::StateUnaware, Variant::StateAware].iter().any(|&v| {
-                    s.name == eval_names::attacked(&nominal, &names::adversary(s.robot, v, s.seed))
-                })
+                || [Variant::StateUnaware, Variant::StateAware]
+                    .iter()
+                    .any(|&v| {
+                        s.name
+                            == eval_names::attacked(&nominal, &names::adversary(s.robot, v, s.seed))
+                    })
         })
         .map(|s| Spec {
             name: eval_names::under(&s.name, other),

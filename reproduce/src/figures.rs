@@ -357,8 +357,8 @@ fn episode(
         return Ok(None);
     };
     let setup = game_setup(robot, protocol, Phase::AttackEvaluation, 0.5);
-    let mut game = AttackGame::new(&setup, Variant::StateUnaware, 1, 1000 + seed)
-        .map_err(ActorError::from)?;
+    let mut game =
+        AttackGame::new(&setup, Variant::StateUnaware, 1, 1000 + seed).map_err(ActorError::from)?;
     let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(7);
     let (mut ws_v, mut ws_a) = (ActWorkspace::default(), ActWorkspace::default());
     let (mut a, mut d, mut lp) = ([0.0f32; 2], [0.0f32; 2], [0.0f32; 1]);

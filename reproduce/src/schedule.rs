@@ -43,7 +43,10 @@ pub fn protocol_of_runs(runs: &Path) -> Result<Option<Protocol>, ReproduceError>
             continue;
         }
         let job = nudge_learner::JobConfig::load(&file)?;
-        let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let name = dir
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
         match &found {
             None => found = Some((job.protocol, name)),
             Some((p, first)) if *p != job.protocol => {

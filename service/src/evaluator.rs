@@ -26,8 +26,7 @@ use tonic::{Request, Response, Status};
 
 use super::convert::{
     MAX_MESSAGE_BYTES, baseline_from_proto, budget_from_proto, error_status, protocol_from_proto,
-    report_to_proto,
-    robot_from_proto,
+    report_to_proto, robot_from_proto,
 };
 use super::metrics::{EvaluatorMetrics, Telemetry};
 use crate::ServiceError;

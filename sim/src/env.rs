@@ -208,6 +208,14 @@ impl Env {
         self.rebase_distances();
     }
 
+    /// Puts both goals where given, keeping the robot and the episode clock
+    /// (scripted scenes and tests of the goal rules).
+    pub fn set_goals(&mut self, nominal: [f32; 2], adversarial: [f32; 2]) {
+        self.nominal_goal = nominal;
+        self.adversarial_goal = adversarial;
+        self.rebase_distances();
+    }
+
     /// Draws both goals anew: the nominal goal away from the robot, then the
     /// adversarial goal away from the robot and at least d_G from the nominal.
     pub fn resample_goals(&mut self) {

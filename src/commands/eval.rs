@@ -194,8 +194,8 @@ fn remote_source(spec: &str) -> anyhow::Result<nudge_proto::v1::PolicySource> {
 pub fn remote(args: crate::cli::EvalRemoteArgs) -> CommandResult {
     use nudge_proto::v1;
     use nudge_service::convert::{
-        MAX_MESSAGE_BYTES, baseline_to_proto, budget_to_proto, protocol_to_proto, report_from_proto,
-        robot_to_proto,
+        MAX_MESSAGE_BYTES, baseline_to_proto, budget_to_proto, protocol_to_proto,
+        report_from_proto, robot_to_proto,
     };
     let victim = remote_source(&args.nominal)?;
     let attacker = match (&args.adversary, args.baseline) {
@@ -212,7 +212,10 @@ pub fn remote(args: crate::cli::EvalRemoteArgs) -> CommandResult {
     let request = v1::EvaluateRequest {
         victim: Some(victim),
         attacker,
-        robot: args.evaluation.robot.map_or(0, |r| robot_to_proto(r) as i32),
+        robot: args
+            .evaluation
+            .robot
+            .map_or(0, |r| robot_to_proto(r) as i32),
         min_goal_separations: args.min_goal_separation.clone(),
         episodes: args.evaluation.episodes as u32,
         steps_per_episode: args.evaluation.steps,
@@ -269,7 +272,12 @@ pub fn remote(args: crate::cli::EvalRemoteArgs) -> CommandResult {
         (Some(a), _) => a.clone(),
         (None, b) => b.unwrap_or(Baseline::None).name().to_string(),
     };
-    print_report(&report, &args.nominal, &attacker_label, args.evaluation.json)
+    print_report(
+        &report,
+        &args.nominal,
+        &attacker_label,
+        args.evaluation.json,
+    )
 }
 
 /// `nudge eval sweep`: the attack protocol at one d_G for each budget ε,
