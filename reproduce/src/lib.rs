@@ -7,7 +7,8 @@
 //! pure value ([`findings`], judged by the bars of [`bars`], with [`defences`], [`per_seed`] figures and the paper's
 //! own in [`paper`]), and `DIR/REPORT.md` is rendered from it ([`report`]:
 //! [`tables`], [`narrative`] with the explanations of [`diagnosis`], and
-//! [`figures`]). A rerun skips finished runs and evaluations. [`chart`]
+//! [`figures`]; Table 1 under both protocols, [`sensitivity`]). A rerun
+//! skips finished runs and evaluations. [`chart`]
 //! draws every figure nudge makes.
 
 pub mod bars;
@@ -28,6 +29,7 @@ pub mod previous;
 pub mod records;
 pub mod report;
 pub mod schedule;
+pub mod sensitivity;
 pub mod sessions;
 pub mod tables;
 pub mod transfer;

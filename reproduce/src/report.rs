@@ -35,6 +35,10 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), ReproduceError> 
     let mut md = String::new();
     header(&mut md, ctx, &records, &plan);
     tables::table1(&mut md, &findings);
+    crate::sensitivity::render(
+        &mut md,
+        &crate::sensitivity::Sensitivity::compute(ctx.size, &records),
+    );
     tables::table2(&mut md, &findings);
     tables::defences(&mut md, &findings);
     tables::fresh(&mut md, &findings);
@@ -65,13 +69,20 @@ fn header(md: &mut String, ctx: &ReportContext<'_>, records: &Records, plan: &[g
     let _ = writeln!(
         md,
         "Made by `{}`: robots {}, π_nom seeds {:?}, {} env steps per π_nom run and {} per other run; \
-         evaluation: the paper's protocol, 10 sampled episodes of 1000 steps per d_G and seed (episode seed 1000 + π_nom seed), goal radius 0.3 for both goals. \
+         protocol `{}` ({}) for training and for every table but the one that repeats Table 1 under `{}`; \
+         evaluation: 10 sampled episodes of 1000 steps per d_G and seed (episode seed 1000 + π_nom seed). \
          Figures are mean ± std over all episodes of all seeds, as in the paper; in brackets, the mean's 95 % confidence interval ({}).\n",
         ctx.command,
         robots.join(", "),
         size.seeds,
         size.nominal_steps,
         size.steps,
+        size.protocol,
+        match size.protocol {
+            nudge_core::Protocol::PaperCode => "the rules of the paper's public code: the nominal goal counts at 0.35, the adversarial at 0.3, either resets the robot",
+            nudge_core::Protocol::PaperText => "the rules of the paper's text: both goals count at 0.3 and redraw both goals, the robot goes on",
+        },
+        size.other_protocol(),
         crate::interval::MEAN_INTERVAL_METHOD,
     );
     if !records.unfinished.is_empty() {
