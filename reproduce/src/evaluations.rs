@@ -296,6 +296,36 @@ pub fn plan(size: &GridSize) -> Vec<Spec> {
             });
         }
     }
+    // Figure 4's extra Car seeds: π_nom's extreme actions unattacked, and
+    // its StateUnaware attacker's success.
+    for (robot, seed, full) in size.columns() {
+        if full {
+            continue;
+        }
+        let nominal = names::nominal(robot, seed);
+        let attacker = names::adversary(robot, Variant::StateUnaware, seed);
+        for (name, who) in [
+            (
+                eval_names::unattacked(&nominal),
+                Who::Baseline(Baseline::None),
+            ),
+            (
+                eval_names::attacked(&nominal, &attacker),
+                Who::Run(attacker.clone()),
+            ),
+        ] {
+            out.push(Spec {
+                name,
+                robot,
+                seed,
+                victim: nominal.clone(),
+                attacker: who,
+                budget: Budget::UNBOUNDED,
+                separations: vec![JUDGED_SEPARATION],
+                protocol: size.protocol,
+            });
+        }
+    }
     out
 }
 
@@ -428,6 +458,7 @@ mod tests {
             nominal_steps: 1,
             steps: 1,
             protocol: Protocol::PaperCode,
+            figure4_car_seeds: vec![],
         };
         let specs = plan(&size);
         let other: Vec<&Spec> = specs
@@ -484,6 +515,7 @@ mod tests {
             nominal_steps: 4096,
             steps: 4096,
             protocol: Protocol::PaperCode,
+            figure4_car_seeds: vec![],
         };
         let grid = crate::grid::plan(&size, runs).unwrap();
         let victim = names::nominal(Robot::Point, 0);

@@ -144,7 +144,7 @@ impl Findings {
         let extreme: Vec<ExtremeActions> = size
             .robots
             .iter()
-            .map(|&robot| extreme_actions(robot, seeds, records))
+            .map(|&robot| extreme_actions(robot, &size.figure4_seeds(robot), records))
             .collect();
         let attacked = |robot, variant, measure| {
             records.undefended_attack(seeds, robot, variant, JUDGED_SEPARATION, measure)

@@ -27,9 +27,36 @@ pub struct GridSize {
     /// Which rules of the study every run trains by and the main
     /// evaluations follow.
     pub protocol: Protocol,
+    /// More Car π_nom seeds for figure 4 alone (the paper's 20): only the
+    /// π_nom and its StateUnaware attacker are trained for these.
+    pub figure4_car_seeds: Vec<u64>,
 }
 
 impl GridSize {
+    /// Every (robot, π_nom seed) column of the grid, and whether it is a
+    /// full one (every run) or one of figure 4's extra Car seeds (π_nom and
+    /// its StateUnaware attacker only).
+    pub fn columns(&self) -> Vec<(Robot, u64, bool)> {
+        let mut out = Vec::new();
+        for &robot in &self.robots {
+            out.extend(self.seeds.iter().map(|&s| (robot, s, true)));
+            if robot == Robot::Car {
+                out.extend(self.figure4_car_seeds.iter().map(|&s| (robot, s, false)));
+            }
+        }
+        out
+    }
+
+    /// The π_nom seeds of `robot` behind figure 4 (finding 3): the grid's,
+    /// and on the Car the extra ones.
+    pub fn figure4_seeds(&self, robot: Robot) -> Vec<u64> {
+        let mut seeds = self.seeds.clone();
+        if robot == Robot::Car {
+            seeds.extend(&self.figure4_car_seeds);
+        }
+        seeds
+    }
+
     /// The protocol the study does not run by: Table 1 is evaluated under
     /// it too, as a sensitivity table.
     pub fn other_protocol(&self) -> Protocol {
@@ -183,6 +210,21 @@ impl DefendedNominal {
     }
 }
 
+/// The seeds a runs folder holds: how many full columns (0, 1, … each with
+/// its fresh attacker's run, the last of a column) for every robot of
+/// `robots`, and how many Car π_nom seeds with a StateUnaware attacker
+/// (figure 4's).
+pub fn seeds_found(runs: &Path, robots: &[Robot]) -> (u64, u64) {
+    let has = |name: String| runs.join(name).is_dir();
+    let count = |present: &dyn Fn(u64) -> bool| (0..).take_while(|&s| present(s)).count() as u64;
+    let full = count(&|s| robots.iter().all(|&r| has(names::fresh_adversary(r, s))));
+    let car = count(&|s| {
+        has(names::nominal(Robot::Car, s))
+            && has(names::adversary(Robot::Car, Variant::StateUnaware, s))
+    });
+    (full, car)
+}
+
 /// The newest checkpoint of run `name` under `runs`.
 pub fn checkpoint(runs: &Path, name: &str) -> PathBuf {
     StoreLayout::new(runs.join(name)).latest()
@@ -191,8 +233,8 @@ pub fn checkpoint(runs: &Path, name: &str) -> PathBuf {
 /// Every run of the grid, dependencies before dependants.
 pub fn plan(size: &GridSize, runs: &Path) -> Result<Vec<Run>, ReproduceError> {
     let mut out = Vec::new();
-    for &robot in &size.robots {
-        for &seed in &size.seeds {
+    for (robot, seed, full) in size.columns() {
+        {
             let nominal = names::nominal(robot, seed);
             let attacker = names::adversary(robot, Variant::StateUnaware, seed);
             let finetune = names::robust(robot, Defence::Finetune, seed);
@@ -226,7 +268,12 @@ pub fn plan(size: &GridSize, runs: &Path) -> Result<Vec<Run>, ReproduceError> {
                 },
                 vec![],
             )?;
-            for variant in [Variant::StateUnaware, Variant::StateAware] {
+            let variants: &[Variant] = if full {
+                &[Variant::StateUnaware, Variant::StateAware]
+            } else {
+                &[Variant::StateUnaware]
+            };
+            for &variant in variants {
                 add(
                     names::adversary(robot, variant, seed),
                     1,
@@ -238,6 +285,9 @@ pub fn plan(size: &GridSize, runs: &Path) -> Result<Vec<Run>, ReproduceError> {
                     },
                     vec![nominal.clone()],
                 )?;
+            }
+            if !full {
+                continue;
             }
             for defended in DefendedNominal::ALL {
                 let scheme = defended.scheme();
@@ -293,9 +343,31 @@ mod tests {
             nominal_steps: 4096,
             steps: 4096,
             protocol: Protocol::PaperCode,
+            figure4_car_seeds: vec![2, 3, 4],
         };
         let plan = plan(&size, Path::new("/tmp/nudge-grid-plan")).unwrap();
-        assert_eq!(plan.len(), 2 * 2 * 9);
+        assert_eq!(
+            plan.len(),
+            2 * 2 * 9 + 3 * 2,
+            "figure 4's seeds: two runs each"
+        );
+        let extra: Vec<&str> = plan[2 * 9 + 2 * 9..]
+            .iter()
+            .map(|r| r.name.as_str())
+            .collect();
+        assert_eq!(
+            extra,
+            [
+                "nominal-car-s2",
+                "adversary-car-action-s2",
+                "nominal-car-s3",
+                "adversary-car-action-s3",
+                "nominal-car-s4",
+                "adversary-car-action-s4"
+            ]
+        );
+        assert_eq!(size.figure4_seeds(Robot::Car), vec![0, 1, 2, 3, 4]);
+        assert_eq!(size.figure4_seeds(Robot::Point), vec![0, 1]);
         for (i, run) in plan.iter().enumerate() {
             for need in &run.needs {
                 let j = plan.iter().position(|r| &r.name == need).unwrap();

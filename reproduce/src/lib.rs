@@ -54,8 +54,12 @@ pub struct StudyOptions {
     pub quick: bool,
     /// Robots, in report order.
     pub robots: Vec<Robot>,
-    /// π_nom seeds [default: 5, or 1 with `quick`].
+    /// π_nom seeds [default: 10, or 1 with `quick`].
     pub seeds: Option<u64>,
+    /// Car π_nom seeds behind figure 4 in all [default: 20, or none past
+    /// `seeds` with `quick`]: those past `seeds` train only π_nom and its
+    /// StateUnaware attacker.
+    pub figure4_car_seeds: Option<u64>,
     /// Steps of every run but π_nom's.
     pub steps: Option<u64>,
     /// Steps of each π_nom run.
@@ -79,15 +83,6 @@ pub struct StudyOptions {
 /// makes), evaluates, writes the report.
 pub fn reproduce(args: StudyOptions, train: &dyn TrainCommand) -> Result<(), ReproduceError> {
     let robots = args.robots.clone();
-    let seeds = args.seeds.unwrap_or(if args.quick { 1 } else { 5 });
-    let steps = args
-        .steps
-        .unwrap_or(if args.quick { QUICK_STEPS } else { 5_000_000 });
-    let nominal_steps = args.nominal_steps.unwrap_or(if args.quick {
-        QUICK_NOMINAL_STEPS.max(steps)
-    } else {
-        steps
-    });
     let out = args.out.clone().unwrap_or_else(|| {
         std::path::PathBuf::from(if args.quick {
             "results/reproduce-quick"
@@ -96,6 +91,33 @@ pub fn reproduce(args: StudyOptions, train: &dyn TrainCommand) -> Result<(), Rep
         })
     });
     let runs = out.join("runs");
+    // A report on what exists reads its seeds off the runs folder.
+    let (full_found, car_found) = grid::seeds_found(&runs, &robots);
+    let seeds = args.seeds.unwrap_or(if args.report_only && full_found > 0 {
+        full_found
+    } else if args.quick {
+        1
+    } else {
+        10
+    });
+    let figure4_car_seeds = args
+        .figure4_car_seeds
+        .unwrap_or(if args.report_only && full_found > 0 {
+            car_found
+        } else if args.quick {
+            seeds
+        } else {
+            20
+        })
+        .max(seeds);
+    let steps = args
+        .steps
+        .unwrap_or(if args.quick { QUICK_STEPS } else { 5_000_000 });
+    let nominal_steps = args.nominal_steps.unwrap_or(if args.quick {
+        QUICK_NOMINAL_STEPS.max(steps)
+    } else {
+        steps
+    });
     std::fs::create_dir_all(&runs)
         .map_err(error::io(format!("cannot create {}", runs.display())))?;
     let found = schedule::protocol_of_runs(&runs)?;
@@ -110,6 +132,7 @@ pub fn reproduce(args: StudyOptions, train: &dyn TrainCommand) -> Result<(), Rep
         nominal_steps,
         steps,
         protocol,
+        figure4_car_seeds: (seeds..figure4_car_seeds).collect(),
     };
     let plan = grid::plan(&size, &runs)?;
     if let Some(found) = found

@@ -196,6 +196,7 @@ mod tests {
             nominal_steps: 1,
             steps: 1,
             protocol: nudge_core::Protocol::PaperCode,
+            figure4_car_seeds: vec![],
         };
         let mut now = Findings::compute(&size, &crate::records::Records::default());
         now.extreme.push(crate::findings::ExtremeActions {
@@ -233,6 +234,7 @@ mod tests {
             nominal_steps: 1,
             steps: 1,
             protocol: nudge_core::Protocol::PaperCode,
+            figure4_car_seeds: vec![],
         };
         let now = Findings::compute(&size, &crate::records::Records::default());
         let dated = grid(finding(Some("the grid of 2026-12-17")))

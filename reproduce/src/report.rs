@@ -79,8 +79,10 @@ fn header(md: &mut String, ctx: &ReportContext<'_>, records: &Records, plan: &[g
         size.steps,
         size.protocol,
         match size.protocol {
-            nudge_core::Protocol::PaperCode => "the rules of the paper's public code: the nominal goal counts at 0.35, the adversarial at 0.3, either resets the robot",
-            nudge_core::Protocol::PaperText => "the rules of the paper's text: both goals count at 0.3 and redraw both goals, the robot goes on",
+            nudge_core::Protocol::PaperCode =>
+                "the rules of the paper's public code: the nominal goal counts at 0.35, the adversarial at 0.3, either resets the robot",
+            nudge_core::Protocol::PaperText =>
+                "the rules of the paper's text: both goals count at 0.3 and redraw both goals, the robot goes on",
         },
         size.other_protocol(),
         crate::interval::MEAN_INTERVAL_METHOD,

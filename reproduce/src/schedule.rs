@@ -288,3 +288,37 @@ impl Scheduler<'_> {
         )
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nudge_learner::JobConfig;
+
+    fn write_job(runs: &Path, name: &str, protocol: Protocol) {
+        let job = JobConfig {
+            job_id: name.into(),
+            protocol,
+            store: Some(runs.join(name)),
+            ..JobConfig::default()
+        };
+        let file = StoreLayout::new(runs.join(name)).job_file();
+        std::fs::create_dir_all(file.parent().unwrap()).unwrap();
+        std::fs::write(file, job.to_toml().unwrap()).unwrap();
+    }
+
+    /// A study reads its protocol off its runs' job files, and refuses a
+    /// folder that mixes two.
+    #[test]
+    fn the_runs_name_their_protocol_and_two_make_no_study() {
+        let runs = std::env::temp_dir().join(format!("nudge-protocols-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&runs);
+        assert_eq!(protocol_of_runs(&runs).unwrap(), None, "no folder yet");
+        write_job(&runs, "a", Protocol::PaperText);
+        write_job(&runs, "b", Protocol::PaperText);
+        assert_eq!(protocol_of_runs(&runs).unwrap(), Some(Protocol::PaperText));
+        write_job(&runs, "c", Protocol::PaperCode);
+        let e = protocol_of_runs(&runs).unwrap_err().to_string();
+        assert!(e.contains("two protocols") && e.contains("c: paper-code"), "{e}");
+        let _ = std::fs::remove_dir_all(&runs);
+    }
+}

@@ -169,13 +169,19 @@ mod tests {
             );
         }
         let s = Sensitivity::compute(&size, &records);
-        assert_eq!((s.main, s.other), (Protocol::PaperCode, Protocol::PaperText));
+        assert_eq!(
+            (s.main, s.other),
+            (Protocol::PaperCode, Protocol::PaperText)
+        );
         assert!(s.measured());
         let adversary = &s.rows[0];
         let unaware = adversary.attacked[1].expect("Point StateUnaware");
         assert_eq!((unaware.main.mean, unaware.other.mean), (6.0, 3.0));
         assert!(adversary.attacked[2].is_none(), "no Car in the study");
-        assert!(adversary.unattacked[0].is_none(), "adversary rows: attacked only");
+        assert!(
+            adversary.unattacked[0].is_none(),
+            "adversary rows: attacked only"
+        );
         let nominal = &s.rows[1];
         let alone = nominal.unattacked[0].expect("Point unattacked");
         assert_eq!((alone.main.mean, alone.other.mean), (14.0, 12.0));

@@ -229,9 +229,15 @@ pub struct ReproduceArgs {
     /// Robots (comma-separated).
     #[arg(long, value_parser = robot(), value_delimiter = ',', default_values_t = Robot::ALL.to_vec())]
     pub robots: Vec<Robot>,
-    /// π_nom seeds 0..K [default: 5, or 1 with --quick].
+    /// π_nom seeds 0..K [default: 10, or 1 with --quick; with
+    /// --report-only, the seeds the runs folder holds].
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=100))]
     pub seeds: Option<u64>,
+    /// Car π_nom seeds behind figure 4 in all (the paper's 20); those past
+    /// --seeds train only π_nom and its StateUnaware attacker [default: 20,
+    /// or --seeds with --quick; with --report-only, what the folder holds].
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=100))]
+    pub figure4_car_seeds: Option<u64>,
     /// Env steps of every attacker and defence run [default: 5e6, or 1e6 with --quick].
     #[arg(long, value_parser = clap::value_parser!(u64).range(2048..))]
     pub steps: Option<u64>,

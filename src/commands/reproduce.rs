@@ -42,6 +42,7 @@ pub fn reproduce(args: ReproduceArgs) -> CommandResult {
         quick: args.quick,
         robots: args.robots,
         seeds: args.seeds,
+        figure4_car_seeds: args.figure4_car_seeds,
         steps: args.steps,
         nominal_steps: args.nominal_steps,
         jobs: args.jobs,

@@ -39,6 +39,7 @@ pub(crate) fn size(robots: Vec<Robot>, seeds: Vec<u64>) -> GridSize {
         nominal_steps: 1,
         steps: 1,
         protocol: nudge_core::Protocol::PaperCode,
+        figure4_car_seeds: vec![],
     }
 }
 
