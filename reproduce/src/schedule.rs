@@ -318,7 +318,10 @@ mod tests {
         assert_eq!(protocol_of_runs(&runs).unwrap(), Some(Protocol::PaperText));
         write_job(&runs, "c", Protocol::PaperCode);
         let e = protocol_of_runs(&runs).unwrap_err().to_string();
-        assert!(e.contains("two protocols") && e.contains("c: paper-code"), "{e}");
+        assert!(
+            e.contains("two protocols") && e.contains("c: paper-code"),
+            "{e}"
+        );
         let _ = std::fs::remove_dir_all(&runs);
     }
 }
