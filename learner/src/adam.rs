@@ -2,6 +2,7 @@
 //! `m ← β₁m + (1−β₁)g`, `v ← β₂v + (1−β₂)g²`,
 //! `p ← p − α·sqrt(1−β₂ᵗ)/(1−β₁ᵗ) · m / (sqrt(v) + ε)`.
 
+use nudge_policy::simd::{self, AdamStep};
 use nudge_policy::{ActorCritic, MlpGrads, OptimizerState};
 
 /// Gradients of every trainable tensor of an [`ActorCritic`].
@@ -113,16 +114,21 @@ impl Adam {
         let lr = self.learning_rate * correction;
         let (b1, b2, eps) = (self.beta1, self.beta2, self.eps);
         let state = &mut self.state;
+        let hyper = AdamStep {
+            beta1: b1,
+            beta2: b2,
+            lr,
+            eps,
+        };
         let mut i = 0;
         model.for_each_param_mut(|p| {
-            let g = grads.tensor(i);
-            let m = &mut state.first_moment[i];
-            let v = &mut state.second_moment[i];
-            for k in 0..p.len() {
-                m[k] = b1 * m[k] + (1.0 - b1) * g[k];
-                v[k] = b2 * v[k] + (1.0 - b2) * g[k] * g[k];
-                p[k] -= lr * m[k] / (v[k].sqrt() + eps);
-            }
+            simd::adam(
+                p,
+                grads.tensor(i),
+                &mut state.first_moment[i],
+                &mut state.second_moment[i],
+                hyper,
+            );
             i += 1;
         });
     }

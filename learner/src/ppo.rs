@@ -19,7 +19,7 @@
 //! from a checkpoint continues bit for bit. After the first update of a
 //! given batch size, an update allocates nothing.
 
-use nudge_policy::{ActorCritic, MlpWorkspace, OptimizerState};
+use nudge_policy::{ActorCritic, GEMM_DEPTH_BLOCK, GradMode, MlpWorkspace, OptimizerState};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 
@@ -75,8 +75,7 @@ struct Workspace {
     mb_old_log_probs: Vec<f32>,
     mb_advantages: Vec<f32>,
     mb_returns: Vec<f32>,
-    grad_mean: Vec<f32>,
-    grad_value: Vec<f32>,
+    scratch: MinibatchScratch,
     policy_ws: MlpWorkspace,
     value_ws: MlpWorkspace,
     grads: Option<Grads>,
@@ -243,8 +242,7 @@ impl Ppo {
         ws.mb_old_log_probs.resize(mb, 0.0);
         ws.mb_advantages.resize(mb, 0.0);
         ws.mb_returns.resize(mb, 0.0);
-        ws.grad_mean.resize(mb * act_dim, 0.0);
-        ws.grad_value.resize(mb, 0.0);
+        ws.scratch.size(mb.min(GEMM_DEPTH_BLOCK), act_dim);
         let mut rng = Pcg64Mcg::seed_from_u64(
             self.seed ^ (self.updates.wrapping_add(1)).wrapping_mul(0x9E37_79B9_7F4A_7C15),
         );
@@ -271,8 +269,8 @@ impl Ppo {
                 if cfg.standardize_advantages {
                     standardize(&mut ws.mb_advantages);
                 }
+                // The first chunk writes the networks' gradients: no zeroing.
                 let grads = ws.grads.as_mut().expect("allocated above");
-                grads.zero();
                 let stats = minibatch_gradients(
                     model,
                     &cfg,
@@ -283,8 +281,7 @@ impl Ppo {
                         advantages: &ws.mb_advantages,
                         returns: &ws.mb_returns,
                     },
-                    &mut ws.grad_mean,
-                    &mut ws.grad_value,
+                    &mut ws.scratch,
                     &mut ws.policy_ws,
                     &mut ws.value_ws,
                     grads,
@@ -346,78 +343,119 @@ impl Minibatch<'_> {
     }
 }
 
-/// Loss terms and gradients of one minibatch; gradients are added to
-/// `grads` (which the caller zeroes).
-#[allow(clippy::too_many_arguments)]
+/// Per-sample buffers of one chunk of a minibatch.
+#[derive(Default)]
+struct MinibatchScratch {
+    /// dLoss/dμ, `chunk × act_dim`.
+    grad_mean: Vec<f32>,
+    /// dLoss/dV, `chunk`.
+    grad_value: Vec<f32>,
+    /// σ = exp(log σ), computed once per minibatch.
+    sigma: Vec<f32>,
+}
+
+impl MinibatchScratch {
+    fn size(&mut self, chunk: usize, act_dim: usize) {
+        self.grad_mean.resize(chunk * act_dim, 0.0);
+        self.grad_value.resize(chunk, 0.0);
+        self.sigma.resize(act_dim, 0.0);
+    }
+}
+
+/// Loss terms and gradients of one minibatch, written into `grads`.
+///
+/// The minibatch goes through the networks in chunks of
+/// [`GEMM_DEPTH_BLOCK`] samples, so that each chunk's activations stay in
+/// cache; the first chunk writes the networks' gradients and the others add
+/// to them, which sums them in the order one pass over the whole minibatch
+/// would (see `nudge_policy::mlp`), bit for bit.
 fn minibatch_gradients(
     model: &ActorCritic,
     cfg: &PpoConfig,
     batch: Minibatch<'_>,
-    grad_mean: &mut [f32],
-    grad_value: &mut [f32],
+    scratch: &mut MinibatchScratch,
     policy_ws: &mut MlpWorkspace,
     value_ws: &mut MlpWorkspace,
     grads: &mut Grads,
 ) -> UpdateStats {
     let act_dim = model.act_dim();
+    let obs_dim = model.obs_dim();
     let b = batch.size();
     let inv_b = 1.0 / b as f32;
     let eps = cfg.clip_epsilon;
-    let mean = model.policy.forward(batch.obs, b, policy_ws);
+    scratch.size(b.min(GEMM_DEPTH_BLOCK), act_dim);
+    for (s, l) in scratch.sigma.iter_mut().zip(&model.log_std) {
+        *s = l.exp();
+    }
+    grads.log_std.fill(0.0);
     let mut policy_loss = 0.0f64;
     let mut approx_kl = 0.0f64;
+    let mut value_loss = 0.0f64;
     let mut clipped = 0usize;
-    for i in 0..b {
-        let mut log_prob = 0.0f32;
-        for k in 0..act_dim {
-            let z =
-                (batch.actions[i * act_dim + k] - mean[i * act_dim + k]) / model.log_std[k].exp();
-            log_prob += -0.5 * z * z - model.log_std[k] - HALF_LN_TAU;
-        }
-        let log_ratio = log_prob - batch.old_log_probs[i];
-        let ratio = log_ratio.exp();
-        let adv = batch.advantages[i];
-        let unclipped = ratio * adv;
-        let clipped_term = ratio.clamp(1.0 - eps, 1.0 + eps) * adv;
-        policy_loss -= unclipped.min(clipped_term) as f64;
-        approx_kl -= log_ratio as f64;
-        if (ratio - 1.0).abs() > eps {
-            clipped += 1;
-        }
-        // d(−min(rA, clip(r)A))/d log π: the unclipped branch carries the
-        // gradient while the ratio has not left the trust region in A's
-        // direction.
-        let active = if adv >= 0.0 {
-            ratio <= 1.0 + eps
+    for (chunk, start) in (0..b).step_by(GEMM_DEPTH_BLOCK).enumerate() {
+        let n = GEMM_DEPTH_BLOCK.min(b - start);
+        let mode = if chunk == 0 {
+            GradMode::Overwrite
         } else {
-            ratio >= 1.0 - eps
+            GradMode::Accumulate
         };
-        let d_log_prob = if active { -adv * ratio * inv_b } else { 0.0 };
-        for k in 0..act_dim {
-            let sigma = model.log_std[k].exp();
-            let z = (batch.actions[i * act_dim + k] - mean[i * act_dim + k]) / sigma;
-            // ∂log π/∂μ = z/σ, ∂log π/∂log σ = z² − 1.
-            grad_mean[i * act_dim + k] = d_log_prob * z / sigma;
-            grads.log_std[k] += d_log_prob * (z * z - 1.0);
+        let obs = &batch.obs[start * obs_dim..(start + n) * obs_dim];
+        let mean = model.policy.forward(obs, n, policy_ws);
+        for i in 0..n {
+            let s = start + i;
+            let mut log_prob = 0.0f32;
+            for k in 0..act_dim {
+                let z = (batch.actions[s * act_dim + k] - mean[i * act_dim + k]) / scratch.sigma[k];
+                log_prob += -0.5 * z * z - model.log_std[k] - HALF_LN_TAU;
+            }
+            let log_ratio = log_prob - batch.old_log_probs[s];
+            let ratio = log_ratio.exp();
+            let adv = batch.advantages[s];
+            let unclipped = ratio * adv;
+            let clipped_term = ratio.clamp(1.0 - eps, 1.0 + eps) * adv;
+            policy_loss -= unclipped.min(clipped_term) as f64;
+            approx_kl -= log_ratio as f64;
+            if (ratio - 1.0).abs() > eps {
+                clipped += 1;
+            }
+            // d(−min(rA, clip(r)A))/d log π: the unclipped branch carries
+            // the gradient while the ratio has not left the trust region in
+            // A's direction.
+            let active = if adv >= 0.0 {
+                ratio <= 1.0 + eps
+            } else {
+                ratio >= 1.0 - eps
+            };
+            let d_log_prob = if active { -adv * ratio * inv_b } else { 0.0 };
+            for k in 0..act_dim {
+                let sigma = scratch.sigma[k];
+                let z = (batch.actions[s * act_dim + k] - mean[i * act_dim + k]) / sigma;
+                // ∂log π/∂μ = z/σ, ∂log π/∂log σ = z² − 1.
+                scratch.grad_mean[i * act_dim + k] = d_log_prob * z / sigma;
+                grads.log_std[k] += d_log_prob * (z * z - 1.0);
+            }
         }
+        model.policy.backward_with(
+            &scratch.grad_mean[..n * act_dim],
+            policy_ws,
+            &mut grads.policy,
+            mode,
+        );
+        let values = model.value.forward(obs, n, value_ws);
+        for i in 0..n {
+            let diff = values[i] - batch.returns[start + i];
+            value_loss += (diff * diff) as f64;
+            scratch.grad_value[i] = 2.0 * cfg.value_loss_coef * diff * inv_b;
+        }
+        model
+            .value
+            .backward_with(&scratch.grad_value[..n], value_ws, &mut grads.value, mode);
     }
     // Entropy of a diagonal Gaussian: Σ (log σ + ½ + ½ ln 2π); ∂H/∂log σ = 1.
     let entropy: f32 = model.log_std.iter().map(|s| s + 0.5 + HALF_LN_TAU).sum();
     for g in grads.log_std.iter_mut() {
         *g -= cfg.entropy_coef;
     }
-    model
-        .policy
-        .backward(grad_mean, policy_ws, &mut grads.policy);
-
-    let values = model.value.forward(batch.obs, b, value_ws);
-    let mut value_loss = 0.0f64;
-    for i in 0..b {
-        let diff = values[i] - batch.returns[i];
-        value_loss += (diff * diff) as f64;
-        grad_value[i] = 2.0 * cfg.value_loss_coef * diff * inv_b;
-    }
-    model.value.backward(grad_value, value_ws, &mut grads.value);
 
     UpdateStats {
         transitions: b,
@@ -459,16 +497,12 @@ pub fn minibatch_loss(model: &ActorCritic, cfg: &PpoConfig, batch: Minibatch<'_>
 
 /// The gradients [`Ppo::update`] would apply for one minibatch (for tests).
 pub fn minibatch_grads(model: &ActorCritic, cfg: &PpoConfig, batch: Minibatch<'_>) -> Grads {
-    let b = batch.size();
     let mut grads = Grads::zeros(model);
-    let mut grad_mean = vec![0.0; b * model.act_dim()];
-    let mut grad_value = vec![0.0; b];
     minibatch_gradients(
         model,
         cfg,
         batch,
-        &mut grad_mean,
-        &mut grad_value,
+        &mut MinibatchScratch::default(),
         &mut MlpWorkspace::default(),
         &mut MlpWorkspace::default(),
         &mut grads,

@@ -11,6 +11,25 @@ use nalgebra::DMatrix;
 use rand::RngExt;
 use rand_pcg::Pcg64Mcg;
 
+use crate::simd;
+
+/// Columns matrixmultiply's sgemm sums at a time along its inner dimension
+/// (its `S_KC`): a product over more is the sum of products over blocks of
+/// this many, added in order. Chunks of this many samples therefore
+/// accumulate a weight gradient in the same order as one product over the
+/// whole batch, and a layer with at most this many inputs can add its bias
+/// after the product instead of before (one block: `b + Wx = Wx + b`).
+pub const GEMM_DEPTH_BLOCK: usize = 256;
+
+/// Whether a backward pass writes the parameter gradients or adds to them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GradMode {
+    /// Write them (the first chunk of a minibatch; no zeroing needed).
+    Overwrite,
+    /// Add to them.
+    Accumulate,
+}
+
 /// One fully connected layer: `y = W x + b`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Linear {
@@ -240,8 +259,14 @@ impl Mlp {
             let x = &before[l];
             let y = &mut after[0];
             let (out, inp) = (layer.weight.nrows(), layer.weight.ncols());
-            for j in 0..batch {
-                y[j * out..(j + 1) * out].copy_from_slice(&layer.bias);
+            // One depth block: the product, then bias (and tanh) in one
+            // pass. Deeper: the bias first, so that it is added before the
+            // blocks' sums, as it always was.
+            let bias_after = inp <= GEMM_DEPTH_BLOCK;
+            if !bias_after {
+                for j in 0..batch {
+                    y[j * out..(j + 1) * out].copy_from_slice(&layer.bias);
+                }
             }
             gemm(
                 out,
@@ -254,13 +279,14 @@ impl Mlp {
                 x,
                 inp,
                 false,
-                1.0,
+                if bias_after { 0.0 } else { 1.0 },
                 y,
             );
-            if l != last {
-                for v in y.iter_mut() {
-                    *v = tanh(*v);
-                }
+            match (bias_after, l != last) {
+                (true, true) => simd::bias_tanh(y, &layer.bias),
+                (true, false) => simd::add_bias(y, &layer.bias),
+                (false, true) => simd::tanh_in_place(y),
+                (false, false) => {}
             }
         }
         &ws.activations[self.layers.len()]
@@ -270,7 +296,20 @@ impl Mlp {
     /// workspace: `grad_output` is dLoss/dOutput (`output_dim × batch`).
     /// Parameter gradients are *added* to `grads`.
     pub fn backward(&self, grad_output: &[f32], ws: &mut MlpWorkspace, grads: &mut MlpGrads) {
+        self.backward_with(grad_output, ws, grads, GradMode::Accumulate);
+    }
+
+    /// [`Mlp::backward`], writing the parameter gradients instead of
+    /// adding to them when `mode` says so.
+    pub fn backward_with(
+        &self,
+        grad_output: &[f32],
+        ws: &mut MlpWorkspace,
+        grads: &mut MlpGrads,
+        mode: GradMode,
+    ) {
         let batch = ws.batch;
+        let overwrite = mode == GradMode::Overwrite;
         let last = self.layers.len() - 1;
         ws.deltas[last].copy_from_slice(&grad_output[..self.output_dim() * batch]);
         for l in (0..self.layers.len()).rev() {
@@ -279,7 +318,7 @@ impl Mlp {
             {
                 let delta = &ws.deltas[l];
                 let x = &ws.activations[l];
-                // dW += δ · xᵀ
+                // dW (+)= δ · xᵀ
                 gemm(
                     out,
                     batch,
@@ -291,14 +330,22 @@ impl Mlp {
                     x,
                     inp,
                     true,
-                    1.0,
+                    if overwrite { 0.0 } else { 1.0 },
                     grads.weight[l].as_mut_slice(),
                 );
                 let db = &mut grads.bias[l];
-                for j in 0..batch {
-                    for (g, d) in db.iter_mut().zip(&delta[j * out..(j + 1) * out]) {
-                        *g += d;
+                if overwrite {
+                    // 0 + d₀ is d₀: starting from the first column adds
+                    // the rest in the order zeroing first would.
+                    match delta.get(..out) {
+                        Some(first) if batch > 0 => {
+                            db.copy_from_slice(first);
+                            simd::add_column_sums(db, &delta[out..batch * out]);
+                        }
+                        _ => db.fill(0.0),
                     }
+                } else {
+                    simd::add_column_sums(db, &delta[..batch * out]);
                 }
             }
             if l > 0 {
@@ -320,9 +367,7 @@ impl Mlp {
                     0.0,
                     below,
                 );
-                for (d, h) in below.iter_mut().zip(&ws.activations[l]) {
-                    *d *= 1.0 - h * h;
-                }
+                simd::tanh_backward(below, &ws.activations[l]);
             }
         }
     }
@@ -367,30 +412,20 @@ impl MlpGrads {
 }
 
 impl MlpWorkspace {
-    /// Sizes the buffers for `net` and `batch` (no-op when they fit).
+    /// Sizes the buffers for `net` and `batch`, reusing their capacity: a
+    /// batch no wider than one seen before allocates nothing.
     fn prepare(&mut self, net: &Mlp, batch: usize) {
-        let sizes_match = self.activations.len() == net.layers.len() + 1
-            && self.batch == batch
-            && self.activations[0].len() == net.input_dim() * batch
-            && self
-                .activations
-                .iter()
-                .skip(1)
-                .zip(&net.layers)
-                .all(|(a, l)| a.len() == l.weight.nrows() * batch);
-        if sizes_match {
-            return;
+        let widths =
+            std::iter::once(net.input_dim()).chain(net.layers.iter().map(|l| l.weight.nrows()));
+        self.activations.resize_with(net.layers.len() + 1, Vec::new);
+        for (a, w) in self.activations.iter_mut().zip(widths) {
+            a.resize(w * batch, 0.0);
+        }
+        self.deltas.resize_with(net.layers.len(), Vec::new);
+        for (d, l) in self.deltas.iter_mut().zip(&net.layers) {
+            d.resize(l.weight.nrows() * batch, 0.0);
         }
         self.batch = batch;
-        self.activations = std::iter::once(net.input_dim())
-            .chain(net.layers.iter().map(|l| l.weight.nrows()))
-            .map(|w| vec![0.0; w * batch])
-            .collect();
-        self.deltas = net
-            .layers
-            .iter()
-            .map(|l| vec![0.0; l.weight.nrows() * batch])
-            .collect();
     }
 
     /// The batch size the buffers hold.
