@@ -77,6 +77,12 @@ pub struct JobConfig {
     pub actors: usize,
     /// Env copies per actor (also what `GetJob` sizes fragments for).
     pub envs: usize,
+    /// Threads of each PPO update, 1 or 2 (a learner setting, not a PPO
+    /// one: the result is the same bits either way). 2 runs the value
+    /// network beside the policy network, worth it when the job has a core
+    /// to spare while it updates (on-policy actors wait meanwhile);
+    /// `nudge reproduce` sets 1 when it trains several jobs at once.
+    pub learner_threads: usize,
     /// PPO's knobs.
     pub ppo: PpoConfig,
     /// Bounds on what actors may send (`[limits]`).
@@ -105,6 +111,7 @@ impl Default for JobConfig {
             snapshot_every: 100,
             actors: 1,
             envs: 8,
+            learner_threads: 2,
             ppo: PpoConfig::default(),
             limits: IntakeLimits::default(),
         }
@@ -211,6 +218,12 @@ impl JobConfig {
         }
         if self.actors == 0 || self.envs == 0 {
             return Err(invalid("actors and envs must be at least 1"));
+        }
+        if !(1..=2).contains(&self.learner_threads) {
+            return Err(invalid(format!(
+                "learner_threads must be 1 or 2, got {}",
+                self.learner_threads
+            )));
         }
         self.ppo.validate()?;
         self.limits.validate()?;
@@ -379,6 +392,7 @@ fn slot_setup(job: &JobConfig, slot: Slot) -> Result<LearnerSetup, LearnerError>
         limits: job.limits.clone(),
         max_fragment_length: job.fragment_length(),
         max_episode_length: EPISODE_STEPS,
+        threads: job.learner_threads,
     })
 }
 

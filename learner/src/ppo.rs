@@ -19,7 +19,9 @@
 //! from a checkpoint continues bit for bit. After the first update of a
 //! given batch size, an update allocates nothing.
 
-use nudge_policy::{ActorCritic, GEMM_DEPTH_BLOCK, GradMode, MlpWorkspace, OptimizerState};
+use nudge_policy::{
+    ActorCritic, GEMM_DEPTH_BLOCK, GradMode, Mlp, MlpGrads, MlpWorkspace, OptimizerState,
+};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 
@@ -27,6 +29,7 @@ use crate::adam::{Adam, Grads};
 use crate::config::PpoConfig;
 use crate::error::{LearnerError, invalid};
 use crate::gae::gae;
+use crate::pair::WorkerPair;
 use nudge_core::Fragment;
 
 /// `0.5 · ln(2π)`.
@@ -99,6 +102,8 @@ pub struct Ppo {
     pub updates: u64,
     adam: Adam,
     ws: Workspace,
+    /// With two threads: the worker that runs each minibatch's value half.
+    pair: Option<WorkerPair>,
 }
 
 impl Ppo {
@@ -118,7 +123,30 @@ impl Ppo {
             updates: 0,
             adam,
             ws: Workspace::default(),
+            pair: None,
         })
+    }
+
+    /// Runs updates on `threads` threads (1 or 2): with 2, each minibatch's
+    /// value network runs on a persistent worker thread beside the policy
+    /// network. The result is the same, bit for bit.
+    pub fn set_threads(&mut self, threads: usize) -> Result<(), LearnerError> {
+        match threads {
+            1 => self.pair = None,
+            2 if self.pair.is_none() => {
+                self.pair = Some(WorkerPair::new().map_err(|e| {
+                    invalid(format!("cannot start the learner's second thread: {e}"))
+                })?)
+            }
+            2 => {}
+            n => return Err(invalid(format!("learner threads must be 1 or 2, got {n}"))),
+        }
+        Ok(())
+    }
+
+    /// Threads an update runs on.
+    pub fn threads(&self) -> usize {
+        if self.pair.is_some() { 2 } else { 1 }
     }
 
     /// A learner resumed from saved state.
@@ -285,6 +313,7 @@ impl Ppo {
                     &mut ws.policy_ws,
                     &mut ws.value_ws,
                     grads,
+                    self.pair.as_ref(),
                 );
                 let norm = grads.norm();
                 if cfg.max_grad_norm > 0.0 && norm > cfg.max_grad_norm {
@@ -362,50 +391,68 @@ impl MinibatchScratch {
     }
 }
 
-/// Loss terms and gradients of one minibatch, written into `grads`.
+/// The chunks of a minibatch of `b` samples: (index, first sample, size,
+/// whether its backward writes or adds to the gradients).
 ///
-/// The minibatch goes through the networks in chunks of
-/// [`GEMM_DEPTH_BLOCK`] samples, so that each chunk's activations stay in
-/// cache; the first chunk writes the networks' gradients and the others add
-/// to them, which sums them in the order one pass over the whole minibatch
-/// would (see `nudge_policy::mlp`), bit for bit.
-fn minibatch_gradients(
+/// The networks see a minibatch in chunks of [`GEMM_DEPTH_BLOCK`] samples,
+/// so that each chunk's activations stay in cache; the first chunk writes
+/// the gradients and the others add to them, which sums them in the order
+/// one pass over the whole minibatch would (see `nudge_policy::mlp`), bit
+/// for bit.
+fn chunks(b: usize) -> impl Iterator<Item = (usize, usize, GradMode)> {
+    (0..b)
+        .step_by(GEMM_DEPTH_BLOCK)
+        .enumerate()
+        .map(move |(i, start)| {
+            let mode = if i == 0 {
+                GradMode::Overwrite
+            } else {
+                GradMode::Accumulate
+            };
+            (start, GEMM_DEPTH_BLOCK.min(b - start), mode)
+        })
+}
+
+/// What the policy half of a minibatch measured.
+#[derive(Default)]
+struct PolicyTerms {
+    policy_loss: f64,
+    approx_kl: f64,
+    clipped: usize,
+}
+
+/// The policy half of a minibatch: the clipped surrogate's gradient with
+/// respect to the mean network's parameters (written into `grads`) and to
+/// log σ (written into `log_std_grads`, with the entropy bonus).
+#[allow(clippy::too_many_arguments)]
+fn policy_gradients(
     model: &ActorCritic,
     cfg: &PpoConfig,
     batch: Minibatch<'_>,
-    scratch: &mut MinibatchScratch,
-    policy_ws: &mut MlpWorkspace,
-    value_ws: &mut MlpWorkspace,
-    grads: &mut Grads,
-) -> UpdateStats {
+    grad_mean: &mut [f32],
+    sigma: &mut [f32],
+    ws: &mut MlpWorkspace,
+    grads: &mut MlpGrads,
+    log_std_grads: &mut [f32],
+) -> PolicyTerms {
     let act_dim = model.act_dim();
     let obs_dim = model.obs_dim();
     let b = batch.size();
     let inv_b = 1.0 / b as f32;
     let eps = cfg.clip_epsilon;
-    scratch.size(b.min(GEMM_DEPTH_BLOCK), act_dim);
-    for (s, l) in scratch.sigma.iter_mut().zip(&model.log_std) {
+    for (s, l) in sigma.iter_mut().zip(&model.log_std) {
         *s = l.exp();
     }
-    grads.log_std.fill(0.0);
-    let mut policy_loss = 0.0f64;
-    let mut approx_kl = 0.0f64;
-    let mut value_loss = 0.0f64;
-    let mut clipped = 0usize;
-    for (chunk, start) in (0..b).step_by(GEMM_DEPTH_BLOCK).enumerate() {
-        let n = GEMM_DEPTH_BLOCK.min(b - start);
-        let mode = if chunk == 0 {
-            GradMode::Overwrite
-        } else {
-            GradMode::Accumulate
-        };
+    log_std_grads.fill(0.0);
+    let mut terms = PolicyTerms::default();
+    for (start, n, mode) in chunks(b) {
         let obs = &batch.obs[start * obs_dim..(start + n) * obs_dim];
-        let mean = model.policy.forward(obs, n, policy_ws);
+        let mean = model.policy.forward(obs, n, ws);
         for i in 0..n {
             let s = start + i;
             let mut log_prob = 0.0f32;
             for k in 0..act_dim {
-                let z = (batch.actions[s * act_dim + k] - mean[i * act_dim + k]) / scratch.sigma[k];
+                let z = (batch.actions[s * act_dim + k] - mean[i * act_dim + k]) / sigma[k];
                 log_prob += -0.5 * z * z - model.log_std[k] - HALF_LN_TAU;
             }
             let log_ratio = log_prob - batch.old_log_probs[s];
@@ -413,10 +460,10 @@ fn minibatch_gradients(
             let adv = batch.advantages[s];
             let unclipped = ratio * adv;
             let clipped_term = ratio.clamp(1.0 - eps, 1.0 + eps) * adv;
-            policy_loss -= unclipped.min(clipped_term) as f64;
-            approx_kl -= log_ratio as f64;
+            terms.policy_loss -= unclipped.min(clipped_term) as f64;
+            terms.approx_kl -= log_ratio as f64;
             if (ratio - 1.0).abs() > eps {
-                clipped += 1;
+                terms.clipped += 1;
             }
             // d(−min(rA, clip(r)A))/d log π: the unclipped branch carries
             // the gradient while the ratio has not left the trust region in
@@ -428,42 +475,102 @@ fn minibatch_gradients(
             };
             let d_log_prob = if active { -adv * ratio * inv_b } else { 0.0 };
             for k in 0..act_dim {
-                let sigma = scratch.sigma[k];
-                let z = (batch.actions[s * act_dim + k] - mean[i * act_dim + k]) / sigma;
+                let z = (batch.actions[s * act_dim + k] - mean[i * act_dim + k]) / sigma[k];
                 // ∂log π/∂μ = z/σ, ∂log π/∂log σ = z² − 1.
-                scratch.grad_mean[i * act_dim + k] = d_log_prob * z / sigma;
-                grads.log_std[k] += d_log_prob * (z * z - 1.0);
+                grad_mean[i * act_dim + k] = d_log_prob * z / sigma[k];
+                log_std_grads[k] += d_log_prob * (z * z - 1.0);
             }
         }
-        model.policy.backward_with(
-            &scratch.grad_mean[..n * act_dim],
-            policy_ws,
-            &mut grads.policy,
-            mode,
-        );
-        let values = model.value.forward(obs, n, value_ws);
-        for i in 0..n {
-            let diff = values[i] - batch.returns[start + i];
-            value_loss += (diff * diff) as f64;
-            scratch.grad_value[i] = 2.0 * cfg.value_loss_coef * diff * inv_b;
-        }
         model
-            .value
-            .backward_with(&scratch.grad_value[..n], value_ws, &mut grads.value, mode);
+            .policy
+            .backward_with(&grad_mean[..n * act_dim], ws, grads, mode);
     }
-    // Entropy of a diagonal Gaussian: Σ (log σ + ½ + ½ ln 2π); ∂H/∂log σ = 1.
-    let entropy: f32 = model.log_std.iter().map(|s| s + 0.5 + HALF_LN_TAU).sum();
-    for g in grads.log_std.iter_mut() {
+    // ∂H/∂log σ = 1 for each component.
+    for g in log_std_grads.iter_mut() {
         *g -= cfg.entropy_coef;
     }
+    terms
+}
 
+/// The value half of a minibatch: the squared error's gradient with respect
+/// to the value network's parameters (written into `grads`); returns the
+/// summed squared error.
+fn value_gradients(
+    value: &Mlp,
+    cfg: &PpoConfig,
+    batch: Minibatch<'_>,
+    grad_value: &mut [f32],
+    ws: &mut MlpWorkspace,
+    grads: &mut MlpGrads,
+) -> f64 {
+    let obs_dim = value.input_dim();
+    let b = batch.size();
+    let inv_b = 1.0 / b as f32;
+    let mut squared_error = 0.0f64;
+    for (start, n, mode) in chunks(b) {
+        let obs = &batch.obs[start * obs_dim..(start + n) * obs_dim];
+        let values = value.forward(obs, n, ws);
+        for i in 0..n {
+            let diff = values[i] - batch.returns[start + i];
+            squared_error += (diff * diff) as f64;
+            grad_value[i] = 2.0 * cfg.value_loss_coef * diff * inv_b;
+        }
+        value.backward_with(&grad_value[..n], ws, grads, mode);
+    }
+    squared_error
+}
+
+/// Loss terms and gradients of one minibatch, written into `grads`: the
+/// policy half and the value half, on two threads when `pair` is given
+/// (they read the same minibatch and write disjoint gradients).
+#[allow(clippy::too_many_arguments)]
+fn minibatch_gradients(
+    model: &ActorCritic,
+    cfg: &PpoConfig,
+    batch: Minibatch<'_>,
+    scratch: &mut MinibatchScratch,
+    policy_ws: &mut MlpWorkspace,
+    value_ws: &mut MlpWorkspace,
+    grads: &mut Grads,
+    pair: Option<&WorkerPair>,
+) -> UpdateStats {
+    let b = batch.size();
+    scratch.size(b.min(GEMM_DEPTH_BLOCK), model.act_dim());
+    let MinibatchScratch {
+        grad_mean,
+        grad_value,
+        sigma,
+    } = scratch;
+    let Grads {
+        policy,
+        log_std,
+        value,
+    } = grads;
+    let mut policy_half = || {
+        policy_gradients(
+            model, cfg, batch, grad_mean, sigma, policy_ws, policy, log_std,
+        )
+    };
+    let mut squared_error = 0.0f64;
+    let mut value_half =
+        || squared_error = value_gradients(&model.value, cfg, batch, grad_value, value_ws, value);
+    let terms = match pair {
+        Some(pair) => pair.join(&mut policy_half, value_half),
+        None => {
+            let terms = policy_half();
+            value_half();
+            terms
+        }
+    };
+    // Entropy of a diagonal Gaussian: Σ (log σ + ½ + ½ ln 2π).
+    let entropy: f32 = model.log_std.iter().map(|s| s + 0.5 + HALF_LN_TAU).sum();
     UpdateStats {
         transitions: b,
-        policy_loss: (policy_loss / b as f64) as f32,
-        value_loss: (value_loss / b as f64) as f32,
+        policy_loss: (terms.policy_loss / b as f64) as f32,
+        value_loss: (squared_error / b as f64) as f32,
         entropy,
-        approx_kl: (approx_kl / b as f64) as f32,
-        clip_fraction: clipped as f32 / b as f32,
+        approx_kl: (terms.approx_kl / b as f64) as f32,
+        clip_fraction: terms.clipped as f32 / b as f32,
         ..UpdateStats::default()
     }
 }
@@ -506,6 +613,7 @@ pub fn minibatch_grads(model: &ActorCritic, cfg: &PpoConfig, batch: Minibatch<'_
         &mut MlpWorkspace::default(),
         &mut MlpWorkspace::default(),
         &mut grads,
+        None,
     );
     grads
 }

@@ -55,6 +55,8 @@ pub struct LearnerSetup {
     pub max_fragment_length: usize,
     /// The env's episode limit.
     pub max_episode_length: u32,
+    /// Threads of each update (1 or 2; the same result either way).
+    pub threads: usize,
 }
 
 impl LearnerSetup {
@@ -233,7 +235,7 @@ impl LearnerCore {
             "cannot create {}",
             setup.store.root().display()
         )))?;
-        let (model, ppo, env_steps) = match resume.then(|| resume_point(&setup)).flatten() {
+        let (model, mut ppo, env_steps) = match resume.then(|| resume_point(&setup)).flatten() {
             Some(point) => point?,
             None => {
                 let model = match &setup.initial {
@@ -244,6 +246,7 @@ impl LearnerCore {
                 (model, ppo, 0)
             }
         };
+        ppo.set_threads(setup.threads)?;
         let mut core = LearnerCore {
             status: LearnerStatus {
                 env_steps,
@@ -546,6 +549,7 @@ mod tests {
             limits: IntakeLimits::default(),
             max_fragment_length: 64,
             max_episode_length: 1000,
+            threads: 1,
         }
     }
 

@@ -1,6 +1,6 @@
 //! After a warm-up update, a PPO update (gather, normalise, values and GAE,
 //! every minibatch's forward, backward and Adam step, the normaliser's
-//! update) allocates nothing; nor does a batched forward of the policy
+//! update), on one thread or two, allocates nothing; nor does a batched forward of the policy
 //! (`ActorCritic::act`, what actors and the policy server call per step).
 //! Counted with a wrapping global allocator; this file holds one test so
 //! that no other test allocates meanwhile.
@@ -126,20 +126,22 @@ fn a_ppo_update_and_a_batched_forward_allocate_nothing_after_warm_up() {
         let obs_dim = architecture.obs_dim;
         let mut model = ActorCritic::new(&architecture, 3);
         let cfg = PpoConfig::default();
-        let mut ppo = Ppo::new(cfg.clone(), &model, 3).unwrap();
-        let (warm, next) = (batch(obs_dim, 1), batch(obs_dim, 2));
-        ppo.update(&mut model, &warm).unwrap();
-        let n = allocations_during(|| {
-            ppo.update(&mut model, &next).unwrap();
-        });
-        let sgemm = update_products(&architecture, &cfg, 8 * 256) * per_product;
-        assert_eq!(
-            n, sgemm,
-            "{label}: a PPO update allocated {n} times, sgemm's packing buffers {sgemm}"
-        );
-
+        for threads in [1, 2] {
+            let mut ppo = Ppo::new(cfg.clone(), &model, 3).unwrap();
+            ppo.set_threads(threads).unwrap();
+            let (warm, next) = (batch(obs_dim, 1), batch(obs_dim, 2));
+            ppo.update(&mut model, &warm).unwrap();
+            let n = allocations_during(|| {
+                ppo.update(&mut model, &next).unwrap();
+            });
+            let sgemm = update_products(&architecture, &cfg, 8 * 256) * per_product;
+            assert_eq!(
+                n, sgemm,
+                "{label}, {threads} threads: a PPO update allocated {n} times, sgemm's packing buffers {sgemm}"
+            );
+        }
         let copies = 64;
-        let obs: Vec<f32> = next[0].obs[..copies * obs_dim].to_vec();
+        let obs: Vec<f32> = batch(obs_dim, 4)[0].obs[..copies * obs_dim].to_vec();
         let mut rng = Pcg64Mcg::seed_from_u64(9);
         let (mut actions, mut log_probs, mut values) =
             (vec![0.0; copies * 2], vec![0.0; copies], vec![0.0; copies]);

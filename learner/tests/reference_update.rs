@@ -6,8 +6,9 @@
 //! (matrixmultiply picks its sgemm kernel at run time, so a hash committed
 //! on one host would not hold on another) and asks for the same bits in
 //! every parameter and optimiser moment after several updates, under every
-//! instruction-set level the host has ([`nudge_policy::simd::force`]). One
-//! test in this file: forcing a level is process-wide.
+//! instruction-set level the host has ([`nudge_policy::simd::force`]), on
+//! one thread and on two (`Ppo::set_threads`). One test in this file:
+//! forcing a level is process-wide.
 
 use nudge_core::Fragment;
 use nudge_learner::{Grads, Ppo, PpoConfig, gae};
@@ -399,11 +400,12 @@ fn same(got: &[u32], want: &[u32], what: &str) {
 
 /// Three updates of each path from the same start; every parameter and
 /// moment the same bits, and the same measured losses.
-fn same_bits(architecture: Architecture, cfg: PpoConfig, label: &str) {
+fn same_bits(architecture: Architecture, cfg: PpoConfig, threads: usize, label: &str) {
     let seed = 11;
     let mut fast = ActorCritic::new(&architecture, seed);
     let mut reference = fast.clone();
     let mut ppo = Ppo::new(cfg.clone(), &fast, seed).unwrap();
+    ppo.set_threads(threads).unwrap();
     let mut adam = Adam::new(&reference);
     let mut rng = Pcg64Mcg::seed_from_u64(5);
     for update in 0..3u64 {
@@ -486,14 +488,13 @@ fn the_fast_update_gives_the_reference_bits_on_every_level_the_host_has() {
             eprintln!("skipped: this CPU has no {} kernels", level.name());
             continue;
         }
-        for (label, architecture, cfg) in &cases {
-            same_bits(
-                architecture.clone(),
-                cfg.clone(),
-                &format!("{} ({label})", level.name()),
-            );
+        for threads in [1, 2] {
+            for (label, architecture, cfg) in &cases {
+                let label = format!("{}, {threads} threads ({label})", level.name());
+                same_bits(architecture.clone(), cfg.clone(), threads, &label);
+            }
         }
-        eprintln!("{}: bit-identical", level.name());
+        eprintln!("{}: bit-identical on 1 and 2 threads", level.name());
     }
     simd::force(None);
 }

@@ -134,7 +134,16 @@ pub fn reproduce(args: StudyOptions, train: &dyn TrainCommand) -> Result<(), Rep
         protocol,
         figure4_car_seeds: (seeds..figure4_car_seeds).collect(),
     };
-    let plan = grid::plan(&size, &runs)?;
+    let mut plan = grid::plan(&size, &runs)?;
+    let parallel = args.jobs.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(2)
+    });
+    // Runs trained side by side each take one core; one alone may use two.
+    for run in &mut plan {
+        run.job.learner_threads = if parallel > 1 { 1 } else { 2 };
+    }
     if let Some(found) = found
         && found != protocol
         && !args.report_only
@@ -144,11 +153,6 @@ pub fn reproduce(args: StudyOptions, train: &dyn TrainCommand) -> Result<(), Rep
             runs.display()
         )));
     }
-    let parallel = args.jobs.unwrap_or_else(|| {
-        std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(2)
-    });
     let start = Instant::now();
     let mut failed = if args.report_only {
         Vec::new()

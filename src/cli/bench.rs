@@ -12,7 +12,7 @@ use super::values::robot;
 pub enum BenchCommand {
     /// Step a vectorised env with random actions on one thread.
     Sim(BenchSimArgs),
-    /// Time full PPO updates of the π_nom and π_adv networks on one thread.
+    /// Time full PPO updates of the π_nom and π_adv networks (one thread, or two).
     Ppo(BenchPpoArgs),
     /// End-to-end training steps/s through the gRPC path (embedded roles).
     Train(BenchTrainArgs),
@@ -49,6 +49,9 @@ pub struct BenchTrainArgs {
     /// Versions an actor may run ahead (0: on-policy).
     #[arg(long, default_value_t = 0)]
     pub max_policy_lag: u64,
+    /// Threads of each PPO update (1 or 2; the job file's `learner_threads`).
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=2).map(|v| v as usize))]
+    pub learner_threads: usize,
     /// Adversary jobs: the victim [default: a freshly initialised π_nom].
     #[arg(long, value_name = "FILE.safetensors")]
     pub victim: Option<PathBuf>,
@@ -104,6 +107,9 @@ pub struct BenchPpoArgs {
     /// Timed updates per network pair (after one warm-up update).
     #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..))]
     pub repeats: u32,
+    /// Threads of each update (1 or 2: the value network beside the policy).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=2).map(|v| v as usize))]
+    pub threads: usize,
     /// Print only a JSON object.
     #[arg(long)]
     pub json: bool,

@@ -1,6 +1,6 @@
 //! `nudge bench`: the four benches. `sim`: env steps per second of a
 //! vectorised env on one thread; `ppo`: full PPO updates of the π_nom and
-//! π_adv networks on one thread; `train`: end-to-end training through the
+//! π_adv networks on one thread or two; `train`: end-to-end training through the
 //! gRPC path in one process (plaintext, and secured beside it); `act`: the
 //! policy server's `Act` throughput and latency over loopback.
 
@@ -68,7 +68,7 @@ pub fn sim(args: BenchSimArgs) -> CommandResult {
 }
 
 /// `nudge bench ppo`: full PPO updates (2048 samples, 10 epochs, minibatch
-/// 1024) of the π_nom and π_adv network pairs on one thread.
+/// 1024) of the π_nom and π_adv network pairs, on one thread or two.
 pub fn ppo(args: crate::cli::BenchPpoArgs) -> CommandResult {
     use nudge_core::Fragment;
     use nudge_learner::{Ppo, PpoConfig};
@@ -84,6 +84,7 @@ pub fn ppo(args: crate::cli::BenchPpoArgs) -> CommandResult {
     for (name, arch) in pairs {
         let mut model = ActorCritic::new(&arch, 0);
         let mut ppo = Ppo::new(config.clone(), &model, 0)?;
+        ppo.set_threads(args.threads)?;
         let mut rng = Pcg64Mcg::seed_from_u64(1);
         // Eight fragments of 256 transitions, as eight env copies give.
         let fragments: Vec<Fragment> = (0..8)
@@ -143,7 +144,7 @@ pub fn ppo(args: crate::cli::BenchPpoArgs) -> CommandResult {
         "samples": config.update_interval,
         "epochs": config.epochs,
         "minibatch": config.minibatch_size,
-        "threads": 1,
+        "threads": args.threads,
         "nominal": results["nominal"],
         "adversary": results["adversary"],
     });

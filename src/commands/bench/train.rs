@@ -49,6 +49,7 @@ pub fn train(args: crate::cli::BenchTrainArgs) -> CommandResult {
         "actors": args.actors,
         "envs": args.envs,
         "max_policy_lag": args.max_policy_lag,
+        "learner_threads": args.learner_threads,
         "rounds": args.rounds,
         "env_steps": last.env_steps,
         "seconds": plain.median(|r| r.seconds),
@@ -122,6 +123,7 @@ fn measure_training(
                 max_policy_lag: args.max_policy_lag,
                 actors: args.actors,
                 envs: args.envs,
+                learner_threads: args.learner_threads,
                 store: Some(dir.join(format!("store-{round}-{k}"))),
                 snapshot_every: 0,
                 ..nudge_learner::JobConfig::default()
