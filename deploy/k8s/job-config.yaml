@@ -15,6 +15,9 @@ data:
     seed = 0
     steps = 5000000
     max_policy_lag = 1
+    # Threads of each PPO update: 1, the learner pod requests one core and
+    # its actors (lag 1) keep stepping while it updates.
+    learner_threads = 1
     store = "/data/runs/nominal"
     actors = 4
     envs = 8
