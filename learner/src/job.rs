@@ -77,11 +77,8 @@ pub struct JobConfig {
     pub actors: usize,
     /// Env copies per actor (also what `GetJob` sizes fragments for).
     pub envs: usize,
-    /// Threads of each PPO update, 1 or 2 (a learner setting, not a PPO
-    /// one: the result is the same bits either way). 2 runs the value
-    /// network beside the policy network, worth it when the job has a core
-    /// to spare while it updates (on-policy actors wait meanwhile);
-    /// `nudge reproduce` sets 1 when it trains several jobs at once.
+    /// Threads of each PPO update, 1 or 2 (the same bits either way; 2 runs
+    /// the value network beside the policy network: `Ppo::set_threads`).
     pub learner_threads: usize,
     /// PPO's knobs.
     pub ppo: PpoConfig,
@@ -220,10 +217,8 @@ impl JobConfig {
             return Err(invalid("actors and envs must be at least 1"));
         }
         if !(1..=2).contains(&self.learner_threads) {
-            return Err(invalid(format!(
-                "learner_threads must be 1 or 2, got {}",
-                self.learner_threads
-            )));
+            let n = self.learner_threads;
+            return Err(invalid(format!("learner_threads must be 1 or 2, got {n}")));
         }
         self.ppo.validate()?;
         self.limits.validate()?;

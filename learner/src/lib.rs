@@ -14,6 +14,7 @@ mod error;
 pub mod gae;
 pub mod intake;
 pub mod job;
+mod minibatch;
 mod pair;
 pub mod ppo;
 pub mod role;
