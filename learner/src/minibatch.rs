@@ -267,7 +267,7 @@ pub fn minibatch_loss(model: &ActorCritic, cfg: &PpoConfig, batch: Minibatch<'_>
     loss - cfg.entropy_coef as f64 * nudge_policy::gaussian_entropy(&model.log_std) as f64
 }
 
-/// The gradients [`Ppo::update`] would apply for one minibatch (for tests).
+/// The gradients [`crate::Ppo::update`] would apply for one minibatch (for tests).
 pub fn minibatch_grads(model: &ActorCritic, cfg: &PpoConfig, batch: Minibatch<'_>) -> Grads {
     let mut grads = Grads::zeros(model);
     minibatch_gradients(
