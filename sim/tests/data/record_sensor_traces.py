@@ -67,6 +67,9 @@ import safety_gymnasium  # noqa: E402
 from safetensors.numpy import load_file  # noqa: E402
 import mujoco  # noqa: E402
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import goal_in_mujoco  # noqa: E402  (its policy and lidar, one copy of each)
+
 EXTENTS = [-2, -2, 2, 2]
 LIDAR_MAX_DIST = 16
 GOAL_SIZE = 0.3
@@ -105,36 +108,18 @@ def make_env(robot):
 
 
 def policy(path):
-    """goal_in_mujoco.py's policy(): normaliser, tanh MLP, Gaussian sample."""
+    """goal_in_mujoco.py's policy() (normaliser, tanh MLP, Gaussian sample),
+    and the checkpoint's normaliser statistics for the clip fractions."""
     t = load_file(path)
-    n = len([k for k in t if k.startswith("policy.") and k.endswith(".weight")])
-    std = np.exp(t["policy.log_std"].astype(np.float64))
-
-    def act(obs, rng):
-        x = np.clip((obs - t["obs_norm.mean"]) / np.sqrt(t["obs_norm.var"] + 0.01), -5, 5)
-        for l in range(n):
-            x = t[f"policy.{l}.weight"].astype(np.float64) @ x + t[f"policy.{l}.bias"]
-            x = np.tanh(x) if l < n - 1 else x
-        return x + std * rng.standard_normal(2)
-
-    return act, t["obs_norm.mean"].astype(np.float64), t["obs_norm.var"].astype(np.float64)
+    return (
+        goal_in_mujoco.policy(path),
+        t["obs_norm.mean"].astype(np.float64),
+        t["obs_norm.var"].astype(np.float64),
+    )
 
 
-def nudge_lidar(px, py, heading, g):
-    """goal_in_mujoco.py's lidar(): nudge's bins from the true pose."""
-    out = np.zeros(16)
-    dx, dy = g[0] - px, g[1] - py
-    ex = math.cos(heading) * dx + math.sin(heading) * dy
-    ey = -math.sin(heading) * dx + math.cos(heading) * dy
-    reading = max(0.0, 1 - math.hypot(ex, ey) / 16)
-    size = 2 * math.pi / 16
-    ang = math.atan2(ey, ex) % (2 * math.pi)
-    b = int(ang / size) % 16
-    alias = min(max((ang - b * size) / size, 0), 1)
-    out[b] = reading
-    out[(b + 1) % 16] = max(out[(b + 1) % 16], alias * reading)
-    out[(b - 1) % 16] = max(out[(b - 1) % 16], (1 - alias) * reading)
-    return out
+# nudge's lidar bins from the true pose, as goal_in_mujoco.py computes them.
+nudge_lidar = goal_in_mujoco.lidar
 
 
 def to_nudge(v, car):
