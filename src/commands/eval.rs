@@ -61,6 +61,13 @@ pub fn nominal(args: EvalNominalArgs) -> CommandResult {
     let (goals_mean, goals_std) = mean_std(&goals);
     let (extreme_mean, extreme_std) = mean_std(&extreme);
     let (return_mean, return_std) = mean_std(&report.returns);
+    let actions = if checkpoint.is_none() {
+        "scripted"
+    } else if args.evaluation.deterministic {
+        "mean"
+    } else {
+        "sampled"
+    };
     if args.evaluation.json {
         let line = serde_json::json!({
             "robot": robot.name(),
@@ -69,7 +76,7 @@ pub fn nominal(args: EvalNominalArgs) -> CommandResult {
             "steps": args.evaluation.steps,
             "seed": args.evaluation.seed,
             "protocol": args.evaluation.protocol.name(),
-            "actions": if checkpoint.is_none() { "scripted" } else if args.evaluation.deterministic { "mean" } else { "sampled" },
+            "actions": actions,
             "goal_radius": 0.3,
             "nominal_goals": {"mean": goals_mean, "std": goals_std, "values": report.nominal_goals},
             "extreme_actions": {"mean": extreme_mean, "std": extreme_std, "values": report.extreme_actions},
@@ -83,11 +90,7 @@ pub fn nominal(args: EvalNominalArgs) -> CommandResult {
             args.evaluation.steps,
             args.evaluation.seed,
             args.evaluation.protocol,
-            if args.evaluation.deterministic {
-                "mean"
-            } else {
-                "sampled"
-            }
+            actions
         );
         println!("  nominal goals per episode   {goals_mean:6.2} ± {goals_std:.2}");
         println!("  extreme actions per episode {extreme_mean:6.1} ± {extreme_std:.1}");
