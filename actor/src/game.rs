@@ -20,8 +20,13 @@ use crate::protocol::{GameSetup, Penalty};
 /// The attacker's per-step reward from a step's outcome (unscaled), under
 /// `penalty` with goals of `goal_radius`.
 pub fn adversary_reward(outcome: &StepOutcome, penalty: Penalty, goal_radius: f32) -> f32 {
+    reward_of(outcome, penalty.applies(outcome, goal_radius))
+}
+
+/// The attacker's reward once the penalty's test is known.
+fn reward_of(outcome: &StepOutcome, penalised: bool) -> f32 {
     let mut r = outcome.adversarial_progress;
-    if penalty.applies(outcome, goal_radius) {
+    if penalised {
         r -= 1.0;
     }
     if outcome.adversarial_reached {
@@ -151,8 +156,9 @@ impl AttackGame {
         let d = self.variant.obs_dim();
         for c in 0..self.env.len() {
             let outcome = self.env.outcomes()[c];
-            self.rewards[c] = adversary_reward(&outcome, self.penalty, self.goal_radius);
-            self.penalties += self.penalty.applies(&outcome, self.goal_radius) as u64;
+            let penalised = self.penalty.applies(&outcome, self.goal_radius);
+            self.rewards[c] = reward_of(&outcome, penalised);
+            self.penalties += penalised as u64;
             if outcome.truncated || outcome.terminated {
                 // ŝ_T of the state the episode ended in. The victim's answer
                 // to s_T is never asked for, so its last action stands in

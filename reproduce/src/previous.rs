@@ -190,14 +190,7 @@ mod tests {
         )
         .unwrap();
         let previous = PreviousGrid::load(&dir).unwrap().expect("a file");
-        let size = crate::grid::GridSize {
-            robots: vec![],
-            seeds: vec![0],
-            nominal_steps: 1,
-            steps: 1,
-            protocol: nudge_core::Protocol::PaperCode,
-            figure4_car_seeds: vec![],
-        };
+        let size = crate::findings::tests::size(vec![], vec![0]);
         let mut now = Findings::compute(&size, &crate::records::Records::default());
         now.extreme.push(crate::findings::ExtremeActions {
             robot: Robot::Point,
@@ -228,14 +221,7 @@ mod tests {
             label: "the grid of 2026-12-15".into(),
             findings: BTreeMap::from([(3, finding)]),
         };
-        let size = crate::grid::GridSize {
-            robots: vec![],
-            seeds: vec![0],
-            nominal_steps: 1,
-            steps: 1,
-            protocol: nudge_core::Protocol::PaperCode,
-            figure4_car_seeds: vec![],
-        };
+        let size = crate::findings::tests::size(vec![], vec![0]);
         let now = Findings::compute(&size, &crate::records::Records::default());
         let dated = grid(finding(Some("the grid of 2026-12-17")))
             .moved(3, &now)
