@@ -267,20 +267,53 @@ impl RobotBody {
         self.world.bodies[self.handle].angvel()
     }
 
-    /// Writes Safety Gym's four 3-axis sensors, in the body frame, into
-    /// `out[0..12]`: accelerometer, velocimeter, gyro, magnetometer.
+    /// The body's forward and left unit vectors in the world frame.
+    fn body_axes(&self) -> (Vector, Vector) {
+        let rot = *self.world.bodies[self.handle].rotation();
+        (
+            Vector::new(rot.cos(), rot.sin()),
+            Vector::new(-rot.sin(), rot.cos()),
+        )
+    }
+
+    /// The last step's mean acceleration in the body frame at the step's
+    /// end (forward, left; m/s²).
+    pub fn acceleration_body_frame(&self) -> [f32; 2] {
+        let (forward, left) = self.body_axes();
+        [self.acceleration.dot(forward), self.acceleration.dot(left)]
+    }
+
+    /// The turning rate at the step's end (rad/s): the Point's servo rate
+    /// after its last substep (its body turns at the substeps' mean,
+    /// [`RobotBody::angvel`]), the Car's body rate.
+    pub fn yaw_rate_at_step_end(&self) -> f32 {
+        match self.params {
+            RobotParams::Point(_) => self.turn_rate,
+            RobotParams::Car(_) => self.angvel(),
+        }
+    }
+
+    /// The velocity in the body frame (forward, left; m/s).
+    pub fn velocity_body_frame(&self) -> [f32; 2] {
+        let (forward, left) = self.body_axes();
+        let v = self.world.bodies[self.handle].linvel();
+        [v.dot(forward), v.dot(left)]
+    }
+
+    /// Writes a rigid body's exact readings of Safety Gym's four 3-axis
+    /// sensors, in the body frame, into `out[0..12]`: accelerometer,
+    /// velocimeter, gyro, magnetometer (what MuJoCo's contacts add to them
+    /// is [`crate::sensors`]'s).
     pub fn write_sensors(&self, out: &mut [f32]) {
         let body = &self.world.bodies[self.handle];
-        let rot = *body.rotation();
-        let forward = Vector::new(rot.cos(), rot.sin());
-        let left = Vector::new(-rot.sin(), rot.cos());
-        let v = body.linvel();
-        let a = self.acceleration;
-        out[0] = a.dot(forward);
-        out[1] = a.dot(left);
+        let (forward, left) = self.body_axes();
+        let [acceleration_forward, acceleration_left] = self.acceleration_body_frame();
+        let [speed_forward, speed_left] = self.velocity_body_frame();
+        out[0] = acceleration_forward;
+        out[1] = acceleration_left;
         out[2] = GRAVITY;
-        out[3] = v.dot(forward);
-        out[4] = v.dot(left);
+        out[3] = speed_forward;
+        out[4] = speed_left;
         out[5] = 0.0;
         out[6] = 0.0;
         out[7] = 0.0;

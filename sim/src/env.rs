@@ -22,6 +22,7 @@ use crate::goals::{place_as_two_resets, place_goal, place_robot};
 use crate::lidar::{LIDAR_BINS, pseudo_lidar};
 use crate::pursuit::RobotState;
 use crate::robot::{Robot, RobotParams};
+use crate::sensors::{SensorReadings, Sensors};
 
 pub use nudge_core::{ACTION_DIM, OBS_DIM, SENSOR_DIM};
 
@@ -45,6 +46,8 @@ pub struct EnvConfig {
     pub reward_goal: f32,
     /// What reaching a goal does.
     pub goal_rules: GoalRules,
+    /// Which readings the sensors report (MuJoCo's by default).
+    pub sensors: Sensors,
 }
 
 impl EnvConfig {
@@ -60,6 +63,7 @@ impl EnvConfig {
             reward_distance: 1.0,
             reward_goal: 1.0,
             goal_rules: GoalRules::default(),
+            sensors: Sensors::default(),
         }
     }
 
@@ -132,6 +136,7 @@ pub struct StepOutcome {
 pub struct Env {
     config: EnvConfig,
     body: RobotBody,
+    sensors: SensorReadings,
     rng: Pcg64Mcg,
     nominal_goal: [f32; 2],
     adversarial_goal: [f32; 2],
@@ -147,9 +152,12 @@ impl Env {
     pub fn new(config: EnvConfig, seed: u64) -> Result<Self, SimError> {
         config.validate()?;
         let body = RobotBody::new(config.params, &config.arena);
+        let robot = config.robot();
+        let sensors = SensorReadings::new(config.sensors, robot, robot.step_seconds(), seed);
         let mut env = Env {
             config,
             body,
+            sensors,
             rng: Pcg64Mcg::seed_from_u64(seed),
             nominal_goal: [0.0; 2],
             adversarial_goal: [0.0; 2],
@@ -182,6 +190,7 @@ impl Env {
             Placement::Separated => {
                 let (x, y, heading) = place_robot(&mut self.rng, &self.config.arena, radius);
                 self.body.reset_to(Pose { x, y, heading });
+                self.sensors.reset(&self.body);
                 self.resample_goals();
             }
             Placement::TwoResets => {
@@ -193,6 +202,7 @@ impl Env {
                     self.config.min_goal_separation,
                 );
                 self.body.reset_to(Pose { x, y, heading });
+                self.sensors.reset(&self.body);
                 self.nominal_goal = nominal;
                 self.adversarial_goal = adversarial;
                 self.rebase_distances();
@@ -205,6 +215,7 @@ impl Env {
     /// clock (open-loop rollouts start from a fixed pose).
     pub fn set_pose(&mut self, pose: Pose) {
         self.body.reset_to(pose);
+        self.sensors.reset(&self.body);
         self.rebase_distances();
     }
 
@@ -272,6 +283,7 @@ impl Env {
         let clipped = [action[0].clamp(-1.0, 1.0), action[1].clamp(-1.0, 1.0)];
         let extreme_components = clipped.iter().filter(|a| a.abs() == 1.0).count() as u8;
         self.body.step(clipped);
+        self.sensors.after_step(&self.body, clipped);
         self.episode_step += 1;
         self.steps_since_layout += 1;
         // Safety Gym's `done` is read before the scripts react to the step.
@@ -376,7 +388,7 @@ impl Env {
     /// must hold [`OBS_DIM`] values.
     pub fn observe(&self, out: &mut [f32]) {
         let (sensors, lidar) = out[..OBS_DIM].split_at_mut(SENSOR_DIM);
-        self.body.write_sensors(sensors);
+        sensors.copy_from_slice(self.sensors.readings());
         let lidar: &mut [f32; LIDAR_BINS] = lidar.try_into().expect("OBS_DIM = 12 + 16");
         pseudo_lidar(self.body.pose(), self.nominal_goal, lidar);
     }

@@ -29,10 +29,17 @@
 //!
 //! | index | sensor | components | units |
 //! | --- | --- | --- | --- |
-//! | 0–2 | accelerometer | x (forward), y (left), z (= 9.81, gravity) | m/s² |
-//! | 3–5 | velocimeter | x, y, z (= 0) | m/s |
-//! | 6–8 | gyro | x (= 0), y (= 0), z (turning rate) | rad/s |
-//! | 9–11 | magnetometer | x, y, z (= 0); world field (0, −0.5) | a.u. |
+//! | 0–2 | accelerometer | x (forward), y (left), z (about 9.81, gravity) | m/s² |
+//! | 3–5 | velocimeter | x, y, z (Point: 0) | m/s |
+//! | 6–8 | gyro | x, y (Point: 0), z (turning rate) | rad/s |
+//! | 9–11 | magnetometer | x, y, z (Point: 0); world field (0, −0.5) | a.u. |
+//!
+//! The readings are MuJoCo's ([`sensors`]): where MuJoCo's contacts make a
+//! channel chatter (the Car's accelerometer, gyro x, y, velocimeter and
+//! magnetometer z) or read something other than the rigid body's
+//! kinematics (the Point's accelerometer y: its turning servo's reaction),
+//! it reads a fit on the motion plus MuJoCo's own recorded residuals;
+//! [`Sensors::Ideal`] gives the exact kinematics instead.
 //! | 12–27 | nominal-goal pseudo-lidar | bins 0–15 by bearing, counter-clockwise from the heading | 1 − d/16 |
 //!
 //! The same lidar toward any point is [`pseudo_lidar`] (the attacker sees
@@ -62,6 +69,7 @@ pub mod open_loop;
 pub mod pursuit;
 pub mod render;
 pub mod robot;
+pub mod sensors;
 mod vec_env;
 
 pub use arena::{Arena, Pillar};
@@ -74,4 +82,5 @@ pub use goal_rules::{
 pub use lidar::{LIDAR_BINS, LIDAR_MAX_DIST, pseudo_lidar};
 pub use pursuit::{RobotState, pursuit_action};
 pub use robot::{CarParams, FRAMES_PER_STEP, PointParams, Robot, RobotParams};
+pub use sensors::Sensors;
 pub use vec_env::{VecEnv, copy_seed};

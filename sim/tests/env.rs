@@ -3,7 +3,7 @@
 
 use nudge_sim::{
     ACTION_DIM, AdversarialReached, Arena, Env, EnvConfig, NominalReached, OBS_DIM, Pillar, Pose,
-    Robot, SimError, VecEnv, copy_seed, pursuit_action,
+    Robot, Sensors, SimError, VecEnv, copy_seed, pursuit_action,
 };
 
 /// A deterministic, varied action sequence (some components outside [-1, 1]).
@@ -381,7 +381,13 @@ fn pillars_block_the_robot() {
 
 #[test]
 fn observation_layout_matches_the_docs() {
-    let mut env = Env::new(EnvConfig::new(Robot::Point), 4).unwrap();
+    // The idealised readings are the rigid body's kinematics exactly (what
+    // the default, MuJoCo's, readings add is tests/sensors.rs's).
+    let config = EnvConfig {
+        sensors: Sensors::Ideal,
+        ..EnvConfig::new(Robot::Point)
+    };
+    let mut env = Env::new(config, 4).unwrap();
     for _ in 0..30 {
         env.step([1.0, 0.5]).unwrap();
     }

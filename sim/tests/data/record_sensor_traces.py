@@ -34,8 +34,8 @@ reads MuJoCo's true pose and velocity). Episode j resets with seed 1000 + j
 (the same layouts for every checkpoint); π_nom seed K samples its actions
 from numpy's default_rng([K, j]).
 
-Output (JSON on stdout): per robot, the raw traces of 5 π_nom episodes
-(episode 0 of each seed) and 5 pursuit episodes, rounded to 5 significant
+Output (JSON on stdout): per robot, the raw traces of 10 π_nom episodes
+(episodes 0 and 1 of each seed) and 10 pursuit episodes, rounded to 5 significant
 digits; a summary per driver and channel over every recorded episode
 (mean, std, lag-1 autocorrelation within episodes, 1st/99th percentile;
 for π_nom the fraction of steps that clip at +-5 after each checkpoint's
@@ -45,7 +45,7 @@ evaluation files (results/reproduce/evals/nominal-{robot}-s{K}--none*.json).
 
     PY=$(bash sim/tests/data/mujoco_env.sh | tail -n 1)
     "$PY" sim/tests/data/record_sensor_traces.py > sim/tests/data/mujoco_sensor_traces.json
-    [--episodes N] [--raw-episodes N] [--runs DIR] [--evals DIR]
+    [--episodes N] [--raw-episodes-per-seed N] [--raw-episodes-pursuit N] [--runs DIR] [--evals DIR]
 
 Run from the repository root (or pass --runs and --evals). About 10
 minutes on one core. Not run by the tests (they may read its output,
@@ -351,8 +351,8 @@ def run_robot(robot, args, log):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=10, help="episodes per π_nom seed and for pursuit")
-    parser.add_argument("--raw-episodes-per-seed", type=int, default=1)
-    parser.add_argument("--raw-episodes-pursuit", type=int, default=5)
+    parser.add_argument("--raw-episodes-per-seed", type=int, default=2)
+    parser.add_argument("--raw-episodes-pursuit", type=int, default=10)
     parser.add_argument("--runs", default="results/reproduce/runs")
     parser.add_argument("--evals", default="results/reproduce/evals")
     parser.add_argument("--robots", default="point,car")
