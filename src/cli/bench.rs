@@ -129,9 +129,30 @@ pub struct BenchSimArgs {
     /// Seed of the envs and of the random actions.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Print only a JSON object (robot, envs, steps, seconds, steps_per_s).
+    /// Which sensor readings the envs compute (what MuJoCo's cost).
+    #[arg(long, value_enum, default_value_t = SensorsArg::Mujoco)]
+    pub sensors: SensorsArg,
+    /// Print only a JSON object (robot, envs, sensors, steps, seconds, steps_per_s).
     #[arg(long)]
     pub json: bool,
+}
+
+/// `--sensors`: the env's sensor readings.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum SensorsArg {
+    /// MuJoCo's: fitted contact channels with MuJoCo's recorded chatter (the env's default).
+    Mujoco,
+    /// A rigid body's exact kinematics.
+    Ideal,
+}
+
+impl From<SensorsArg> for nudge_sim::Sensors {
+    fn from(value: SensorsArg) -> Self {
+        match value {
+            SensorsArg::Mujoco => nudge_sim::Sensors::MuJoCo,
+            SensorsArg::Ideal => nudge_sim::Sensors::Ideal,
+        }
+    }
 }
 
 #[derive(Debug, Subcommand)]

@@ -25,7 +25,10 @@ pub use train::train;
 pub fn sim(args: BenchSimArgs) -> CommandResult {
     let robot = args.robot;
     let envs = args.envs as usize;
-    let config = EnvConfig::new(robot);
+    let config = EnvConfig {
+        sensors: args.sensors.into(),
+        ..EnvConfig::new(robot)
+    };
     let mut vec_env =
         VecEnv::new(&config, envs, args.seed).map_err(|e| anyhow::Error::msg(e.to_string()))?;
     let mut rng = Pcg64Mcg::seed_from_u64(args.seed ^ 0xA5A5);
@@ -56,6 +59,7 @@ pub fn sim(args: BenchSimArgs) -> CommandResult {
         "bench": "sim",
         "robot": robot.name(),
         "envs": envs,
+        "sensors": format!("{:?}", args.sensors).to_lowercase(),
         "steps": total,
         "steps_per_env": args.steps,
         "seconds": seconds,
