@@ -418,3 +418,144 @@ fn evaluations_over_tls_with_a_token_from_nudge_and_from_python() {
     drop(evaluator);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Secret files (issue 30, item 9): a token file or key that never ends
+/// (`/dev/zero` claims 0 bytes) is refused after its cap, at once; a token
+/// file or private key that group or others may read is taken with a
+/// warning that names the file and its mode, never the content; one only
+/// its owner reads, without.
+#[test]
+fn secret_files_are_capped_and_shared_ones_are_warned_about() {
+    let dir = temp_dir("secret-files");
+    let certs = dev_certs(&dir);
+    let job = short_job(&dir, "secret-files", 512);
+    let job = job.to_str().unwrap();
+
+    let started = Instant::now();
+    let out = nudge(&[
+        "learner",
+        "--config",
+        job,
+        "--listen",
+        "127.0.0.1:0",
+        "--token-file",
+        "/dev/zero",
+    ]);
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("at most 4096"), "{stderr}");
+    let out = nudge(&[
+        "health",
+        "--server",
+        "https://127.0.0.1:1",
+        "--tls-ca",
+        certs.join("ca.pem").to_str().unwrap(),
+        "--tls-cert",
+        certs.join("client.pem").to_str().unwrap(),
+        "--tls-key",
+        "/dev/zero",
+    ]);
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("more than 1048576 bytes"), "{stderr}");
+    assert!(
+        started.elapsed() < Duration::from_secs(20),
+        "{:?}",
+        started.elapsed()
+    );
+
+    use std::os::unix::fs::PermissionsExt;
+    let token = dir.join("token");
+    std::fs::write(&token, "a-shared-secret-token\n").unwrap();
+    let health = |token: &std::path::Path| {
+        let out = nudge(&[
+            "health",
+            "--server",
+            "http://127.0.0.1:1",
+            "--token-file",
+            token.to_str().unwrap(),
+        ]);
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    std::fs::set_permissions(&token, std::fs::Permissions::from_mode(0o644)).unwrap();
+    let stderr = health(&token);
+    assert!(
+        stderr.contains("readable by group or others (mode 644)") && stderr.contains("token"),
+        "{stderr}"
+    );
+    assert!(
+        !stderr.contains("a-shared-secret-token"),
+        "the token leaked: {stderr}"
+    );
+    std::fs::set_permissions(&token, std::fs::Permissions::from_mode(0o600)).unwrap();
+    let stderr = health(&token);
+    assert!(!stderr.contains("readable by group or others"), "{stderr}");
+}
+
+/// A server starting with an expired certificate (issue 30, item 9) says
+/// so, with the date, before its first client refuses the handshake.
+#[test]
+fn a_server_with_an_expired_certificate_warns_when_it_starts() {
+    use std::io::{BufRead, BufReader};
+    use std::os::unix::fs::OpenOptionsExt;
+    let dir = temp_dir("expired-certificate");
+    let job = short_job(&dir, "expired-certificate", 512);
+    let mut params = rcgen::CertificateParams::new(vec!["localhost".to_string()]).unwrap();
+    params.not_before = rcgen::date_time_ymd(2020, 1, 1);
+    params.not_after = rcgen::date_time_ymd(2021, 6, 30);
+    let key = rcgen::KeyPair::generate().unwrap();
+    let cert = params.self_signed(&key).unwrap();
+    std::fs::write(dir.join("expired.pem"), cert.pem()).unwrap();
+    let mut key_file = std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .mode(0o600)
+        .open(dir.join("expired.key"))
+        .unwrap();
+    std::io::Write::write_all(&mut key_file, key.serialize_pem().as_bytes()).unwrap();
+
+    let mut server = Command::new(env!("CARGO_BIN_EXE_nudge"))
+        .args([
+            "learner",
+            "--config",
+            job.to_str().unwrap(),
+            "--listen",
+            "127.0.0.1:0",
+            "--tls-cert",
+            dir.join("expired.pem").to_str().unwrap(),
+            "--tls-key",
+            dir.join("expired.key").to_str().unwrap(),
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let stderr = server.stderr.take().unwrap();
+    let (lines, seen) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            if lines.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let mut warned = None;
+    while let Some(left) = deadline.checked_duration_since(Instant::now()) {
+        match seen.recv_timeout(left) {
+            Ok(line) if line.contains("expired on") => {
+                warned = Some(line);
+                break;
+            }
+            Ok(_) => {}
+            Err(_) => break,
+        }
+    }
+    let _ = server.kill();
+    let _ = server.wait();
+    let warned = warned.expect("no warning about the expired certificate");
+    assert!(
+        warned.contains("2021-06-30") && warned.contains("expired.pem"),
+        "{warned}"
+    );
+}

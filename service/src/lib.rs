@@ -8,6 +8,7 @@
 //! own them; [`convert`] is the one place wire messages meet core types.
 
 pub mod actor;
+mod certificate_dates;
 pub mod certs;
 pub mod client;
 pub mod convert;

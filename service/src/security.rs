@@ -12,8 +12,18 @@
 //! The token check hashes the presented token and compares SHA-256
 //! digests byte by byte without an early exit, so the time it takes says
 //! nothing about how much of a guess was right.
+//!
+//! Secret files are read with a cap whatever their size claims (a device
+//! such as `/dev/zero` claims 0 bytes), and a token file or private key
+//! that group or others may read is taken with a warning, not refused
+//! (Kubernetes mounts Secrets 0644 unless `defaultMode` says otherwise).
+//! A token sent in plaintext (`http://`) to a host that is not this
+//! machine's loopback is warned about once per process, and a server whose
+//! certificate has expired says so when it starts.
 
+use std::io::Read;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Once};
 use std::time::Duration;
 
@@ -27,6 +37,7 @@ use tonic::transport::{
 use tonic::{Request, Status};
 
 use super::KEEPALIVE;
+use crate::certificate_dates;
 use crate::error::{ServiceError, invalid, io};
 
 /// Installs rustls's ring provider as the process default, once. tonic
@@ -48,6 +59,46 @@ pub fn install_crypto_provider() {
 
 /// Longest token file the servers and clients read.
 const MAX_TOKEN_BYTES: u64 = 4096;
+/// Longest PEM file (certificate chain, key, CA) the servers and clients
+/// read.
+const MAX_PEM_BYTES: u64 = 1 << 20;
+
+/// Reads `path` (named `what` in errors) up to `cap` bytes: a file with
+/// more is refused without reading past the cap, whatever its metadata
+/// says its size is.
+fn read_capped(path: &Path, cap: u64, what: &str) -> Result<Vec<u8>, ServiceError> {
+    let shown = path.display();
+    let file = std::fs::File::open(path).map_err(io(format!("{what} {shown}")))?;
+    let mut bytes = Vec::new();
+    file.take(cap + 1)
+        .read_to_end(&mut bytes)
+        .map_err(io(format!("{what} {shown}")))?;
+    if bytes.len() as u64 > cap {
+        return Err(invalid(format!(
+            "{what} {shown}: more than {cap} bytes; not a {what}"
+        )));
+    }
+    Ok(bytes)
+}
+
+/// Warns when a secret file (`what`: "token file", "--tls-key") may be read
+/// by group or others; the content is never logged.
+fn warn_if_readable_by_others(path: &Path, what: &str) {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        if let Ok(metadata) = std::fs::metadata(path) {
+            let mode = metadata.permissions().mode() & 0o777;
+            if mode & 0o077 != 0 {
+                tracing::warn!(
+                    "{what} {} is readable by group or others (mode {mode:03o}): chmod 600 it \
+                     (a Kubernetes Secret: set defaultMode: 0400)",
+                    path.display()
+                );
+            }
+        }
+    }
+}
 
 /// A shared secret: its header value for clients, its digest for servers.
 #[derive(Clone)]
@@ -68,15 +119,12 @@ impl Token {
     /// never its content.
     pub fn from_file(path: &Path) -> Result<Self, ServiceError> {
         let shown = path.display();
-        let size = std::fs::metadata(path)
-            .map_err(|e| invalid(format!("token file {shown}: {e}")))?
-            .len();
-        if size > MAX_TOKEN_BYTES {
-            return Err(invalid(format!(
-                "token file {shown}: {size} bytes; a token has at most {MAX_TOKEN_BYTES}"
-            )));
-        }
-        let text = std::fs::read(path).map_err(io(format!("token file {shown}")))?;
+        let text = read_capped(path, MAX_TOKEN_BYTES, "token file").map_err(|_| {
+            invalid(format!(
+                "token file {shown}: unreadable, or more than {MAX_TOKEN_BYTES} bytes (a token has at most {MAX_TOKEN_BYTES})"
+            ))
+        })?;
+        warn_if_readable_by_others(path, "token file");
         let text = String::from_utf8(text).map_err(|_| {
             invalid(format!(
                 "token file {shown}: not text (printable ASCII expected)"
@@ -166,7 +214,10 @@ pub struct ServerFiles {
 }
 
 fn read_pem(path: &Path, flag: &str) -> Result<Vec<u8>, ServiceError> {
-    let bytes = std::fs::read(path).map_err(io(format!("{flag} {}", path.display())))?;
+    let bytes = read_capped(path, MAX_PEM_BYTES, flag)?;
+    if flag == "--tls-key" {
+        warn_if_readable_by_others(path, flag);
+    }
     if !bytes.starts_with(b"-----BEGIN") && !String::from_utf8_lossy(&bytes).contains("-----BEGIN")
     {
         return Err(invalid(format!(
@@ -188,8 +239,9 @@ impl ServerSecurity {
         install_crypto_provider();
         let tls = match (&files.tls_cert, &files.tls_key) {
             (Some(cert), Some(key)) => {
-                let identity =
-                    Identity::from_pem(read_pem(cert, "--tls-cert")?, read_pem(key, "--tls-key")?);
+                let chain = read_pem(cert, "--tls-cert")?;
+                warn_if_expired(cert, &chain);
+                let identity = Identity::from_pem(chain, read_pem(key, "--tls-key")?);
                 let mut config = ServerTlsConfig::new().identity(identity);
                 if let Some(ca) = &files.tls_client_ca {
                     config = config
@@ -242,6 +294,38 @@ impl ServerSecurity {
             None => Ok(Server::builder()),
         }
     }
+}
+
+/// Warns when a server's certificate chain has expired: it serves, and
+/// every client refuses the handshake.
+fn warn_if_expired(path: &Path, chain: &[u8]) {
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs() as i64);
+    if let Some(not_after) = certificate_dates::chain_not_after(chain)
+        && not_after < now
+    {
+        tracing::warn!(
+            "--tls-cert {}: expired on {}: every client will refuse the handshake",
+            path.display(),
+            certificate_dates::date(not_after)
+        );
+    }
+}
+
+/// Whether `url`'s host is this machine's loopback (`localhost`, 127.x,
+/// `[::1]`), where plaintext never crosses a network.
+fn is_loopback(url: &str) -> bool {
+    let rest = url.split("://").nth(1).unwrap_or(url);
+    let authority = rest.split('/').next().unwrap_or("");
+    let host = match authority.strip_prefix('[') {
+        Some(v6) => v6.split(']').next().unwrap_or(""),
+        None => authority.rsplit_once(':').map_or(authority, |(h, _)| h),
+    };
+    host == "localhost"
+        || host
+            .parse::<std::net::IpAddr>()
+            .is_ok_and(|ip| ip.is_loopback())
 }
 
 /// The client side: adds the bearer token (if any) to every call.
@@ -347,6 +431,15 @@ impl ClientSecurity {
     /// `http://` URL without a word, TLS flags or not.
     pub fn check_url(&self, url: &str) -> Result<(), ServiceError> {
         let scheme = url.split("://").next().unwrap_or("");
+        if scheme == "http" && self.token.is_some() && !is_loopback(url) {
+            static WARNED: AtomicBool = AtomicBool::new(false);
+            if !WARNED.swap(true, Ordering::Relaxed) {
+                tracing::warn!(
+                    "{url}: the bearer token goes in plaintext (http://): anyone on the path \
+                     can read and replay it; use https:// with --tls-ca"
+                );
+            }
+        }
         match (scheme, self.tls.is_some()) {
             ("http", true) => Err(invalid(format!(
                 "{url}: TLS options given for an http:// URL (plaintext); use https://"
@@ -486,5 +579,40 @@ mod tests {
         let e = tls.check_url("http://127.0.0.1:1").unwrap_err().to_string();
         assert!(e.contains("https://"), "{e}");
         assert!(tls.check_url("https://learner:50051").is_ok());
+    }
+
+    #[test]
+    fn loopback_hosts_are_told_apart() {
+        for url in [
+            "http://127.0.0.1:1",
+            "http://127.3.4.5:50051/x",
+            "http://localhost:9",
+            "http://[::1]:9",
+        ] {
+            assert!(is_loopback(url), "{url}");
+        }
+        for url in [
+            "http://10.0.0.1:1",
+            "http://learner:50051",
+            "http://[2001:db8::1]:9",
+            "http://128.0.0.1",
+        ] {
+            assert!(!is_loopback(url), "{url}");
+        }
+    }
+
+    #[test]
+    fn secret_files_are_read_up_to_their_cap_whatever_they_claim() {
+        // /dev/zero claims 0 bytes and never ends.
+        let started = std::time::Instant::now();
+        let e = Token::from_file(Path::new("/dev/zero"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("at most 4096"), "{e}");
+        let e = read_pem(Path::new("/dev/zero"), "--tls-key")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("more than 1048576 bytes"), "{e}");
+        assert!(started.elapsed() < Duration::from_secs(5));
     }
 }

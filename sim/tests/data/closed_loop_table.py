@@ -24,11 +24,11 @@ independent).
 
     PY=$(bash sim/tests/data/mujoco_env.sh | tail -n 1)
     "$PY" sim/tests/data/closed_loop_table.py --runs results/closed-loop/runs \\
-        --nudge target/release/nudge > results/closed-loop/table.json
+        --nudge target/release/nudge --robots car --jobs 2 > results/closed-loop/table-car.json
 
 Prints the markdown table on stderr as it goes and the JSON on stdout.
-About 4 s per MuJoCo episode on one core: 40 episodes x (5 + 1) rows x 2
-robots is about 30 minutes; --jobs N runs N MuJoCo rows at once.
+Measured here with --jobs 2 (N MuJoCo rows at once): 8.5 minutes for the
+Car's six rows of 40 episodes, 6 for the Point's.
 """
 
 import argparse
@@ -135,7 +135,7 @@ def main():
                                                          "mujoco_mean": float(np.mean(pooled_m))}}
     print("\n".join(lines), file=sys.stderr)
     out["table"] = lines
-    json.dump(out, sys.stdout, indent=1)
+    json.dump(out, sys.stdout, indent=1, ensure_ascii=False)
     print()
 
 
