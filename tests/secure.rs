@@ -60,6 +60,42 @@ fn run_actor(args: &[&str], limit: Duration) -> (Option<i32>, String) {
     }
 }
 
+/// Starts `nudge ARGS` and waits up to `limit` for a line of its stderr
+/// that contains `needle`; the process is killed either way.
+fn stderr_line_with(args: &[&str], needle: &str, limit: Duration) -> Option<String> {
+    use std::io::{BufRead, BufReader};
+    let mut child = Command::new(env!("CARGO_BIN_EXE_nudge"))
+        .args(args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let stderr = child.stderr.take().unwrap();
+    let (lines, seen) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            if lines.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    let deadline = Instant::now() + limit;
+    let mut found = None;
+    while let Some(left) = deadline.checked_duration_since(Instant::now()) {
+        match seen.recv_timeout(left) {
+            Ok(line) if line.contains(needle) => {
+                found = Some(line);
+                break;
+            }
+            Ok(_) => {}
+            Err(_) => break,
+        }
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    found
+}
+
 /// Adds `authorization: Bearer TOKEN` (when given) to a request.
 fn with_token<T>(message: T, token: Option<&str>) -> tonic::Request<T> {
     let mut request = tonic::Request::new(message);
@@ -496,7 +532,6 @@ fn secret_files_are_capped_and_shared_ones_are_warned_about() {
 /// so, with the date, before its first client refuses the handshake.
 #[test]
 fn a_server_with_an_expired_certificate_warns_when_it_starts() {
-    use std::io::{BufRead, BufReader};
     use std::os::unix::fs::OpenOptionsExt;
     let dir = temp_dir("expired-certificate");
     let job = short_job(&dir, "expired-certificate", 512);
@@ -514,48 +549,80 @@ fn a_server_with_an_expired_certificate_warns_when_it_starts() {
         .unwrap();
     std::io::Write::write_all(&mut key_file, key.serialize_pem().as_bytes()).unwrap();
 
-    let mut server = Command::new(env!("CARGO_BIN_EXE_nudge"))
-        .args([
+    let (cert, key) = (dir.join("expired.pem"), dir.join("expired.key"));
+    let warned = stderr_line_with(
+        &[
             "learner",
             "--config",
             job.to_str().unwrap(),
             "--listen",
             "127.0.0.1:0",
             "--tls-cert",
-            dir.join("expired.pem").to_str().unwrap(),
+            cert.to_str().unwrap(),
             "--tls-key",
-            dir.join("expired.key").to_str().unwrap(),
-        ])
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let stderr = server.stderr.take().unwrap();
-    let (lines, seen) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            if lines.send(line).is_err() {
-                break;
-            }
-        }
-    });
-    let deadline = Instant::now() + Duration::from_secs(20);
-    let mut warned = None;
-    while let Some(left) = deadline.checked_duration_since(Instant::now()) {
-        match seen.recv_timeout(left) {
-            Ok(line) if line.contains("expired on") => {
-                warned = Some(line);
-                break;
-            }
-            Ok(_) => {}
-            Err(_) => break,
-        }
-    }
-    let _ = server.kill();
-    let _ = server.wait();
+            key.to_str().unwrap(),
+        ],
+        "expired on",
+        Duration::from_secs(20),
+    );
     let warned = warned.expect("no warning about the expired certificate");
     assert!(
         warned.contains("2021-06-30") && warned.contains("expired.pem"),
         "{warned}"
     );
+}
+
+/// Misconfigured clients say why (issue 30, item 10): an actor whose
+/// `--tls-domain` the learner's certificate does not carry logs the TLS
+/// reason at WARN on its first failure (it retried in silence before);
+/// `nudge health` over TLS without a client certificate, against a server
+/// that requires one, says so whichever way the refusal arrives (the
+/// alert, a closed connection or a broken pipe).
+#[test]
+fn misconfigured_clients_say_why_they_cannot_connect() {
+    let dir = temp_dir("misconfigured");
+    let certs = dev_certs(&dir);
+    let file = |name: &str| certs.join(name).to_str().unwrap().to_string();
+    let (ca, cert, key) = (file("ca.pem"), file("client.pem"), file("client.key"));
+    let job = short_job(&dir, "misconfigured", 2048);
+    let learner = start_learner_service(
+        &job,
+        &[
+            "--tls-cert",
+            &file("learner.pem"),
+            "--tls-key",
+            &file("learner.key"),
+            "--tls-client-ca",
+            &ca,
+        ],
+    );
+    let line = stderr_line_with(
+        &[
+            "actor",
+            "--learner",
+            &learner.url,
+            "--tls-ca",
+            &ca,
+            "--tls-cert",
+            &cert,
+            "--tls-key",
+            &key,
+            "--tls-domain",
+            "wrong.example",
+        ],
+        "WARN",
+        Duration::from_secs(15),
+    )
+    .expect("the actor retried without a word");
+    assert!(
+        line.contains("not valid for name \"wrong.example\""),
+        "{line}"
+    );
+    for _ in 0..5 {
+        let out = nudge(&["health", "--server", &learner.url, "--tls-ca", &ca]);
+        assert_eq!(out.status.code(), Some(1));
+        let text = String::from_utf8_lossy(&out.stderr);
+        assert!(text.contains("give --tls-cert and --tls-key"), "{text}");
+        assert_eq!(text.trim().lines().count(), 1, "{text}");
+    }
 }

@@ -3,6 +3,8 @@
 //! follow a learner's checkpoint stream (actors follow the trained slot,
 //! a policy server in a tandem job the adversary slot).
 
+use std::collections::BTreeSet;
+use std::sync::Mutex;
 use std::time::Duration;
 
 use nudge_core::Slot;
@@ -13,7 +15,7 @@ use tokio::sync::watch;
 
 use crate::convert::{MAX_MESSAGE_BYTES, sha256_hex, slot_to_proto};
 use crate::error::{ServiceError, unavailable};
-use crate::security::{AuthChannel, ClientSecurity};
+use crate::security::{AuthChannel, ClientSecurity, source_chain};
 
 /// Connects to `url`, retrying with backoff until it answers or `stop`.
 /// A URL that does not suit `security` (TLS options for `http://`) fails
@@ -34,12 +36,32 @@ pub async fn connect(
         match endpoint.connect().await {
             Ok(channel) => return Ok(security.wrap(channel)),
             Err(e) => {
-                tracing::debug!("connecting to {url}: {e}; retrying in {delay:?}");
+                let reason = source_chain(&e);
+                if first_of_its_kind(url, &reason) {
+                    tracing::warn!("connecting to {url}: {reason}; retrying");
+                } else {
+                    tracing::debug!("connecting to {url}: {reason}; retrying in {delay:?}");
+                }
                 tokio::time::sleep(delay).await;
                 delay = (delay * 2).min(Duration::from_secs(2));
             }
         }
     }
+}
+
+/// Whether this process has not yet warned about `reason` connecting to
+/// `url`: the first failure of each kind (a refused connection, a TLS name
+/// that does not match) is a WARN, so that a misconfigured client does not
+/// retry in silence; repeats are DEBUG. At most 64 kinds are remembered.
+fn first_of_its_kind(url: &str, reason: &str) -> bool {
+    static WARNED: Mutex<BTreeSet<(String, String)>> = Mutex::new(BTreeSet::new());
+    let Ok(mut warned) = WARNED.lock() else {
+        return false;
+    };
+    if warned.len() >= 64 {
+        return false;
+    }
+    warned.insert((url.to_string(), reason.to_string()))
 }
 
 /// Who follows a learner's checkpoints: the id and session it reports

@@ -369,6 +369,8 @@ pub struct ClientFiles {
 pub struct ClientSecurity {
     tls: Option<ClientTlsConfig>,
     token: Option<Arc<Token>>,
+    /// Whether the TLS settings carry a client certificate.
+    client_certificate: bool,
 }
 
 impl ClientSecurity {
@@ -412,7 +414,11 @@ impl ClientSecurity {
             Some(path) => Some(Arc::new(Token::from_file(path)?)),
             None => None,
         };
-        Ok(ClientSecurity { tls, token })
+        Ok(ClientSecurity {
+            tls,
+            token,
+            client_certificate: files.tls_cert.is_some(),
+        })
     }
 
     /// Adds a token to these settings.
@@ -492,6 +498,28 @@ impl ClientSecurity {
                 token: self.token.clone(),
             },
         )
+    }
+}
+
+impl ClientSecurity {
+    /// A failed call's message on one line ([`call_error`]), with a hint
+    /// when it failed in transport over TLS without a client certificate:
+    /// a server that requires one refuses after TLS 1.3's handshake has
+    /// completed, so the client sees the refusal as the alert itself, a
+    /// closed connection or a broken pipe, whichever comes first.
+    pub fn call_error(&self, status: &Status) -> String {
+        let text = call_error(status);
+        let transport = matches!(
+            status.code(),
+            tonic::Code::Unavailable | tonic::Code::Unknown | tonic::Code::Cancelled
+        );
+        if self.tls.is_some() && !self.client_certificate && transport {
+            format!(
+                "{text} (if the server requires client certificates: give --tls-cert and --tls-key)"
+            )
+        } else {
+            text
+        }
     }
 }
 
@@ -575,6 +603,7 @@ mod tests {
         let tls = ClientSecurity {
             tls: Some(ClientTlsConfig::new()),
             token: None,
+            client_certificate: false,
         };
         let e = tls.check_url("http://127.0.0.1:1").unwrap_err().to_string();
         assert!(e.contains("https://"), "{e}");

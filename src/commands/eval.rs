@@ -241,12 +241,7 @@ pub fn remote(args: crate::cli::EvalRemoteArgs) -> CommandResult {
         let mut stream = client
             .evaluate(request)
             .await
-            .map_err(|e| {
-                anyhow::Error::msg(format!(
-                    "Evaluate: {}",
-                    nudge_service::security::call_error(&e)
-                ))
-            })?
+            .map_err(|e| anyhow::Error::msg(format!("Evaluate: {}", security.call_error(&e))))?
             .into_inner();
         loop {
             match stream.message().await {

@@ -14,7 +14,7 @@ use nudge_service::actor::{ActorOptions, run_actor};
 use nudge_service::learner::LearnerServer;
 use nudge_service::metrics::Telemetry;
 use nudge_service::policy_server::{PolicyServer, ServedPolicy};
-use nudge_service::security::{ClientFiles, ClientSecurity, ServerSecurity, call_error};
+use nudge_service::security::{ClientFiles, ClientSecurity, ServerSecurity};
 use nudge_service::{bind, serve};
 
 /// The process's telemetry, served when `--metrics-listen` is given.
@@ -282,7 +282,9 @@ pub fn health(args: crate::cli::HealthArgs) -> CommandResult {
             .check(request)
             .await
             .map(|r| r.into_inner().status)
-            .map_err(|e| anyhow::Error::msg(format!("{}: {}", args.server, call_error(&e))))
+            .map_err(|e| {
+                anyhow::Error::msg(format!("{}: {}", args.server, security.call_error(&e)))
+            })
     })?;
     let name = ServingStatus::try_from(status)
         .map(|s| s.as_str_name())
@@ -306,7 +308,9 @@ pub fn status(args: crate::cli::StatusArgs) -> CommandResult {
             .status(StatusRequest {})
             .await
             .map(|r| r.into_inner())
-            .map_err(|e| anyhow::Error::msg(format!("{}: {}", args.learner, call_error(&e))))
+            .map_err(|e| {
+                anyhow::Error::msg(format!("{}: {}", args.learner, security.call_error(&e)))
+            })
     })?;
     let lease_state = |a: &nudge_proto::v1::ActorLease| match a.state() {
         nudge_proto::v1::LeaseState::Live => "live",
