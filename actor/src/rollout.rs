@@ -498,6 +498,27 @@ impl RolloutWorker {
     pub fn drain_episodes(&mut self) -> Vec<EpisodeStats> {
         std::mem::take(&mut self.finished)
     }
+
+    /// Forgets a round that did not finish (its frozen policy stopped
+    /// answering mid-way): the fragments built since they were last taken,
+    /// open or finished, are dropped, a step acted but not advanced is
+    /// undone (its env was not stepped), and no δ is awaited any more. The
+    /// envs stay where they are, so the next round starts from the current
+    /// state with empty fragments: none grows past a round's length.
+    pub fn abandon_round(&mut self) {
+        for f in &mut self.open {
+            *f = Fragment::default();
+        }
+        self.done.clear();
+        self.acted = false;
+        if let Game::Robust { attacker, .. } = &mut self.game {
+            attacker.waiting = false;
+            for f in &mut attacker.open {
+                *f = Fragment::default();
+            }
+            attacker.done.clear();
+        }
+    }
 }
 
 /// In-process nominal collection (for tests and benchmarks): a

@@ -106,6 +106,17 @@ impl RolloutWorker {
     }
 }
 
+/// A round dropped before its end (its frozen policy stopped answering)
+/// leaves the worker ready for a clean round:
+/// [`RolloutWorker::abandon_round`].
+impl Drop for Round<'_> {
+    fn drop(&mut self) {
+        if self.stage != Stage::Finished {
+            self.worker.abandon_round();
+        }
+    }
+}
+
 impl<'a> Round<'a> {
     /// A round of `job.fragment_length` steps with `model` at `version`,
     /// under the attacker's budget for that version.
@@ -339,5 +350,77 @@ mod tests {
         let mut round = Round::start(&mut worker, &nominal_job, &nominal, 0);
         assert!(matches!(round.next_step(), Ok(RoundStep::Done(_))));
         assert!(round.next_step().is_err());
+    }
+
+    /// A round cut short (the policy server stopped answering after five
+    /// steps, or answered once and was then stopped mid-step) is dropped,
+    /// and the next round's fragments hold that round's steps and no more
+    /// (issue 30, item 6: they held 257 and 385 of 256).
+    #[test]
+    fn a_round_cut_short_leaves_the_next_one_clean() {
+        let nominal = ActorCritic::new(&Architecture::nominal(OBS_DIM, ACTION_DIM), 1);
+        let attacker = ActorCritic::new(
+            &Architecture::adversary(Variant::StateUnaware.obs_dim(), ACTION_DIM),
+            2,
+        );
+        let frozen = ActorCritic::new(
+            &Architecture::adversary(Variant::StateUnaware.obs_dim(), ACTION_DIM),
+            3,
+        );
+        for (kind, trained, answers, cut_after) in [
+            (
+                JobKind::Adversary(Variant::StateUnaware),
+                &attacker,
+                &nominal,
+                5,
+            ),
+            (JobKind::Robust(Defence::Tandem), &nominal, &frozen, 5),
+            (JobKind::Robust(Defence::Tandem), &nominal, &frozen, 1),
+        ] {
+            let job = job(kind);
+            let copies = 2;
+            let mut worker = RolloutWorker::for_job(&job, copies, 4).unwrap();
+            let play = |round: &mut Round<'_>, limit: usize| -> Option<RoundOutput> {
+                for _ in 0..limit {
+                    match round.next_step().unwrap() {
+                        RoundStep::Done(out) => return Some(out),
+                        RoundStep::Query(Query::VictimActions {
+                            batch,
+                            observations,
+                        }) => {
+                            let (a, _) = local_answer(answers, batch, observations);
+                            round.answer_victim(&a).unwrap();
+                        }
+                        RoundStep::Query(Query::Perturbations {
+                            batch,
+                            observations,
+                        }) => {
+                            let (d, lp) = local_answer(answers, batch, observations);
+                            round.answer_perturbations(&d, &lp, 0).unwrap();
+                        }
+                    }
+                }
+                None
+            };
+            {
+                let mut cut = Round::start(&mut worker, &job, trained, 0);
+                assert!(play(&mut cut, cut_after).is_none(), "{kind:?}: not cut");
+                // The next question is never answered: the call failed.
+            }
+            let mut round = Round::start(&mut worker, &job, trained, 1);
+            let out = play(&mut round, 1000).expect("the round ends");
+            for slot in [Slot::Trained, Slot::Adversary] {
+                let fragments: Vec<&Fragment> = out.of(slot).collect();
+                assert!(
+                    fragments.iter().all(|f| f.len() <= job.fragment_length),
+                    "{kind:?} {slot:?}: {:?}",
+                    fragments.iter().map(|f| f.len()).collect::<Vec<_>>()
+                );
+                if !fragments.is_empty() {
+                    let total: usize = fragments.iter().map(|f| f.len()).sum();
+                    assert_eq!(total, copies * job.fragment_length, "{kind:?} {slot:?}");
+                }
+            }
+        }
     }
 }
