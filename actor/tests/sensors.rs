@@ -112,12 +112,7 @@ fn pi_nom_readings_follow_mujocos_but_for_the_known_dynamics_gaps() {
     });
     let mut problems = Vec::new();
     for (robot, agreement) in &agreements {
-        let known: Vec<(&str, &str)> = PI_NOM_KNOWN_GAPS
-            .iter()
-            .filter(|(r, _, _)| r == robot)
-            .map(|&(_, channel, statistic)| (channel, statistic))
-            .collect();
-        if let Err(problem) = agreement.check(&known) {
+        if let Err(problem) = agreement.check(*robot, PI_NOM_KNOWN_GAPS) {
             problems.push(format!("{robot}: {problem}"));
         }
     }

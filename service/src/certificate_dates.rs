@@ -108,17 +108,9 @@ pub fn chain_not_after(pem: &[u8]) -> Option<i64> {
 
 /// The UTC date of `seconds` since the epoch, as `YYYY-MM-DD`.
 pub fn date(seconds: i64) -> String {
-    // Hinnant's civil_from_days.
-    let z = seconds.div_euclid(86_400) + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let day = doy - (153 * mp + 2) / 5 + 1;
-    let month = if mp < 10 { mp + 3 } else { mp - 9 };
-    let year = yoe + era * 400 + i64::from(month <= 2);
-    format!("{year:04}-{month:02}-{day:02}")
+    let mut text = nudge_policy::checkpoint::rfc3339(seconds);
+    text.truncate(10);
+    text
 }
 
 #[cfg(test)]

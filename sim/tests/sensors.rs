@@ -252,12 +252,7 @@ fn pursuit_readings_follow_mujocos_but_for_the_known_dynamics_gaps() {
     for robot in [Robot::Point, Robot::Car] {
         let agreement = pursuit_agreement(robot, Sensors::MuJoCo, 10);
         eprintln!("{robot}, pursuit:\n{}", agreement.table());
-        let known: Vec<(&str, &str)> = PURSUIT_DYNAMICS_GAPS
-            .iter()
-            .filter(|(r, _, _)| *r == robot)
-            .map(|&(_, channel, statistic)| (channel, statistic))
-            .collect();
-        if let Err(problem) = agreement.check(&known) {
+        if let Err(problem) = agreement.check(robot, PURSUIT_DYNAMICS_GAPS) {
             problems.push(format!("{robot}: {problem}"));
         }
     }

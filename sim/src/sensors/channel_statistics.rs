@@ -9,6 +9,7 @@
 use std::fmt::Write as _;
 
 use crate::env::SENSOR_DIM;
+use crate::robot::Robot;
 
 /// The sensor channels in observation order, named as the recordings name
 /// them.
@@ -180,11 +181,16 @@ impl Agreement {
             .collect()
     }
 
-    /// Every channel within tolerance but the `known` gaps (channel,
-    /// statistic), each of which must still be outside it: the error lists
-    /// what disagrees unexpectedly and which known gap has closed (remove
-    /// it from the list), with the table.
-    pub fn check(&self, known: &[(&str, &str)]) -> Result<(), String> {
+    /// Every channel within tolerance but `robot`'s `known` gaps (robot,
+    /// channel, statistic), each of which must still be outside it: the
+    /// error lists what disagrees unexpectedly and which known gap has
+    /// closed (remove it from the list), with the table.
+    pub fn check(&self, robot: Robot, known: &[(Robot, &str, &str)]) -> Result<(), String> {
+        let known: Vec<(&str, &str)> = known
+            .iter()
+            .filter(|(r, _, _)| *r == robot)
+            .map(|&(_, channel, statistic)| (channel, statistic))
+            .collect();
         let mut problems = Vec::new();
         for c in &self.channels {
             for &statistic in &c.outside {
@@ -193,7 +199,7 @@ impl Agreement {
                 }
             }
         }
-        for &(channel, statistic) in known {
+        for &(channel, statistic) in &known {
             let still = self
                 .channels
                 .iter()
