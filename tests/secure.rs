@@ -96,6 +96,30 @@ fn stderr_line_with(args: &[&str], needle: &str, limit: Duration) -> Option<Stri
     found
 }
 
+/// A learner for a 2048-step job in `dir` that serves TLS with the
+/// development certificates and requires client certificates; with the
+/// CA, client certificate and client key paths.
+fn tls_learner(dir: &std::path::Path, job_id: &str) -> (common::Service, [String; 3]) {
+    let certs = dev_certs(dir);
+    let file = |name: &str| certs.join(name).to_str().unwrap().to_string();
+    let job = short_job(dir, job_id, 2048);
+    let learner = start_learner_service(
+        &job,
+        &[
+            "--tls-cert",
+            &file("learner.pem"),
+            "--tls-key",
+            &file("learner.key"),
+            "--tls-client-ca",
+            &file("ca.pem"),
+        ],
+    );
+    (
+        learner,
+        [file("ca.pem"), file("client.pem"), file("client.key")],
+    )
+}
+
 /// Adds `authorization: Bearer TOKEN` (when given) to a request.
 fn with_token<T>(message: T, token: Option<&str>) -> tonic::Request<T> {
     let mut request = tonic::Request::new(message);
@@ -293,21 +317,7 @@ fn a_token_guards_every_call_and_a_refusal_changes_nothing() {
 #[test]
 fn tls_refuses_plaintext_and_strangers_and_trains_with_a_client_certificate() {
     let dir = temp_dir("secure-tls");
-    let certs = dev_certs(&dir);
-    let file = |name: &str| certs.join(name).to_str().unwrap().to_string();
-    let (ca, cert, key) = (file("ca.pem"), file("client.pem"), file("client.key"));
-    let job = short_job(&dir, "tls", 2048);
-    let learner = start_learner_service(
-        &job,
-        &[
-            "--tls-cert",
-            &file("learner.pem"),
-            "--tls-key",
-            &file("learner.key"),
-            "--tls-client-ca",
-            &ca,
-        ],
-    );
+    let (learner, [ca, cert, key]) = tls_learner(&dir, "tls");
     let https = learner.url.clone();
     let plain = https.replace("https://", "http://");
     // A plaintext client to the TLS port fails.
@@ -581,21 +591,7 @@ fn a_server_with_an_expired_certificate_warns_when_it_starts() {
 #[test]
 fn misconfigured_clients_say_why_they_cannot_connect() {
     let dir = temp_dir("misconfigured");
-    let certs = dev_certs(&dir);
-    let file = |name: &str| certs.join(name).to_str().unwrap().to_string();
-    let (ca, cert, key) = (file("ca.pem"), file("client.pem"), file("client.key"));
-    let job = short_job(&dir, "misconfigured", 2048);
-    let learner = start_learner_service(
-        &job,
-        &[
-            "--tls-cert",
-            &file("learner.pem"),
-            "--tls-key",
-            &file("learner.key"),
-            "--tls-client-ca",
-            &ca,
-        ],
-    );
+    let (learner, [ca, cert, key]) = tls_learner(&dir, "misconfigured");
     let line = stderr_line_with(
         &[
             "actor",
