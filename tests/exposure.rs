@@ -153,14 +153,14 @@ fn lease(status: &serde_json::Value, id: &str) -> Option<serde_json::Value> {
 }
 
 #[test]
-fn a_second_live_actor_under_one_id_is_refused() {
+fn a_second_actor_under_a_live_id_waits_for_it_and_takes_over_when_it_is_gone() {
     let _alone = heavy();
     use nudge_proto::v1::GetJobRequest;
     use nudge_proto::v1::learner_service_client::LearnerServiceClient;
     let dir = temp_dir("exposure-duplicate");
     let job = write_job(&dir);
-    let (_learner, url) = start_learner(&job, &[]);
-    let _first = common::spawn_actor(&["--learner", &url, "--envs", "2", "--id", "twin"]);
+    let (_learner, url) = start_learner(&job, &["--actor-lease", "2"]);
+    let first = common::spawn_actor(&["--learner", &url, "--envs", "2", "--id", "twin"]);
     let deadline = std::time::Instant::now() + Duration::from_secs(30);
     while lease(&status_json(&url), "twin").is_none() {
         assert!(
@@ -169,13 +169,36 @@ fn a_second_live_actor_under_one_id_is_refused() {
         );
         std::thread::sleep(Duration::from_millis(200));
     }
-    let second = Command::new(env!("CARGO_BIN_EXE_nudge"))
-        .args(["actor", "--learner", &url, "--envs", "2", "--id", "twin"])
-        .output()
-        .unwrap();
-    assert_eq!(second.status.code(), Some(1));
-    let err = String::from_utf8_lossy(&second.stderr);
-    assert!(err.contains("held by another live actor"), "{err}");
+    let mut second = Proc(
+        Command::new(env!("CARGO_BIN_EXE_nudge"))
+            .args(["actor", "--learner", &url, "--envs", "2", "--id", "twin"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    let (lines, said) = std::sync::mpsc::channel();
+    let stderr = second.0.stderr.take().unwrap();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            let _ = lines.send(line);
+        }
+    });
+    let waiting = loop {
+        match said.recv_timeout(Duration::from_secs(20)) {
+            Ok(line) if line.contains("held by another live actor") => break line,
+            Ok(_) => {}
+            Err(_) => panic!("the second twin never said why it waits"),
+        }
+    };
+    assert!(
+        waiting.contains("WARN") && waiting.contains("waiting"),
+        "{waiting}"
+    );
+    assert!(
+        second.0.try_wait().unwrap().is_none(),
+        "it waits, it does not exit"
+    );
     // On the wire: ALREADY_EXISTS for another session under the id.
     common::runtime().block_on(async {
         let mut client = LearnerServiceClient::connect(url.clone()).await.unwrap();
@@ -188,6 +211,23 @@ fn a_second_live_actor_under_one_id_is_refused() {
             .unwrap_err();
         assert_eq!(refused.code(), tonic::Code::AlreadyExists);
     });
+    // The first goes: once its lease runs out the second takes the id and
+    // its pushes are used.
+    let used = |status: &serde_json::Value| {
+        lease(status, "twin").map_or(0, |l| l["accepted_fragments"].as_u64().unwrap_or(0))
+    };
+    drop(first);
+    let at_kill = used(&status_json(&url));
+    let deadline = std::time::Instant::now() + Duration::from_secs(30);
+    while used(&status_json(&url)) <= at_kill {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the second twin never took over"
+        );
+        std::thread::sleep(Duration::from_millis(300));
+    }
+    assert!(second.0.try_wait().unwrap().is_none());
+    drop(second);
     std::fs::remove_dir_all(&dir).ok();
 }
 

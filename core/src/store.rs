@@ -20,7 +20,7 @@ use crate::CoreError;
 
 mod lock;
 
-pub use lock::{LOCK_REFRESH, LOCK_STALE_AFTER, StoreLock, host_name};
+pub use lock::{ClaimCheck, LOCK_REFRESH, LOCK_STALE_AFTER, StoreLock, host_name};
 
 /// The files of one run's store.
 #[derive(Clone, Debug, PartialEq, Eq)]

@@ -39,6 +39,9 @@ services:
       - --quiet
       - --actor-lease
       - "${NUDGE_ACTOR_LEASE:-30}"
+      # Plaintext on the cluster's private network (compose.tls.yaml adds
+      # TLS and a token): said explicitly, a server refuses it otherwise.
+      - --insecure
     volumes:
       - ./jobs:/jobs:ro
       - store:/data
@@ -67,6 +70,7 @@ services:
       - 0.0.0.0:50052
       - --metrics-listen
       - 0.0.0.0:9090
+      - --insecure
     volumes:
       - store:/data:ro
     ports:
@@ -111,6 +115,7 @@ services:
       - /data/runs
       - --metrics-listen
       - 0.0.0.0:9090
+      - --insecure
     volumes:
       - store:/data:ro
     ports:

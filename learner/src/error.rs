@@ -47,6 +47,11 @@ pub enum LearnerError {
         #[source]
         source: Box<LearnerError>,
     },
+    /// The store's lock is no longer this learner's (another learner took
+    /// the store over, or the lock was removed): it must not write the
+    /// store again, and stops.
+    #[error("{0}")]
+    LostStore(String),
     /// The store has not taken the last update's files yet: nothing more
     /// is taken until it does ([`crate::LearnerCore::retry_publish`]).
     #[error("the store has not taken the last update yet")]

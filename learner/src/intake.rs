@@ -22,13 +22,44 @@ pub struct IntakeLimits {
     /// Largest |value| of an observation. The sensors read a few tens at
     /// most (the accelerometer's 9.81 is the largest steady value).
     pub max_abs_observation: f32,
+    /// Largest |component| of a sampled action, as the actor drew it
+    /// (before the env clips it): a Gaussian draw around the policy's
+    /// mean, so unbounded in principle.
+    pub max_abs_action: f32,
+    /// Smallest log-probability of a sampled action under the behaviour
+    /// policy. Below it the update's probability ratio overflows.
+    pub min_log_prob: f32,
+    /// Largest log-probability of a sampled action.
+    pub max_log_prob: f32,
 }
+
+/// The default bound on |action|. Honest actions grow with training where
+/// the env clips them: a policy's means drift past the actuators'
+/// saturation. Sampled |a| reached 19.1 over a 5M-step Car π_nom run, 11.5
+/// over 3M Point π_nom steps and 9.0 over 3M steps of a Car attacker
+/// (measured at intake, `nudge train ... --envs 16`). Huge actions harm an
+/// update only through a huge probability ratio, which the log-probability
+/// bounds stop; this bound stops values no actor samples (3e38).
+pub const DEFAULT_MAX_ABS_ACTION: f32 = 1.0e4;
+/// The default lower bound on log-probabilities. A two-component Gaussian
+/// draw below −60 needs |z| > 7.5 on both at once; the same runs reached
+/// −17.8 at the lowest. Above it the update's ratio `exp(log π − old)`
+/// stays below e^68 (f32 overflows past e^88), so a behaviour
+/// log-probability alone cannot make an update non-finite.
+pub const DEFAULT_MIN_LOG_PROB: f32 = -60.0;
+/// The default upper bound on log-probabilities: a density peak, at most
+/// `Σ −log σ − 0.92`, which σ would have to shrink to e^-30 to pass (the
+/// same runs reached 0.78 at the highest).
+pub const DEFAULT_MAX_LOG_PROB: f32 = 60.0;
 
 impl Default for IntakeLimits {
     fn default() -> Self {
         IntakeLimits {
             max_abs_reward: 10.0,
             max_abs_observation: 1.0e4,
+            max_abs_action: DEFAULT_MAX_ABS_ACTION,
+            min_log_prob: DEFAULT_MIN_LOG_PROB,
+            max_log_prob: DEFAULT_MAX_LOG_PROB,
         }
     }
 }
@@ -39,12 +70,19 @@ impl IntakeLimits {
         for (name, v) in [
             ("max_abs_reward", self.max_abs_reward),
             ("max_abs_observation", self.max_abs_observation),
+            ("max_abs_action", self.max_abs_action),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(invalid(format!(
                     "limits.{name} must be a finite number > 0, got {v}"
                 )));
             }
+        }
+        let (low, high) = (self.min_log_prob, self.max_log_prob);
+        if !(low.is_finite() && high.is_finite() && low < high) {
+            return Err(invalid(format!(
+                "limits.min_log_prob and max_log_prob must be finite with min < max, got {low} and {high}"
+            )));
         }
         Ok(())
     }
@@ -121,6 +159,27 @@ impl IntakeRules<'_> {
             return Err(invalid(format!(
                 "reward {i} is {}, beyond the job's limit ±{}",
                 fragment.rewards[i], limits.max_abs_reward
+            )));
+        }
+        if let Some(i) = fragment
+            .actions
+            .iter()
+            .position(|a| a.abs() > limits.max_abs_action)
+        {
+            return Err(invalid(format!(
+                "action value {i} is {}, beyond the job's limit ±{}",
+                fragment.actions[i], limits.max_abs_action
+            )));
+        }
+        let (low, high) = (limits.min_log_prob, limits.max_log_prob);
+        if let Some(i) = fragment
+            .log_probs
+            .iter()
+            .position(|l| !(low..=high).contains(l))
+        {
+            return Err(invalid(format!(
+                "log-probability {i} is {}, outside the job's limits {low}..={high}",
+                fragment.log_probs[i]
             )));
         }
         let observations = fragment.obs.iter().chain(&fragment.bootstrap_obs);
@@ -243,6 +302,16 @@ mod tests {
         let mut far = fragment(4, 5);
         far.bootstrap_obs[0] = 1e9;
         assert!(rules.check(&far, &[]).is_err());
+        let mut wild = fragment(4, 5);
+        wild.actions[3] = 3e38;
+        let refused = rules.check(&wild, &[]).unwrap_err().to_string();
+        assert!(refused.contains("action value 3 is"), "{refused}");
+        for log_prob in [-1000.0, 1000.0] {
+            let mut unlikely = fragment(4, 5);
+            unlikely.log_probs[1] = log_prob;
+            let refused = rules.check(&unlikely, &[]).unwrap_err().to_string();
+            assert!(refused.contains("log-probability 1 is"), "{refused}");
+        }
         for bad in [
             EpisodeStats {
                 episode_return: f64::NAN,

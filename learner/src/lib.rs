@@ -26,4 +26,4 @@ pub use gae::gae;
 pub use intake::{FragmentCheck, IntakeLimits, IntakeRules, Refusal};
 pub use job::{JobConfig, JobSlot, open_job};
 pub use ppo::{Ppo, PpoSnapshot, UpdateStats};
-pub use role::{LearnerCore, LearnerSetup, LearnerStatus, Published, trained_env_steps};
+pub use role::{Accepted, LearnerCore, LearnerSetup, LearnerStatus, Published, trained_env_steps};

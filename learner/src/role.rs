@@ -11,7 +11,7 @@
 use std::collections::{BTreeMap, VecDeque};
 use std::time::Instant;
 
-use nudge_core::store::finite;
+use nudge_core::store::{ClaimCheck, finite};
 use nudge_core::{
     EpisodeStats, Fragment, MetricsRow, Robot, Role, StoreLayout, StoreLock, within_policy_lag,
 };
@@ -174,11 +174,17 @@ pub struct LearnerStatus {
     pub mean_adversarial_goals: f64,
     /// Fragments dropped for being older than `max_policy_lag` allows.
     pub stale_fragments: u64,
-    /// Batches dropped because the update left a non-finite state (never
-    /// published nor written).
+    /// Batches dropped whole because their update left a non-finite state
+    /// (never published nor written).
     pub refused_updates: u64,
+    /// Fragments dropped because an update on them alone is non-finite
+    /// (the rest of their batch is used).
+    pub poisoned_fragments: u64,
     /// Why the store refuses the last update's files, while it does.
     pub store_error: Option<String>,
+    /// Why the store's lock cannot be refreshed, while it cannot (the
+    /// learner goes on; another host's learner may take the store over).
+    pub lock_error: Option<String>,
     /// Whether the step budget is spent.
     pub finished: bool,
 }
@@ -190,6 +196,10 @@ pub struct LearnerCore {
     ppo: Ppo,
     env_steps: u64,
     pending: Vec<Fragment>,
+    /// Who sent each pending fragment (an actor id), in `pending`'s order.
+    pending_origins: Vec<String>,
+    /// Senders of fragments dropped as poisoned, not yet taken.
+    blamed: Vec<String>,
     pending_transitions: usize,
     recent: VecDeque<EpisodeStats>,
     status: LearnerStatus,
@@ -207,6 +217,41 @@ pub struct LearnerCore {
 struct Unpublished {
     stats: UpdateStats,
     metrics_written: bool,
+}
+
+/// What became of a fragment handed to [`LearnerCore::accept`].
+#[derive(Clone, Debug, Default)]
+pub struct Accepted {
+    /// It went into the batch (false: it was stale, or the job is
+    /// finished).
+    pub taken: bool,
+    /// The version its batch completed, when it completed one.
+    pub published: Option<Published>,
+}
+
+/// Most single-fragment updates a learner runs to find the
+/// fragments that poisoned an update.
+pub const MAX_BLAME_PROBES: usize = 32;
+
+/// The fragments (and their senders) whose `keep` is true.
+fn keep(batch: Vec<Fragment>, origins: Vec<String>, keep: &[bool]) -> (Vec<Fragment>, Vec<String>) {
+    batch
+        .into_iter()
+        .zip(origins)
+        .zip(keep)
+        .filter(|(_, k)| **k)
+        .map(|(pair, _)| pair)
+        .unzip()
+}
+
+/// The senders of the blamed fragments, once per fragment.
+fn poisoned_origins(origins: &[String], blamed: &[bool]) -> Vec<String> {
+    origins
+        .iter()
+        .zip(blamed)
+        .filter(|(_, b)| **b)
+        .map(|(o, _)| o.clone())
+        .collect()
 }
 
 /// Key under which counters ride in the checkpoint metadata.
@@ -260,6 +305,8 @@ impl LearnerCore {
             ppo,
             env_steps,
             pending: Vec::new(),
+            pending_origins: Vec::new(),
+            blamed: Vec::new(),
             pending_transitions: 0,
             recent: VecDeque::new(),
             started: Instant::now(),
@@ -304,16 +351,19 @@ impl LearnerCore {
         )
     }
 
-    /// Takes a checked fragment (and the episodes that ended with it).
-    /// Returns a new version when the fragment completed a batch. A stale
-    /// fragment (older than `max_policy_lag` allows) is dropped.
+    /// Takes a checked fragment (and the episodes that ended with it),
+    /// sent by `origin` (an actor id: whom a poisoned update is blamed
+    /// on). It completes a batch or waits in it; a stale fragment (older
+    /// than `max_policy_lag` allows) is dropped, and so is any fragment
+    /// once the job is finished.
     pub fn accept(
         &mut self,
         fragment: Fragment,
         episodes: &[EpisodeStats],
-    ) -> Result<Option<Published>, LearnerError> {
+        origin: &str,
+    ) -> Result<Accepted, LearnerError> {
         if self.status.finished {
-            return Ok(None);
+            return Ok(Accepted::default());
         }
         if self.unpublished.is_some() {
             return Err(LearnerError::Unpublished);
@@ -326,14 +376,22 @@ impl LearnerCore {
         }
         if !self.is_fresh(fragment.behaviour_version) {
             self.status.stale_fragments += 1;
-            return Ok(None);
+            return Ok(Accepted::default());
         }
         self.pending_transitions += fragment.len();
         self.pending.push(fragment);
+        self.pending_origins.push(origin.to_owned());
         if self.pending_transitions < self.setup.ppo.update_interval {
-            return Ok(None);
+            return Ok(Accepted {
+                taken: true,
+                ..Accepted::default()
+            });
         }
-        self.update()
+        let published = self.update()?;
+        Ok(Accepted {
+            taken: true,
+            published,
+        })
     }
 
     /// Counts `n` fragments refused at intake for being too old.
@@ -346,35 +404,62 @@ impl LearnerCore {
         !self.status.finished && self.pending_transitions < self.setup.ppo.update_interval
     }
 
+    /// Runs the update of the full batch. An update that leaves any weight
+    /// or optimiser moment non-finite (an absurd action, log-probability or
+    /// reward can) is undone: that state is never published nor written.
+    /// The fragments that poison an update on their own are then found
+    /// ([`LearnerCore::blame`]) and dropped, and the update runs again on
+    /// the rest; their senders are returned. Only when that fails too is
+    /// the whole batch dropped. The senders of dropped fragments wait in
+    /// [`LearnerCore::take_blamed`].
     fn update(&mut self) -> Result<Option<Published>, LearnerError> {
         let batch = std::mem::take(&mut self.pending);
+        let origins = std::mem::take(&mut self.pending_origins);
         // Drop what went stale while the batch filled.
-        let (batch, stale): (Vec<Fragment>, Vec<Fragment>) = batch
-            .into_iter()
-            .partition(|f| self.is_fresh(f.behaviour_version));
-        self.status.stale_fragments += stale.len() as u64;
+        let fresh: Vec<bool> = batch
+            .iter()
+            .map(|f| self.is_fresh(f.behaviour_version))
+            .collect();
+        let (mut batch, mut origins) = keep(batch, origins, &fresh);
+        self.status.stale_fragments += fresh.iter().filter(|&&f| !f).count() as u64;
         self.pending_transitions = 0;
+        let before = (self.model.clone(), self.ppo.snapshot());
+        let mut stats = self.ppo.update(&mut self.model, &batch)?;
+        if !self.state_is_finite() {
+            self.model = before.0.clone();
+            self.ppo.restore(before.1.clone());
+            let blamed = self.blame(&batch)?;
+            let transitions: usize = batch.iter().map(Fragment::len).sum();
+            let clean: Vec<bool> = blamed.iter().map(|&b| !b).collect();
+            let dropped = blamed.iter().filter(|&&b| b).count();
+            self.blamed.extend(poisoned_origins(&origins, &blamed));
+            if dropped == 0 || dropped == batch.len() {
+                self.refuse_batch(transitions, &origins, &blamed);
+                return Ok(None);
+            }
+            let senders = poisoned_origins(&origins, &blamed).join(", ");
+            (batch, origins) = keep(batch, origins, &clean);
+            self.status.poisoned_fragments += dropped as u64;
+            tracing::warn!(
+                "update {} left a non-finite state; {dropped} fragment(s) that do so on their own are dropped (from {senders}), the other {} go on",
+                self.ppo.updates + 1,
+                batch.len()
+            );
+            stats = self.ppo.update(&mut self.model, &batch)?;
+            if !self.state_is_finite() {
+                self.model = before.0;
+                self.ppo.restore(before.1);
+                let transitions: usize = batch.iter().map(Fragment::len).sum();
+                self.refuse_batch(transitions, &origins, &vec![false; batch.len()]);
+                return Ok(None);
+            }
+        }
         let transitions: usize = batch.iter().map(Fragment::len).sum();
         let lag = batch
             .iter()
-            .map(|f| (self.ppo.updates - f.behaviour_version) as f64 * f.len() as f64)
+            .map(|f| (self.ppo.updates - 1 - f.behaviour_version) as f64 * f.len() as f64)
             .sum::<f64>()
             / transitions.max(1) as f64;
-        // An update that leaves any weight or optimiser moment non-finite
-        // (a batch of absurd rewards can drive Adam's second moments to
-        // infinity) is undone: that state is never published nor written.
-        let before = (self.model.clone(), self.ppo.snapshot());
-        let stats = self.ppo.update(&mut self.model, &batch)?;
-        if !(self.model.is_finite() && self.ppo.optimizer_state().is_finite()) {
-            self.model = before.0;
-            self.ppo.restore(before.1);
-            self.status.refused_updates += 1;
-            tracing::error!(
-                "update {} left a non-finite state; its batch of {transitions} transitions is dropped",
-                self.ppo.updates + 1
-            );
-            return Ok(None);
-        }
         self.env_steps += transitions as u64;
         self.status.env_steps = self.env_steps;
         self.status.version = self.ppo.updates;
@@ -405,6 +490,52 @@ impl LearnerCore {
         self.publish().map(Some)
     }
 
+    /// The senders of fragments updates dropped as poisoned since the last
+    /// call, once per fragment: what the service counts against them.
+    pub fn take_blamed(&mut self) -> Vec<String> {
+        std::mem::take(&mut self.blamed)
+    }
+
+    fn state_is_finite(&self) -> bool {
+        self.model.is_finite() && self.ppo.optimizer_state().is_finite()
+    }
+
+    /// Counts a batch dropped whole (its update stays non-finite).
+    fn refuse_batch(&mut self, transitions: usize, origins: &[String], blamed: &[bool]) {
+        self.status.refused_updates += 1;
+        self.status.poisoned_fragments += blamed.iter().filter(|&&b| b).count() as u64;
+        let mut senders: Vec<&str> = origins.iter().map(String::as_str).collect();
+        senders.sort_unstable();
+        senders.dedup();
+        tracing::error!(
+            "update {} left a non-finite state; its batch of {transitions} transitions (from {}) is dropped",
+            self.ppo.updates + 1,
+            senders.join(", ")
+        );
+    }
+
+    /// Which fragments of `batch` make an update non-finite on their own:
+    /// each is updated alone from the present state (then undone). At most
+    /// [`MAX_BLAME_PROBES`] probes are run: a longer batch is probed in
+    /// that many runs of consecutive fragments, and a run that poisons is
+    /// blamed whole. The state is as it was when this returns.
+    fn blame(&mut self, batch: &[Fragment]) -> Result<Vec<bool>, LearnerError> {
+        let per_probe = batch.len().div_ceil(MAX_BLAME_PROBES).max(1);
+        let mut blamed = vec![false; batch.len()];
+        let state = self.ppo.snapshot();
+        for (run, fragments) in batch.chunks(per_probe).enumerate() {
+            let mut model = self.model.clone();
+            self.ppo.update(&mut model, fragments)?;
+            let finite = model.is_finite() && self.ppo.optimizer_state().is_finite();
+            self.ppo.restore(state.clone());
+            if !finite {
+                let first = run * per_probe;
+                blamed[first..first + fragments.len()].fill(true);
+            }
+        }
+        Ok(blamed)
+    }
+
     /// Writes the metrics row and the checkpoint of the update that
     /// [`LearnerCore::accept`] made but could not write (a full or
     /// read-only disk): what a learner calls, with a pause between tries,
@@ -417,15 +548,26 @@ impl LearnerCore {
     }
 
     /// Refreshes the claim on the store (call every
-    /// [`nudge_core::store::LOCK_REFRESH`]); false when another learner
-    /// has taken the store over, after which this one must stop.
-    pub fn refresh_lock(&self) -> bool {
+    /// [`nudge_core::store::LOCK_REFRESH`]): [`ClaimCheck::Lost`] when
+    /// another learner has taken the store over, after which this one must
+    /// stop; [`ClaimCheck::CannotRefresh`] when the lock cannot be marked
+    /// alive (say so, and try again).
+    pub fn refresh_lock(&self) -> ClaimCheck {
         self.lock.refresh()
     }
 
     /// Writes the held update's metrics row and checkpoint; a refusal is
-    /// [`LearnerError::StoreRefused`], and the update stays held.
+    /// [`LearnerError::StoreRefused`], and the update stays held. Before
+    /// writing it checks that the store is still this learner's: a store
+    /// another learner took over is [`LearnerError::LostStore`], and
+    /// nothing is written.
     fn publish(&mut self) -> Result<Published, LearnerError> {
+        if self.unpublished.is_none() {
+            return Ok(self.current.clone());
+        }
+        if let ClaimCheck::Lost(why) = self.lock.check() {
+            return Err(LearnerError::LostStore(why));
+        }
         let Some(pending) = self.unpublished.take() else {
             return Ok(self.current.clone());
         };
@@ -574,16 +716,65 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
         let mut core = LearnerCore::open(setup(&dir), false).unwrap();
         let before = core.model().clone();
-        assert!(core.accept(batch(3e38), &[]).unwrap().is_none());
+        let refused = core.accept(batch(3e38), &[], "a").unwrap();
+        assert!(refused.taken && refused.published.is_none());
+        assert_eq!(core.take_blamed(), ["a"], "blamed on its one fragment");
         assert_eq!(core.status().version, 0);
         assert_eq!(core.status().refused_updates, 1);
         assert_eq!(core.model(), &before, "the model is as it was");
         let on_disk = Checkpoint::load(&core.setup().store.latest()).unwrap();
         assert!(on_disk.optimizer.unwrap().is_finite());
-        let published = core.accept(batch(0.01), &[]).unwrap().expect("an update");
+        let published = core
+            .accept(batch(0.01), &[], "a")
+            .unwrap()
+            .published
+            .expect("an update");
         assert_eq!(published.version, 1);
         assert!(core.model().is_finite());
         drop(core);
         std::fs::remove_dir_all(&dir).ok();
+    }
+
+    /// Half of a batch: 32 transitions.
+    fn half(action: f32, log_prob: f32) -> Fragment {
+        let mut f = batch(0.01);
+        f.obs.truncate(32 * 28);
+        f.actions = vec![action; 32 * 2];
+        f.log_probs = vec![log_prob; 32];
+        f.rewards.truncate(32);
+        f
+    }
+
+    /// A fragment that poisons an update on its own (an absurd action or
+    /// log-probability) is dropped and blamed on its sender; the update
+    /// runs on the rest of the batch, as it would have without it.
+    #[test]
+    fn a_poisoned_fragment_is_dropped_and_the_rest_of_its_batch_is_used() {
+        for (action, log_prob) in [(3e38, -1.8), (0.2, -1000.0)] {
+            let dir = std::env::temp_dir().join(format!(
+                "nudge-role-poison-{}-{}",
+                std::process::id(),
+                log_prob as i32
+            ));
+            let _ = std::fs::remove_dir_all(&dir);
+            let mut core = LearnerCore::open(setup(&dir), false).unwrap();
+            let mut alone = LearnerCore::open(setup(&dir.join("alone")), false).unwrap();
+            assert!(core.accept(half(0.2, -1.8), &[], "honest").unwrap().taken);
+            let done = core.accept(half(action, log_prob), &[], "liar").unwrap();
+            assert_eq!(core.take_blamed(), ["liar"]);
+            let published = done.published.expect("the honest half updates");
+            assert_eq!(published.version, 1);
+            assert_eq!(core.status().refused_updates, 0);
+            assert_eq!(core.status().poisoned_fragments, 1);
+            assert_eq!(core.status().env_steps, 32, "only the honest half counts");
+            assert!(core.model().is_finite());
+            // The same update as the honest half alone makes.
+            alone.setup.ppo.update_interval = 32;
+            let by_itself = alone.accept(half(0.2, -1.8), &[], "honest").unwrap();
+            assert_eq!(by_itself.published.map(|p| p.version), Some(1));
+            assert_eq!(core.model(), alone.model());
+            drop((core, alone));
+            std::fs::remove_dir_all(&dir).ok();
+        }
     }
 }

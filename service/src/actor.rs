@@ -464,6 +464,13 @@ async fn fetch_job(
             options.learner,
             e.message()
         ))),
+        Err(e) if e.code() == tonic::Code::AlreadyExists => {
+            tracing::warn!(
+                "{}; waiting until its lease runs out (the learner's --actor-lease)",
+                e.message()
+            );
+            Ok(None)
+        }
         Err(e) => {
             tracing::warn!("GetJob: {}; retrying", e.message());
             Ok(None)

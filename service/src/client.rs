@@ -147,10 +147,13 @@ pub fn follow_checkpoints(
     })
 }
 
-/// Refusals that retrying cannot mend.
+/// Refusals that retrying cannot mend. `ALREADY_EXISTS` (another live
+/// process holds the actor id) is not one: the holder may be gone within a
+/// lease, so an actor waits for the id rather than exit, and nobody can
+/// stop a running actor by claiming its id.
 pub fn is_final(code: tonic::Code) -> bool {
     matches!(
         code,
-        tonic::Code::Unauthenticated | tonic::Code::PermissionDenied | tonic::Code::AlreadyExists
+        tonic::Code::Unauthenticated | tonic::Code::PermissionDenied
     )
 }

@@ -19,6 +19,7 @@ use super::metrics::Telemetry;
 use super::policy_server::{PolicyServer, ServedPolicy};
 use super::security::{ClientSecurity, ServerSecurity};
 use super::{bind, serve};
+use crate::connections::ConnectionLimits;
 use crate::error::{ServiceError, invalid};
 
 /// How the in-process roles talk to each other.
@@ -55,6 +56,8 @@ pub async fn train(
         learner.clone().into_service(),
         "learner",
         loopback.server.clone(),
+        ConnectionLimits::default(),
+        telemetry.connections("learner"),
         stop_rx.clone(),
     ));
     telemetry.readiness("learner").set(true);
@@ -84,6 +87,8 @@ pub async fn train(
             server.into_service(),
             "policy server",
             loopback.server.clone(),
+            ConnectionLimits::default(),
+            telemetry.connections("policy server"),
             stop_rx.clone(),
         )));
     }
@@ -112,7 +117,7 @@ pub async fn train(
         if !quiet {
             eprint!("\r{} ", progress_line(&job, &s));
         }
-        if s.finished || actors.iter().all(|a| a.is_finished()) {
+        if s.finished || actors.iter().all(|a| a.is_finished()) || learner.failure().is_some() {
             break false;
         }
     };
@@ -126,6 +131,9 @@ pub async fn train(
     let _ = tokio::time::timeout(Duration::from_secs(5), learner_task).await;
     if let Some(t) = policy_task {
         let _ = tokio::time::timeout(Duration::from_secs(5), t).await;
+    }
+    if let Some(why) = learner.failure() {
+        return Err(ServiceError::Precondition(why));
     }
     let s = learner.status();
     if !quiet {

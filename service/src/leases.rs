@@ -11,13 +11,16 @@
 //! picks at start): while the lease is live, a call under the same id from
 //! another session is refused, which is how two actors given one name are
 //! told apart from one actor reconnecting. Calls without a session (a
-//! policy server following the learner, a hand-made client) renew the id
-//! but never claim it.
+//! policy server following the learner, a hand-made client) never claim
+//! an id, and renew only one no process claimed: they cannot keep a dead
+//! actor shown as live.
 //!
 //! The table is bounded: ids have at most [`MAX_ACTOR_ID_BYTES`], at most
-//! [`MAX_TRACKED_ACTORS`] are held, and ids quiet for [`FORGET_AFTER`] (or
-//! ten leases, if longer) are forgotten, so a client inventing ids costs
-//! the learner nothing lasting. Transport-free: the service maps refusals
+//! [`MAX_TRACKED_ACTORS`] are held, ids quiet for [`FORGET_AFTER`] (or ten
+//! leases, if longer) are forgotten, and when the table is full every id
+//! whose lease ran out makes room at once, so a client inventing ids costs
+//! the learner nothing lasting and locks no actor out for longer than a
+//! lease. Transport-free: the service maps refusals
 //! to gRPC codes.
 
 use std::collections::HashMap;
@@ -155,12 +158,7 @@ impl Leases {
             ));
         }
         if !self.table.contains_key(actor_id) && self.table.len() >= MAX_TRACKED_ACTORS {
-            let forget = self.forget_after();
-            self.table
-                .retain(|_, l| now.saturating_duration_since(l.last_heard) < forget);
-            if self.table.len() >= MAX_TRACKED_ACTORS {
-                return Err(LeaseRefusal::Full);
-            }
+            self.make_room(now)?;
         }
         let lease = self.lease;
         let next = &mut self.next_seed_index;
@@ -179,7 +177,16 @@ impl Leases {
             }
         });
         let was_expired = entry.expired || now.saturating_duration_since(entry.last_heard) >= lease;
-        if !session.is_empty() {
+        if session.is_empty() {
+            // A caller without a session renews only an id no actor
+            // process claimed: it cannot keep a dead actor shown as live.
+            if !entry.session.is_empty() {
+                return Ok(Heard {
+                    seed_index: entry.seed_index,
+                    was_expired,
+                });
+            }
+        } else {
             if !was_expired && !entry.session.is_empty() && entry.session != session {
                 return Err(LeaseRefusal::HeldByAnother(actor_id.to_string()));
             }
@@ -196,6 +203,24 @@ impl Leases {
             seed_index: entry.seed_index,
             was_expired,
         })
+    }
+
+    /// Frees a place for a new id in a full table: ids long quiet are
+    /// forgotten, and if that is not enough, every id whose lease has run
+    /// out (it keeps nothing a live actor needs: an expired actor that
+    /// comes back is given a new seed index). Only live actors fill it.
+    fn make_room(&mut self, now: Instant) -> Result<(), LeaseRefusal> {
+        let (lease, forget) = (self.lease, self.forget_after());
+        self.table
+            .retain(|_, l| now.saturating_duration_since(l.last_heard) < forget);
+        if self.table.len() >= MAX_TRACKED_ACTORS {
+            self.table
+                .retain(|_, l| !l.expired && now.saturating_duration_since(l.last_heard) < lease);
+        }
+        if self.table.len() >= MAX_TRACKED_ACTORS {
+            return Err(LeaseRefusal::Full);
+        }
+        Ok(())
     }
 
     /// Marks leases that ran out by `now` (each logged once) and forgets
@@ -291,6 +316,12 @@ mod tests {
         // The same process, and session-less callers, are fine.
         leases.hear("a", "first", t + LEASE / 2).unwrap();
         leases.hear("a", "", t + LEASE / 2).unwrap();
+        // A session-less call does not renew a claimed lease: the id still
+        // runs out a lease after its process was last heard.
+        leases
+            .hear("a", "", t + LEASE / 2 + LEASE - Duration::from_secs(1))
+            .unwrap();
+        assert_eq!(leases.counts(t + LEASE / 2 + LEASE).1, 1, "expired");
         assert_eq!(
             leases.hear("a", "second", t + LEASE / 2),
             Err(LeaseRefusal::HeldByAnother("a".into()))
@@ -334,9 +365,18 @@ mod tests {
             leases.hear(&format!("actor-{i}"), "", t).unwrap();
         }
         assert_eq!(leases.hear("one-more", "", t), Err(LeaseRefusal::Full));
-        // Long-quiet ids are forgotten to make room.
-        let later = t + FORGET_AFTER + Duration::from_secs(1);
-        assert!(leases.hear("one-more", "", later).is_ok());
-        assert_eq!(leases.list(later).len(), 1);
+        // Ids whose lease ran out make room at once, not after FORGET_AFTER.
+        let expired = t + LEASE + Duration::from_secs(1);
+        leases.hear("actor-7", "", expired).unwrap();
+        assert!(leases.hear("one-more", "", expired).is_ok());
+        assert_eq!(
+            leases.list(expired).len(),
+            2,
+            "the live one and the new one"
+        );
+        // Long-quiet ids are forgotten by the sweeps.
+        let later = expired + FORGET_AFTER + Duration::from_secs(1);
+        leases.sweep(later);
+        assert!(leases.list(later).is_empty());
     }
 }

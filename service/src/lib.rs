@@ -11,6 +11,7 @@ pub mod actor;
 mod certificate_dates;
 pub mod certs;
 pub mod client;
+pub mod connections;
 pub mod convert;
 pub mod embedded;
 mod error;
@@ -41,6 +42,8 @@ pub async fn serve<S>(
     service: S,
     name: &'static str,
     security: ServerSecurity,
+    limits: connections::ConnectionLimits,
+    counter: std::sync::Arc<dyn connections::ConnectionCounter>,
     stop: watch::Receiver<bool>,
 ) -> Result<(), ServiceError>
 where
@@ -74,19 +77,24 @@ where
     // algorithm and delayed ACKs add ~40 ms to every Act round trip. TCP
     // keepalive is set here because tonic ignores `Server::tcp_keepalive`
     // for a stream of accepted sockets: it finds peers whose host vanished.
-    let incoming = tokio_stream::StreamExt::map(
-        tokio_stream::wrappers::TcpListenerStream::new(listener),
-        |s| {
-            if let Ok(stream) = &s {
-                let _ = stream.set_nodelay(true);
-                let keepalive = socket2::TcpKeepalive::new()
-                    .with_time(KEEPALIVE)
-                    .with_interval(KEEPALIVE);
-                let _ = socket2::SockRef::from(stream).set_tcp_keepalive(&keepalive);
-            }
-            s
-        },
-    );
+    // Every socket holds one of the server's places and is closed if it
+    // carries no admitted call (or health check) in time
+    // (`connections`).
+    fn tune(stream: &tokio::net::TcpStream) {
+        let _ = stream.set_nodelay(true);
+        let keepalive = socket2::TcpKeepalive::new()
+            .with_time(KEEPALIVE)
+            .with_interval(KEEPALIVE);
+        let _ = socket2::SockRef::from(stream).set_tcp_keepalive(&keepalive);
+    }
+    let incoming = connections::GuardedListener::new(
+        listener,
+        limits,
+        connections::Deadline::FirstRequest,
+        counter,
+        tune,
+    )
+    .into_incoming();
     let gate = security.gate();
     // HTTP/2 pings tell a live peer from a stopped one (a paused container
     // still answers TCP keepalive from its kernel).
@@ -94,7 +102,13 @@ where
         .builder()?
         .http2_keepalive_interval(Some(KEEPALIVE))
         .http2_keepalive_timeout(Some(KEEPALIVE))
-        .add_service(health_service)
+        .add_service(InterceptedService::new(
+            health_service,
+            |request: tonic::Request<()>| {
+                connections::mark_first_request(request.extensions());
+                Ok(request)
+            },
+        ))
         .add_service(InterceptedService::new(reflection_v1, gate.clone()))
         .add_service(InterceptedService::new(reflection_v1alpha, gate.clone()))
         .add_service(InterceptedService::new(service, gate))

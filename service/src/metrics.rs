@@ -55,6 +55,8 @@ pub struct LearnerMetrics {
     pub stale_fragments: Family<Label, Counter>,
     /// Batches dropped because their update left a non-finite state.
     pub refused_updates: Family<Label, Counter>,
+    /// Fragments dropped because an update on them alone is non-finite.
+    pub poisoned_fragments: Family<Label, Counter>,
     /// 1 while the slot's store refuses the last update's files.
     pub store_failing: Family<Label, Gauge>,
     /// Learner version minus behaviour version of each fragment taken.
@@ -83,6 +85,8 @@ pub struct SlotMetrics {
     pub stale_fragments: Counter,
     /// Refused updates.
     pub refused_updates: Counter,
+    /// Poisoned fragments.
+    pub poisoned_fragments: Counter,
     /// 1 while the store refuses writes.
     pub store_failing: Gauge,
 }
@@ -99,6 +103,7 @@ impl LearnerMetrics {
             batch_fill_seconds: self.batch_fill_seconds.get_or_create(&label).clone(),
             stale_fragments: self.stale_fragments.get_or_create(&label).clone(),
             refused_updates: self.refused_updates.get_or_create(&label).clone(),
+            poisoned_fragments: self.poisoned_fragments.get_or_create(&label).clone(),
             store_failing: self.store_failing.get_or_create(&label).clone(),
         }
     }
@@ -132,6 +137,75 @@ pub struct EvaluatorMetrics {
     pub running: Gauge,
 }
 
+/// Connections of a process's servers (registered under `role="connections"`):
+/// held now, per server, and closed by the servers' bounds
+/// ([`crate::connections`]), per server and reason.
+#[derive(Clone)]
+pub struct ConnectionMetrics {
+    /// Connections held, per `server`.
+    pub open: Family<Label, Gauge>,
+    /// Connections closed by a bound, per `server` and `reason` (`full`:
+    /// no place left; `no_request`: no useful request in time).
+    pub closed: Family<[(&'static str, &'static str); 2], Counter>,
+}
+
+impl RoleMetrics for ConnectionMetrics {
+    const ROLE: &'static str = "connections";
+
+    fn new() -> Self {
+        ConnectionMetrics {
+            open: Family::default(),
+            closed: Family::default(),
+        }
+    }
+
+    fn register(&self, registry: &mut Registry) {
+        registry.register(
+            "nudge_connections",
+            "Connections a server holds",
+            self.open.clone(),
+        );
+        registry.register(
+            "nudge_connections_closed",
+            "Connections a server closed for its bounds: no place left (full) or no useful request in time (no_request)",
+            self.closed.clone(),
+        );
+    }
+}
+
+/// One server's view of [`ConnectionMetrics`].
+struct ServerConnections {
+    server: &'static str,
+    metrics: ConnectionMetrics,
+}
+
+impl crate::connections::ConnectionCounter for ServerConnections {
+    fn opened(&self, open: usize) {
+        self.metrics
+            .open
+            .get_or_create(&[("server", self.server)])
+            .set(open as i64);
+    }
+
+    fn closed(&self, open: usize) {
+        self.opened(open);
+    }
+
+    fn refused(&self) {
+        self.metrics
+            .closed
+            .get_or_create(&[("server", self.server), ("reason", "full")])
+            .inc();
+    }
+
+    fn timed_out(&self) {
+        self.metrics
+            .closed
+            .get_or_create(&[("server", self.server), ("reason", "no_request")])
+            .inc();
+    }
+}
+
 /// One role's handles: how they are made and registered (once a process).
 trait RoleMetrics {
     /// The `role` label they are registered under.
@@ -154,6 +228,7 @@ impl RoleMetrics for LearnerMetrics {
             batch_fill_seconds: Family::new_with_constructor(seconds_buckets),
             stale_fragments: Family::default(),
             refused_updates: Family::default(),
+            poisoned_fragments: Family::default(),
             store_failing: Family::default(),
             policy_lag: Histogram::new([0.0, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0]),
             fragments_refused: Family::default(),
@@ -200,6 +275,11 @@ impl RoleMetrics for LearnerMetrics {
             "nudge_refused_updates",
             "Batches dropped because their update left a non-finite state, per slot",
             self.refused_updates.clone(),
+        );
+        registry.register(
+            "nudge_poisoned_fragments",
+            "Fragments dropped because an update on them alone is non-finite (the rest of their batch is used), per slot",
+            self.poisoned_fragments.clone(),
         );
         registry.register(
             "nudge_store_failing",
@@ -330,6 +410,7 @@ struct Inner {
     actor: OnceLock<ActorMetrics>,
     policy: OnceLock<PolicyMetrics>,
     evaluator: OnceLock<EvaluatorMetrics>,
+    connections: OnceLock<ConnectionMetrics>,
     readiness: Mutex<Vec<Readiness>>,
 }
 
@@ -363,6 +444,17 @@ impl Telemetry {
             m
         })
         .clone()
+    }
+
+    /// What `server`'s connection bounds count (registered on first use).
+    pub fn connections(
+        &self,
+        server: &'static str,
+    ) -> Arc<dyn crate::connections::ConnectionCounter> {
+        Arc::new(ServerConnections {
+            server,
+            metrics: self.handles(&self.inner.connections),
+        })
     }
 
     /// The learner's handles (registered on first use).
@@ -431,6 +523,16 @@ impl Telemetry {
         listener: TcpListener,
         stop: watch::Receiver<bool>,
     ) -> Result<(), ServiceError> {
+        // Scrapes are short and scrapers reconnect: a connection lives at
+        // most the bound's timeout, so a slow sender (a header byte every
+        // few seconds) holds its place no longer than that.
+        let listener = crate::connections::GuardedListener::new(
+            listener,
+            crate::connections::ConnectionLimits::default(),
+            crate::connections::Deadline::Lifetime,
+            self.connections("metrics"),
+            |_| {},
+        );
         use axum::http::{StatusCode, header};
         use axum::routing::get;
         let metrics = self.clone();

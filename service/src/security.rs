@@ -174,7 +174,10 @@ pub struct TokenGate {
 
 impl Interceptor for TokenGate {
     fn call(&mut self, request: Request<()>) -> Result<Request<()>, Status> {
+        // An admitted call makes its connection one of use: its
+        // first-request deadline no longer applies (`connections`).
         let Some(token) = &self.token else {
+            crate::connections::mark_first_request(request.extensions());
             return Ok(request);
         };
         let presented = request
@@ -182,6 +185,7 @@ impl Interceptor for TokenGate {
             .get("authorization")
             .map(|v| v.as_bytes());
         if token.admits(presented) {
+            crate::connections::mark_first_request(request.extensions());
             Ok(request)
         } else {
             // One message whether the header is missing or wrong: a
@@ -276,6 +280,35 @@ impl ServerSecurity {
     /// Whether the server speaks TLS.
     pub fn tls(&self) -> bool {
         self.tls.is_some()
+    }
+
+    /// Refuses to serve `listen` (a `host:port` to bind) beyond loopback
+    /// without both TLS and a token, unless `insecure` says to: anyone
+    /// who reaches such a server can push rollouts, read checkpoints and
+    /// run evaluations. With `insecure`, serves with a WARN.
+    pub fn check_exposure(
+        &self,
+        listen: &str,
+        server: &str,
+        insecure: bool,
+    ) -> Result<(), ServiceError> {
+        if is_loopback(listen) || (self.tls.is_some() && self.token.is_some()) {
+            return Ok(());
+        }
+        let missing = match (self.tls.is_some(), self.token.is_some()) {
+            (false, false) => "TLS and a token",
+            (false, true) => "TLS (its token would cross the network in plaintext)",
+            _ => "a token",
+        };
+        if insecure {
+            tracing::warn!(
+                "the {server} listens on {listen} without {missing} (--insecure): anyone who reaches it may use it"
+            );
+            return Ok(());
+        }
+        Err(invalid(format!(
+            "refusing to listen on {listen} without {missing}: anyone who reaches the {server} could push rollouts, read checkpoints and run evaluations. Give --tls-cert/--tls-key and --token-file, listen on 127.0.0.1, or pass --insecure to serve it so anyway"
+        )))
     }
 
     /// The check in front of the server's `nudge.v1` services.

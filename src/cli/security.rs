@@ -5,6 +5,7 @@
 use std::path::PathBuf;
 
 use clap::Args;
+use clap::builder::TypedValueParser as _;
 use nudge_service::security::{ClientFiles, ServerFiles};
 
 /// A server's TLS identity and token.
@@ -23,6 +24,10 @@ pub struct ServerTlsArgs {
     /// reflection; health stays open); the token is this file's content.
     #[arg(long, value_name = "FILE")]
     pub token_file: Option<PathBuf>,
+    /// Serve a non-loopback address without TLS and a token anyway
+    /// (refused otherwise): for a private network you trust.
+    #[arg(long)]
+    pub insecure: bool,
 }
 
 impl ServerTlsArgs {
@@ -33,6 +38,33 @@ impl ServerTlsArgs {
             tls_key: self.tls_key.clone(),
             tls_client_ca: self.tls_client_ca.clone(),
             token_file: self.token_file.clone(),
+        }
+    }
+}
+
+/// How many connections a server holds, and how long one may stay open
+/// before it carries an admitted call.
+#[derive(Debug, Args, Clone, Default)]
+pub struct ConnectionArgs {
+    /// Most connections held at once (beyond them a connection is closed
+    /// as soon as accepted) [default: 512, lowered to leave 64 of the
+    /// process's open-file limit free]. The metrics port has its own.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=1_000_000).map(|v| v as usize))]
+    pub max_connections: Option<usize>,
+    /// Seconds a connection may stay open without an admitted call (or a
+    /// health check) before it is closed: a TLS handshake, an HTTP/2
+    /// preface, a token must all come within it.
+    #[arg(long, value_name = "SECONDS", default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..=3600))]
+    pub first_request_timeout: u64,
+}
+
+impl ConnectionArgs {
+    /// The bounds these flags give.
+    pub fn limits(&self) -> nudge_service::connections::ConnectionLimits {
+        let default = nudge_service::connections::ConnectionLimits::default();
+        nudge_service::connections::ConnectionLimits {
+            max_connections: self.max_connections.unwrap_or(default.max_connections),
+            first_request_timeout: std::time::Duration::from_secs(self.first_request_timeout),
         }
     }
 }

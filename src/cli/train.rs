@@ -7,7 +7,7 @@ use clap::builder::TypedValueParser;
 use clap::{Args, Subcommand};
 use nudge_core::{Protocol, Robot, Variant};
 
-use super::security::{ClientTlsArgs, MetricsArgs, ServerTlsArgs};
+use super::security::{ClientTlsArgs, ConnectionArgs, MetricsArgs, ServerTlsArgs};
 use super::values::{protocol, robot, variant};
 
 #[derive(Debug, Args)]
@@ -130,6 +130,8 @@ pub struct LearnerArgs {
     #[command(flatten)]
     pub security: ServerTlsArgs,
     #[command(flatten)]
+    pub connections: ConnectionArgs,
+    #[command(flatten)]
     pub metrics: MetricsArgs,
 }
 
@@ -162,6 +164,8 @@ pub struct PolicyServerArgs {
     /// to the learner too.
     #[command(flatten)]
     pub security: ServerTlsArgs,
+    #[command(flatten)]
+    pub connections: ConnectionArgs,
     /// Follow the learner over TLS, trusting this PEM CA (the URL must be
     /// https://).
     #[arg(long, value_name = "FILE.pem", requires = "follow_learner")]
@@ -216,6 +220,8 @@ pub struct EvaluatorArgs {
     pub max_evaluations: Option<usize>,
     #[command(flatten)]
     pub security: ServerTlsArgs,
+    #[command(flatten)]
+    pub connections: ConnectionArgs,
     #[command(flatten)]
     pub metrics: MetricsArgs,
 }

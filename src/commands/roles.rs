@@ -66,14 +66,27 @@ fn stop_on_signal() -> watch::Receiver<bool> {
 pub fn learner(args: LearnerArgs) -> CommandResult {
     let job = JobConfig::load(&args.config)?;
     let security = ServerSecurity::from_files(&args.security.files())?;
+    security.check_exposure(&args.listen, "learner", args.security.insecure)?;
     run(async move {
         let slots = open_job(&job, args.resume)?;
-        let stop = stop_on_signal();
+        let signal = stop_on_signal();
+        // The server stops on a signal, or when the learner lost its store
+        // to another learner (then the process exits non-zero).
+        let (stop_tx, stop) = watch::channel(false);
         let telemetry = telemetry(&args.metrics, &stop).await?;
         let ready = telemetry.readiness("learner");
         let server = LearnerServer::start(job.clone(), slots, stop.clone(), &telemetry)?
             .with_idle_timeout(Duration::from_secs(args.idle_timeout))
             .with_actor_lease(Duration::from_secs(args.actor_lease));
+        let mut failures = server.failures();
+        tokio::spawn(async move {
+            let mut signal = signal;
+            tokio::select! {
+                _ = signal.wait_for(|stop| *stop) => {}
+                _ = failures.wait_for(Option::is_some) => {}
+            }
+            let _ = stop_tx.send(true);
+        });
         let (listener, addr) = bind(&args.listen).await?;
         // Job read, checkpoint loaded, port bound: the learner can work.
         ready.set(true);
@@ -106,6 +119,8 @@ pub fn learner(args: LearnerArgs) -> CommandResult {
             server.clone().into_service(),
             "learner",
             security,
+            args.connections.limits(),
+            telemetry.connections("learner"),
             stop,
         )
         .await;
@@ -114,12 +129,16 @@ pub fn learner(args: LearnerArgs) -> CommandResult {
         let waiting = server.clone();
         let _ =
             tokio::task::spawn_blocking(move || waiting.wait_stopped(Duration::from_secs(5))).await;
+        if let Some(why) = server.failure() {
+            return Err(anyhow::Error::msg(why));
+        }
         Ok(served?)
     })
 }
 
 pub fn policy_server(args: PolicyServerArgs) -> CommandResult {
     let security = ServerSecurity::from_files(&args.security.files())?;
+    security.check_exposure(&args.listen, "policy server", args.security.insecure)?;
     // Following a learner: its own certificate names it, its token goes along.
     let follower = ClientSecurity::from_files(&ClientFiles {
         tls_ca: args.tls_ca.clone(),
@@ -163,6 +182,8 @@ pub fn policy_server(args: PolicyServerArgs) -> CommandResult {
             server.into_service(),
             "policy server",
             security,
+            args.connections.limits(),
+            telemetry.connections("policy server"),
             stop,
         )
         .await?)
@@ -241,6 +262,7 @@ pub fn actor(args: ActorArgs) -> CommandResult {
 
 pub fn evaluator(args: EvaluatorArgs) -> CommandResult {
     let security = ServerSecurity::from_files(&args.security.files())?;
+    security.check_exposure(&args.listen, "evaluator", args.security.insecure)?;
     run(async move {
         let stop = stop_on_signal();
         let telemetry = telemetry(&args.metrics, &stop).await?;
@@ -254,7 +276,16 @@ pub fn evaluator(args: EvaluatorArgs) -> CommandResult {
         let (listener, addr) = bind(&args.listen).await?;
         println!("evaluator listening on {addr}");
         telemetry.readiness("evaluator").set(true);
-        Ok(serve(listener, server.into_service(), "evaluator", security, stop).await?)
+        Ok(serve(
+            listener,
+            server.into_service(),
+            "evaluator",
+            security,
+            args.connections.limits(),
+            telemetry.connections("evaluator"),
+            stop,
+        )
+        .await?)
     })
 }
 
@@ -341,6 +372,7 @@ pub fn status(args: crate::cli::StatusArgs) -> CommandResult {
                     "slot": slot_name(p), "version": p.version, "updates": p.updates,
                     "env_steps": p.env_steps, "stale_fragments": p.stale_fragments,
                     "refused_updates": p.refused_updates, "store_error": p.store_error,
+                    "poisoned_fragments": p.poisoned_fragments, "lock_error": p.lock_error,
                     "policy_lag": p.policy_lag, "mean_episode_return": p.mean_episode_return,
                 })
             })
@@ -354,7 +386,8 @@ pub fn status(args: crate::cli::StatusArgs) -> CommandResult {
                 "steps_per_second": s.steps_per_second, "policy_lag": s.policy_lag,
                 "mean_episode_return": s.mean_episode_return, "finished": s.finished,
                 "stale_fragments": s.stale_fragments, "refused_updates": s.refused_updates,
-                "store_error": s.store_error, "slots": slots, "actors": actors,
+                "store_error": s.store_error, "poisoned_fragments": s.poisoned_fragments,
+                "lock_error": s.lock_error, "slots": slots, "actors": actors,
             })
         );
     } else {
@@ -369,7 +402,7 @@ pub fn status(args: crate::cli::StatusArgs) -> CommandResult {
         );
         for p in &s.slots {
             println!(
-                "  {:<9} version {}, {} updates, lag {:.2}, return {:.2}, {} stale fragments, {} refused updates{}",
+                "  {:<9} version {}, {} updates, lag {:.2}, return {:.2}, {} stale fragments, {} refused updates, {} poisoned fragments{}{}",
                 slot_name(p),
                 p.version,
                 p.updates,
@@ -377,10 +410,16 @@ pub fn status(args: crate::cli::StatusArgs) -> CommandResult {
                 p.mean_episode_return,
                 p.stale_fragments,
                 p.refused_updates,
+                p.poisoned_fragments,
                 if p.store_error.is_empty() {
                     String::new()
                 } else {
                     format!(", store error: {}", p.store_error)
+                },
+                if p.lock_error.is_empty() {
+                    String::new()
+                } else {
+                    format!(", lock error: {}", p.lock_error)
                 }
             );
         }

@@ -186,18 +186,61 @@ impl StoreLayout {
     }
 }
 
+/// What a look at a claim found.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum ClaimCheck {
+    /// Still ours (and, after [`StoreLock::refresh`], marked alive).
+    Ours,
+    /// Still ours as far as can be told, but the lock file cannot be read
+    /// or marked alive (a read-only or immutable file, a full disk): try
+    /// again; another host's learner may take the store over once the
+    /// claim has not been refreshed for [`LOCK_STALE_AFTER`].
+    CannotRefresh(String),
+    /// Another owner's, or gone: this learner must not write the store
+    /// again.
+    Lost(String),
+}
+
 impl StoreLock {
+    /// Whether the claim is still ours, without touching it: what a
+    /// learner asks before each write.
+    pub fn check(&self) -> ClaimCheck {
+        match std::fs::read_to_string(&self.path) {
+            Ok(held) if held.trim() == self.owner => ClaimCheck::Ours,
+            Ok(held) => ClaimCheck::Lost(format!(
+                "the store's lock {} now names {:?}, not this learner: another learner has taken the store over",
+                self.path.display(),
+                held.trim()
+            )),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => ClaimCheck::Lost(format!(
+                "the store's lock {} was removed: another learner may have taken the store over",
+                self.path.display()
+            )),
+            Err(e) => ClaimCheck::CannotRefresh(format!(
+                "cannot read the store's lock {}: {e}",
+                self.path.display()
+            )),
+        }
+    }
+
     /// Marks the claim as alive (its file's modification time), if it is
-    /// still ours; false when another learner has taken the store over.
-    pub fn refresh(&self) -> bool {
-        let ours = std::fs::read_to_string(&self.path)
-            .map(|held| held.trim() == self.owner)
-            .unwrap_or(false);
-        ours && std::fs::OpenOptions::new()
+    /// still ours.
+    pub fn refresh(&self) -> ClaimCheck {
+        match self.check() {
+            ClaimCheck::Ours => {}
+            other => return other,
+        }
+        match std::fs::OpenOptions::new()
             .write(true)
             .open(&self.path)
             .and_then(|f| f.set_modified(std::time::SystemTime::now()))
-            .is_ok()
+        {
+            Ok(()) => ClaimCheck::Ours,
+            Err(e) => ClaimCheck::CannotRefresh(format!(
+                "cannot refresh the store's lock {}: {e}",
+                self.path.display()
+            )),
+        }
     }
 }
 
@@ -259,7 +302,17 @@ mod tests {
                 .to_string()
                 .contains("this process")
         );
-        assert!(taken.refresh());
+        assert_eq!(taken.refresh(), ClaimCheck::Ours);
+        // An unreadable lock (here a directory in its place) is not a
+        // takeover: the claim cannot be refreshed, and is ours again once
+        // the file is back.
+        let ours = std::fs::read(store.lock_file()).unwrap();
+        std::fs::remove_file(store.lock_file()).unwrap();
+        std::fs::create_dir(store.lock_file()).unwrap();
+        assert!(matches!(taken.refresh(), ClaimCheck::CannotRefresh(_)));
+        std::fs::remove_dir(store.lock_file()).unwrap();
+        std::fs::write(store.lock_file(), ours).unwrap();
+        assert_eq!(taken.check(), ClaimCheck::Ours);
         drop(taken);
         // A fresh claim from another host is not taken (here without
         // waiting); one not refreshed for LOCK_STALE_AFTER is.
@@ -279,7 +332,10 @@ mod tests {
         let taken = store.lock_waiting(std::time::Duration::ZERO).unwrap();
         // Taken over from under it: a refresh says so.
         std::fs::write(store.lock_file(), "1 some-other-host y\n").unwrap();
-        assert!(!taken.refresh());
+        assert!(matches!(taken.refresh(), ClaimCheck::Lost(_)));
+        assert!(matches!(taken.check(), ClaimCheck::Lost(_)));
+        std::fs::remove_file(store.lock_file()).unwrap();
+        assert!(matches!(taken.check(), ClaimCheck::Lost(_)), "removed");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -21,6 +21,7 @@
 //! `thread`, a slot in `slot`, the two streaming calls (push, watch) in
 //! `push`.
 
+use std::collections::BTreeMap;
 use std::pin::Pin;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -54,7 +55,10 @@ use crate::metrics::{LearnerMetrics, Telemetry};
 
 /// What handlers queue to the learner thread.
 enum Intake {
-    Fragment(Slot, Fragment, Vec<EpisodeStats>),
+    /// A checked push, taken whole and in order (no other push's fragments
+    /// come between its own); the answer says what became of it, once
+    /// every slot's store has taken its updates.
+    Push(QueuedPush, oneshot::Sender<SyncReply>),
     /// Fragments of a push too old to use (counted, not used).
     Stale(Slot, u64),
     /// Answer once everything queued before has been taken (and every
@@ -62,7 +66,19 @@ enum Intake {
     Sync(oneshot::Sender<SyncReply>),
 }
 
-/// The learner's state after a push, for its summary.
+/// A push's fragments for the learner thread.
+struct QueuedPush {
+    /// Who sent it (the actor id its fragments are blamed on).
+    actor_id: String,
+    /// Its fragments, in order, each with its slot and the episodes that
+    /// ended in it.
+    fragments: Vec<(Slot, Fragment, Vec<EpisodeStats>)>,
+    /// Its fragments found too old to use at intake, per slot.
+    stale: BTreeMap<Slot, u64>,
+}
+
+/// The learner's state after a push, and what became of the push, for
+/// its summary.
 #[derive(Clone, Copy, Debug, Default)]
 struct SyncReply {
     /// The trained slot's newest published version.
@@ -71,6 +87,13 @@ struct SyncReply {
     collecting: bool,
     /// Whether the job's step budget is spent.
     finished: bool,
+    /// The push's fragments that went into a batch.
+    taken_fragments: u64,
+    /// Their transitions.
+    taken_transitions: u64,
+    /// The push's fragments too old to use: at intake, or because a batch
+    /// completed (a new version) before them in the same push.
+    stale_fragments: u64,
 }
 
 /// State the handlers share.
@@ -88,6 +111,11 @@ struct Shared {
     idle_timeout_ms: AtomicU64,
     /// The learner thread, until it is waited for.
     thread: Mutex<Option<std::thread::JoinHandle<()>>>,
+    /// Set (once) when the learner thread stopped for good: another
+    /// learner took a store over. The process must exit non-zero.
+    failure: watch::Sender<Option<String>>,
+    /// Whether every store's lock could be refreshed (`/readyz`).
+    lock_ready: crate::metrics::Readiness,
 }
 
 /// How long a push may go without a message, unless the learner is told
@@ -150,7 +178,10 @@ impl LearnerServer {
             stop,
             idle_timeout_ms: AtomicU64::new(PUSH_IDLE_TIMEOUT.as_millis() as u64),
             thread: Mutex::new(None),
+            failure: watch::channel(None).0,
+            lock_ready: telemetry.readiness("learner store lock"),
         });
+        shared.lock_ready.set(true);
         let thread_shared = shared.clone();
         let thread = std::thread::Builder::new()
             .name("learner".into())
@@ -160,6 +191,18 @@ impl LearnerServer {
             *t = Some(thread);
         }
         Ok(LearnerServer { shared })
+    }
+
+    /// Why the learner stopped working for good (another learner took its
+    /// store over), once it has: the server should stop and the process
+    /// exit non-zero, so that an orchestrator restarts it.
+    pub fn failure(&self) -> Option<String> {
+        self.shared.failure.borrow().clone()
+    }
+
+    /// Turns `Some` when [`LearnerServer::failure`] does.
+    pub fn failures(&self) -> watch::Receiver<Option<String>> {
+        self.shared.failure.subscribe()
     }
 
     /// After the stop signal: waits (at most `limit`) for the learner
@@ -343,7 +386,9 @@ impl LearnerService for LearnerServer {
             finished: s.finished,
             stale_fragments: s.stale_fragments,
             refused_updates: s.refused_updates,
+            poisoned_fragments: s.poisoned_fragments,
             store_error: s.store_error.unwrap_or_default(),
+            lock_error: s.lock_error.unwrap_or_default(),
             expired_actors: actors.len() as u32 - live,
             actors,
             slots: self
@@ -356,7 +401,9 @@ impl LearnerService for LearnerServer {
                     env_steps: s.env_steps,
                     stale_fragments: s.stale_fragments,
                     refused_updates: s.refused_updates,
+                    poisoned_fragments: s.poisoned_fragments,
                     store_error: s.store_error.unwrap_or_default(),
+                    lock_error: s.lock_error.unwrap_or_default(),
                     policy_lag: s.policy_lag,
                     mean_episode_return: s.mean_episode_return,
                 })

@@ -14,8 +14,8 @@ use tonic::{Request, Response, Streaming};
 use nudge_core::Slot;
 
 use super::{
-    CheckpointStream, Intake, LearnerServer, MAX_PUSH_BATCHES, MAX_PUSH_FRAGMENTS, SyncReply,
-    parse_slot,
+    CheckpointStream, Intake, LearnerServer, MAX_PUSH_BATCHES, MAX_PUSH_FRAGMENTS, QueuedPush,
+    SyncReply, parse_slot,
 };
 use crate::ServiceError;
 use crate::convert::{error_status, fragment_from_proto, sha256_hex, slot_to_proto, wire_error};
@@ -66,12 +66,11 @@ impl LearnerServer {
         if !returns.is_empty() {
             self.leases().record_episodes(&push.actor_id, &returns);
         }
-        let (fragments, transitions) = (checked.taken.len() as u64, checked.transitions);
-        let reply = self.queue(checked).await?;
+        let reply = self.queue(checked, &push.actor_id).await?;
         Ok(Response::new(PushSummary {
-            accepted_fragments: fragments,
-            accepted_transitions: transitions as u64,
-            stale_fragments: stale_total,
+            accepted_fragments: reply.taken_fragments,
+            accepted_transitions: reply.taken_transitions,
+            stale_fragments: reply.stale_fragments,
             learner_version: reply.version,
             collecting: reply.collecting,
             finished: reply.finished,
@@ -179,21 +178,20 @@ impl LearnerServer {
         ))
     }
 
-    /// Queues a checked push's fragments and stale counts to the learner
-    /// thread, and waits for its state after taking them.
-    async fn queue(&self, checked: CheckedPush) -> Result<SyncReply, ServiceError> {
-        let intake = &self.shared.intake;
+    /// Queues a checked push to the learner thread as one message, and
+    /// waits for what became of it and the learner's state after it.
+    async fn queue(&self, checked: CheckedPush, actor_id: &str) -> Result<SyncReply, ServiceError> {
         let gone = || unavailable("the learner is shutting down");
-        for (slot, fragment, episodes) in checked.taken {
-            intake
-                .send(Intake::Fragment(slot, fragment, episodes))
-                .map_err(|_| gone())?;
-        }
-        for (&slot, &n) in &checked.stale {
-            intake.send(Intake::Stale(slot, n)).map_err(|_| gone())?;
-        }
+        let push = QueuedPush {
+            actor_id: actor_id.to_owned(),
+            fragments: checked.taken,
+            stale: checked.stale,
+        };
         let (reply_tx, reply_rx) = oneshot::channel();
-        intake.send(Intake::Sync(reply_tx)).map_err(|_| gone())?;
+        self.shared
+            .intake
+            .send(Intake::Push(push, reply_tx))
+            .map_err(|_| gone())?;
         reply_rx.await.map_err(|_| gone())
     }
 

@@ -14,6 +14,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use nudge_core::store::ClaimCheck;
 use nudge_core::{EpisodeStats, Fragment, Slot};
 use nudge_learner::{JobSlot, LearnerCore, LearnerError, LearnerSetup, LearnerStatus, Published};
 use tokio::sync::watch;
@@ -75,9 +76,13 @@ pub(super) struct PolicySlot {
     clock: UpdateClock,
     /// Set while the store refuses the core's last update.
     retry: Option<StoreRetry>,
-    /// Fragments that came while the store refused writes, in order.
-    parked: VecDeque<(Fragment, Vec<EpisodeStats>)>,
+    /// Fragments that came while the store refused writes, in order, with
+    /// their senders.
+    parked: VecDeque<(Fragment, Vec<EpisodeStats>, String)>,
     parked_transitions: usize,
+    /// Set when the store turned out to be another learner's: nothing
+    /// more is written, the thread stops.
+    lost: Option<String>,
 }
 
 impl PolicySlot {
@@ -101,6 +106,7 @@ impl PolicySlot {
             retry: None,
             parked: VecDeque::new(),
             parked_transitions: 0,
+            lost: None,
         };
         (policy, view)
     }
@@ -125,21 +131,45 @@ impl PolicySlot {
         self.retry.as_ref().map(|r| r.next_try)
     }
 
-    /// Refreshes the claim on the slot's store; false when another
-    /// learner took it over.
-    pub(super) fn refresh_lock(&self) -> bool {
+    /// Refreshes the claim on the slot's store.
+    pub(super) fn refresh_lock(&self) -> ClaimCheck {
         self.core.refresh_lock()
     }
 
-    /// Takes a checked fragment: into the core, or parked while the store
-    /// refuses writes.
-    pub(super) fn take(&mut self, fragment: Fragment, episodes: Vec<EpisodeStats>) {
+    /// Why the slot's store is no longer this learner's, once it is not.
+    pub(super) fn lost(&self) -> Option<&str> {
+        self.lost.as_deref()
+    }
+
+    /// Says in Status why the store's lock cannot be refreshed (`None`:
+    /// it can again).
+    pub(super) fn lock_error(&self, error: Option<String>) {
+        self.view.set_status(|s| s.lock_error = error);
+    }
+
+    /// Takes a checked fragment from `origin` (an actor id): into the
+    /// core, or parked while the store refuses writes. False when it is
+    /// not used: it went stale (a batch completed before it in the same
+    /// push), there is no room to park it, or the job is finished.
+    pub(super) fn take(
+        &mut self,
+        fragment: Fragment,
+        episodes: Vec<EpisodeStats>,
+        origin: &str,
+    ) -> bool {
         self.clock.fragment(Instant::now());
-        if self.retry.is_some() {
-            self.park(fragment, episodes);
-            return;
+        if self.lost.is_some() {
+            return false;
         }
-        self.feed(fragment, &episodes);
+        if self.retry.is_some() {
+            return self.park(fragment, episodes, origin);
+        }
+        self.feed(fragment, &episodes, origin)
+    }
+
+    /// The senders of fragments dropped as poisoned since the last call.
+    pub(super) fn take_blamed(&mut self) -> Vec<String> {
+        self.core.take_blamed()
     }
 
     /// Counts `n` fragments refused at intake for being too old.
@@ -152,10 +182,7 @@ impl PolicySlot {
     /// Tries the held update again when its pause is over; once the store
     /// takes it, publishes it and feeds the parked fragments.
     pub(super) fn retry_if_due(&mut self, now: Instant) {
-        let Some(retry) = self.retry.as_mut() else {
-            return;
-        };
-        if now < retry.next_try {
+        if self.retry.as_ref().is_none_or(|r| now < r.next_try) {
             return;
         }
         match self.core.retry_publish() {
@@ -171,31 +198,58 @@ impl PolicySlot {
                     self.publish(published);
                 }
                 while self.retry.is_none()
-                    && let Some((fragment, episodes)) = self.parked.pop_front()
+                    && let Some((fragment, episodes, origin)) = self.parked.pop_front()
                 {
                     self.parked_transitions -= fragment.len();
-                    self.feed(fragment, &episodes);
+                    self.feed(fragment, &episodes, &origin);
                 }
             }
+            Err(LearnerError::LostStore(why)) => self.lose(why),
             Err(e) => {
-                retry.next_try = now + retry.pause;
-                retry.pause = (retry.pause * 2).min(STORE_RETRY_MAX);
+                if let Some(retry) = self.retry.as_mut() {
+                    retry.next_try = now + retry.pause;
+                    retry.pause = (retry.pause * 2).min(STORE_RETRY_MAX);
+                }
                 self.view
                     .set_status(|s| s.store_error = Some(e.to_string()));
             }
         }
     }
 
-    fn feed(&mut self, fragment: Fragment, episodes: &[EpisodeStats]) {
+    fn feed(&mut self, fragment: Fragment, episodes: &[EpisodeStats], origin: &str) -> bool {
         let began = Instant::now();
-        let accepted = self.core.accept(fragment, episodes);
+        let accepted = self.core.accept(fragment, episodes, origin);
         self.clock.record(&self.core, began);
         match accepted {
-            Ok(Some(published)) => self.publish(published),
-            Ok(None) => self.copy_counters(),
-            Err(e @ LearnerError::StoreRefused { .. }) => self.hold(e.to_string()),
-            Err(e) => tracing::error!("the {} slot's update failed: {e}", self.slot()),
+            Ok(accepted) => {
+                match accepted.published {
+                    Some(published) => self.publish(published),
+                    None => self.copy_counters(),
+                }
+                accepted.taken
+            }
+            // The fragment completed a batch whose update the store did
+            // not take: it is in the held update.
+            Err(e @ LearnerError::StoreRefused { .. }) => {
+                self.hold(e.to_string());
+                true
+            }
+            Err(LearnerError::LostStore(why)) => {
+                self.lose(why);
+                false
+            }
+            Err(e) => {
+                tracing::error!("the {} slot's update failed: {e}", self.slot());
+                false
+            }
         }
+    }
+
+    /// The store is another learner's now: write nothing more.
+    fn lose(&mut self, why: String) {
+        tracing::error!("the {} slot: {why}", self.slot());
+        self.retry = None;
+        self.lost = Some(why);
     }
 
     /// The store refused the update's files: keep it, say so in Status,
@@ -210,31 +264,44 @@ impl PolicySlot {
         });
     }
 
-    fn park(&mut self, fragment: Fragment, episodes: Vec<EpisodeStats>) {
+    fn park(&mut self, fragment: Fragment, episodes: Vec<EpisodeStats>, origin: &str) -> bool {
         let room = MAX_PARKED_BATCHES * self.view.setup.ppo.update_interval;
         if self.parked_transitions + fragment.len() > room {
             self.count_stale(1);
-            return;
+            return false;
         }
         self.parked_transitions += fragment.len();
-        self.parked.push_back((fragment, episodes));
+        self.parked
+            .push_back((fragment, episodes, origin.to_owned()));
+        true
     }
 
     /// On disk already: tell the handlers and every subscriber.
     fn publish(&mut self, published: Published) {
         self.view.version.store(published.version, Ordering::SeqCst);
         let status = self.core.status().clone();
-        self.view.set_status(|s| *s = status);
+        // The lock's state is the thread's to say (its refreshes), not
+        // the core's.
+        self.view.set_status(|s| {
+            let lock_error = s.lock_error.take();
+            *s = status;
+            s.lock_error = lock_error;
+        });
         self.clock.counters(&self.core);
         let _ = self.checkpoints.send(Arc::new(published));
     }
 
     fn copy_counters(&self) {
         let status = self.core.status();
-        let (stale, refused) = (status.stale_fragments, status.refused_updates);
+        let (stale, refused, poisoned) = (
+            status.stale_fragments,
+            status.refused_updates,
+            status.poisoned_fragments,
+        );
         self.view.set_status(|s| {
             s.stale_fragments = stale;
             s.refused_updates = refused;
+            s.poisoned_fragments = poisoned;
         });
     }
 }
@@ -244,9 +311,9 @@ impl PolicySlot {
 /// each update and each batch took.
 struct UpdateClock {
     metrics: SlotMetrics,
-    /// Env steps, updates, stale fragments and refused updates already
-    /// counted.
-    counted: [u64; 4],
+    /// Env steps, updates, stale fragments, refused updates and poisoned
+    /// fragments already counted.
+    counted: [u64; 5],
     /// When the last update ended (or the first fragment came): the next
     /// batch fills from then.
     batch_start: Option<Instant>,
@@ -263,8 +330,14 @@ impl UpdateClock {
         }
     }
 
-    fn counts(s: &LearnerStatus) -> [u64; 4] {
-        [s.env_steps, s.updates, s.stale_fragments, s.refused_updates]
+    fn counts(s: &LearnerStatus) -> [u64; 5] {
+        [
+            s.env_steps,
+            s.updates,
+            s.stale_fragments,
+            s.refused_updates,
+            s.poisoned_fragments,
+        ]
     }
 
     fn fragment(&mut self, at: Instant) {
@@ -300,6 +373,7 @@ impl UpdateClock {
         m.updates.inc_by(grew(1));
         m.stale_fragments.inc_by(grew(2));
         m.refused_updates.inc_by(grew(3));
+        m.poisoned_fragments.inc_by(grew(4));
         for (counted, now) in self.counted.iter_mut().zip(now) {
             *counted = (*counted).max(now);
         }

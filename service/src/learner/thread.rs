@@ -8,10 +8,11 @@ use std::sync::Arc;
 use std::sync::mpsc::{Receiver, RecvTimeoutError};
 use std::time::Instant;
 
+use nudge_core::store::ClaimCheck;
 use tokio::sync::oneshot;
 
 use super::slot::PolicySlot;
-use super::{Intake, LEASE_SWEEP, Shared, SyncReply};
+use super::{Intake, LEASE_SWEEP, QueuedPush, Shared, SyncReply};
 
 /// Marks leases that ran out (logging each once) and sets the actor gauges.
 pub(super) fn sweep_leases(shared: &Shared) {
@@ -45,8 +46,9 @@ pub(super) fn learner_thread(
     let mut last_sweep = Instant::now();
     let mut last_refresh = Instant::now();
     // Push summaries wait while a slot's store refuses writes (pushes wait,
-    // nothing is lost); the thread goes on meanwhile.
-    let mut parked_syncs: Vec<oneshot::Sender<SyncReply>> = Vec::new();
+    // nothing is lost); the thread goes on meanwhile. Each waits with what
+    // became of its push.
+    let mut parked_syncs: Vec<(oneshot::Sender<SyncReply>, SyncReply)> = Vec::new();
     loop {
         // Stopped: the server is going; calls still queued get UNAVAILABLE.
         if *shared.stop.borrow() {
@@ -59,22 +61,18 @@ pub(super) fn learner_thread(
         }
         if now.duration_since(last_refresh) >= nudge_core::store::LOCK_REFRESH {
             last_refresh = now;
-            if !slots.iter().all(PolicySlot::refresh_lock) {
-                // Another learner took a store over (this one was stopped
-                // or cut off for longer than the lock lasts): two writers
-                // would corrupt it, so this one stops taking work.
-                tracing::error!(
-                    "another learner has taken over the store; this learner stops taking fragments"
-                );
-                break;
-            }
+            refresh_locks(&slots, &shared);
         }
         for slot in &mut slots {
             slot.retry_if_due(now);
+            blame(&shared, slot);
+        }
+        if stop_if_lost(&slots, &shared) {
+            break;
         }
         if !slots.iter().any(PolicySlot::waiting_for_store) {
-            for reply in parked_syncs.drain(..) {
-                let _ = reply.send(sync_reply(&slots));
+            for (reply, push) in parked_syncs.drain(..) {
+                let _ = reply.send(sync_reply(&slots, push));
             }
         }
         // Wake for the next lease sweep, or sooner for a store retry.
@@ -87,38 +85,144 @@ pub(super) fn learner_thread(
             Err(RecvTimeoutError::Timeout) => continue,
             Err(RecvTimeoutError::Disconnected) => break,
         };
-        match message {
-            Intake::Fragment(slot, fragment, episodes) => {
-                if let Some(s) = slots.iter_mut().find(|s| s.slot() == slot) {
-                    s.take(fragment, episodes);
-                }
-            }
+        let (reply, push) = match message {
+            Intake::Push(push, reply) => (reply, take_push(&mut slots, push, &shared)),
             Intake::Stale(slot, n) => {
                 if let Some(s) = slots.iter_mut().find(|s| s.slot() == slot) {
                     s.count_stale(n);
                 }
+                continue;
             }
-            Intake::Sync(reply) => {
-                if slots.iter().any(PolicySlot::waiting_for_store) {
-                    parked_syncs.push(reply);
-                } else {
-                    let _ = reply.send(sync_reply(&slots));
-                }
-            }
+            Intake::Sync(reply) => (reply, SyncReply::default()),
+        };
+        if stop_if_lost(&slots, &shared) {
+            // The push's answer is dropped: the client sees the call fail.
+            break;
+        }
+        if slots.iter().any(PolicySlot::waiting_for_store) {
+            parked_syncs.push((reply, push));
+        } else {
+            let _ = reply.send(sync_reply(&slots, push));
         }
     }
 }
 
-/// What a push's summary says of the learner: the trained slot's newest
-/// version, whether it still collects for it, whether the job is done.
-fn sync_reply(slots: &[PolicySlot]) -> SyncReply {
+/// Refreshes every slot's claim on its store. One that cannot be
+/// refreshed (an immutable or unreadable lock file) is said in Status and
+/// `/readyz` and tried again at the next refresh; the learner goes on, and
+/// checks before every write that the store is still its own. One another
+/// learner took over stops the thread ([`stop_if_lost`]).
+fn refresh_locks(slots: &[PolicySlot], shared: &Shared) {
+    let mut all_refreshed = true;
+    for slot in slots {
+        match slot.refresh_lock() {
+            ClaimCheck::Ours => slot.lock_error(None),
+            ClaimCheck::CannotRefresh(why) => {
+                if shared.lock_ready.get() {
+                    tracing::warn!(
+                        "{why}; retrying every {:?} (another host's learner may take the store over after {:?} without a refresh)",
+                        nudge_core::store::LOCK_REFRESH,
+                        nudge_core::store::LOCK_STALE_AFTER
+                    );
+                }
+                slot.lock_error(Some(why));
+                all_refreshed = false;
+            }
+            ClaimCheck::Lost(why) => {
+                lose(shared, why);
+                return;
+            }
+        }
+    }
+    if all_refreshed && !shared.lock_ready.get() {
+        tracing::info!("the store's lock is refreshed again");
+    }
+    shared.lock_ready.set(all_refreshed);
+}
+
+/// Whether a slot found its store taken over (then the failure is set and
+/// the thread must stop before anything else is written).
+fn stop_if_lost(slots: &[PolicySlot], shared: &Shared) -> bool {
+    match slots.iter().find_map(PolicySlot::lost) {
+        Some(why) => {
+            lose(shared, why.to_string());
+            true
+        }
+        None => false,
+    }
+}
+
+/// Two writers would corrupt a store, so a learner whose store another
+/// learner took over (it was stopped or cut off for longer than the lock
+/// lasts, or the lock was removed by hand) stops at once and says why; its
+/// process exits non-zero.
+fn lose(shared: &Shared, why: String) {
+    tracing::error!("{why}; this learner stops");
+    shared.lock_ready.set(false);
+    shared.failure.send_if_modified(|failure| {
+        if failure.is_none() {
+            *failure = Some(why);
+            true
+        } else {
+            false
+        }
+    });
+}
+
+/// Hands a push's fragments to their slots in order and counts what became
+/// of them (the answer's tallies; the learner's state is added when the
+/// answer goes).
+fn take_push(slots: &mut [PolicySlot], push: QueuedPush, shared: &Shared) -> SyncReply {
+    let mut tally = SyncReply {
+        stale_fragments: push.stale.values().sum(),
+        ..SyncReply::default()
+    };
+    for (&slot, &n) in &push.stale {
+        if let Some(s) = slots.iter_mut().find(|s| s.slot() == slot) {
+            s.count_stale(n);
+        }
+    }
+    for (slot, fragment, episodes) in push.fragments {
+        let Some(s) = slots.iter_mut().find(|s| s.slot() == slot) else {
+            continue;
+        };
+        let transitions = fragment.len() as u64;
+        if s.take(fragment, episodes, &push.actor_id) {
+            tally.taken_fragments += 1;
+            tally.taken_transitions += transitions;
+        } else {
+            tally.stale_fragments += 1;
+        }
+        blame(shared, s);
+    }
+    tally
+}
+
+/// Counts the fragments a slot's updates dropped as poisoned against the
+/// actors that sent them (their `refused_fragments` in Status).
+fn blame(shared: &Shared, slot: &mut PolicySlot) {
+    let blamed = slot.take_blamed();
+    if blamed.is_empty() {
+        return;
+    }
+    let mut leases = shared.leases.lock().unwrap_or_else(|e| e.into_inner());
+    for actor_id in blamed {
+        leases.credit(&actor_id, 0, 1);
+    }
+}
+
+/// What a push's summary says: what became of the push (`push`'s tallies)
+/// and of the learner: the trained slot's newest version, whether it still
+/// collects for it, whether the job is done.
+fn sync_reply(slots: &[PolicySlot], push: SyncReply) -> SyncReply {
     let Some(trained) = slots.first() else {
-        return SyncReply::default();
+        return push;
     };
     let core = trained.core();
     SyncReply {
         version: core.current().version,
         collecting: core.collecting(),
         finished: core.status().finished,
+        ..push
     }
 }

@@ -24,11 +24,14 @@ async fn act_on_loopback(
     use nudge_proto::v1::policy_service_client::PolicyServiceClient;
     let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
     let (listener, addr) = nudge_service::bind("127.0.0.1:0").await?;
+    let telemetry = Telemetry::new();
     let server = tokio::spawn(nudge_service::serve(
         listener,
-        PolicyServer::new(policy, &Telemetry::new()).into_service(),
+        PolicyServer::new(policy, &telemetry).into_service(),
         "policy server",
         loopback.server.clone(),
+        nudge_service::connections::ConnectionLimits::default(),
+        telemetry.connections("policy server"),
         stop_rx,
     ));
     let scheme = if loopback.client.tls() {

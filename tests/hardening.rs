@@ -1,0 +1,560 @@
+//! What one misbehaving client can do to a running learner, and what it
+//! cannot (issue 30), against a real `nudge learner` process on loopback:
+//! absurd actions and log-probabilities are refused at intake; a fragment
+//! that still poisons an update is dropped alone, blamed on its sender,
+//! and the rest of its batch is used; a push's summary says what the
+//! learner used of it, not what it read.
+
+use nudge_proto::v1::StatusRequest;
+use nudge_proto::v1::learner_service_client::LearnerServiceClient;
+use tonic::transport::Channel;
+
+mod common;
+use common::{learner_client, nominal_job, rollout_fragment, start_learner, temp_dir};
+
+/// A fragment of job `job` from `actor_id` (its own session), `len`
+/// transitions acted by `version`.
+fn fragment(
+    job: &str,
+    actor_id: &str,
+    len: usize,
+    version: u64,
+) -> nudge_proto::v1::RolloutFragment {
+    let mut f = rollout_fragment(job, len, version);
+    f.actor_id = actor_id.into();
+    f.session = format!("{actor_id}-session");
+    f
+}
+
+async fn status(client: &mut LearnerServiceClient<Channel>) -> nudge_proto::v1::StatusResponse {
+    client
+        .status(StatusRequest {})
+        .await
+        .expect("status answers")
+        .into_inner()
+}
+
+#[test]
+fn absurd_actions_and_log_probabilities_are_refused_at_intake() {
+    let dir = temp_dir("hardening-intake");
+    let job = nominal_job(&dir, "intake", 2, 256, 0);
+    let (learner, url) = start_learner(&job, &[]);
+    common::runtime().block_on(async {
+        let mut client = learner_client(&url).await;
+        let honest = fragment("intake", "honest", 128, 0);
+        let mut wild = fragment("intake", "wild", 128, 0);
+        wild.actions[7] = 3e38;
+        let mut unlikely = fragment("intake", "unlikely", 128, 0);
+        unlikely.log_probs[3] = -1000.0;
+        for (bad, says) in [
+            (wild, "action value 7 is"),
+            (unlikely, "log-probability 3 is"),
+        ] {
+            let refused = client
+                .push_rollouts(tokio_stream::iter(vec![honest.clone(), bad]))
+                .await
+                .expect_err("refused");
+            assert_eq!(refused.code(), tonic::Code::InvalidArgument, "{refused}");
+            assert!(refused.message().contains(says), "{}", refused.message());
+        }
+        let s = status(&mut client).await;
+        assert_eq!((s.version, s.env_steps, s.refused_updates), (0, 0, 0));
+        // Nothing of the refused pushes waits in the batch: one honest
+        // batch makes exactly one update.
+        let summary = client
+            .push_rollouts(tokio_stream::iter(vec![honest.clone(), honest]))
+            .await
+            .expect("taken")
+            .into_inner();
+        assert_eq!(
+            (summary.accepted_transitions, summary.learner_version),
+            (256, 1)
+        );
+    });
+    drop(learner);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_poisoned_fragment_is_dropped_alone_and_counted_against_its_sender() {
+    let dir = temp_dir("hardening-poison");
+    let job = nominal_job(&dir, "poison", 2, 256, 0);
+    // Limits wide enough to let an absurd log-probability through, so that
+    // the update itself meets it.
+    let mut text = std::fs::read_to_string(&job).unwrap();
+    text.push_str("[limits]\nmin_log_prob = -1e30\n");
+    std::fs::write(&job, text).unwrap();
+    let (learner, url) = start_learner(&job, &[]);
+    common::runtime().block_on(async {
+        let mut client = learner_client(&url).await;
+        let honest = fragment("poison", "honest", 64, 0);
+        let mut liar = fragment("poison", "liar", 64, 0);
+        liar.log_probs.fill(-1000.0);
+        let pushed = client
+            .push_rollouts(tokio_stream::iter(vec![
+                honest.clone(),
+                honest.clone(),
+                honest,
+            ]))
+            .await
+            .expect("taken")
+            .into_inner();
+        assert_eq!(pushed.accepted_fragments, 3);
+        let completed = client
+            .push_rollouts(tokio_stream::iter(vec![liar]))
+            .await
+            .expect("taken at intake")
+            .into_inner();
+        assert_eq!(completed.learner_version, 1, "the honest 3/4 updated");
+        let s = status(&mut client).await;
+        assert_eq!(
+            (
+                s.version,
+                s.env_steps,
+                s.refused_updates,
+                s.poisoned_fragments
+            ),
+            (1, 192, 0, 1)
+        );
+        let lease = |id: &str| {
+            s.actors
+                .iter()
+                .find(|a| a.actor_id == id)
+                .unwrap_or_else(|| panic!("no lease for {id}: {:?}", s.actors))
+                .clone()
+        };
+        assert_eq!(lease("liar").refused_fragments, 1);
+        assert_eq!(lease("honest").refused_fragments, 0);
+        assert_eq!(lease("honest").accepted_fragments, 3);
+    });
+    drop(learner);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_push_summary_counts_the_fragments_that_went_stale_inside_it() {
+    let dir = temp_dir("hardening-summary");
+    // max_policy_lag 0 (the default): once a batch completes, the rest of
+    // the push trails the new version.
+    let job = nominal_job(&dir, "summary", 2, 256, 0);
+    let (learner, url) = start_learner(&job, &[]);
+    common::runtime().block_on(async {
+        let mut client = learner_client(&url).await;
+        let push: Vec<_> = (0..8)
+            .map(|_| fragment("summary", "bulk", 128, 0))
+            .collect();
+        let summary = client
+            .push_rollouts(tokio_stream::iter(push))
+            .await
+            .expect("taken")
+            .into_inner();
+        let s = status(&mut client).await;
+        assert_eq!(s.version, 1);
+        assert_eq!(
+            (
+                summary.accepted_fragments,
+                summary.accepted_transitions,
+                summary.stale_fragments
+            ),
+            (2, 256, 6),
+            "{summary:?}"
+        );
+        assert_eq!(s.stale_fragments, 6);
+        assert_eq!(s.env_steps, 256);
+    });
+    drop(learner);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Polls `Status` until `id` holds a lease.
+async fn wait_for_lease(client: &mut LearnerServiceClient<Channel>, id: &str) {
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
+    while !status(client).await.actors.iter().any(|a| a.actor_id == id) {
+        assert!(std::time::Instant::now() < deadline, "{id} never came");
+        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+    }
+}
+
+/// Sends `signal` (STOP, CONT) to a process.
+fn signal(process: &common::Proc, signal: &str) {
+    let sent = std::process::Command::new("kill")
+        .args([&format!("-{signal}"), &process.0.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(sent.success());
+}
+
+#[test]
+fn an_actor_whose_id_was_claimed_while_it_was_paused_waits_and_gets_it_back() {
+    use nudge_proto::v1::GetJobRequest;
+    let dir = temp_dir("hardening-twin");
+    let job = nominal_job(&dir, "twin", 2, 256, 0);
+    let (learner, url) = start_learner(&job, &["--actor-lease", "1"]);
+    let mut actor = common::spawn_actor(&["--learner", &url, "--envs", "2", "--id", "victim"]);
+    common::runtime().block_on(async {
+        let mut client = learner_client(&url).await;
+        wait_for_lease(&mut client, "victim").await;
+        // Paused past its lease, the actor's id is claimed by another
+        // session.
+        signal(&actor, "STOP");
+        tokio::time::sleep(std::time::Duration::from_millis(1500)).await;
+        client
+            .get_job(GetJobRequest {
+                actor_id: "victim".into(),
+                session: "intruder".into(),
+            })
+            .await
+            .expect("an expired lease may be claimed");
+        signal(&actor, "CONT");
+        // Refused while the intruder's lease is live, the actor waits
+        // instead of exiting, and takes its id back once the intruder
+        // goes quiet.
+        tokio::time::sleep(std::time::Duration::from_millis(500)).await;
+        assert!(actor.0.try_wait().unwrap().is_none(), "the actor waits");
+        let used = |s: &nudge_proto::v1::StatusResponse| {
+            s.actors
+                .iter()
+                .find(|a| a.actor_id == "victim")
+                .map_or(0, |a| a.accepted_fragments)
+        };
+        let before = used(&status(&mut client).await);
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(20);
+        while used(&status(&mut client).await) <= before {
+            assert!(
+                std::time::Instant::now() < deadline,
+                "never got its id back"
+            );
+            tokio::time::sleep(std::time::Duration::from_millis(200)).await;
+        }
+    });
+    assert!(actor.0.try_wait().unwrap().is_none(), "still running");
+    drop((actor, learner));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_full_lease_table_frees_expired_ids_at_once_and_sessionless_calls_renew_no_claim() {
+    use nudge_proto::v1::GetJobRequest;
+    let dir = temp_dir("hardening-leases");
+    let job = nominal_job(&dir, "leases", 2, 256, 0);
+    let (learner, url) = start_learner(&job, &["--actor-lease", "1"]);
+    common::runtime().block_on(async {
+        let mut client = learner_client(&url).await;
+        let claim = |id: String, session: &str| GetJobRequest {
+            actor_id: id,
+            session: session.into(),
+        };
+        for i in 0..1024 {
+            client
+                .get_job(claim(format!("made-up-{i}"), "s"))
+                .await
+                .expect("room for 1024");
+        }
+        let full = client
+            .get_job(claim("latecomer".into(), "s"))
+            .await
+            .expect_err("full");
+        assert_eq!(full.code(), tonic::Code::ResourceExhausted, "{full}");
+        // The made-up ids' leases run out after 1 s: the latecomer gets in
+        // then, not after the 300 s an id takes to be forgotten.
+        tokio::time::sleep(std::time::Duration::from_millis(1500)).await;
+        client
+            .get_job(claim("latecomer".into(), "s"))
+            .await
+            .expect("expired leases make room");
+        // A caller without a session cannot keep a claimed id alive.
+        client
+            .get_job(claim("ghost".into(), "ghost-session"))
+            .await
+            .unwrap();
+        for _ in 0..10 {
+            client.get_job(claim("ghost".into(), "")).await.unwrap();
+            tokio::time::sleep(std::time::Duration::from_millis(200)).await;
+        }
+        let s = status(&mut client).await;
+        let ghost = s.actors.iter().find(|a| a.actor_id == "ghost").unwrap();
+        assert_eq!(
+            ghost.state(),
+            nudge_proto::v1::LeaseState::Expired,
+            "{ghost:?}"
+        );
+    });
+    drop(learner);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Waits up to `limit` for `process` to exit; its exit code.
+fn exit_code(process: &mut common::Proc, limit: std::time::Duration) -> Option<i32> {
+    let deadline = std::time::Instant::now() + limit;
+    while std::time::Instant::now() < deadline {
+        if let Some(status) = process.0.try_wait().unwrap() {
+            return status.code();
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    None
+}
+
+#[test]
+fn a_learner_whose_store_is_taken_over_writes_nothing_more_and_exits_non_zero() {
+    let dir = temp_dir("hardening-takeover");
+    let job = nominal_job(&dir, "takeover", 2, 256, 0);
+    let (mut learner, url) = start_learner(&job, &[]);
+    let store = nudge_core::StoreLayout::new(dir.join("store"));
+    common::runtime().block_on(async {
+        let mut client = learner_client(&url).await;
+        let batch = vec![fragment("takeover", "a", 128, 0); 2];
+        let first = client
+            .push_rollouts(tokio_stream::iter(batch))
+            .await
+            .unwrap()
+            .into_inner();
+        assert_eq!(first.learner_version, 1);
+        // Another learner takes the store over (its claim replaces ours).
+        std::fs::write(store.lock_file(), "1 another-host other-learner\n").unwrap();
+        let next = vec![fragment("takeover", "a", 128, 1); 2];
+        let refused = client
+            .push_rollouts(tokio_stream::iter(next))
+            .await
+            .expect_err("the learner stops instead of writing");
+        assert_eq!(refused.code(), tonic::Code::Unavailable, "{refused}");
+    });
+    let code = exit_code(&mut learner, std::time::Duration::from_secs(10));
+    assert!(matches!(code, Some(c) if c != 0), "exit code {code:?}");
+    let on_disk = nudge_policy::Checkpoint::load(&store.latest()).unwrap();
+    assert_eq!(
+        on_disk.meta.version, 1,
+        "nothing written after the takeover"
+    );
+    assert_eq!(
+        std::fs::read_to_string(store.lock_file()).unwrap(),
+        "1 another-host other-learner\n",
+        "the other learner's claim is left alone"
+    );
+    drop(learner);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_lock_that_cannot_be_refreshed_is_said_and_training_goes_on() {
+    let dir = temp_dir("hardening-lock");
+    let job = nominal_job(&dir, "lock", 2, 256, 0);
+    let learner = common::start_learner_service(&job, &["--metrics-listen", "127.0.0.1:0"]);
+    let metrics = learner.metrics.clone().unwrap();
+    let store = nudge_core::StoreLayout::new(dir.join("store"));
+    let ready = || common::http_get(&format!("{metrics}/readyz")).map(|(code, _)| code);
+    common::runtime().block_on(async {
+        let mut client = learner_client(&learner.url).await;
+        assert_eq!(ready(), Ok(200));
+        // The lock cannot be read (a directory in its place) for longer
+        // than a refresh.
+        let ours = std::fs::read(store.lock_file()).unwrap();
+        std::fs::remove_file(store.lock_file()).unwrap();
+        std::fs::create_dir(store.lock_file()).unwrap();
+        let deadline = std::time::Instant::now() + nudge_core::store::LOCK_REFRESH * 2;
+        while status(&mut client).await.lock_error.is_empty() {
+            assert!(std::time::Instant::now() < deadline, "never said");
+            tokio::time::sleep(std::time::Duration::from_millis(200)).await;
+        }
+        assert_eq!(ready(), Ok(503));
+        // It is not a takeover: the learner still trains.
+        let pushed = client
+            .push_rollouts(tokio_stream::iter(vec![fragment("lock", "a", 128, 0); 2]))
+            .await
+            .expect("still taking fragments")
+            .into_inner();
+        assert_eq!(pushed.learner_version, 1);
+        // Readable again: said so at the next refresh.
+        std::fs::remove_dir(store.lock_file()).unwrap();
+        std::fs::write(store.lock_file(), ours).unwrap();
+        let deadline = std::time::Instant::now() + nudge_core::store::LOCK_REFRESH * 2;
+        while !status(&mut client).await.lock_error.is_empty() {
+            assert!(std::time::Instant::now() < deadline, "never recovered");
+            tokio::time::sleep(std::time::Duration::from_millis(200)).await;
+        }
+        assert_eq!(ready(), Ok(200));
+    });
+    drop(learner);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Whether the server closed `socket` (a read ends or fails) within
+/// `limit`; what it sends before (an HTTP/2 server's SETTINGS) is read and
+/// dropped.
+fn closed_within(socket: &mut std::net::TcpStream, limit: std::time::Duration) -> bool {
+    use std::io::Read;
+    let deadline = std::time::Instant::now() + limit;
+    let mut buf = [0u8; 256];
+    while let Some(left) = deadline.checked_duration_since(std::time::Instant::now()) {
+        socket
+            .set_read_timeout(Some(left.max(std::time::Duration::from_millis(1))))
+            .unwrap();
+        match socket.read(&mut buf) {
+            Ok(0) => return true,
+            Ok(_) => {}
+            Err(e) => {
+                return !matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                );
+            }
+        }
+    }
+    false
+}
+
+#[test]
+fn silent_connections_are_closed_in_time_and_training_goes_on_past_the_cap() {
+    let dir = temp_dir("hardening-silent");
+    let job = nominal_job(&dir, "silent", 2, 256, 0);
+    let learner = common::start_learner_service(
+        &job,
+        &[
+            "--max-connections",
+            "96",
+            "--first-request-timeout",
+            "2",
+            "--metrics-listen",
+            "127.0.0.1:0",
+        ],
+    );
+    // The learner's own open-file limit as low as the probe set it.
+    let pid = learner.process.0.id().to_string();
+    let limited = std::process::Command::new("prlimit")
+        .args(["--pid", &pid, "--nofile=256:256"])
+        .status()
+        .unwrap();
+    assert!(limited.success());
+    let addr = learner.url.trim_start_matches("http://").to_string();
+    common::runtime().block_on(async {
+        // An actor connected before the flood keeps training through it.
+        let mut client = learner_client(&learner.url).await;
+        status(&mut client).await;
+        let mut silent: Vec<_> = (0..192)
+            .map(|_| std::net::TcpStream::connect(&addr).unwrap())
+            .collect();
+        for version in 0..3 {
+            let pushed = client
+                .push_rollouts(tokio_stream::iter(vec![
+                    fragment(
+                        "silent", "a", 128, version
+                    );
+                    2
+                ]))
+                .await
+                .expect("training goes on")
+                .into_inner();
+            assert_eq!(pushed.learner_version, version + 1);
+        }
+        // Every silent socket is closed at its deadline (2 s), or at once
+        // beyond the 96 places.
+        let started = std::time::Instant::now();
+        for socket in &mut silent {
+            assert!(closed_within(socket, std::time::Duration::from_secs(5)));
+        }
+        assert!(started.elapsed() < std::time::Duration::from_secs(5));
+        // New clients get in again.
+        let mut later = learner_client(&learner.url).await;
+        assert_eq!(status(&mut later).await.version, 3);
+    });
+    let metrics = learner.metrics.clone().unwrap();
+    let (_, page) = common::http_get(&format!("{metrics}/metrics")).unwrap();
+    let closed = |reason: &str| {
+        page.lines()
+            .find(|l| {
+                l.starts_with("nudge_connections_closed_total")
+                    && l.contains("server=\"learner\"")
+                    && l.contains(&format!("reason=\"{reason}\""))
+            })
+            .and_then(|l| l.rsplit(' ').next())
+            .and_then(|v| v.parse::<f64>().ok())
+            .unwrap_or(0.0)
+    };
+    assert!(closed("full") >= 96.0, "{page}");
+    assert!(closed("no_request") >= 90.0, "{page}");
+    drop(learner);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_slow_sender_on_the_metrics_port_holds_its_place_no_longer_than_the_bound() {
+    use std::io::Write;
+    let dir = temp_dir("hardening-slowloris");
+    let job = nominal_job(&dir, "slowloris", 2, 256, 0);
+    let learner = common::start_learner_service(&job, &["--metrics-listen", "127.0.0.1:0"]);
+    let metrics = learner.metrics.clone().unwrap();
+    let addr = metrics.trim_start_matches("http://").to_string();
+    let mut slow: Vec<_> = (0..20)
+        .map(|_| std::net::TcpStream::connect(&addr).unwrap())
+        .collect();
+    let started = std::time::Instant::now();
+    let bound = nudge_service::connections::DEFAULT_FIRST_REQUEST_TIMEOUT;
+    // A header byte a second, past the bound.
+    let mut open = slow.len();
+    while open > 0 && started.elapsed() < bound + std::time::Duration::from_secs(5) {
+        open = 0;
+        for socket in &mut slow {
+            if socket.write_all(b"G").is_ok() {
+                open += 1;
+            }
+        }
+        std::thread::sleep(std::time::Duration::from_secs(1));
+    }
+    for socket in &mut slow {
+        assert!(closed_within(socket, std::time::Duration::from_secs(1)));
+    }
+    assert!(started.elapsed() < bound + std::time::Duration::from_secs(5));
+    // The port still answers.
+    let (code, _) = common::http_get(&format!("{metrics}/livez")).unwrap();
+    assert_eq!(code, 200);
+    drop(learner);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_server_refuses_a_public_address_without_tls_and_a_token_unless_told() {
+    let dir = temp_dir("hardening-exposure");
+    let job = nominal_job(&dir, "exposure", 2, 256, 0);
+    let token = dir.join("token");
+    std::fs::write(&token, "a-token-of-some-length").unwrap();
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&token, std::fs::Permissions::from_mode(0o600)).unwrap();
+    }
+    let job = job.to_str().unwrap();
+    let token = token.to_str().unwrap();
+    for (args, missing) in [
+        (
+            vec!["learner", "--config", job, "--listen", "0.0.0.0:0"],
+            "without TLS and a token",
+        ),
+        (
+            vec![
+                "learner",
+                "--config",
+                job,
+                "--listen",
+                "0.0.0.0:0",
+                "--token-file",
+                token,
+            ],
+            "without TLS",
+        ),
+        (
+            vec!["evaluator", "--listen", "0.0.0.0:0", "--runs", job],
+            "without TLS and a token",
+        ),
+    ] {
+        let out = common::nudge(&args);
+        assert_eq!(out.status.code(), Some(1), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains("refusing to listen on 0.0.0.0:0") && err.contains(missing),
+            "{err}"
+        );
+        assert!(err.contains("--insecure"), "says how to: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "one line: {err}");
+    }
+    assert!(!dir.join("store").exists(), "nothing was created");
+    std::fs::remove_dir_all(&dir).ok();
+}
