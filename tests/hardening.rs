@@ -1,9 +1,13 @@
 //! What one misbehaving client can do to a running learner, and what it
-//! cannot (issue 30), against a real `nudge learner` process on loopback:
-//! absurd actions and log-probabilities are refused at intake; a fragment
-//! that still poisons an update is dropped alone, blamed on its sender,
-//! and the rest of its batch is used; a push's summary says what the
-//! learner used of it, not what it read.
+//! cannot (issue 30), against real `nudge` processes on loopback: absurd
+//! actions and log-probabilities are refused at intake; a fragment that
+//! still poisons an update is dropped alone, blamed on its sender, and the
+//! rest of its batch is used; a push's summary says what the learner used
+//! of it; an actor id claimed while its actor was paused is waited for,
+//! not given up; a full lease table makes room from expired ids; a store
+//! taken over stops its learner, a lock that cannot be refreshed does not;
+//! an actor cut off mid-round starts the round over. (Connections before
+//! authentication: `tests/connections.rs`.)
 
 use nudge_proto::v1::StatusRequest;
 use nudge_proto::v1::learner_service_client::LearnerServiceClient;
@@ -378,183 +382,103 @@ fn a_lock_that_cannot_be_refreshed_is_said_and_training_goes_on() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
-/// Whether the server closed `socket` (a read ends or fails) within
-/// `limit`; what it sends before (an HTTP/2 server's SETTINGS) is read and
-/// dropped.
-fn closed_within(socket: &mut std::net::TcpStream, limit: std::time::Duration) -> bool {
-    use std::io::Read;
-    let deadline = std::time::Instant::now() + limit;
-    let mut buf = [0u8; 256];
-    while let Some(left) = deadline.checked_duration_since(std::time::Instant::now()) {
-        socket
-            .set_read_timeout(Some(left.max(std::time::Duration::from_millis(1))))
-            .unwrap();
-        match socket.read(&mut buf) {
-            Ok(0) => return true,
-            Ok(_) => {}
-            Err(e) => {
-                return !matches!(
-                    e.kind(),
-                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                );
-            }
-        }
-    }
-    false
+/// A free port on 127.0.0.1 (bound, then released for a server to take).
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// The sum of a metrics page's samples named `name` carrying `label`.
+fn metric(page: &str, name: &str, label: &str) -> f64 {
+    page.lines()
+        .filter(|l| l.starts_with(name) && l.contains(label))
+        .filter_map(|l| l.rsplit(' ').next()?.parse::<f64>().ok())
+        .sum()
 }
 
 #[test]
-fn silent_connections_are_closed_in_time_and_training_goes_on_past_the_cap() {
-    let dir = temp_dir("hardening-silent");
-    let job = nominal_job(&dir, "silent", 2, 256, 0);
-    let learner = common::start_learner_service(
-        &job,
-        &[
-            "--max-connections",
-            "96",
-            "--first-request-timeout",
-            "2",
-            "--metrics-listen",
-            "127.0.0.1:0",
-        ],
+fn an_actor_cut_off_mid_round_starts_the_round_over_and_sends_no_over_long_fragment() {
+    let dir = temp_dir("hardening-round");
+    let victim = dir.join("victim.safetensors");
+    common::save_checkpoint(
+        &victim,
+        "nominal",
+        nudge_policy::Architecture::nominal(28, 2),
     );
-    // The learner's own open-file limit as low as the probe set it.
-    let pid = learner.process.0.id().to_string();
-    let limited = std::process::Command::new("prlimit")
-        .args(["--pid", &pid, "--nofile=256:256"])
-        .status()
-        .unwrap();
-    assert!(limited.success());
-    let addr = learner.url.trim_start_matches("http://").to_string();
-    common::runtime().block_on(async {
-        // An actor connected before the flood keeps training through it.
-        let mut client = learner_client(&learner.url).await;
-        status(&mut client).await;
-        let mut silent: Vec<_> = (0..192)
-            .map(|_| std::net::TcpStream::connect(&addr).unwrap())
-            .collect();
-        for version in 0..3 {
-            let pushed = client
-                .push_rollouts(tokio_stream::iter(vec![
-                    fragment(
-                        "silent", "a", 128, version
-                    );
-                    2
-                ]))
-                .await
-                .expect("training goes on")
-                .into_inner();
-            assert_eq!(pushed.learner_version, version + 1);
-        }
-        // Every silent socket is closed at its deadline (2 s), or at once
-        // beyond the 96 places.
-        let started = std::time::Instant::now();
-        for socket in &mut silent {
-            assert!(closed_within(socket, std::time::Duration::from_secs(5)));
-        }
-        assert!(started.elapsed() < std::time::Duration::from_secs(5));
-        // New clients get in again.
-        let mut later = learner_client(&learner.url).await;
-        assert_eq!(status(&mut later).await.version, 3);
-    });
-    let metrics = learner.metrics.clone().unwrap();
-    let (_, page) = common::http_get(&format!("{metrics}/metrics")).unwrap();
-    let closed = |reason: &str| {
-        page.lines()
-            .find(|l| {
-                l.starts_with("nudge_connections_closed_total")
-                    && l.contains("server=\"learner\"")
-                    && l.contains(&format!("reason=\"{reason}\""))
-            })
-            .and_then(|l| l.rsplit(' ').next())
-            .and_then(|v| v.parse::<f64>().ok())
-            .unwrap_or(0.0)
-    };
-    assert!(closed("full") >= 96.0, "{page}");
-    assert!(closed("no_request") >= 90.0, "{page}");
-    drop(learner);
-    std::fs::remove_dir_all(&dir).ok();
-}
-
-#[test]
-fn a_slow_sender_on_the_metrics_port_holds_its_place_no_longer_than_the_bound() {
-    use std::io::Write;
-    let dir = temp_dir("hardening-slowloris");
-    let job = nominal_job(&dir, "slowloris", 2, 256, 0);
+    let job = dir.join("job.toml");
+    std::fs::write(
+        &job,
+        format!(
+            "job_id = \"round\"\nkind = \"adversary\"\nvariant = \"state-unaware\"\nrobot = \"point\"\nvictim = {:?}\nsteps = 100000000\nenvs = 2\nstore = {:?}\n[ppo]\nupdate_interval = 256\nminibatch_size = 128\nepochs = 1\n",
+            victim.display().to_string(),
+            dir.join("store").display().to_string()
+        ),
+    )
+    .unwrap();
     let learner = common::start_learner_service(&job, &["--metrics-listen", "127.0.0.1:0"]);
     let metrics = learner.metrics.clone().unwrap();
-    let addr = metrics.trim_start_matches("http://").to_string();
-    let mut slow: Vec<_> = (0..20)
-        .map(|_| std::net::TcpStream::connect(&addr).unwrap())
-        .collect();
-    let started = std::time::Instant::now();
-    let bound = nudge_service::connections::DEFAULT_FIRST_REQUEST_TIMEOUT;
-    // A header byte a second, past the bound.
-    let mut open = slow.len();
-    while open > 0 && started.elapsed() < bound + std::time::Duration::from_secs(5) {
-        open = 0;
-        for socket in &mut slow {
-            if socket.write_all(b"G").is_ok() {
-                open += 1;
+    let port = free_port().to_string();
+    let listen = format!("127.0.0.1:{port}");
+    let policy_server = |listen: &str| {
+        common::start_server(&[
+            "policy-server",
+            "--checkpoint",
+            victim.to_str().unwrap(),
+            "--listen",
+            listen,
+        ])
+        .0
+    };
+    let victim_url = format!("http://{listen}");
+    let first_server = policy_server(&listen);
+    let actor = common::spawn_actor(&[
+        "--learner",
+        &learner.url,
+        "--policy-server",
+        &victim_url,
+        "--envs",
+        "2",
+        "--id",
+        "cut-off",
+    ]);
+    let served = common::runtime().block_on(async {
+        let client = learner_client(&learner.url).await;
+        let version = || {
+            let mut client = client.clone();
+            async move { status(&mut client).await.version }
+        };
+        let reaches = |target: u64| async move {
+            let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+            while version().await < target {
+                assert!(
+                    std::time::Instant::now() < deadline,
+                    "never reached v{target}"
+                );
+                tokio::time::sleep(std::time::Duration::from_millis(100)).await;
             }
-        }
-        std::thread::sleep(std::time::Duration::from_secs(1));
-    }
-    for socket in &mut slow {
-        assert!(closed_within(socket, std::time::Duration::from_secs(1)));
-    }
-    assert!(started.elapsed() < bound + std::time::Duration::from_secs(5));
-    // The port still answers.
-    let (code, _) = common::http_get(&format!("{metrics}/livez")).unwrap();
-    assert_eq!(code, 200);
-    drop(learner);
-    std::fs::remove_dir_all(&dir).ok();
-}
-
-#[test]
-fn a_server_refuses_a_public_address_without_tls_and_a_token_unless_told() {
-    let dir = temp_dir("hardening-exposure");
-    let job = nominal_job(&dir, "exposure", 2, 256, 0);
-    let token = dir.join("token");
-    std::fs::write(&token, "a-token-of-some-length").unwrap();
-    {
-        use std::os::unix::fs::PermissionsExt;
-        std::fs::set_permissions(&token, std::fs::Permissions::from_mode(0o600)).unwrap();
-    }
-    let job = job.to_str().unwrap();
-    let token = token.to_str().unwrap();
-    for (args, missing) in [
-        (
-            vec!["learner", "--config", job, "--listen", "0.0.0.0:0"],
-            "without TLS and a token",
-        ),
-        (
-            vec![
-                "learner",
-                "--config",
-                job,
-                "--listen",
-                "0.0.0.0:0",
-                "--token-file",
-                token,
-            ],
-            "without TLS",
-        ),
-        (
-            vec!["evaluator", "--listen", "0.0.0.0:0", "--runs", job],
-            "without TLS and a token",
-        ),
-    ] {
-        let out = common::nudge(&args);
-        assert_eq!(out.status.code(), Some(1), "{args:?}");
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(
-            err.contains("refusing to listen on 0.0.0.0:0") && err.contains(missing),
-            "{err}"
-        );
-        assert!(err.contains("--insecure"), "says how to: {err}");
-        assert_eq!(err.trim().lines().count(), 1, "one line: {err}");
-    }
-    assert!(!dir.join("store").exists(), "nothing was created");
+        };
+        reaches(2).await;
+        // The policy server goes away in the middle of rounds and comes
+        // back on the same address; then the actor is paused and resumed.
+        drop(first_server);
+        tokio::time::sleep(std::time::Duration::from_millis(800)).await;
+        let served = policy_server(&listen);
+        reaches(version().await + 2).await;
+        signal(&actor, "STOP");
+        tokio::time::sleep(std::time::Duration::from_millis(800)).await;
+        signal(&actor, "CONT");
+        reaches(version().await + 2).await;
+        served
+    });
+    let (_, page) = common::http_get(&format!("{metrics}/metrics")).unwrap();
+    assert_eq!(
+        metric(&page, "nudge_fragments_refused_total", "invalid_argument"),
+        0.0,
+        "no fragment was refused as malformed:\n{page}"
+    );
+    drop((actor, served, learner));
     std::fs::remove_dir_all(&dir).ok();
 }
