@@ -482,3 +482,69 @@ fn an_actor_cut_off_mid_round_starts_the_round_over_and_sends_no_over_long_fragm
     drop((actor, served, learner));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn pushes_held_open_take_at_most_their_places_and_give_them_back() {
+    let dir = temp_dir("hardening-places");
+    let job = nominal_job(&dir, "places", 2, 4096, 0);
+    let (learner, url) = start_learner(&job, &[]);
+    common::runtime().block_on(async {
+        let most = nudge_service::learner::MAX_CONCURRENT_PUSHES;
+        // Two connections (a connection carries at most 32 calls at once),
+        // each with half the places' worth of pushes held open.
+        let mut senders = Vec::new();
+        let mut calls = Vec::new();
+        for connection in 0..2 {
+            let client = learner_client(&url).await;
+            for i in 0..most / 2 {
+                let (tx, rx) = tokio::sync::mpsc::channel(1);
+                let id = format!("held-{connection}-{i}");
+                tx.send(fragment("places", &id, 128, 0)).await.unwrap();
+                let mut client = client.clone();
+                calls.push(tokio::spawn(async move {
+                    client
+                        .push_rollouts(tokio_stream::wrappers::ReceiverStream::new(rx))
+                        .await
+                }));
+                senders.push(tx);
+            }
+        }
+        let mut other = learner_client(&url).await;
+        // Every held push is in once its first fragment's actor is heard.
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
+        loop {
+            let s = status(&mut other).await;
+            let held = s
+                .actors
+                .iter()
+                .filter(|a| a.actor_id.starts_with("held-"))
+                .count();
+            if held == most {
+                break;
+            }
+            assert!(
+                std::time::Instant::now() < deadline,
+                "only {held} held pushes came in"
+            );
+            tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+        }
+        let one_more = || vec![fragment("places", "one-more", 128, 0)];
+        let refused = other
+            .push_rollouts(tokio_stream::iter(one_more()))
+            .await
+            .expect_err("no place left");
+        assert_eq!(refused.code(), tonic::Code::ResourceExhausted, "{refused}");
+        // Ended, the held pushes are taken and give their places back.
+        drop(senders);
+        for call in calls {
+            let summary = call.await.unwrap().expect("taken").into_inner();
+            assert_eq!(summary.accepted_fragments, 1);
+        }
+        other
+            .push_rollouts(tokio_stream::iter(one_more()))
+            .await
+            .expect("a place again");
+    });
+    drop(learner);
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -101,6 +101,9 @@ where
     let server = security
         .builder()?
         .http2_keepalive_interval(Some(KEEPALIVE))
+        // One connection cannot open streams without bound (an actor uses
+        // a watch, a push and a unary call at a time).
+        .max_concurrent_streams(Some(MAX_STREAMS_PER_CONNECTION))
         .http2_keepalive_timeout(Some(KEEPALIVE))
         .add_service(InterceptedService::new(
             health_service,
@@ -129,6 +132,9 @@ where
         }
     }
 }
+
+/// Most HTTP/2 streams (calls) open at once on one connection.
+pub const MAX_STREAMS_PER_CONNECTION: u32 = 32;
 
 /// Interval and timeout of the servers' HTTP/2 keepalive pings.
 pub const KEEPALIVE: std::time::Duration = std::time::Duration::from_secs(10);

@@ -111,6 +111,10 @@ struct Shared {
     idle_timeout_ms: AtomicU64,
     /// The learner thread, until it is waited for.
     thread: Mutex<Option<std::thread::JoinHandle<()>>>,
+    /// Places for pushes being read ([`MAX_CONCURRENT_PUSHES`]).
+    pushes: Arc<tokio::sync::Semaphore>,
+    /// Places for checkpoint streams ([`MAX_WATCHERS`]).
+    watchers: Arc<tokio::sync::Semaphore>,
     /// Set (once) when the learner thread stopped for good: another
     /// learner took a store over. The process must exit non-zero.
     failure: watch::Sender<Option<String>>,
@@ -127,6 +131,14 @@ const LEASE_SWEEP: Duration = Duration::from_secs(1);
 
 /// Most fragments one push may carry.
 const MAX_PUSH_FRAGMENTS: usize = 65_536;
+/// Most pushes read at once: a push at its maximum holds about 18 MB while
+/// it is read and checked, so this bounds that memory near 600 MB. A push
+/// beyond it is refused with `RESOURCE_EXHAUSTED` (its actor reconnects
+/// and plays its round again).
+pub const MAX_CONCURRENT_PUSHES: usize = 32;
+/// Most checkpoint streams served at once (each holds a bounded buffer of
+/// two versions; a slow watcher is sent the newest, not a queue).
+pub const MAX_WATCHERS: usize = 512;
 /// Most transitions one push may carry, in update batches (an actor with
 /// more env copies than the job planned for sends more than one batch a
 /// round).
@@ -178,6 +190,8 @@ impl LearnerServer {
             stop,
             idle_timeout_ms: AtomicU64::new(PUSH_IDLE_TIMEOUT.as_millis() as u64),
             thread: Mutex::new(None),
+            pushes: Arc::new(tokio::sync::Semaphore::new(MAX_CONCURRENT_PUSHES)),
+            watchers: Arc::new(tokio::sync::Semaphore::new(MAX_WATCHERS)),
             failure: watch::channel(None).0,
             lock_ready: telemetry.readiness("learner store lock"),
         });

@@ -14,8 +14,8 @@ use tonic::{Request, Response, Streaming};
 use nudge_core::Slot;
 
 use super::{
-    CheckpointStream, Intake, LearnerServer, MAX_PUSH_BATCHES, MAX_PUSH_FRAGMENTS, QueuedPush,
-    SyncReply, parse_slot,
+    CheckpointStream, Intake, LearnerServer, MAX_CONCURRENT_PUSHES, MAX_PUSH_BATCHES,
+    MAX_PUSH_FRAGMENTS, MAX_WATCHERS, QueuedPush, SyncReply, parse_slot,
 };
 use crate::ServiceError;
 use crate::convert::{error_status, fragment_from_proto, sha256_hex, slot_to_proto, wire_error};
@@ -50,6 +50,11 @@ impl LearnerServer {
         request: Request<Streaming<RolloutFragment>>,
         push: &mut PushTally,
     ) -> Result<Response<PushSummary>, ServiceError> {
+        let Ok(_place) = self.shared.pushes.clone().try_acquire_owned() else {
+            return Err(ServiceError::Exhausted(format!(
+                "the learner reads at most {MAX_CONCURRENT_PUSHES} pushes at once; try again"
+            )));
+        };
         let checked = self.read_push(request.into_inner(), push).await?;
         let stale_total: u64 = checked.stale.values().sum();
         if checked.was_expired && stale_total > 0 {
@@ -216,12 +221,19 @@ impl LearnerServer {
                 self.shared.job.job_id
             ))
         })?;
+        let Ok(place) = self.shared.watchers.clone().try_acquire_owned() else {
+            return Err(ServiceError::Exhausted(format!(
+                "the learner serves at most {MAX_WATCHERS} checkpoint streams at once; try again"
+            )));
+        };
         // Every new version, the newest first, until the client goes or the
         // server stops (then UNAVAILABLE, so the client knows to retry).
         let (tx, rx) = tokio::sync::mpsc::channel(2);
         let mut versions = view.checkpoints.clone();
         let stop = self.shared.stop.clone();
         tokio::spawn(async move {
+            // The stream's place is given back when it ends.
+            let _place = place;
             loop {
                 let p = versions.borrow_and_update().clone();
                 let update = CheckpointUpdate {
