@@ -5,33 +5,10 @@
 //! no longer than the bound; a public address without TLS and a token is
 //! refused unless `--insecure` says otherwise.
 
-use nudge_proto::v1::StatusRequest;
-use nudge_proto::v1::learner_service_client::LearnerServiceClient;
-use tonic::transport::Channel;
-
 mod common;
-use common::{learner_client, nominal_job, rollout_fragment, temp_dir};
-
-/// A fragment of job `job` from `actor_id` (its own session).
-fn fragment(
-    job: &str,
-    actor_id: &str,
-    len: usize,
-    version: u64,
-) -> nudge_proto::v1::RolloutFragment {
-    let mut f = rollout_fragment(job, len, version);
-    f.actor_id = actor_id.into();
-    f.session = format!("{actor_id}-session");
-    f
-}
-
-async fn status(client: &mut LearnerServiceClient<Channel>) -> nudge_proto::v1::StatusResponse {
-    client
-        .status(StatusRequest {})
-        .await
-        .expect("status answers")
-        .into_inner()
-}
+use common::{
+    actor_fragment as fragment, learner_client, learner_status as status, nominal_job, temp_dir,
+};
 
 /// Whether the server closed `socket` (a read ends or fails) within
 /// `limit`; what it sends before (an HTTP/2 server's SETTINGS) is read and

@@ -9,34 +9,14 @@
 //! an actor cut off mid-round starts the round over. (Connections before
 //! authentication: `tests/connections.rs`.)
 
-use nudge_proto::v1::StatusRequest;
 use nudge_proto::v1::learner_service_client::LearnerServiceClient;
 use tonic::transport::Channel;
 
 mod common;
-use common::{learner_client, nominal_job, rollout_fragment, start_learner, temp_dir};
-
-/// A fragment of job `job` from `actor_id` (its own session), `len`
-/// transitions acted by `version`.
-fn fragment(
-    job: &str,
-    actor_id: &str,
-    len: usize,
-    version: u64,
-) -> nudge_proto::v1::RolloutFragment {
-    let mut f = rollout_fragment(job, len, version);
-    f.actor_id = actor_id.into();
-    f.session = format!("{actor_id}-session");
-    f
-}
-
-async fn status(client: &mut LearnerServiceClient<Channel>) -> nudge_proto::v1::StatusResponse {
-    client
-        .status(StatusRequest {})
-        .await
-        .expect("status answers")
-        .into_inner()
-}
+use common::{
+    actor_fragment as fragment, learner_client, learner_status as status, nominal_job,
+    start_learner, temp_dir,
+};
 
 #[test]
 fn absurd_actions_and_log_probabilities_are_refused_at_intake() {

@@ -264,3 +264,26 @@ pub fn rollout_fragment(
         session: String::new(),
     }
 }
+
+/// [`rollout_fragment`] as actor `actor_id` sends it, in a session of its
+/// own.
+pub fn actor_fragment(
+    job_id: &str,
+    actor_id: &str,
+    len: usize,
+    version: u64,
+) -> nudge_proto::v1::RolloutFragment {
+    let mut f = rollout_fragment(job_id, len, version);
+    f.actor_id = actor_id.into();
+    f.session = format!("{actor_id}-session");
+    f
+}
+
+/// The learner's `Status`.
+pub async fn learner_status(client: &mut LearnerClient) -> nudge_proto::v1::StatusResponse {
+    client
+        .status(nudge_proto::v1::StatusRequest {})
+        .await
+        .expect("status answers")
+        .into_inner()
+}
