@@ -528,3 +528,91 @@ fn pushes_held_open_take_at_most_their_places_and_give_them_back() {
     drop(learner);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Writes `token` to `path` as Kubernetes updates a mounted Secret: a new
+/// file renamed over the old, mode 0600.
+fn rotate(path: &std::path::Path, token: &str) {
+    use std::os::unix::fs::PermissionsExt;
+    let next = path.with_extension("next");
+    std::fs::write(&next, format!("{token}\n")).unwrap();
+    std::fs::set_permissions(&next, std::fs::Permissions::from_mode(0o600)).unwrap();
+    std::fs::rename(&next, path).unwrap();
+}
+
+#[test]
+fn tokens_rotate_under_a_running_job_without_a_restart() {
+    use nudge_proto::v1::GetJobRequest;
+    let dir = temp_dir("hardening-rotation");
+    let job = nominal_job(&dir, "rotation", 2, 256, 0);
+    let (server_token, actor_token) = (dir.join("server-token"), dir.join("actor-token"));
+    rotate(&server_token, "first-token");
+    rotate(&actor_token, "first-token");
+    let (learner, url) = start_learner(&job, &["--token-file", server_token.to_str().unwrap()]);
+    let actor = common::spawn_actor(&[
+        "--learner",
+        &url,
+        "--envs",
+        "2",
+        "--id",
+        "rotating",
+        "--token-file",
+        actor_token.to_str().unwrap(),
+    ]);
+    common::runtime().block_on(async {
+        let ask = |token: &'static str| {
+            let url = url.clone();
+            async move {
+                let mut client = learner_client(&url).await;
+                let mut request = tonic::Request::new(GetJobRequest {
+                    actor_id: format!("asker-{token}"),
+                    session: String::new(),
+                });
+                request
+                    .metadata_mut()
+                    .insert("authorization", format!("Bearer {token}").parse().unwrap());
+                client
+                    .get_job(request)
+                    .await
+                    .map(|_| ())
+                    .map_err(|e| e.code())
+            }
+        };
+        let version = || {
+            let url = url.clone();
+            async move {
+                let mut client = learner_client(&url).await;
+                let mut request = tonic::Request::new(nudge_proto::v1::StatusRequest {});
+                request
+                    .metadata_mut()
+                    .insert("authorization", "Bearer second-token".parse().unwrap());
+                client
+                    .status(request)
+                    .await
+                    .map_or(0, |s| s.into_inner().version)
+            }
+        };
+        assert_eq!(ask("first-token").await, Ok(()));
+        // The server's file changes: the new token is taken within a
+        // second, the old one still admitted (its grace), others not.
+        rotate(&server_token, "second-token");
+        tokio::time::sleep(std::time::Duration::from_millis(1500)).await;
+        assert_eq!(ask("second-token").await, Ok(()));
+        assert_eq!(ask("first-token").await, Ok(()), "within the grace");
+        assert_eq!(ask("other-token").await, Err(tonic::Code::Unauthenticated));
+        // The actor's file changes later; it trains on throughout.
+        let before = version().await;
+        rotate(&actor_token, "second-token");
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
+        while version().await < before + 3 {
+            assert!(std::time::Instant::now() < deadline, "training stopped");
+            tokio::time::sleep(std::time::Duration::from_millis(200)).await;
+        }
+    });
+    let mut actor = actor;
+    assert!(
+        actor.0.try_wait().unwrap().is_none(),
+        "the actor is running"
+    );
+    drop((actor, learner));
+    std::fs::remove_dir_all(&dir).ok();
+}

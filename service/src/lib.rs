@@ -21,6 +21,7 @@ pub mod leases;
 pub mod metrics;
 pub mod policy_server;
 pub mod security;
+pub mod token_source;
 
 pub use error::ServiceError;
 

@@ -39,6 +39,7 @@ use tonic::{Request, Status};
 use super::KEEPALIVE;
 use crate::certificate_dates;
 use crate::error::{ServiceError, invalid, io};
+use crate::token_source::TokenSource;
 
 /// Installs rustls's ring provider as the process default, once. tonic
 /// names ring itself, but a dependency that enables another provider would
@@ -118,13 +119,20 @@ impl Token {
     /// whitespace (a trailing newline) ignored. The error names the file,
     /// never its content.
     pub fn from_file(path: &Path) -> Result<Self, ServiceError> {
+        let token = Self::read(path)?;
+        warn_if_readable_by_others(path, "token file");
+        Ok(token)
+    }
+
+    /// [`Token::from_file`] without the warning about its mode (what a
+    /// reload reads).
+    pub(crate) fn read(path: &Path) -> Result<Self, ServiceError> {
         let shown = path.display();
         let text = read_capped(path, MAX_TOKEN_BYTES, "token file").map_err(|_| {
             invalid(format!(
                 "token file {shown}: unreadable, or more than {MAX_TOKEN_BYTES} bytes (a token has at most {MAX_TOKEN_BYTES})"
             ))
         })?;
-        warn_if_readable_by_others(path, "token file");
         let text = String::from_utf8(text).map_err(|_| {
             invalid(format!(
                 "token file {shown}: not text (printable ASCII expected)"
@@ -150,8 +158,18 @@ impl Token {
         })
     }
 
+    /// Whether two tokens are the same secret.
+    pub(crate) fn same_as(&self, other: &Token) -> bool {
+        self.digest == other.digest
+    }
+
+    /// The `authorization` header value that carries it.
+    pub(crate) fn header(&self) -> &MetadataValue<Ascii> {
+        &self.header
+    }
+
     /// Whether an `authorization` header value carries this token.
-    fn admits(&self, presented: Option<&[u8]>) -> bool {
+    pub(crate) fn admits(&self, presented: Option<&[u8]>) -> bool {
         let token = presented
             .and_then(|h| h.strip_prefix(b"Bearer "))
             .unwrap_or(b"");
@@ -169,7 +187,7 @@ impl Token {
 /// when no token is set).
 #[derive(Clone, Debug, Default)]
 pub struct TokenGate {
-    token: Option<Arc<Token>>,
+    token: Option<Arc<TokenSource>>,
 }
 
 impl Interceptor for TokenGate {
@@ -201,7 +219,7 @@ impl Interceptor for TokenGate {
 #[derive(Clone, Debug, Default)]
 pub struct ServerSecurity {
     tls: Option<ServerTlsConfig>,
-    token: Option<Arc<Token>>,
+    token: Option<Arc<TokenSource>>,
 }
 
 /// The files a server's security comes from (its command-line flags).
@@ -265,7 +283,7 @@ impl ServerSecurity {
             _ => return Err(invalid("give both --tls-cert and --tls-key")),
         };
         let token = match &files.token_file {
-            Some(path) => Some(Arc::new(Token::from_file(path)?)),
+            Some(path) => Some(Arc::new(TokenSource::from_file(path.clone())?)),
             None => None,
         };
         Ok(ServerSecurity { tls, token })
@@ -273,7 +291,7 @@ impl ServerSecurity {
 
     /// Adds a token to these settings.
     pub fn with_token(mut self, token: Token) -> Self {
-        self.token = Some(Arc::new(token));
+        self.token = Some(Arc::new(TokenSource::fixed(token)));
         self
     }
 
@@ -364,7 +382,7 @@ fn is_loopback(url: &str) -> bool {
 /// The client side: adds the bearer token (if any) to every call.
 #[derive(Clone, Debug, Default)]
 pub struct Bearer {
-    token: Option<Arc<Token>>,
+    token: Option<Arc<TokenSource>>,
 }
 
 impl Interceptor for Bearer {
@@ -372,7 +390,7 @@ impl Interceptor for Bearer {
         if let Some(token) = &self.token {
             request
                 .metadata_mut()
-                .insert("authorization", token.header.clone());
+                .insert("authorization", token.current().header().clone());
         }
         Ok(request)
     }
@@ -401,7 +419,7 @@ pub struct ClientFiles {
 #[derive(Clone, Debug, Default)]
 pub struct ClientSecurity {
     tls: Option<ClientTlsConfig>,
-    token: Option<Arc<Token>>,
+    token: Option<Arc<TokenSource>>,
     /// Whether the TLS settings carry a client certificate.
     client_certificate: bool,
 }
@@ -444,7 +462,7 @@ impl ClientSecurity {
             None => None,
         };
         let token = match &files.token_file {
-            Some(path) => Some(Arc::new(Token::from_file(path)?)),
+            Some(path) => Some(Arc::new(TokenSource::from_file(path.clone())?)),
             None => None,
         };
         Ok(ClientSecurity {
@@ -456,7 +474,7 @@ impl ClientSecurity {
 
     /// Adds a token to these settings.
     pub fn with_token(mut self, token: Token) -> Self {
-        self.token = Some(Arc::new(token));
+        self.token = Some(Arc::new(TokenSource::fixed(token)));
         self
     }
 
@@ -593,7 +611,7 @@ mod tests {
     fn the_gate_admits_only_the_token() {
         let token = Token::new("s3cret-token").unwrap();
         let mut gate = TokenGate {
-            token: Some(Arc::new(token)),
+            token: Some(Arc::new(TokenSource::fixed(token))),
         };
         let with = |value: Option<&str>| {
             let mut r = Request::new(());
