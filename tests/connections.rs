@@ -92,15 +92,12 @@ fn silent_connections_are_closed_in_time_and_training_goes_on_past_the_cap() {
     let metrics = learner.metrics.clone().unwrap();
     let (_, page) = common::http_get(&format!("{metrics}/metrics")).unwrap();
     let closed = |reason: &str| {
-        page.lines()
-            .find(|l| {
-                l.starts_with("nudge_connections_closed_total")
-                    && l.contains("server=\"learner\"")
-                    && l.contains(&format!("reason=\"{reason}\""))
-            })
-            .and_then(|l| l.rsplit(' ').next())
-            .and_then(|v| v.parse::<f64>().ok())
-            .unwrap_or(0.0)
+        let reason = format!("reason=\"{reason}\"");
+        common::metric_sum(
+            &page,
+            "nudge_connections_closed_total",
+            &["server=\"learner\"", &reason],
+        )
     };
     assert!(closed("full") >= 96.0, "{page}");
     assert!(closed("no_request") >= 90.0, "{page}");

@@ -371,14 +371,6 @@ fn free_port() -> u16 {
         .port()
 }
 
-/// The sum of a metrics page's samples named `name` carrying `label`.
-fn metric(page: &str, name: &str, label: &str) -> f64 {
-    page.lines()
-        .filter(|l| l.starts_with(name) && l.contains(label))
-        .filter_map(|l| l.rsplit(' ').next()?.parse::<f64>().ok())
-        .sum()
-}
-
 #[test]
 fn an_actor_cut_off_mid_round_starts_the_round_over_and_sends_no_over_long_fragment() {
     let dir = temp_dir("hardening-round");
@@ -455,7 +447,11 @@ fn an_actor_cut_off_mid_round_starts_the_round_over_and_sends_no_over_long_fragm
     });
     let (_, page) = common::http_get(&format!("{metrics}/metrics")).unwrap();
     assert_eq!(
-        metric(&page, "nudge_fragments_refused_total", "invalid_argument"),
+        common::metric_sum(
+            &page,
+            "nudge_fragments_refused_total",
+            &["code=\"invalid_argument\""]
+        ),
         0.0,
         "no fragment was refused as malformed:\n{page}"
     );

@@ -287,3 +287,15 @@ pub async fn learner_status(client: &mut LearnerClient) -> nudge_proto::v1::Stat
         .expect("status answers")
         .into_inner()
 }
+
+/// The sum of a Prometheus text page's samples of `name` whose labels
+/// include every one of `labels` (`key="value"`); 0 when there are none.
+pub fn metric_sum(page: &str, name: &str, labels: &[&str]) -> f64 {
+    page.lines()
+        .filter(|l| !l.starts_with('#'))
+        .filter(|l| {
+            l.split(['{', ' ']).next() == Some(name) && labels.iter().all(|label| l.contains(label))
+        })
+        .filter_map(|l| l.rsplit(' ').next()?.parse::<f64>().ok())
+        .sum()
+}
