@@ -1,5 +1,8 @@
 # The evaluator: the paper's attack protocol on request
-# (`nudge eval remote --server https://nudge-evaluator:50053 ...`).
+# (`nudge eval remote --server https://nudge-evaluator:50053 ...`). Its
+# runs folder is the learner's store, read-only (`run:nominal`,
+# `run:nominal@20`), and it may read checkpoints in the victims volume
+# (`path:/victims/NAME.safetensors`).
 apiVersion: apps/v1
 kind: Deployment
 metadata:
@@ -25,6 +28,15 @@ spec:
         seccompProfile:
           type: RuntimeDefault
       terminationGracePeriodSeconds: 30
+      # Beside the learner: the store and victims claims are ReadWriteOnce
+      # (one node). With ReadWriteMany claims this can go.
+      affinity:
+        podAffinity:
+          requiredDuringSchedulingIgnoredDuringExecution:
+            - labelSelector:
+                matchLabels:
+                  app.kubernetes.io/name: nudge-learner
+              topologyKey: kubernetes.io/hostname
       containers:
         - name: evaluator
           image: nudge:0.1.0
@@ -32,7 +44,8 @@ spec:
           args:
             - evaluator
             - --listen=0.0.0.0:50053
-            - --runs=/runs
+            - --runs=/data/runs
+            - --allow-path=/victims
             - --metrics-listen=0.0.0.0:9090
             - --tls-cert=/tls/tls.crt
             - --tls-key=/tls/tls.key
@@ -80,8 +93,11 @@ spec:
             - name: ca
               mountPath: /ca
               readOnly: true
-            - name: runs
-              mountPath: /runs
+            - name: store
+              mountPath: /data
+              readOnly: true
+            - name: victims
+              mountPath: /victims
               readOnly: true
       volumes:
         - name: tls
@@ -93,12 +109,14 @@ spec:
         - name: ca
           configMap:
             name: nudge-ca
-        # The learner's volume is ReadWriteOnce: the evaluator gets its
-        # own (empty here). Requests may always carry checkpoint bytes
-        # (`nudge eval remote --nominal FILE`); mount a copy of the runs
-        # (or a ReadWriteMany claim) here to name them by run.
-        - name: runs
-          emptyDir: {}
+        - name: store
+          persistentVolumeClaim:
+            claimName: nudge-store
+            readOnly: true
+        - name: victims
+          persistentVolumeClaim:
+            claimName: nudge-victims
+            readOnly: true
 ---
 apiVersion: v1
 kind: Service

@@ -1,8 +1,9 @@
-# The learner: one replica with its store on a persistent volume, always
-# resuming from it. A headless Service names the pod (nudge-learner-0.
+# The learner: one replica (a StatefulSet: never two pods on one store),
+# its store on the claim nudge-store (setup/volumes.yaml), always resuming
+# from it. A headless Service names the pod (nudge-learner-0.
 # nudge-learner-headless); the ClusterIP Service is what actors and policy
 # servers dial (nudge-learner:50051, TLS with the nudge-learner-tls Secret
-# and a token).
+# and a token). Its PodDisruptionBudget is in pdb.yaml.
 apiVersion: apps/v1
 kind: StatefulSet
 metadata:
@@ -96,7 +97,18 @@ spec:
             - name: ca
               mountPath: /ca
               readOnly: true
+            # A finetune job starts from its `victim`, read here.
+            - name: victims
+              mountPath: /victims
+              readOnly: true
       volumes:
+        - name: store
+          persistentVolumeClaim:
+            claimName: nudge-store
+        - name: victims
+          persistentVolumeClaim:
+            claimName: nudge-victims
+            readOnly: true
         - name: job
           configMap:
             name: nudge-job
@@ -109,14 +121,6 @@ spec:
         - name: ca
           configMap:
             name: nudge-ca
-  volumeClaimTemplates:
-    - metadata:
-        name: store
-      spec:
-        accessModes: ["ReadWriteOnce"]
-        resources:
-          requests:
-            storage: 5Gi
 ---
 apiVersion: v1
 kind: Service

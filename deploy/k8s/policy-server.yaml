@@ -1,6 +1,7 @@
 # The policy server: follows the learner and serves its newest policy
-# (for an adversary job, serve the victim instead: --checkpoint FILE from a
-# volume). Actors reach it as nudge-policy-server:50052.
+# (for an adversary job, serve the victim instead: --checkpoint FILE from
+# the store or the victims volume, as ../adversary does). Actors reach it
+# as nudge-policy-server:50052.
 apiVersion: apps/v1
 kind: Deployment
 metadata:
@@ -26,6 +27,15 @@ spec:
         seccompProfile:
           type: RuntimeDefault
       terminationGracePeriodSeconds: 30
+      # Beside the learner: the store and victims claims are ReadWriteOnce
+      # (one node). With ReadWriteMany claims this can go.
+      affinity:
+        podAffinity:
+          requiredDuringSchedulingIgnoredDuringExecution:
+            - labelSelector:
+                matchLabels:
+                  app.kubernetes.io/name: nudge-learner
+              topologyKey: kubernetes.io/hostname
       containers:
         - name: policy-server
           image: nudge:0.1.0
@@ -82,7 +92,21 @@ spec:
             - name: ca
               mountPath: /ca
               readOnly: true
+            - name: store
+              mountPath: /data
+              readOnly: true
+            - name: victims
+              mountPath: /victims
+              readOnly: true
       volumes:
+        - name: store
+          persistentVolumeClaim:
+            claimName: nudge-store
+            readOnly: true
+        - name: victims
+          persistentVolumeClaim:
+            claimName: nudge-victims
+            readOnly: true
         - name: tls
           secret:
             secretName: nudge-policy-server-tls

@@ -1,6 +1,10 @@
 # `nudge train` as a Job: the whole job in one pod (learner, policy server
-# and actors in process, over loopback), its store on a claim. For the
-# study, use args [reproduce, --quick, --out, /data/reproduce] instead.
+# and actors in process, over loopback), its store on its own claim: the
+# alternative to the services, applied instead of them with
+# `kubectl apply -k deploy/k8s/train` (the job file is ../jobs/nominal.toml).
+# A Job's pod is immutable: delete the Job before applying a changed job
+# (`kubectl -n nudge delete job nudge-train`). For the study, use args
+# [reproduce, --quick, --out, /data/reproduce] instead.
 apiVersion: batch/v1
 kind: Job
 metadata:
