@@ -11,7 +11,8 @@
 use rapier2d::prelude::*;
 
 use crate::arena::{Arena, WALL_THICKNESS};
-use crate::robot::{CarParams, PointParams, RobotParams};
+use crate::car_model::{CarModel, CarVelocity};
+use crate::robot::{CarDynamics, CarParams, PointParams, RobotParams};
 
 /// Position and heading of a robot in the world frame.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -47,6 +48,13 @@ pub struct RobotBody {
     /// left), which pitches and rolls the chassis and so moves load between
     /// the wheels and the caster (N).
     chassis_force: [f32; 2],
+    /// Car, fitted: the driving-frame velocity at the start of the last
+    /// step, and that step's saturated wheel commands (the model's one step
+    /// of history).
+    car_history: (CarVelocity, [f32; 2]),
+    /// Car, fitted: the model (loaded once, when the first Car is built, so
+    /// that a step allocates nothing).
+    car_model: Option<&'static CarModel>,
     /// World-frame velocity at the end of the previous env step.
     last_linvel: Vector,
     /// World-frame acceleration over the last env step.
@@ -85,7 +93,13 @@ impl RobotBody {
                 RigidBodyBuilder::dynamic()
                     .can_sleep(false)
                     .additional_mass_properties(MassProperties::new(
-                        Vector::new(c.com_offset, c.com_lateral),
+                        // The fitted model moves the body origin: with the
+                        // centre of mass there, rapier's velocity is the
+                        // origin's.
+                        match c.dynamics {
+                            CarDynamics::Fitted => Vector::ZERO,
+                            CarDynamics::Forces => Vector::new(c.com_offset, c.com_lateral),
+                        },
                         c.mass,
                         c.inertia,
                     )),
@@ -127,6 +141,14 @@ impl RobotBody {
             step_seconds,
             turn_rate: 0.0,
             chassis_force: [0.0; 2],
+            car_history: ([0.0; 3], [0.0; 2]),
+            car_model: match params {
+                RobotParams::Car(CarParams {
+                    dynamics: CarDynamics::Fitted,
+                    ..
+                }) => Some(CarModel::calibrated()),
+                _ => None,
+            },
             last_linvel: Vector::ZERO,
             acceleration: Vector::ZERO,
         }
@@ -147,6 +169,7 @@ impl RobotBody {
         body.reset_torques(true);
         self.turn_rate = 0.0;
         self.chassis_force = [0.0; 2];
+        self.car_history = ([0.0; 3], [0.0; 2]);
         self.last_linvel = Vector::ZERO;
         self.acceleration = Vector::ZERO;
     }
@@ -159,7 +182,10 @@ impl RobotBody {
                 self.actuate_point(&p, action);
                 self.world.step();
             }
-            RobotParams::Car(c) => self.step_car(&c, action),
+            RobotParams::Car(c) => match self.car_model {
+                Some(model) => self.step_fitted_car(model, action),
+                None => self.step_car(&c, action),
+            },
         }
         let linvel = self.world.bodies[self.handle].linvel();
         self.acceleration = (linvel - self.last_linvel) / self.step_seconds;
@@ -243,6 +269,49 @@ impl RobotBody {
         let contact_angvel = body.angvel() - mean_angvel;
         body.set_linvel(state.linvel + contact_linvel, false);
         body.set_angvel(state.angvel + contact_angvel, false);
+    }
+
+    /// Car, fitted ([`crate::car_model`]): the model predicts the
+    /// velocity at the step's end from the velocity now (read from the
+    /// body, so a wall's push is carried on), the last step's and the
+    /// commands; the body moves over the step at the mean of the two
+    /// (midpoint rule: the heading half-way through the step), one rapier
+    /// step resolving any wall contact, and ends the step at the predicted
+    /// velocity plus what the contact changed.
+    fn step_fitted_car(&mut self, model: &CarModel, action: [f32; 2]) {
+        let command = model.commands(action);
+        let now = {
+            let [forward, left] = self.velocity_body_frame();
+            [forward, left, self.angvel()]
+        };
+        let (before, last_command) = self.car_history;
+        let next = model.next(now, before, command, last_command);
+        self.car_history = (now, command);
+
+        let dt = self.step_seconds;
+        let body = &mut self.world.bodies[self.handle];
+        let heading = body.rotation().angle();
+        let mean = [0.5 * (now[0] + next[0]), 0.5 * (now[1] + next[1])];
+        let mean_angvel = 0.5 * (now[2] + next[2]);
+        let in_world = |angle: f32, v: [f32; 2]| {
+            let (sin, cos) = angle.sin_cos();
+            Vector::new(v[0] * cos - v[1] * sin, v[0] * sin + v[1] * cos)
+        };
+        let mean_linvel = in_world(heading + 0.5 * mean_angvel * dt, mean);
+        body.reset_forces(false);
+        body.reset_torques(false);
+        body.set_linvel(mean_linvel, false);
+        body.set_angvel(mean_angvel, false);
+        self.world.step();
+        let body = &mut self.world.bodies[self.handle];
+        let contact_linvel = body.linvel() - mean_linvel;
+        let contact_angvel = body.angvel() - mean_angvel;
+        let end_heading = body.rotation().angle();
+        body.set_linvel(
+            in_world(end_heading, [next[0], next[1]]) + contact_linvel,
+            false,
+        );
+        body.set_angvel(next[2] + contact_angvel, false);
     }
 
     /// Where the robot is.

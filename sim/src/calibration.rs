@@ -49,6 +49,12 @@ pub const SINGLE_HEADING_FILE: &str = "safety_gym_open_loop.json";
 pub const SEQUENCES_FILE: &str = "safety_gym_sequences.json";
 /// See [`CONSTANT_FILE`].
 pub const REPLAYS_FILE: &str = "safety_gym_replays.json";
+/// Command shapes the calibration was not fitted to, recorded in MuJoCo
+/// (`docs/studies/car-dynamics/`: holds, pulses, ramps, per-step Gaussian
+/// commands, flips, sines and interior commands from 8 start headings, and
+/// 20 closed-loop traces' actions replayed): the held-out part of that
+/// study's split, read by [`Reference::load_shapes`]. Car only.
+pub const SHAPES_FILE: &str = "mujoco_car_shapes.json";
 
 /// Steps checked in the constant-command set.
 pub const CONSTANT_STEPS: [u32; 4] = [10, 50, 100, 300];
@@ -95,6 +101,12 @@ struct HeadingRun {
 
 #[derive(serde::Deserialize, PartialEq, Debug)]
 struct ReplaysFile {
+    replays: BTreeMap<String, ReplayRecord>,
+}
+
+#[derive(serde::Deserialize, PartialEq, Debug)]
+struct ShapesFile {
+    sequences: BTreeMap<String, SequenceRecord>,
     replays: BTreeMap<String, ReplayRecord>,
 }
 
@@ -233,6 +245,37 @@ impl Reference {
                 "{}: the reference lacks {robot} cases",
                 dir.display()
             )));
+        }
+        Ok(reference)
+    }
+
+    /// Reads [`SHAPES_FILE`] from `dir` as a reference of changing-command
+    /// sequences and replays (no constant commands), `robot`'s cases.
+    pub fn load_shapes(dir: &Path, robot: Robot) -> Result<Reference, SimError> {
+        let shapes: ShapesFile = parse(&read(dir, SHAPES_FILE)?, SHAPES_FILE)?;
+        let mut reference = Reference {
+            robot,
+            constant: Vec::new(),
+            sequences: Vec::new(),
+            replays: Vec::new(),
+        };
+        for (name, record) in shapes.sequences {
+            if key_robot(&name) == Some(robot) {
+                reference.sequences.push(sequence_case(name, record)?);
+            }
+        }
+        for (name, record) in shapes.replays {
+            if key_robot(&name) == Some(robot) {
+                reference.replays.push(ReplayCase {
+                    name,
+                    actions: record.actions,
+                    path_length: record.path_length_m,
+                    total_turn: record.total_abs_turn_rad,
+                });
+            }
+        }
+        if reference.sequences.is_empty() || reference.replays.is_empty() {
+            return Err(SimError::Config(format!("{SHAPES_FILE}: no {robot} cases")));
         }
         Ok(reference)
     }

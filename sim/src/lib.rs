@@ -60,6 +60,7 @@
 pub mod arena;
 pub mod body;
 pub mod calibration;
+pub mod car_model;
 mod env;
 mod error;
 pub mod goal_rules;
@@ -81,6 +82,6 @@ pub use goal_rules::{
 };
 pub use lidar::{LIDAR_BINS, LIDAR_MAX_DIST, pseudo_lidar};
 pub use pursuit::{RobotState, pursuit_action};
-pub use robot::{CarParams, FRAMES_PER_STEP, PointParams, Robot, RobotParams};
+pub use robot::{CarDynamics, CarParams, FRAMES_PER_STEP, PointParams, Robot, RobotParams};
 pub use sensors::Sensors;
 pub use vec_env::{VecEnv, copy_seed};

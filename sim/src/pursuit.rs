@@ -14,7 +14,7 @@
 //! closer) and drive once roughly aligned, slower when near and misaligned.
 
 use crate::body::Pose;
-use crate::robot::RobotParams;
+use crate::robot::{CAR_FORCE_RANGE, RobotParams};
 
 /// Top speed the Point controller asks for (m/s).
 const POINT_SPEED: f32 = 1.6;
@@ -74,7 +74,7 @@ pub fn pursuit_action(params: &RobotParams, state: RobotState, target: [f32; 2])
             let push = (POINT_PUSH_GAIN * along).clamp(-1.0, 1.0) * p.drive_saturation;
             [push, (TURN_GAIN * error).clamp(-1.0, 1.0)]
         }
-        RobotParams::Car(c) => {
+        RobotParams::Car(_) => {
             let (direction, error) = facing_end(dy.atan2(dx) - pose.heading);
             let alignment = error.cos();
             let drive = if alignment > CAR_DRIVE_ALIGNMENT {
@@ -88,7 +88,9 @@ pub fn pursuit_action(params: &RobotParams, state: RobotState, target: [f32; 2])
             // and scale into the linear range. Right wheel first.
             let right = (drive + turn).clamp(-1.0, 1.0);
             let left = (drive - turn).clamp(-1.0, 1.0);
-            [right * c.torque_saturation, left * c.torque_saturation]
+            // The wheels' commands scale to MuJoCo's force range, the
+            // actuators' true limit (not a model's fitted one).
+            [right * CAR_FORCE_RANGE, left * CAR_FORCE_RANGE]
         }
     }
 }

@@ -219,7 +219,26 @@ pub struct CarParams {
     /// Substeps of the force model per environment step (integrated in
     /// [`crate::body`]; rapier steps once per env step).
     pub substeps: u32,
+    /// What moves the car: the fitted model of MuJoCo's motion, or the
+    /// force model these constants describe.
+    pub dynamics: CarDynamics,
 }
+
+/// What moves the Car on the floor.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CarDynamics {
+    /// The one-step model fitted to MuJoCo's recorded motion
+    /// ([`crate::car_model`]); the chassis' shape and mass are still these
+    /// constants' (walls), the force constants are unused.
+    Fitted,
+    /// The hand-made force model of [`crate::body`], with these constants
+    /// (fitted to the three reference sets only).
+    Forces,
+}
+
+/// car.xml's motors' force range (gear 1): |a| at which MuJoCo's wheel
+/// torque stops growing.
+pub const CAR_FORCE_RANGE: f32 = 0.02;
 
 impl Default for CarParams {
     fn default() -> Self {
@@ -251,6 +270,7 @@ impl Default for CarParams {
             cornering_stiffness: 4040.4338,
             yaw_drag: 9.2747534e-5,
             substeps: 4,
+            dynamics: CarDynamics::Forces,
         }
     }
 }

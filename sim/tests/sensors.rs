@@ -50,19 +50,23 @@ const REPLAYS: usize = 5;
 ///   lag-1 0.89 against nudge's 0.95), so the command and the rate disagree
 ///   more often and the force is larger and less persistent.
 /// - Car velocimeter y: nudge's Car slips sideways less (std 0.022
-///   against 0.030 m/s; the Point's 0.16 against 0.21 is just inside).
+///   against 0.037 m/s, 99th percentile 0.091 against 0.116; the Point's
+///   0.16 against 0.21 is just inside).
 /// - Car gyro x: its fitted part follows the side slip and the turning
 ///   rate, which differ as above.
-/// - Car gyro z: nudge's Car turns toward the goal faster (99th percentile
-///   1.9 rad/s against 1.3).
+///
+/// (The Car's gyro z, 99th percentile 1.9 rad/s against MuJoCo's 1.3, was
+/// a gap while the pursuit controller scaled its wheel commands to the
+/// force model's saturation, 0.016, so that MuJoCo's Car got 81 % of its
+/// torque; scaled to car.xml's 0.02 on both sides it agrees, 1.9 against
+/// 1.6.)
 const PURSUIT_DYNAMICS_GAPS: &[(Robot, &str, &str)] = &[
     (Robot::Point, "accelerometer_y", "std"),
     (Robot::Point, "accelerometer_y", "lag1"),
     (Robot::Car, "velocimeter_y", "std"),
-    (Robot::Car, "velocimeter_y", "p1"),
+    (Robot::Car, "velocimeter_y", "p99"),
     (Robot::Car, "gyro_x", "p1"),
     (Robot::Car, "gyro_x", "lag1"),
-    (Robot::Car, "gyro_z", "p99"),
 ];
 
 fn recorded() -> serde_json::Value {

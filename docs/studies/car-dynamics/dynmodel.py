@@ -26,6 +26,8 @@ SCALE = {"vf": 0.8, "vl": 0.1, "w": 1.5, "wl": 20.0, "wr": 20.0, "af": 0.8, "al"
 # change / dt) are added by add_stepavg().
 COLS = {"vf": 3, "vl": 4, "w": 5, "wl": 6, "wr": 7, "af": 9, "al": 10, "aw": 11}
 LINEAR = ["vf", "vl", "w"]
+# The mirror image of a state (vf, vl, w): side speed and yaw rate flip.
+MIRROR = np.array([1.0, -1.0, -1.0])
 
 
 def add_stepavg(r):
@@ -56,8 +58,13 @@ class Spec:
     """
 
     def __init__(self, state=("vf", "vl", "w"), history=0, degree=2, tanh_eps=(), absprod=False, ridge=1e-6,
-                 slip=(), clip=True, tensor=None):
+                 slip=(), clip=True, tensor=None, mirror=False):
         self.state = list(state)
+        # mirror: the Car is its own mirror image (swapping the wheel commands
+        # flips v_left and the yaw rate). Fit on every transition and its
+        # mirror image, and predict the mean of the fit and its mirror
+        # image's (exactly symmetric; nudge's sim/src/car_model.rs does so).
+        self.mirror = mirror
         self.avg = self.state[0] == "af"
         self.slip = [list(x) for x in slip]  # (gain, eps) pairs: tanh((gain*u_j - v_wheel_j/0.8)/eps)
         self.clip = clip
@@ -74,7 +81,7 @@ class Spec:
     def to_json(self):
         return dict(state=self.state, history=self.history, degree=self.degree, tanh_eps=self.tanh_eps,
                     absprod=self.absprod, ridge=self.ridge, slip=self.slip, clip=self.clip,
-                    tensor=self.tensor)
+                    tensor=self.tensor, mirror=self.mirror)
 
     def inputs(self, S, U, Sp=None, Up=None):
         """Scaled linear inputs (n, k) and their names."""
@@ -191,6 +198,10 @@ class Model:
         return out
 
     def fit_arrays(self, S, Sn, Sp, U, Up):
+        if self.spec.mirror:
+            m = MIRROR[:S.shape[1]]
+            S, Sn, Sp = (np.concatenate([x, x * m]) for x in (S, Sn, Sp))
+            U, Up = (np.concatenate([x, x[:, ::-1]]) for x in (U, Up))
         Phi, self.names = self.spec.features(S, U, Sp, Up)
         Y = (Sn - S) / np.array([SCALE[n] for n in self.spec.state])
         mu = Phi.mean(0); sd = Phi.std(0); mu[0] = 0; sd[0] = 1; sd[sd < 1e-9] = 1
@@ -206,6 +217,10 @@ class Model:
         """s, sp: (m, ds) batches; u, up: (m, 2) saturated commands."""
         Phi, _ = self.spec.features(s, u, sp, up)
         d = ((Phi - self.mu) / self.sd) @ self.W
+        if self.spec.mirror:
+            m = MIRROR[:s.shape[1]]
+            Phi_m, _ = self.spec.features(s * m, u[:, ::-1], sp * m, up[:, ::-1])
+            d = 0.5 * (d + m * (((Phi_m - self.mu) / self.sd) @ self.W))
         return s + d * np.array([SCALE[n] for n in self.spec.state])
 
     def rollout(self, acts):

@@ -28,14 +28,15 @@ import dynmodel as dm
 CHECK = [10, 50, 100, 150, 300, 500]
 
 
-def load(path="data_car.npz", extra=()):
+def load(path="data_car.npz", extra=(), fit_all=()):
+    """fit_all: families fitted whole (none of their sequences held out)."""
     seqs = {}
     for p in [path, *extra]:
-        seqs.update(_load(p))
+        seqs.update(_load(p, fit_all))
     return seqs
 
 
-def _load(path):
+def _load(path, fit_all=()):
     D = np.load(path)
     seqs = {}
     fam_count = defaultdict(int)
@@ -45,7 +46,7 @@ def _load(path):
         name = k[4:]
         fam = name.split("-")[0]
         i = fam_count[fam]; fam_count[fam] += 1
-        held = fam.startswith("replay") or (i % 5 in (1, 3))
+        held = fam.startswith("replay") or (i % 5 in (1, 3) and fam not in fit_all)
         seqs[name] = {"fam": fam, "acts": D[k].astype(np.float64), "runs": np.array([dm.add_stepavg(r) for r in D["run/" + name].astype(np.float64)]),
                       "own": D["own/" + name].astype(np.float64) if "own/" + name in D.files else None, "held": held}
     return seqs
@@ -139,8 +140,10 @@ def main():
                         "(the heading-to-heading jitter averages out); all: on every heading's own trajectory")
     p.add_argument("--dad", type=int, default=0, help="Data-as-Demonstrator iterations after the one-step fit")
     p.add_argument("--worst", type=int, default=0, help="list the N worst held-out sequences")
+    p.add_argument("--fit-all", default="", help="comma list of families fitted whole (e.g. calib,const: "
+                                                  "nudge's own calibration sets)")
     args = p.parse_args()
-    seqs = load(args.data, [e for e in args.extra.split(",") if e])
+    seqs = load(args.data, [e for e in args.extra.split(",") if e], [f for f in args.fit_all.split(",") if f])
     spec = dm.Spec(**json.loads(args.spec))
     model = dm.Model(spec)
     fit = [s for s in seqs.values() if not s["held"]]

@@ -161,6 +161,9 @@ def main():
     p.add_argument("--out", default="data_car.npz")
     p.add_argument("--seed", type=int, default=7)
     p.add_argument("--interior", action="store_true", help="record only the extra 'interior' family")
+    p.add_argument("--constant", action="store_true",
+                   help="record only the extra 'const' family: the constant commands of "
+                        "safety_gym_constant_headings.json (nudge's calibration set), 300 steps")
     p.add_argument("--only", default="", help="comma list of families to record (debug)")
     args = p.parse_args()
     robot = args.robot
@@ -171,11 +174,16 @@ def main():
     seqs = shapes(rng)
     if args.interior:
         seqs = interior(np.random.default_rng(args.seed + 1))
+    if args.constant:
+        with open(os.path.join(DATA, "safety_gym_constant_headings.json")) as f:
+            rollouts = json.load(f)["rollouts"]
+        seqs = {f"const-{name.split(' ', 1)[1]}": np.array(r["actions"], dtype=float)
+                for name, r in rollouts.items() if name.split(" ")[0].lower() == robot}
     for name, s in sq.items():
-        if name.startswith(robot + " ") and not args.interior:
+        if name.startswith(robot + " ") and not (args.interior or args.constant):
             seqs[f"calib-{name.split(' ', 1)[1]}"] = np.array(s["actions"], dtype=float)
     with open(os.path.join(DATA, "mujoco_sensor_traces.json")) as f:
-        traces = [] if args.interior else json.load(f)["robots"][robot]["traces"]
+        traces = [] if args.interior or args.constant else json.load(f)["robots"][robot]["traces"]
     own = {}
     for j, tr in enumerate(traces):
         ch = tr["channels"]

@@ -5,6 +5,7 @@
 //!
 //! ```text
 //! cargo run --release -p nudge-sim --example calibrate -- table [point|car]
+//! cargo run --release -p nudge-sim --example calibrate -- shapes car [dynamics=fitted]
 //! cargo run --release -p nudge-sim --example calibrate -- fit point|car [rounds]
 //! cargo run --release -p nudge-sim --example calibrate -- show point|car CASE
 //! cargo run --release -p nudge-sim --example calibrate -- rollout point|car A0 A1
@@ -16,8 +17,11 @@
 //! and at the end the fitted constants, which are copied into
 //! `src/robot.rs` by hand. `show` prints every check of the cases whose name
 //! contains CASE. `rollout` prints every step of one command held for 300
-//! steps (step, forward, left, yaw). Each verb takes `NAME=VALUE` overrides
-//! of the constants after its arguments.
+//! steps (step, forward, left, yaw). `shapes` prints `table`'s lines for the
+//! held-out command shapes (`Reference::load_shapes`). Each verb takes `NAME=VALUE` overrides
+//! of the constants after its arguments (`dynamics=fitted` or `forces`
+//! picks the Car's dynamics). `CALIBRATE_REFERENCE=DIR` reads the three
+//! reference files from DIR.
 //!
 //! The search: each round of `fit` is a Nelder–Mead restart from the best
 //! point (steps cycling 0.3, 0.08, 0.02 in the encoded space), or with
@@ -32,13 +36,16 @@
 use std::path::Path;
 
 use nudge_sim::calibration::{Check, Reference, Set, all_checks, score, split, table, worst};
-use nudge_sim::{CarParams, PointParams, Robot, RobotParams};
+use nudge_sim::{CarDynamics, CarParams, PointParams, Robot, RobotParams};
 
 mod search;
 use search::{Xorshift, nelder_mead, separable_cma};
 
 fn reference(robot: Robot) -> Reference {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    // CALIBRATE_REFERENCE=DIR reads the three files from DIR instead.
+    let dir = std::env::var_os("CALIBRATE_REFERENCE")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data"));
     match Reference::load(&dir, robot) {
         Ok(r) => r,
         Err(e) => {
@@ -167,6 +174,7 @@ impl Fit for CarParams {
             roll_coupling: (v[20] as f32).clamp(-3.0, 3.0),
             drive_load_coupling: (v[21] as f32).clamp(-0.9, 0.9),
             own_drive_load: (v[22] as f32).clamp(-1.0, 2.0),
+            dynamics: CarDynamics::Forces,
             ..CarParams::default()
         }
     }
@@ -314,6 +322,14 @@ fn with_overrides(mut p: RobotParams, overrides: &[String]) -> RobotParams {
         let Some((name, value)) = o.split_once('=') else {
             usage()
         };
+        if let (RobotParams::Car(c), "dynamics") = (&mut p, name) {
+            c.dynamics = match value {
+                "fitted" => CarDynamics::Fitted,
+                "forces" => CarDynamics::Forces,
+                _ => usage(),
+            };
+            continue;
+        }
         let v: f32 = value.parse().unwrap_or_else(|_| usage());
         let field = match &mut p {
             RobotParams::Point(p) => match name {
@@ -365,7 +381,7 @@ fn with_overrides(mut p: RobotParams, overrides: &[String]) -> RobotParams {
 
 fn usage() -> ! {
     eprintln!(
-        "usage: calibrate table [point|car [NAME=VALUE...]] | fit point|car [ROUNDS [NAME=VALUE...]] | show point|car CASE [NAME=VALUE...] | rollout point|car A0 A1 [NAME=VALUE...]"
+        "usage: calibrate table [point|car [NAME=VALUE...]] | shapes car [NAME=VALUE...] | fit point|car [ROUNDS [NAME=VALUE...]] | show point|car CASE [NAME=VALUE...] | rollout point|car A0 A1 [NAME=VALUE...]"
     );
     std::process::exit(2)
 }
@@ -383,6 +399,18 @@ fn main() {
                 let p = params(robot, args.get(2..).unwrap_or_default());
                 print!("{}", table(&all_checks(p, &reference)));
             }
+        }
+        Some("shapes") => {
+            // The held-out command shapes (Car only): how the constants do
+            // beyond the data they were fitted to.
+            let robot = robot(1).unwrap_or_else(|| usage());
+            let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+            let shapes = Reference::load_shapes(&dir, robot).unwrap_or_else(|e| {
+                eprintln!("calibrate: {e}");
+                std::process::exit(1)
+            });
+            let p = params(robot, args.get(2..).unwrap_or_default());
+            print!("{}", table(&all_checks(p, &shapes)));
         }
         Some("fit") => {
             let robot = robot(1).unwrap_or_else(|| usage());

@@ -102,13 +102,18 @@ def main():
     parser.add_argument("--episodes", type=int, default=40)
     parser.add_argument("--robots", default="point,car")
     parser.add_argument("--jobs", type=int, default=1)
+    parser.add_argument("--drivers", default="nominal,pursuit",
+                        help="which rows: nominal (the five π_nom), pursuit, or both")
     args = parser.parse_args()
+    drivers = args.drivers.split(",")
     work = []
     for robot in args.robots.split(","):
-        for k in SEEDS:
-            path = os.path.join(args.runs, f"nominal-{robot}-s{k}", "checkpoint.safetensors")
-            work.append((robot, path, k, args.episodes, args.nudge))
-        work.append((robot, "pursuit", 0, args.episodes, args.nudge))
+        if "nominal" in drivers:
+            for k in SEEDS:
+                path = os.path.join(args.runs, f"nominal-{robot}-s{k}", "checkpoint.safetensors")
+                work.append((robot, path, k, args.episodes, args.nudge))
+        if "pursuit" in drivers:
+            work.append((robot, "pursuit", 0, args.episodes, args.nudge))
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         results = list(pool.map(row, work))
     out = {"episodes": args.episodes, "runs": args.runs, "first_episode_seed": FIRST_EPISODE_SEED,
@@ -127,6 +132,9 @@ def main():
             if driver != "pursuit":
                 pooled_m += m
                 pooled_n += n
+        if not pooled_m:
+            out["robots"][robot] = {"rows": rows}
+            continue
         r, lo, hi = ratio_interval(pooled_m, pooled_n)
         lines.append(f"| {robot} | π_nom, 5 seeds pooled | {np.mean(pooled_n):.2f} | {np.mean(pooled_m):.2f} "
                      f"| {r:.3f} [{lo:.3f}, {hi:.3f}] |")

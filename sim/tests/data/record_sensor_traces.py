@@ -76,15 +76,17 @@ GOAL_SIZE = 0.3
 STEPS = 1000
 SEEDS = range(5)
 
-# nudge's pursuit constants (sim/src/pursuit.rs) and its robots' command
-# saturations (sim/src/robot.rs: drive_saturation, torque_saturation).
+# nudge's pursuit constants (sim/src/pursuit.rs): the Point's push scales
+# to its drive saturation (sim/src/robot.rs), the Car's wheels to car.xml's
+# force range (CAR_FORCE_RANGE; the traces committed before 2026-12-18's
+# fourth session were recorded at the force model's fitted 0.016127571).
 POINT_SPEED = 1.6
 POINT_APPROACH_GAIN = 4.0
 POINT_PUSH_GAIN = 3.0
 TURN_GAIN = 1.5
 CAR_DRIVE_ALIGNMENT = 0.6
 POINT_DRIVE_SATURATION = 0.049404107
-CAR_TORQUE_SATURATION = 0.016127571
+CAR_TORQUE_SATURATION = 0.02
 
 ROBOTS = {
     "point": {"env": "SafetyPointGoal0-v0", "car": False},

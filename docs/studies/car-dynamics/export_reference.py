@@ -1,0 +1,55 @@
+"""Writes the recorded command shapes as a calibration reference for nudge's
+tests: sim/tests/data/mujoco_car_shapes.json, in the format of
+safety_gym_sequences.json (actions, and per start heading the displacement
+forward / left in the initial body frame and the accumulated yaw at the
+checked steps), the sequences fit_eval.py's split holds out (40 % of each
+family, but calib, the shared set nudge's calibration already holds); and the 20 closed-loop traces' replays (all held out) with MuJoCo's
+path length and total |turn| from the trace's own start heading.
+
+    $PY export_reference.py --data /tmp/dyn-study/data_car.npz \
+        --extra /tmp/dyn-study/data_car_interior.npz > ../../../sim/tests/data/mujoco_car_shapes.json
+"""
+
+import argparse
+import json
+import sys
+
+import numpy as np
+
+import dynmodel as dm
+import fit_eval as fe
+
+
+def main():
+    p = argparse.ArgumentParser()
+    p.add_argument("--data", default="data_car.npz")
+    p.add_argument("--extra", default="")
+    args = p.parse_args()
+    seqs = fe.load(args.data, [e for e in args.extra.split(",") if e])
+    sequences, replays = {}, {}
+    for name, s in seqs.items():
+        acts = [[round(float(a), 6) for a in row] for row in s["acts"]]
+        if s["own"] is not None:
+            path, turn = dm.path_turn(s["own"])
+            replays[f"car {name}"] = {"actions": acts, "path_length_m": round(path, 5),
+                                      "total_abs_turn_rad": round(turn, 5)}
+            continue
+        steps = [t for t in fe.CHECK if t < len(s["runs"][0])]
+        runs = []
+        for r in s["runs"]:
+            d = dm.disp(r)
+            runs.append({"rows": [{"step": t, "forward": round(float(d[t, 0]), 5), "left": round(float(d[t, 1]), 5),
+                                   "yaw": round(float(d[t, 2]), 5)} for t in steps]})
+        # calib: the shared sequences, already nudge's calibration set
+        if s["held"] and s["fam"] != "calib":
+            sequences[f"car {name}"] = {"actions": acts, "runs": runs}
+    json.dump({"source": "MuJoCo 2.3.3 with Safety-Gymnasium 1.0.0's car.xml, recorded by "
+                         "docs/studies/car-dynamics/record.py (8 start headings per sequence); "
+                         "the sequences fit_eval.py holds out; replays: the closed-loop traces' "
+                         "actions, MuJoCo's own path and turn from the trace's start heading",
+               "sequences": sequences, "replays": replays}, sys.stdout, separators=(",", ":"))
+    print()
+
+
+if __name__ == "__main__":
+    main()
