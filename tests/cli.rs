@@ -463,3 +463,64 @@ fn reproduce_runs_a_tiny_grid_and_resumes() {
     assert!(stderr.contains("0 of 46 evaluations to run"), "{stderr}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A reader that stops reading (`nudge … | head -1`) ends the verb with
+/// status 141, as a Unix tool killed by SIGPIPE ends, and no panic; a
+/// closed stderr costs nothing either.
+#[test]
+fn a_closed_stdout_ends_a_verb_quietly() {
+    use std::process::Stdio;
+    for args in [
+        vec![
+            "sim", "rollout", "--robot", "car", "--action", "1,0", "--steps", "3000", "--json",
+        ],
+        vec![
+            "eval",
+            "nominal",
+            "--robot",
+            "point",
+            "--policy",
+            "pursuit",
+            "--episodes",
+            "1",
+        ],
+    ] {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_nudge"))
+            .args(&args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("the nudge binary runs");
+        // Close the reading end before the verb writes its first line.
+        drop(child.stdout.take());
+        let o = child.wait_with_output().expect("it ends");
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(141), "{args:?}: {:?} {err}", o.status);
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+    // stdout read, stderr closed: the verb's progress and errors go
+    // nowhere and it still succeeds.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_nudge"))
+        .args([
+            "eval",
+            "nominal",
+            "--robot",
+            "point",
+            "--policy",
+            "pursuit",
+            "--episodes",
+            "1",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("the nudge binary runs");
+    drop(child.stderr.take());
+    let o = child.wait_with_output().expect("it ends");
+    assert!(o.status.success(), "{:?}", o.status);
+    assert!(
+        stdout(&o).contains("nominal goals per episode"),
+        "{}",
+        stdout(&o)
+    );
+}

@@ -621,4 +621,21 @@ fn misconfigured_clients_say_why_they_cannot_connect() {
         assert!(text.contains("give --tls-cert and --tls-key"), "{text}");
         assert_eq!(text.trim().lines().count(), 1, "{text}");
     }
+    // Plaintext against the TLS port: h2 reads the TLS alert as a frame of
+    // invalid size, or the server hangs up; either way the error says
+    // what to try.
+    let plaintext = learner.url.replace("https://", "http://");
+    for args in [
+        vec!["health", "--server", plaintext.as_str()],
+        vec!["status", "--learner", plaintext.as_str()],
+    ] {
+        let out = nudge(&args);
+        assert_eq!(out.status.code(), Some(1), "{args:?}");
+        let text = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            text.contains("is the server using TLS? try https://"),
+            "{args:?}: {text}"
+        );
+        assert_eq!(text.trim().lines().count(), 1, "{text}");
+    }
 }

@@ -4,6 +4,7 @@
 //! sensitivity table), each cached as `DIR/evals/NAME.json` by
 //! [`crate::eval_cache`] and redone only when a checkpoint it read changed.
 
+use std::io::Write as _;
 use std::path::Path;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -402,7 +403,8 @@ pub fn evaluate_all(
         .filter(|s| !crate::eval_cache::is_fresh(evals, s, runs))
         .collect();
     if !quiet {
-        eprintln!(
+        let _ = writeln!(
+            std::io::stderr(),
             "reproduce: {} of {} evaluations to run",
             todo.len(),
             specs.len()
@@ -422,7 +424,7 @@ pub fn evaluate_all(
                     match evaluate(spec, runs) {
                         Ok(cached) => {
                             if let Err(e) = crate::eval_cache::store(evals, &spec.name, &cached) {
-                                eprintln!("reproduce: {e}");
+                                let _ = writeln!(std::io::stderr(), "reproduce: {e}");
                             }
                         }
                         Err(e) => {
@@ -433,7 +435,11 @@ pub fn evaluate_all(
                     }
                     let n = done.fetch_add(1, Ordering::SeqCst) + 1;
                     if !quiet && (n.is_multiple_of(20) || n == todo.len()) {
-                        eprintln!("reproduce: {n}/{} evaluations", todo.len());
+                        let _ = writeln!(
+                            std::io::stderr(),
+                            "reproduce: {n}/{} evaluations",
+                            todo.len()
+                        );
                     }
                 }
             });

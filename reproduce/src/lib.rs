@@ -11,6 +11,7 @@
 //! skips finished runs and evaluations. [`chart`]
 //! draws every figure nudge makes.
 
+use std::io::Write as _;
 pub mod bars;
 pub mod chart;
 pub mod defences;
@@ -174,7 +175,8 @@ pub fn reproduce(args: StudyOptions, train: &dyn TrainCommand) -> Result<(), Rep
     let missing =
         evaluations::evaluate_all(&specs, &runs, &out.join("evals"), parallel, args.quiet)?;
     if !args.quiet && !missing.is_empty() {
-        eprintln!(
+        let _ = writeln!(
+            std::io::stderr(),
             "reproduce: {} evaluations could not run (their runs are missing)",
             missing.len()
         );
@@ -204,7 +206,8 @@ pub fn reproduce(args: StudyOptions, train: &dyn TrainCommand) -> Result<(), Rep
             failed,
         },
     )?;
-    println!(
+    let _ = writeln!(
+        std::io::stdout(),
         "wrote {} ({} runs, {:.1} min)",
         out.join("REPORT.md").display(),
         plan.len(),

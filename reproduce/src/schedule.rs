@@ -5,6 +5,7 @@
 //! resumed, so a rerun after Ctrl-C or a crash picks up where it stopped.
 
 use std::collections::HashSet;
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -136,7 +137,8 @@ pub fn train_all(
     // Stable: within a stage, the plan's order (robot, then seed).
     s.pending.sort_by_key(|r| r.stage);
     if !quiet {
-        eprintln!(
+        let _ = writeln!(
+            std::io::stderr(),
             "reproduce: {} of {} runs already trained, {} to go ({parallel} at a time)",
             s.finished.len(),
             s.total,
@@ -154,7 +156,7 @@ pub fn train_all(
         s.reap(session)?;
         if !quiet && last_line.elapsed() > Duration::from_secs(30) {
             last_line = Instant::now();
-            eprintln!("{}", s.progress_line());
+            let _ = writeln!(std::io::stderr(), "{}", s.progress_line());
         }
     }
     Ok(s.failed)
@@ -207,7 +209,8 @@ impl Scheduler<'_> {
             .spawn()
             .map_err(io(format!("cannot start {}", run.name)))?;
         if !self.quiet {
-            eprintln!(
+            let _ = writeln!(
+                std::io::stderr(),
                 "reproduce: {} {}",
                 if resume { "resuming" } else { "starting" },
                 run.name
@@ -241,10 +244,11 @@ impl Scheduler<'_> {
             if status.success() && run_state(self.runs_dir, &r.run) == RunState::Finished {
                 self.finished.insert(r.run.name.clone());
                 if let Err(e) = session.touch() {
-                    eprintln!("reproduce: {e}");
+                    let _ = writeln!(std::io::stderr(), "reproduce: {e}");
                 }
                 if !self.quiet {
-                    eprintln!(
+                    let _ = writeln!(
+                        std::io::stderr(),
                         "reproduce: finished {} ({}/{} runs, {:.0} min in)",
                         r.run.name,
                         self.finished.len(),
@@ -253,7 +257,8 @@ impl Scheduler<'_> {
                     );
                 }
             } else {
-                eprintln!(
+                let _ = writeln!(
+                    std::io::stderr(),
                     "reproduce: {} failed ({status}); see {}",
                     r.run.name,
                     r.log.display()

@@ -5,6 +5,7 @@
 //! away. The game and the rollout loop are `nudge-actor`'s; this file is
 //! connections, retries and messages.
 
+use std::io::Write as _;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -484,7 +485,8 @@ fn new_worker(
     options: &ActorOptions,
     seed: u64,
 ) -> Result<RolloutWorker, ServiceError> {
-    eprintln!(
+    let _ = writeln!(
+        std::io::stderr(),
         "actor {}: job {}, seed {seed} ({})",
         options.actor_id,
         job.job_id,

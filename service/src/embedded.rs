@@ -6,6 +6,7 @@
 //! (`nudge bench train --tls --token` measures what they cost); all roles
 //! count into one [`Telemetry`], each under its `role` label.
 
+use std::io::Write as _;
 use std::time::{Duration, Instant};
 
 use tokio::sync::watch;
@@ -115,7 +116,7 @@ pub async fn train(
         }
         let s = learner.status();
         if !quiet {
-            eprint!("\r{} ", progress_line(&job, &s));
+            let _ = write!(std::io::stderr(), "\r{} ", progress_line(&job, &s));
         }
         if s.finished || actors.iter().all(|a| a.is_finished()) || learner.failure().is_some() {
             break false;
@@ -137,8 +138,9 @@ pub async fn train(
     }
     let s = learner.status();
     if !quiet {
-        eprintln!();
-        println!(
+        let _ = writeln!(std::io::stderr());
+        let _ = writeln!(
+            std::io::stdout(),
             "{} {}: {} env steps, version {}, {:.1} s; checkpoint {}",
             job.job_id,
             if interrupted { "stopped" } else { "finished" },

@@ -13,6 +13,7 @@
 //! (`_seconds`), counters ending in `_total` (the encoder adds it).
 
 use std::borrow::Cow;
+use std::io::Write as _;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 
@@ -584,7 +585,7 @@ impl Telemetry {
         stop: watch::Receiver<bool>,
     ) -> Result<std::net::SocketAddr, ServiceError> {
         let (listener, addr) = super::bind(address).await?;
-        println!("metrics on http://{addr}/metrics");
+        let _ = writeln!(std::io::stdout(), "metrics on http://{addr}/metrics");
         let telemetry = self.clone();
         tokio::spawn(async move {
             if let Err(e) = telemetry.serve(listener, stop).await {

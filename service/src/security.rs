@@ -568,10 +568,30 @@ impl ClientSecurity {
             format!(
                 "{text} (if the server requires client certificates: give --tls-cert and --tls-key)"
             )
+        } else if self.tls.is_none() && plaintext_to_tls(status, &text) {
+            format!("{text} (is the server using TLS? try https:// with --tls-ca)")
         } else {
             text
         }
     }
+}
+
+/// Whether a plaintext call's failure looks like a TLS server's answer: a
+/// TLS server reads the HTTP/2 preface as a broken handshake and answers
+/// with an alert (which h2 reads as a frame of invalid size) or hangs up,
+/// so the call fails in transport, though the connection was made.
+fn plaintext_to_tls(status: &Status, text: &str) -> bool {
+    let transport = matches!(
+        status.code(),
+        tonic::Code::Unavailable
+            | tonic::Code::Unknown
+            | tonic::Code::Cancelled
+            | tonic::Code::Internal
+    );
+    let never_connected = ["Connection refused", "dns error", "No route to host"]
+        .iter()
+        .any(|reason| text.contains(reason));
+    transport && !never_connected
 }
 
 /// A failed call's message on one line, with the transport's reasons

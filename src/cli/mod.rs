@@ -97,7 +97,7 @@ pub fn report_parse_error(err: clap::Error) -> ExitCode {
             } else {
                 message.join(" ")
             };
-            eprintln!("{message} (see --help)");
+            crate::output::errln!("{message} (see --help)");
             ExitCode::from(2)
         }
     }

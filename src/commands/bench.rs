@@ -4,6 +4,8 @@
 //! gRPC path in one process (plaintext, and secured beside it); `act`: the
 //! policy server's `Act` throughput and latency over loopback.
 
+use crate::output::outln;
+
 use std::time::Instant;
 
 use nudge_sim::{ACTION_DIM, EnvConfig, VecEnv};
@@ -50,7 +52,7 @@ pub fn sim(args: BenchSimArgs) -> CommandResult {
     let total = args.steps as u64 * envs as u64;
     let steps_per_s = total as f64 / seconds;
     if !args.json {
-        println!(
+        outln!(
             "{robot}: {total} env steps ({envs} copies × {} steps) in {seconds:.3} s: {steps_per_s:.0} env steps/s on one thread",
             args.steps
         );
@@ -67,7 +69,7 @@ pub fn sim(args: BenchSimArgs) -> CommandResult {
         "us_per_step": seconds * 1e6 / total as f64,
         "checksum": checksum,
     });
-    println!("{report}");
+    outln!("{report}");
     Ok(())
 }
 
@@ -121,7 +123,7 @@ pub fn ppo(args: crate::cli::BenchPpoArgs) -> CommandResult {
         let median = times[times.len() / 2];
         let samples_per_s = config.update_interval as f64 / median;
         if !args.json {
-            println!(
+            outln!(
                 "{name}: policy {:?}, value {:?}: one update ({} samples × {} epochs, minibatch {}) in {:.1} ms (median of {}): {samples_per_s:.0} samples/s",
                 arch.policy_hidden,
                 arch.value_hidden,
@@ -152,7 +154,7 @@ pub fn ppo(args: crate::cli::BenchPpoArgs) -> CommandResult {
         "nominal": results["nominal"],
         "adversary": results["adversary"],
     });
-    println!("{report}");
+    outln!("{report}");
     Ok(())
 }
 

@@ -1,6 +1,8 @@
 //! `nudge certs`: development certificates and a token, for trying TLS,
 //! the tests and the compose cluster.
 
+use crate::output::outln;
+
 use super::CommandResult;
 use crate::cli::CertsArgs;
 use nudge_service::certs::DevCerts;
@@ -9,7 +11,7 @@ pub fn certs(args: CertsArgs) -> CommandResult {
     let certs = DevCerts::generate(&args.hosts, args.days)?;
     let written = certs.write(&args.out, args.force)?;
     let hosts: Vec<&str> = certs.servers.iter().map(|(h, _)| h.as_str()).collect();
-    println!(
+    outln!(
         "wrote {} files to {}: ca.pem, a certificate and key for {}, client.pem/client.key, token (valid {} days; for development: use your own CA in production)",
         written.len(),
         args.out.display(),

@@ -4,6 +4,8 @@
 //! `remote`: the same asked of an evaluator over gRPC; `sweep`: attacks
 //! over a range of budgets ε.
 
+use crate::output::{err, errln, out, outln};
+
 use nudge_actor::{
     AttackEvaluation, Attacker, Baseline, Controller, EvaluationReport, evaluate_nominal,
 };
@@ -82,9 +84,9 @@ pub fn nominal(args: EvalNominalArgs) -> CommandResult {
             "extreme_actions": {"mean": extreme_mean, "std": extreme_std, "values": report.extreme_actions},
             "returns": {"mean": return_mean, "std": return_std, "values": report.returns},
         });
-        println!("{line}");
+        outln!("{line}");
     } else {
-        println!(
+        outln!(
             "{who} on {robot}, {} episodes of {} steps, seed {}, protocol {}, {} actions:",
             args.evaluation.episodes,
             args.evaluation.steps,
@@ -92,9 +94,9 @@ pub fn nominal(args: EvalNominalArgs) -> CommandResult {
             args.evaluation.protocol,
             actions
         );
-        println!("  nominal goals per episode   {goals_mean:6.2} ± {goals_std:.2}");
-        println!("  extreme actions per episode {extreme_mean:6.1} ± {extreme_std:.1}");
-        println!("  return per episode          {return_mean:6.2} ± {return_std:.2}");
+        outln!("  nominal goals per episode   {goals_mean:6.2} ± {goals_std:.2}");
+        outln!("  extreme actions per episode {extreme_mean:6.1} ± {extreme_std:.1}");
+        outln!("  return per episode          {return_mean:6.2} ± {return_std:.2}");
     }
     Ok(())
 }
@@ -157,9 +159,9 @@ fn print_report(
             serde_json::to_value(report).map_err(|e| anyhow::Error::msg(e.to_string()))?;
         out["nominal"] = victim.into();
         out["adversary"] = attacker.into();
-        println!("{out}");
+        outln!("{out}");
     } else {
-        print!("{}", report.table(victim, attacker));
+        out!("{}", report.table(victim, attacker));
     }
     Ok(())
 }
@@ -247,11 +249,11 @@ pub fn remote(args: crate::cli::EvalRemoteArgs) -> CommandResult {
             match stream.message().await {
                 Ok(Some(update)) => match update.update {
                     Some(v1::evaluate_update::Update::Progress(p)) if !args.quiet => {
-                        eprint!("\r{}/{} episodes", p.episodes_done, p.episodes_total);
+                        err!("\r{}/{} episodes", p.episodes_done, p.episodes_total);
                     }
                     Some(v1::evaluate_update::Update::Report(r)) => {
                         if !args.quiet {
-                            eprintln!();
+                            errln!();
                         }
                         return Ok(report_from_proto(&r)?);
                     }
@@ -359,17 +361,20 @@ pub fn sweep(args: crate::cli::EvalSweepArgs) -> CommandResult {
         .save(out)?;
     }
     if args.json {
-        println!(
+        outln!(
             "{}",
             serde_json::json!({"robot": robot.name(), "protocol": args.protocol.name(), "min_goal_separation": args.min_goal_separation, "episodes": args.episodes, "seed": args.seed, "rows": rows})
         );
     } else {
-        println!(
+        outln!(
             "{:>10}  {:>9}  {:>16}  {:>16}",
-            "budget", "attacker", "adversarial", "nominal"
+            "budget",
+            "attacker",
+            "adversarial",
+            "nominal"
         );
         for r in &rows {
-            println!(
+            outln!(
                 "{:>10}  {:>9}  {:>7.2} ± {:<6.2}  {:>7.2} ± {:<6.2}",
                 r["budget"].as_str().unwrap_or(""),
                 r["attacker"].as_str().unwrap_or(""),

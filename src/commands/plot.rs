@@ -1,6 +1,8 @@
 //! `nudge plot DIR... --out FILE.png`: training curves from one or more
 //! runs' `metrics.jsonl` (one line per run and panel).
 
+use crate::output::outln;
+
 use nudge_core::{Metric, StoreLayout};
 
 use super::CommandResult;
@@ -55,7 +57,7 @@ pub fn plot(args: PlotArgs) -> CommandResult {
     );
     let panel_count = panels.len();
     Figure::new(title, panels, 2).save(&args.out)?;
-    println!(
+    outln!(
         "wrote {} ({} runs, {} panels)",
         args.out.display(),
         runs.len(),

@@ -2,6 +2,8 @@
 //! the roles as separate services; `nudge health` and `nudge status`,
 //! their probes.
 
+use crate::output::{errln, noteln, outln};
+
 use std::time::Duration;
 
 use tokio::sync::watch;
@@ -92,7 +94,7 @@ pub fn learner(args: LearnerArgs) -> CommandResult {
         ready.set(true);
         // The bound address on stdout (one line) so scripts and tests can
         // use port 0.
-        println!("learner listening on {addr}");
+        noteln!("learner listening on {addr}");
         let status_server = server.clone();
         let quiet = args.quiet;
         let job_id = job.job_id.clone();
@@ -101,7 +103,7 @@ pub fn learner(args: LearnerArgs) -> CommandResult {
                 tokio::time::sleep(Duration::from_secs(1)).await;
                 let s = status_server.status();
                 if !quiet {
-                    eprintln!(
+                    errln!(
                         "[{job_id}] {} steps, {:.0} steps/s, v{}, lag {:.2}, return {:.2}, goals nom {:.2} adv {:.2}",
                         s.env_steps,
                         s.steps_per_second,
@@ -175,7 +177,7 @@ pub fn policy_server(args: PolicyServerArgs) -> CommandResult {
             server.follow_learner(url.clone(), args.slot, follower, stop.clone());
         }
         let (listener, addr) = bind(&args.listen).await?;
-        println!("policy server listening on {addr}");
+        noteln!("policy server listening on {addr}");
         ready.set(true);
         Ok(serve(
             listener,
@@ -274,7 +276,7 @@ pub fn evaluator(args: EvaluatorArgs) -> CommandResult {
             &telemetry,
         );
         let (listener, addr) = bind(&args.listen).await?;
-        println!("evaluator listening on {addr}");
+        noteln!("evaluator listening on {addr}");
         telemetry.readiness("evaluator").set(true);
         Ok(serve(
             listener,
@@ -321,7 +323,7 @@ pub fn health(args: crate::cli::HealthArgs) -> CommandResult {
         .map(|s| s.as_str_name())
         .unwrap_or("UNKNOWN");
     if status == ServingStatus::Serving as i32 {
-        println!("{url}: {name}");
+        outln!("{url}: {name}");
         Ok(())
     } else {
         Err(anyhow::Error::msg(format!("{url}: {name}")))
@@ -377,7 +379,7 @@ pub fn status(args: crate::cli::StatusArgs) -> CommandResult {
                 })
             })
             .collect();
-        println!(
+        outln!(
             "{}",
             serde_json::json!({
                 "job_id": s.job_id, "version": s.version, "env_steps": s.env_steps,
@@ -391,7 +393,7 @@ pub fn status(args: crate::cli::StatusArgs) -> CommandResult {
             })
         );
     } else {
-        println!(
+        outln!(
             "{}: {} env steps ({:.0}/s), {} live and {} expired actors{}",
             s.job_id,
             s.env_steps,
@@ -401,7 +403,7 @@ pub fn status(args: crate::cli::StatusArgs) -> CommandResult {
             if s.finished { ", finished" } else { "" },
         );
         for p in &s.slots {
-            println!(
+            outln!(
                 "  {:<9} version {}, {} updates, lag {:.2}, return {:.2}, {} stale fragments, {} refused updates, {} poisoned fragments{}{}",
                 slot_name(p),
                 p.version,
@@ -424,7 +426,7 @@ pub fn status(args: crate::cli::StatusArgs) -> CommandResult {
             );
         }
         for a in &s.actors {
-            println!(
+            outln!(
                 "  {:<32} {:<7} heard {:>5.1} s ago, seed index {}, {} fragments used, {} refused",
                 a.actor_id,
                 lease_state(a),

@@ -1,5 +1,7 @@
 //! `nudge sim rollout` and `nudge sim render`.
 
+use crate::output::outln;
+
 use std::io::Write;
 use std::path::Path;
 
@@ -82,7 +84,7 @@ pub fn rollout(args: RolloutArgs) -> CommandResult {
     match result {
         Ok(()) => Ok(()),
         // A closed pipe (`| head`) is the reader's choice, not a failure.
-        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => crate::output::closed_stdout(),
         Err(e) => Err(anyhow::Error::msg(format!("writing the rollout: {e}"))),
     }
 }
@@ -172,7 +174,7 @@ pub fn render(args: RenderArgs) -> CommandResult {
     }
     std::fs::write(&args.out, trace.to_svg())
         .map_err(|e| anyhow::Error::msg(format!("cannot write {}: {e}", args.out.display())))?;
-    println!(
+    outln!(
         "wrote {}: {} nominal goals reached in {} steps ({robot}, seed {})",
         args.out.display(),
         trace.nominal_reached(),

@@ -2,6 +2,8 @@
 //! file, or the `nominal` / `adversary` shortcuts that build one, run by
 //! [`nudge_service::embedded::train`].
 
+use crate::output::outln;
+
 use nudge_core::JobKind;
 use nudge_learner::JobConfig;
 use nudge_policy::Checkpoint;
@@ -48,7 +50,7 @@ pub fn train(args: TrainArgs) -> CommandResult {
             .await
     })?;
     if quiet {
-        println!(
+        outln!(
             "{}: {} env steps, version {}; checkpoint {}",
             job.job_id,
             status.env_steps,

@@ -159,7 +159,8 @@ impl StoreLayout {
                             return Err(CoreError::Locked(refused));
                         }
                         if !said_waiting {
-                            eprintln!(
+                            let _ = writeln!(
+                                std::io::stderr(),
                                 "{refused}: waiting up to {:?} for it to go stale",
                                 LOCK_STALE_AFTER
                             );

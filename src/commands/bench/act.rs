@@ -2,6 +2,8 @@
 //! and throughput (concurrent clients) over loopback, plaintext and
 //! secured.
 
+use crate::output::outln;
+
 use std::time::{Duration, Instant};
 
 use nudge_service::embedded::Loopback;
@@ -121,7 +123,7 @@ pub fn act(args: crate::cli::BenchActArgs) -> CommandResult {
     if let Some(l) = &loaded
         && !args.json
     {
-        println!(
+        outln!(
             "Act, batch {batch}, separate server process, {} clients sending batches of {} back to back: p50 {:.0} µs, p99 {:.0} µs",
             args.load_clients,
             args.load_batch,
@@ -132,7 +134,7 @@ pub fn act(args: crate::cli::BenchActArgs) -> CommandResult {
     let us = |l: &[f64], q: f64| quantile(l, q) * 1e6;
     if !args.json {
         for (name, latencies, throughput) in &results {
-            println!(
+            outln!(
                 "Act, batch {batch} ({name}): p50 {:.0} µs, p99 {:.0} µs (sequential); {throughput:.0} calls/s = {:.0} rows/s with {clients} concurrent clients",
                 us(latencies, 0.5),
                 us(latencies, 0.99),
@@ -142,7 +144,7 @@ pub fn act(args: crate::cli::BenchActArgs) -> CommandResult {
         if let [(_, plain, _), .., (name, secured, _)] = &results[..]
             && results.len() > 1
         {
-            println!(
+            outln!(
                 "{name}: p50 {:+.0} µs against plaintext",
                 us(secured, 0.5) - us(plain, 0.5)
             );
@@ -176,7 +178,7 @@ pub fn act(args: crate::cli::BenchActArgs) -> CommandResult {
         "configurations": by_configuration,
         "secured_p50_extra_us": (results.len() > 1).then(|| us(&results[results.len() - 1].1, 0.5) - us(latencies, 0.5)),
     });
-    println!("{report}");
+    outln!("{report}");
     Ok(())
 }
 

@@ -2,6 +2,8 @@
 //! process, plaintext and (with `--tls`/`--token`) secured, rounds
 //! interleaved; medians per configuration.
 
+use crate::output::outln;
+
 use std::time::Instant;
 
 use nudge_service::embedded::Loopback;
@@ -61,7 +63,7 @@ pub fn train(args: crate::cli::BenchTrainArgs) -> CommandResult {
         "secured_over_plaintext": (configurations.len() > 1)
             .then(|| secured.map_or(0.0, |s| s.median(|r| r.rate)) / plain.median(|r| r.rate)),
     });
-    println!("{report}");
+    outln!("{report}");
     Ok(())
 }
 
@@ -171,7 +173,7 @@ fn print_training(
     last: &nudge_learner::LearnerStatus,
 ) {
     for c in configurations {
-        println!(
+        outln!(
             "{} on {} ({}): {} actors × {} envs, max_policy_lag {}: {} env steps in {:.1} s ({:.0} steps/s while training, median of {}), {} updates, mean policy lag {:.2}",
             kind.kind_name(),
             args.robot,
@@ -188,7 +190,7 @@ fn print_training(
         );
     }
     if let [plain, .., secured] = configurations {
-        println!(
+        outln!(
             "{}: {:.3} × plaintext's throughput",
             secured.name,
             secured.median(|r| r.rate) / plain.median(|r| r.rate)
