@@ -72,10 +72,12 @@ fn time_offset(seconds: i64) -> std::time::Duration {
 impl DevCerts {
     /// A CA and certificates for `hosts`: each name gets a server
     /// certificate; `localhost` and IP addresses are added to every
-    /// certificate instead (so any server answers as 127.0.0.1). Server
-    /// certificates may also act as clients (a policy server following a
-    /// learner that requires client certificates).
-    pub fn generate(hosts: &[String], days: u32) -> Result<Self, ServiceError> {
+    /// certificate instead (so any server answers as 127.0.0.1), and so is
+    /// the name under each of `domains` (`nudge.svc` makes
+    /// `learner.nudge.svc` for `learner`: a service's names in a cluster's
+    /// DNS). Server certificates may also act as clients (a policy server
+    /// following a learner that requires client certificates).
+    pub fn generate(hosts: &[String], domains: &[String], days: u32) -> Result<Self, ServiceError> {
         let err = |e: rcgen::Error| invalid(format!("certificate: {e}"));
         let (local, names): (Vec<&String>, Vec<&String>) =
             hosts.iter().partition(|h| is_address(h));
@@ -92,6 +94,19 @@ impl DevCerts {
             {
                 return Err(invalid(format!(
                     "host name {h:?}: letters, digits, - and . only"
+                )));
+            }
+        }
+        for d in domains {
+            let d = d.trim_matches('.');
+            if d.is_empty()
+                || d.split('.').any(|label| {
+                    label.is_empty()
+                        || !label.chars().all(|c| c.is_ascii_alphanumeric() || c == '-')
+                })
+            {
+                return Err(invalid(format!(
+                    "domain {d:?}: dot-separated labels of letters, digits and - only"
                 )));
             }
         }
@@ -135,9 +150,13 @@ impl DevCerts {
             };
         let mut servers = Vec::new();
         for name in &names {
-            let sans = std::iter::once(*name)
-                .chain(local.iter().copied())
-                .cloned()
+            let sans = std::iter::once((*name).clone())
+                .chain(
+                    domains
+                        .iter()
+                        .map(|d| format!("{name}.{}", d.trim_matches('.'))),
+                )
+                .chain(local.iter().map(|h| (*h).clone()))
                 .collect();
             servers.push(((*name).clone(), leaf(name, sans, true)?));
         }
@@ -211,14 +230,14 @@ mod tests {
             .iter()
             .map(|s| s.to_string())
             .collect();
-        let certs = DevCerts::generate(&hosts, 30).unwrap();
+        let certs = DevCerts::generate(&hosts, &[], 30).unwrap();
         let names: Vec<&str> = certs.servers.iter().map(|(h, _)| h.as_str()).collect();
         assert_eq!(names, ["learner", "evaluator"]);
         assert_eq!(certs.token.len(), 64);
         assert!(certs.ca.starts_with("-----BEGIN CERTIFICATE-----"));
         assert!(certs.servers[0].1.key.contains("PRIVATE KEY"));
         assert!(format!("{certs:?}").find("PRIVATE").is_none());
-        assert!(DevCerts::generate(&["127.0.0.1".to_string()], 30).is_err());
-        assert!(DevCerts::generate(&["bad name".to_string()], 30).is_err());
+        assert!(DevCerts::generate(&["127.0.0.1".to_string()], &[], 30).is_err());
+        assert!(DevCerts::generate(&["bad name".to_string()], &[], 30).is_err());
     }
 }

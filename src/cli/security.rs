@@ -128,6 +128,12 @@ pub struct CertsArgs {
         default_value = "learner,policy-server,evaluator,localhost,127.0.0.1"
     )]
     pub hosts: Vec<String>,
+    /// DNS domains, comma-separated: each server certificate also names
+    /// its server under each (`--domains nudge.svc,nudge.svc.cluster.local`
+    /// gives `learner` the names `learner.nudge.svc` and
+    /// `learner.nudge.svc.cluster.local`, as Kubernetes resolves a service).
+    #[arg(long, value_delimiter = ',')]
+    pub domains: Vec<String>,
     /// Days the certificates are valid.
     #[arg(long, default_value_t = 365, value_parser = clap::value_parser!(u32).range(1..=3650))]
     pub days: u32,

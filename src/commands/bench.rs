@@ -191,7 +191,7 @@ fn bench_configurations(
     let mut name = Vec::new();
     if secured.tls {
         let certs_dir = dir.join("certs");
-        DevCerts::generate(&["nudge-bench".into(), "127.0.0.1".into()], 1)?
+        DevCerts::generate(&["nudge-bench".into(), "127.0.0.1".into()], &[], 1)?
             .write(&certs_dir, true)?;
         server = ServerSecurity::from_files(&ServerFiles {
             tls_cert: Some(certs_dir.join("nudge-bench.pem")),

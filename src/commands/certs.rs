@@ -8,7 +8,7 @@ use crate::cli::CertsArgs;
 use nudge_service::certs::DevCerts;
 
 pub fn certs(args: CertsArgs) -> CommandResult {
-    let certs = DevCerts::generate(&args.hosts, args.days)?;
+    let certs = DevCerts::generate(&args.hosts, &args.domains, args.days)?;
     let written = certs.write(&args.out, args.force)?;
     let hosts: Vec<&str> = certs.servers.iter().map(|(h, _)| h.as_str()).collect();
     outln!(
