@@ -66,7 +66,7 @@ pub use job::{ActorJob, Defence, FrozenPolicy, JobKind, Role, Slot, Variant};
 pub use policy_lag::{MAX_POLICY_LAG, check_max_policy_lag, within_policy_lag};
 pub use protocol::Protocol;
 pub use robot::Robot;
-pub use store::{Metric, MetricsRow, StoreLayout, StoreLock};
+pub use store::{ActorSeeds, Metric, MetricsRow, StoreLayout, StoreLock};
 pub use task::{
     ACTION_DIM, EPISODE_STEPS, LIDAR_BINS, OBS_DIM, PLACEMENT_HALF_EXTENT, SENSOR_DIM,
     check_goal_separation,

@@ -8,6 +8,7 @@
 //!   checkpoint.safetensors       the newest version (what --resume reads)
 //!   checkpoints/v000100.safetensors   numbered snapshots
 //!   metrics.jsonl                one MetricsRow per update
+//!   actor_seeds.json             the seed index each actor id was given
 //!   adversary/                   π_adv's own store in tandem defence jobs
 //! ```
 
@@ -77,6 +78,48 @@ impl StoreLayout {
         self.root.join("job.toml")
     }
 
+    /// The seed indexes actor ids were given ([`ActorSeeds`]).
+    pub fn actor_seeds(&self) -> PathBuf {
+        self.root.join("actor_seeds.json")
+    }
+
+    /// The seed book of the store; none yet (a new store) is empty. A book
+    /// that does not read is an error: handing its indexes out again would
+    /// give two actors one seed.
+    pub fn read_actor_seeds(&self) -> Result<ActorSeeds, CoreError> {
+        let path = self.actor_seeds();
+        match std::fs::read_to_string(&path) {
+            Ok(text) => {
+                let mut seeds: ActorSeeds =
+                    serde_json::from_str(&text).map_err(|source| CoreError::Record {
+                        context: path.display().to_string(),
+                        source,
+                    })?;
+                // Never hand out an index the book lists.
+                let listed = seeds.actors.values().max().map_or(0, |m| m + 1);
+                seeds.next_seed_index = seeds.next_seed_index.max(listed);
+                Ok(seeds)
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(ActorSeeds::default()),
+            Err(e) => Err(crate::io(format!("cannot read {}", path.display()))(e).into()),
+        }
+    }
+
+    /// Writes the seed book whole (a temporary file renamed over the old
+    /// one, so a learner killed mid-write leaves the old book).
+    pub fn write_actor_seeds(&self, seeds: &ActorSeeds) -> Result<(), CoreError> {
+        let path = self.actor_seeds();
+        let text = serde_json::to_string(seeds).map_err(|source| CoreError::Record {
+            context: path.display().to_string(),
+            source,
+        })?;
+        let temporary = self.root.join("actor_seeds.json.new");
+        std::fs::write(&temporary, text)
+            .and_then(|()| std::fs::rename(&temporary, &path))
+            .map_err(crate::io(format!("writing {}", path.display())))?;
+        Ok(())
+    }
+
     /// π_adv's store inside a tandem defence job's store.
     pub fn adversary(&self) -> StoreLayout {
         StoreLayout::new(self.root.join("adversary"))
@@ -123,6 +166,42 @@ impl StoreLayout {
             }
         }
         Ok(rows)
+    }
+}
+
+/// Which seed index each actor id was given, kept in the store so that a
+/// restarted learner gives a returning id its index again and a new id one
+/// never given before: actors that outlive a learner keep the seeds they
+/// play with, and no two share one.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ActorSeeds {
+    /// The index the next new id gets (above every index ever given, also
+    /// those of ids no longer listed).
+    pub next_seed_index: u64,
+    /// Ids and their indexes (at most [`ActorSeeds::MAX_IDS`]).
+    pub actors: std::collections::BTreeMap<String, u64>,
+}
+
+impl ActorSeeds {
+    /// Most ids the book lists: a client inventing ids grows it no
+    /// further (new ids beyond it still get fresh indexes, unlisted).
+    pub const MAX_IDS: usize = 4096;
+
+    /// The index of `actor_id`, giving it the next one if it has none;
+    /// `true` when the id was added to the list (and the book should be
+    /// written). Past [`ActorSeeds::MAX_IDS`] a new id still gets a fresh
+    /// index, in memory only: a client inventing ids costs no writes.
+    pub fn index_of(&mut self, actor_id: &str) -> (u64, bool) {
+        if let Some(&index) = self.actors.get(actor_id) {
+            return (index, false);
+        }
+        let index = self.next_seed_index;
+        self.next_seed_index += 1;
+        if self.actors.len() >= Self::MAX_IDS {
+            return (index, false);
+        }
+        self.actors.insert(actor_id.to_string(), index);
+        (index, true)
     }
 }
 
@@ -277,6 +356,39 @@ pub fn finite(v: f64) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_seed_book_gives_each_id_one_index_and_never_one_twice() {
+        let mut seeds = ActorSeeds::default();
+        assert_eq!(seeds.index_of("a"), (0, true));
+        assert_eq!(seeds.index_of("b"), (1, true));
+        assert_eq!(seeds.index_of("a"), (0, false));
+        for i in 2..ActorSeeds::MAX_IDS {
+            seeds.index_of(&format!("id{i}"));
+        }
+        // Past the list's bound: a fresh index, nothing to write.
+        let (index, listed) = seeds.index_of("one-too-many");
+        assert_eq!((index, listed), (ActorSeeds::MAX_IDS as u64, false));
+        assert_eq!(seeds.actors.len(), ActorSeeds::MAX_IDS);
+        assert_eq!(seeds.index_of("another").0, index + 1);
+
+        let root = std::env::temp_dir().join(format!("nudge-seed-book-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        std::fs::create_dir_all(&root).unwrap();
+        let store = StoreLayout::new(&root);
+        assert_eq!(store.read_actor_seeds().unwrap(), ActorSeeds::default());
+        // A book whose counter lags its list never hands a listed index out.
+        std::fs::write(
+            store.actor_seeds(),
+            r#"{"next_seed_index":0,"actors":{"a":5}}"#,
+        )
+        .unwrap();
+        let mut read = store.read_actor_seeds().unwrap();
+        assert_eq!(read.index_of("b").0, 6);
+        store.write_actor_seeds(&read).unwrap();
+        assert_eq!(store.read_actor_seeds().unwrap(), read);
+        let _ = std::fs::remove_dir_all(&root);
+    }
 
     #[test]
     fn layout_names_every_file() {

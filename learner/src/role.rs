@@ -280,6 +280,20 @@ impl LearnerCore {
             "cannot create {}",
             setup.store.root().display()
         )))?;
+        if !resume {
+            // A fresh run numbers its actors' seeds from 0 again (the seed
+            // book is what a resumed run keeps).
+            match std::fs::remove_file(setup.store.actor_seeds()) {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                    return Err(io(format!(
+                        "cannot remove {}",
+                        setup.store.actor_seeds().display()
+                    ))(e)
+                    .into());
+                }
+                _ => {}
+            }
+        }
         let (model, mut ppo, env_steps) = match resume.then(|| resume_point(&setup)).flatten() {
             Some(point) => point?,
             None => {

@@ -26,6 +26,8 @@
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
+use nudge_core::{ActorSeeds, CoreError, StoreLayout};
+
 /// Longest actor id the learner keeps.
 pub const MAX_ACTOR_ID_BYTES: usize = 128;
 /// Longest session the learner keeps.
@@ -120,22 +122,55 @@ pub fn check_id(actor_id: &str) -> Result<(), LeaseRefusal> {
 pub struct Leases {
     lease: Duration,
     table: HashMap<String, Lease>,
-    next_seed_index: u64,
+    /// The seed index of every id ever heard, and the next one.
+    seeds: ActorSeeds,
+    /// Where `seeds` is kept, when it is (a learner's store).
+    book: Option<StoreLayout>,
 }
 
 impl Leases {
-    /// No leases yet; each lasts `lease`.
+    /// No leases yet; each lasts `lease`; seed indexes kept in memory.
     pub fn new(lease: Duration) -> Self {
         Leases {
             lease,
             table: HashMap::new(),
-            next_seed_index: 0,
+            seeds: ActorSeeds::default(),
+            book: None,
         }
+    }
+
+    /// No leases yet; seed indexes read from and kept in `store`'s seed
+    /// book, so a restarted learner gives each returning id its index again.
+    pub fn kept_in(lease: Duration, store: &StoreLayout) -> Result<Self, CoreError> {
+        Ok(Leases {
+            seeds: store.read_actor_seeds()?,
+            book: Some(store.clone()),
+            ..Leases::new(lease)
+        })
     }
 
     /// The lease's length.
     pub fn lease(&self) -> Duration {
         self.lease
+    }
+
+    /// Leases last `lease` from now on.
+    pub fn set_lease(&mut self, lease: Duration) {
+        self.lease = lease;
+    }
+
+    /// The seed index of `actor_id`, written to the book when new.
+    fn seed_index(&mut self, actor_id: &str) -> u64 {
+        let (index, new) = self.seeds.index_of(actor_id);
+        if new
+            && let Some(store) = &self.book
+            && let Err(e) = store.write_actor_seeds(&self.seeds)
+        {
+            // The actor can play on; after a restart it may be given
+            // another index, which status would show.
+            tracing::warn!("actor {actor_id}'s seed index {index} is not kept: {e}");
+        }
+        index
     }
 
     fn forget_after(&self) -> Duration {
@@ -161,21 +196,25 @@ impl Leases {
             self.make_room(now)?;
         }
         let lease = self.lease;
-        let next = &mut self.next_seed_index;
-        let entry = self.table.entry(actor_id.to_string()).or_insert_with(|| {
-            let seed_index = *next;
-            *next += 1;
-            Lease {
-                session: String::new(),
-                last_heard: now,
-                seed_index,
-                expired: false,
-                accepted_fragments: 0,
-                refused_fragments: 0,
-                episodes: 0,
-                first_episode_return: None,
-            }
-        });
+        if !self.table.contains_key(actor_id) {
+            let seed_index = self.seed_index(actor_id);
+            self.table.insert(
+                actor_id.to_string(),
+                Lease {
+                    session: String::new(),
+                    last_heard: now,
+                    seed_index,
+                    expired: false,
+                    accepted_fragments: 0,
+                    refused_fragments: 0,
+                    episodes: 0,
+                    first_episode_return: None,
+                },
+            );
+        }
+        let Some(entry) = self.table.get_mut(actor_id) else {
+            return Err(LeaseRefusal::Full);
+        };
         let was_expired = entry.expired || now.saturating_duration_since(entry.last_heard) >= lease;
         if session.is_empty() {
             // A caller without a session renews only an id no actor
@@ -208,7 +247,8 @@ impl Leases {
     /// Frees a place for a new id in a full table: ids long quiet are
     /// forgotten, and if that is not enough, every id whose lease has run
     /// out (it keeps nothing a live actor needs: an expired actor that
-    /// comes back is given a new seed index). Only live actors fill it.
+    /// comes back is given its seed index again, from the seed book). Only
+    /// live actors fill it.
     fn make_room(&mut self, now: Instant) -> Result<(), LeaseRefusal> {
         let (lease, forget) = (self.lease, self.forget_after());
         self.table
@@ -378,5 +418,25 @@ mod tests {
         let later = expired + FORGET_AFTER + Duration::from_secs(1);
         leases.sweep(later);
         assert!(leases.list(later).is_empty());
+    }
+
+    #[test]
+    fn seed_indexes_kept_in_a_store_survive_a_new_table() {
+        let root = std::env::temp_dir().join(format!("nudge-leases-book-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        std::fs::create_dir_all(&root).unwrap();
+        let store = StoreLayout::new(&root);
+        let t = Instant::now();
+        let mut leases = Leases::kept_in(LEASE, &store).unwrap();
+        assert_eq!(leases.hear("a", "s1", t).unwrap().seed_index, 0);
+        assert_eq!(leases.hear("b", "s2", t).unwrap().seed_index, 1);
+        let mut again = Leases::kept_in(LEASE, &store).unwrap();
+        assert_eq!(again.hear("b", "s2", t).unwrap().seed_index, 1);
+        assert_eq!(again.hear("c", "s3", t).unwrap().seed_index, 2);
+        assert_eq!(again.hear("a", "s4", t).unwrap().seed_index, 0);
+        // A book that does not read is refused, not started over.
+        std::fs::write(store.actor_seeds(), "{not json").unwrap();
+        assert!(Leases::kept_in(LEASE, &store).is_err());
+        let _ = std::fs::remove_dir_all(&root);
     }
 }

@@ -181,11 +181,14 @@ impl LearnerServer {
             .into_iter()
             .map(|opened| PolicySlot::new(opened, &metrics))
             .unzip();
+        // The seed book lives in the trained slot's store.
+        let leases = Leases::kept_in(DEFAULT_LEASE, &job.store())
+            .map_err(|e| invalid(format!("the actors' seed book: {e}")))?;
         let shared = Arc::new(Shared {
             slots: views,
             job,
             intake: intake_tx,
-            leases: Mutex::new(Leases::new(DEFAULT_LEASE)),
+            leases: Mutex::new(leases),
             metrics,
             stop,
             idle_timeout_ms: AtomicU64::new(PUSH_IDLE_TIMEOUT.as_millis() as u64),
@@ -247,7 +250,7 @@ impl LearnerServer {
     /// How long an actor may go unheard before its lease runs out (before
     /// any call is served; default [`DEFAULT_LEASE`]).
     pub fn with_actor_lease(self, lease: Duration) -> Self {
-        *self.leases() = Leases::new(lease);
+        self.leases().set_lease(lease);
         self
     }
 

@@ -1,0 +1,116 @@
+//! Actors' seeds across a learner restart, with real processes: an actor
+//! that outlives its learner keeps the seed it plays with, so the restarted
+//! learner must give its id the same index again (status shows the seed it
+//! uses) and a new actor an index no actor was given.
+
+mod common;
+
+use std::time::{Duration, Instant};
+
+use common::{Proc, Service, nominal_job, nudge, spawn_actor, start_service, temp_dir};
+
+/// A port free now, for a learner that must come back on the same address.
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .expect("a free port")
+}
+
+/// `nudge status --json`, or `None` while the learner does not answer.
+fn status(url: &str) -> Option<serde_json::Value> {
+    let out = nudge(&["status", "--learner", url, "--json"]);
+    if !out.status.success() {
+        return None;
+    }
+    serde_json::from_slice(&out.stdout).ok()
+}
+
+/// The seed index of each live actor.
+fn live_seeds(status: &serde_json::Value) -> Vec<(String, u64)> {
+    let mut seeds: Vec<(String, u64)> = status["actors"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter(|a| a["state"] == "live")
+        .map(|a| {
+            (
+                a["actor_id"].as_str().unwrap_or("").to_string(),
+                a["seed_index"].as_u64().unwrap_or(u64::MAX),
+            )
+        })
+        .collect();
+    seeds.sort();
+    seeds
+}
+
+/// Waits until exactly the actors `ids` are live; their seed indexes.
+fn wait_live(url: &str, ids: &[&str]) -> Vec<(String, u64)> {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        if let Some(s) = status(url) {
+            let seeds = live_seeds(&s);
+            let live: Vec<&str> = seeds.iter().map(|(id, _)| id.as_str()).collect();
+            if live == ids {
+                return seeds;
+            }
+            assert!(Instant::now() < deadline, "waiting for {ids:?}, live: {s}");
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the learner at {url} does not answer"
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
+}
+
+/// `nudge learner` for `job` on `listen`, quiet, with `extra` flags.
+fn learner(job: &std::path::Path, listen: &str, extra: &[&str]) -> Service {
+    let job = job.to_str().unwrap();
+    let mut args = vec!["learner", "--config", job, "--listen", listen, "--quiet"];
+    args.extend_from_slice(extra);
+    start_service(&args)
+}
+
+fn actor(url: &str, id: &str) -> Proc {
+    spawn_actor(&["--learner", url, "--id", id, "--envs", "2"])
+}
+
+#[test]
+fn actors_keep_their_seed_indexes_across_a_learner_restart() {
+    let dir = temp_dir("seeds-restart");
+    let job = nominal_job(&dir, "seeds", 2, 256, 1);
+    let listen = format!("127.0.0.1:{}", free_port());
+    let mut first = learner(&job, &listen, &["--actor-lease", "3"]);
+    let url = first.url.clone();
+    // One at a time, so that the indexes are a 0, b 1, c 2.
+    let mut a = actor(&url, "a");
+    wait_live(&url, &["a"]);
+    let _b = actor(&url, "b");
+    wait_live(&url, &["a", "b"]);
+    let _c = actor(&url, "c");
+    let before = wait_live(&url, &["a", "b", "c"]);
+    assert_eq!(
+        before,
+        [("a".into(), 0), ("b".into(), 1), ("c".into(), 2)],
+        "first come, first numbered"
+    );
+
+    // a stops for good; the learner is killed and comes back on its store.
+    let _ = a.0.kill();
+    let _ = a.0.wait();
+    let _ = first.process.0.kill();
+    let _ = first.process.0.wait();
+    let again = learner(&job, &listen, &["--actor-lease", "3", "--resume"]);
+    assert_eq!(again.url, url, "the learner is back on its address");
+
+    // b and c reconnect with the seeds they kept: status shows those.
+    let after = wait_live(&url, &["b", "c"]);
+    assert_eq!(after, [("b".into(), 1), ("c".into(), 2)]);
+    // A new actor gets an index no actor was given (not a's 0, not 2).
+    let _d = actor(&url, "d");
+    let with_d = wait_live(&url, &["b", "c", "d"]);
+    assert_eq!(with_d[2], ("d".into(), 3), "{with_d:?}");
+    drop(again);
+    let _ = std::fs::remove_dir_all(&dir);
+}
