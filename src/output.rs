@@ -32,13 +32,13 @@ pub fn print(args: fmt::Arguments) {
     }
 }
 
-/// `println!` through [`print`].
+/// `println!` through [`print()`].
 macro_rules! outln {
     () => { $crate::output::print(format_args!("\n")) };
     ($($arg:tt)*) => { $crate::output::print(format_args!("{}\n", format_args!($($arg)*))) };
 }
 
-/// `print!` through [`print`].
+/// `print!` through [`print()`].
 macro_rules! out {
     ($($arg:tt)*) => { $crate::output::print(format_args!($($arg)*)) };
 }
@@ -59,18 +59,18 @@ pub fn error(args: fmt::Arguments) {
     let _ = io::stderr().lock().write_fmt(args);
 }
 
-/// A progress line on stdout through [`note`].
+/// A progress line on stdout through [`note()`].
 macro_rules! noteln {
     ($($arg:tt)*) => { $crate::output::note(format_args!("{}\n", format_args!($($arg)*))) };
 }
 
-/// `eprintln!` through [`error`].
+/// `eprintln!` through [`error()`].
 macro_rules! errln {
     () => { $crate::output::error(format_args!("\n")) };
     ($($arg:tt)*) => { $crate::output::error(format_args!("{}\n", format_args!($($arg)*))) };
 }
 
-/// `eprint!` through [`error`].
+/// `eprint!` through [`error()`].
 macro_rules! err {
     ($($arg:tt)*) => { $crate::output::error(format_args!($($arg)*)) };
 }

@@ -43,8 +43,15 @@ pub struct LearnerMetrics {
     /// Newest published version, per slot.
     pub version: Family<Label, Gauge>,
     /// Environment steps in the trained slot's accepted fragments (π_adv's
-    /// fragments in a tandem job cover the same steps).
+    /// fragments in a tandem job cover the same steps), by this process:
+    /// a restarted learner counts from 0 (Prometheus' `rate` and
+    /// `increase` see the reset).
     pub env_steps: Counter,
+    /// The job's env steps done, as its store holds them (across learner
+    /// restarts): what a dashboard's progress bar reads.
+    pub job_env_steps: Gauge,
+    /// The job's env steps to do (its `steps`).
+    pub job_target_env_steps: Gauge,
     /// PPO updates made, per slot.
     pub updates: Family<Label, Counter>,
     /// Time of one update (PPO epochs and the checkpoint write), per slot.
@@ -74,8 +81,9 @@ pub struct LearnerMetrics {
 pub struct SlotMetrics {
     /// Newest published version.
     pub version: Gauge,
-    /// The job's env steps: the trained slot's only.
-    pub env_steps: Option<Counter>,
+    /// The job's env steps (this process's counter, the store's done and
+    /// to do): the trained slot's only.
+    pub env_steps: Option<(Counter, Gauge, Gauge)>,
     /// PPO updates made.
     pub updates: Counter,
     /// Time of one update.
@@ -98,7 +106,13 @@ impl LearnerMetrics {
         let label = [("slot", slot.name())];
         SlotMetrics {
             version: self.version.get_or_create(&label).clone(),
-            env_steps: (slot == Slot::Trained).then(|| self.env_steps.clone()),
+            env_steps: (slot == Slot::Trained).then(|| {
+                (
+                    self.env_steps.clone(),
+                    self.job_env_steps.clone(),
+                    self.job_target_env_steps.clone(),
+                )
+            }),
             updates: self.updates.get_or_create(&label).clone(),
             update_seconds: self.update_seconds.get_or_create(&label).clone(),
             batch_fill_seconds: self.batch_fill_seconds.get_or_create(&label).clone(),
@@ -224,6 +238,8 @@ impl RoleMetrics for LearnerMetrics {
         let m = LearnerMetrics {
             version: Family::default(),
             env_steps: Counter::default(),
+            job_env_steps: Gauge::default(),
+            job_target_env_steps: Gauge::default(),
             updates: Family::default(),
             update_seconds: Family::new_with_constructor(seconds_buckets),
             batch_fill_seconds: Family::new_with_constructor(seconds_buckets),
@@ -249,8 +265,18 @@ impl RoleMetrics for LearnerMetrics {
         );
         registry.register(
             "nudge_env_steps",
-            "Environment steps in fragments the learner took",
+            "Environment steps in fragments this learner process took (from 0 at each start)",
             self.env_steps.clone(),
+        );
+        registry.register(
+            "nudge_job_env_steps",
+            "The job's environment steps done, as its store holds them (across learner restarts)",
+            self.job_env_steps.clone(),
+        );
+        registry.register(
+            "nudge_job_target_env_steps",
+            "The job's environment steps to do",
+            self.job_target_env_steps.clone(),
         );
         registry.register(
             "nudge_updates",

@@ -319,10 +319,19 @@ struct UpdateClock {
     batch_start: Option<Instant>,
 }
 
+/// A count as a gauge's value (saturating: no job runs 2⁶³ steps).
+fn gauge(count: u64) -> i64 {
+    i64::try_from(count).unwrap_or(i64::MAX)
+}
+
 impl UpdateClock {
     fn new(metrics: &LearnerMetrics, slot: Slot, core: &LearnerCore) -> Self {
         let metrics = metrics.slot(slot);
         metrics.version.set(core.current().version as i64);
+        if let Some((_, done, to_do)) = &metrics.env_steps {
+            done.set(gauge(core.status().env_steps));
+            to_do.set(gauge(core.setup().total_steps));
+        }
         UpdateClock {
             metrics,
             counted: Self::counts(core.status()),
@@ -367,8 +376,9 @@ impl UpdateClock {
         let m = &self.metrics;
         m.version.set(core.current().version as i64);
         let grew = |i: usize| now[i].saturating_sub(self.counted[i]);
-        if let Some(env_steps) = &m.env_steps {
-            env_steps.inc_by(grew(0));
+        if let Some((counted, done, _)) = &m.env_steps {
+            counted.inc_by(grew(0));
+            done.set(gauge(now[0]));
         }
         m.updates.inc_by(grew(1));
         m.stale_fragments.inc_by(grew(2));

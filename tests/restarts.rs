@@ -1,13 +1,17 @@
-//! Actors' seeds across a learner restart, with real processes: an actor
-//! that outlives its learner keeps the seed it plays with, so the restarted
+//! A learner restarted on its store, with real processes: an actor that
+//! outlives its learner keeps the seed it plays with, so the restarted
 //! learner must give its id the same index again (status shows the seed it
-//! uses) and a new actor an index no actor was given.
+//! uses) and a new actor an index no actor was given; and the metrics tell
+//! the job's progress across the restart, while this process's counters
+//! start from 0.
 
 mod common;
 
 use std::time::{Duration, Instant};
 
-use common::{Proc, Service, nominal_job, nudge, spawn_actor, start_service, temp_dir};
+use common::{
+    Proc, Service, http_get, metric_sum, nominal_job, nudge, spawn_actor, start_service, temp_dir,
+};
 
 /// A port free now, for a learner that must come back on the same address.
 fn free_port() -> u16 {
@@ -111,6 +115,65 @@ fn actors_keep_their_seed_indexes_across_a_learner_restart() {
     let _d = actor(&url, "d");
     let with_d = wait_live(&url, &["b", "c", "d"]);
     assert_eq!(with_d[2], ("d".into(), 3), "{with_d:?}");
+    drop(again);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The learner's metrics page.
+fn metrics(learner: &Service) -> String {
+    let url = format!("{}/metrics", learner.metrics.as_deref().expect("metrics"));
+    http_get(&url).expect("the metrics page").1
+}
+
+#[test]
+fn job_progress_gauges_carry_across_a_restart_while_counters_start_again() {
+    let dir = temp_dir("progress-restart");
+    let job = nominal_job(&dir, "progress", 2, 256, 1);
+    let listen = format!("127.0.0.1:{}", free_port());
+    let flags = ["--metrics-listen", "127.0.0.1:0"];
+    let mut first = learner(&job, &listen, &flags);
+    let page = metrics(&first);
+    // Present from the start: the target, and nothing done yet.
+    assert_eq!(
+        metric_sum(&page, "nudge_job_target_env_steps", &[]),
+        1e8,
+        "{page}"
+    );
+    assert_eq!(metric_sum(&page, "nudge_job_env_steps", &[]), 0.0, "{page}");
+    let _actor = actor(&first.url, "a");
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let counted = loop {
+        let page = metrics(&first);
+        let counted = metric_sum(&page, "nudge_env_steps_total", &[]);
+        if metric_sum(&page, "nudge_learner_version", &["slot=\"trained\""]) >= 2.0 {
+            break counted;
+        }
+        assert!(Instant::now() < deadline, "no progress: {page}");
+        std::thread::sleep(Duration::from_millis(200));
+    };
+    assert!(counted > 0.0);
+    drop(_actor);
+    let _ = first.process.0.kill();
+    let _ = first.process.0.wait();
+
+    let mut resumed = flags.to_vec();
+    resumed.push("--resume");
+    let again = learner(&job, &listen, &resumed);
+    let page = metrics(&again);
+    let done = metric_sum(&page, "nudge_job_env_steps", &[]);
+    let status = status(&again.url).expect("status");
+    assert_eq!(Some(done as u64), status["env_steps"].as_u64(), "{page}");
+    // Two updates of 256 steps were written before the restart.
+    assert!(
+        done >= 512.0,
+        "progress kept: {done} (this process counted {counted})"
+    );
+    assert_eq!(
+        metric_sum(&page, "nudge_env_steps_total", &[]),
+        0.0,
+        "{page}"
+    );
+    assert_eq!(metric_sum(&page, "nudge_job_target_env_steps", &[]), 1e8);
     drop(again);
     let _ = std::fs::remove_dir_all(&dir);
 }
