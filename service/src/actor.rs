@@ -408,18 +408,23 @@ impl Rounds<'_> {
             } else {
                 s.learner_version + 1
             };
-            // On-policy with other actors: our round is in, theirs will
-            // most likely fill the batch, and another round of ours with
-            // this version would arrive stale. So wait a little for the
-            // next version; if it does not come (an actor died), go on
-            // with this one, which the learner still needs.
-            if max_lag == 0 && s.collecting && s.learner_version == version {
-                let _ = tokio::time::timeout(
+            // On-policy with other actors still to push for this version:
+            // our round is in, theirs will most likely fill the batch, and
+            // another round of ours with this version would arrive stale.
+            // So wait a little for the next version; if it does not come
+            // (an actor died), go on with this one, which the learner
+            // still needs. With no other actor to wait for (fewer
+            // connected than the job planned), go on at once.
+            if max_lag == 0 && s.collecting && s.learner_version == version && s.others_pending {
+                let waited = tokio::time::timeout(
                     SAME_VERSION_WAIT,
                     self.latest_rx
                         .wait_for(|l| l.as_ref().is_some_and(|(v, _)| *v > version)),
                 )
                 .await;
+                if waited.is_err() {
+                    self.metrics.idle_waits.inc();
+                }
             }
         }
     }

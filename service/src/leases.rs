@@ -80,6 +80,9 @@ struct Lease {
     refused_fragments: u64,
     episodes: u64,
     first_episode_return: Option<f64>,
+    /// The newest behaviour version the id pushed fragments of (none: it
+    /// never pushed, e.g. a policy server watching the learner).
+    pushed_version: Option<u64>,
 }
 
 /// A call's effect on its id's lease.
@@ -209,6 +212,7 @@ impl Leases {
                     refused_fragments: 0,
                     episodes: 0,
                     first_episode_return: None,
+                    pushed_version: None,
                 },
             );
         }
@@ -286,6 +290,25 @@ impl Leases {
             l.accepted_fragments += accepted;
             l.refused_fragments += refused;
         }
+    }
+
+    /// Notes that `actor_id` pushed fragments acted by `version`.
+    pub fn note_push(&mut self, actor_id: &str, version: u64) {
+        if let Some(l) = self.table.get_mut(actor_id) {
+            l.pushed_version = Some(l.pushed_version.map_or(version, |v| v.max(version)));
+        }
+    }
+
+    /// Whether a live id other than `actor_id`, one that has pushed
+    /// before, has not yet pushed for `version` at `now`: whether an
+    /// on-policy actor can expect another's round to fill the batch.
+    pub fn others_pending(&self, actor_id: &str, version: u64, now: Instant) -> bool {
+        self.table.iter().any(|(id, l)| {
+            id != actor_id
+                && !l.expired
+                && now.saturating_duration_since(l.last_heard) < self.lease
+                && l.pushed_version.is_some_and(|v| v < version)
+        })
     }
 
     /// Notes the returns of episodes an id's used fragments finished.
@@ -438,5 +461,24 @@ mod tests {
         std::fs::write(store.actor_seeds(), "{not json").unwrap();
         assert!(Leases::kept_in(LEASE, &store).is_err());
         let _ = std::fs::remove_dir_all(&root);
+    }
+
+    #[test]
+    fn others_are_pending_only_while_an_actor_that_pushed_has_not_pushed_this_version() {
+        let mut leases = Leases::new(LEASE);
+        let t = Instant::now();
+        leases.hear("a", "s1", t).unwrap();
+        leases.hear("watcher", "", t).unwrap();
+        // Alone, or beside callers that never push: nothing to wait for.
+        leases.note_push("a", 3);
+        assert!(!leases.others_pending("a", 3, t));
+        leases.hear("b", "s2", t).unwrap();
+        leases.note_push("b", 2);
+        assert!(leases.others_pending("a", 3, t), "b has yet to push for 3");
+        leases.note_push("b", 3);
+        assert!(!leases.others_pending("a", 3, t));
+        // An actor whose lease ran out is not waited for.
+        assert!(leases.others_pending("a", 4, t));
+        assert!(!leases.others_pending("a", 4, t + LEASE));
     }
 }

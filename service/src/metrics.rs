@@ -131,6 +131,9 @@ pub struct ActorMetrics {
     pub env_steps: Counter,
     /// Times the actor lost its servers and connected again.
     pub reconnects: Counter,
+    /// On-policy waits for the next version that ran out (another actor
+    /// was expected to fill the batch and did not in time).
+    pub idle_waits: Counter,
 }
 
 /// A policy server's metrics.
@@ -338,6 +341,7 @@ impl RoleMetrics for ActorMetrics {
         ActorMetrics {
             env_steps: Counter::default(),
             reconnects: Counter::default(),
+            idle_waits: Counter::default(),
         }
     }
 
@@ -351,6 +355,11 @@ impl RoleMetrics for ActorMetrics {
             "nudge_actor_reconnects",
             "Times the actor lost a server and connected again",
             self.reconnects.clone(),
+        );
+        registry.register(
+            "nudge_actor_idle_waits",
+            "On-policy waits for the next version that ran out (2 s each): another actor was expected to fill the batch",
+            self.idle_waits.clone(),
         );
     }
 }

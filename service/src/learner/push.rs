@@ -3,7 +3,7 @@
 
 use std::collections::BTreeMap;
 use std::sync::atomic::Ordering;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use nudge_core::{EpisodeStats, Fragment};
 use nudge_learner::FragmentCheck;
@@ -71,7 +71,19 @@ impl LearnerServer {
         if !returns.is_empty() {
             self.leases().record_episodes(&push.actor_id, &returns);
         }
+        let newest_behaviour = checked
+            .taken
+            .iter()
+            .map(|(_, fragment, _)| fragment.behaviour_version)
+            .max();
         let reply = self.queue(checked, &push.actor_id).await?;
+        let others_pending = {
+            let mut leases = self.leases();
+            if let Some(version) = newest_behaviour {
+                leases.note_push(&push.actor_id, version);
+            }
+            leases.others_pending(&push.actor_id, reply.version, Instant::now())
+        };
         Ok(Response::new(PushSummary {
             accepted_fragments: reply.taken_fragments,
             accepted_transitions: reply.taken_transitions,
@@ -79,6 +91,7 @@ impl LearnerServer {
             learner_version: reply.version,
             collecting: reply.collecting,
             finished: reply.finished,
+            others_pending,
         }))
     }
 
