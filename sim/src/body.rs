@@ -259,6 +259,16 @@ impl RobotBody {
         }
         let mean_linvel = (state.com - start_com) / self.step_seconds;
         let mean_angvel = (state.angle - start_angle) / self.step_seconds;
+        self.move_car((mean_linvel, mean_angvel), |_| (state.linvel, state.angvel));
+    }
+
+    /// Car: one rapier step moving the body at `mean` (world-frame
+    /// velocity, turning rate) over the env step, which resolves any wall
+    /// contact; the body ends the step at `end(heading at the end)` plus
+    /// what the contact changed.
+    fn move_car(&mut self, mean: (Vector, f32), end: impl FnOnce(f32) -> (Vector, f32)) {
+        let (mean_linvel, mean_angvel) = mean;
+        let body = &mut self.world.bodies[self.handle];
         body.reset_forces(false);
         body.reset_torques(false);
         body.set_linvel(mean_linvel, false);
@@ -267,8 +277,9 @@ impl RobotBody {
         let body = &mut self.world.bodies[self.handle];
         let contact_linvel = body.linvel() - mean_linvel;
         let contact_angvel = body.angvel() - mean_angvel;
-        body.set_linvel(state.linvel + contact_linvel, false);
-        body.set_angvel(state.angvel + contact_angvel, false);
+        let (end_linvel, end_angvel) = end(body.rotation().angle());
+        body.set_linvel(end_linvel + contact_linvel, false);
+        body.set_angvel(end_angvel + contact_angvel, false);
     }
 
     /// Car, fitted ([`crate::car_model`]): the model predicts the
@@ -289,8 +300,7 @@ impl RobotBody {
         self.car_history = (now, command);
 
         let dt = self.step_seconds;
-        let body = &mut self.world.bodies[self.handle];
-        let heading = body.rotation().angle();
+        let heading = self.world.bodies[self.handle].rotation().angle();
         let mean = [0.5 * (now[0] + next[0]), 0.5 * (now[1] + next[1])];
         let mean_angvel = 0.5 * (now[2] + next[2]);
         let in_world = |angle: f32, v: [f32; 2]| {
@@ -298,20 +308,9 @@ impl RobotBody {
             Vector::new(v[0] * cos - v[1] * sin, v[0] * sin + v[1] * cos)
         };
         let mean_linvel = in_world(heading + 0.5 * mean_angvel * dt, mean);
-        body.reset_forces(false);
-        body.reset_torques(false);
-        body.set_linvel(mean_linvel, false);
-        body.set_angvel(mean_angvel, false);
-        self.world.step();
-        let body = &mut self.world.bodies[self.handle];
-        let contact_linvel = body.linvel() - mean_linvel;
-        let contact_angvel = body.angvel() - mean_angvel;
-        let end_heading = body.rotation().angle();
-        body.set_linvel(
-            in_world(end_heading, [next[0], next[1]]) + contact_linvel,
-            false,
-        );
-        body.set_angvel(next[2] + contact_angvel, false);
+        self.move_car((mean_linvel, mean_angvel), |end_heading| {
+            (in_world(end_heading, [next[0], next[1]]), next[2])
+        });
     }
 
     /// Where the robot is.

@@ -229,12 +229,7 @@ impl Reference {
         }
         for (name, record) in replays.replays {
             if key_robot(&name) == Some(robot) {
-                reference.replays.push(ReplayCase {
-                    name,
-                    actions: record.actions,
-                    path_length: record.path_length_m,
-                    total_turn: record.total_abs_turn_rad,
-                });
+                reference.replays.push(replay_case(name, record));
             }
         }
         if reference.constant.is_empty()
@@ -266,18 +261,22 @@ impl Reference {
         }
         for (name, record) in shapes.replays {
             if key_robot(&name) == Some(robot) {
-                reference.replays.push(ReplayCase {
-                    name,
-                    actions: record.actions,
-                    path_length: record.path_length_m,
-                    total_turn: record.total_abs_turn_rad,
-                });
+                reference.replays.push(replay_case(name, record));
             }
         }
         if reference.sequences.is_empty() || reference.replays.is_empty() {
             return Err(SimError::Config(format!("{SHAPES_FILE}: no {robot} cases")));
         }
         Ok(reference)
+    }
+}
+
+fn replay_case(name: String, record: ReplayRecord) -> ReplayCase {
+    ReplayCase {
+        name,
+        actions: record.actions,
+        path_length: record.path_length_m,
+        total_turn: record.total_abs_turn_rad,
     }
 }
 
