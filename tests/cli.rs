@@ -470,53 +470,44 @@ fn reproduce_runs_a_tiny_grid_and_resumes() {
 #[test]
 fn a_closed_stdout_ends_a_verb_quietly() {
     use std::process::Stdio;
-    for args in [
-        vec![
-            "sim", "rollout", "--robot", "car", "--action", "1,0", "--steps", "3000", "--json",
-        ],
-        vec![
-            "eval",
-            "nominal",
-            "--robot",
-            "point",
-            "--policy",
-            "pursuit",
-            "--episodes",
-            "1",
-        ],
-    ] {
+    // `nudge ARGS` with both streams piped, and stdout's (or stderr's)
+    // reading end closed before the verb writes its first line.
+    let run_closing = |args: &[&str], close_stdout: bool| {
         let mut child = Command::new(env!("CARGO_BIN_EXE_nudge"))
-            .args(&args)
+            .args(args)
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
             .expect("the nudge binary runs");
-        // Close the reading end before the verb writes its first line.
-        drop(child.stdout.take());
-        let o = child.wait_with_output().expect("it ends");
+        if close_stdout {
+            drop(child.stdout.take());
+        } else {
+            drop(child.stderr.take());
+        }
+        child.wait_with_output().expect("it ends")
+    };
+    let eval = [
+        "eval",
+        "nominal",
+        "--robot",
+        "point",
+        "--policy",
+        "pursuit",
+        "--episodes",
+        "1",
+    ];
+    let rollout = [
+        "sim", "rollout", "--robot", "car", "--action", "1,0", "--steps", "3000", "--json",
+    ];
+    for args in [&rollout[..], &eval[..]] {
+        let o = run_closing(args, true);
         let err = stderr(&o);
         assert_eq!(o.status.code(), Some(141), "{args:?}: {:?} {err}", o.status);
         assert!(!err.contains("panicked"), "{args:?}: {err}");
     }
     // stdout read, stderr closed: the verb's progress and errors go
     // nowhere and it still succeeds.
-    let mut child = Command::new(env!("CARGO_BIN_EXE_nudge"))
-        .args([
-            "eval",
-            "nominal",
-            "--robot",
-            "point",
-            "--policy",
-            "pursuit",
-            "--episodes",
-            "1",
-        ])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("the nudge binary runs");
-    drop(child.stderr.take());
-    let o = child.wait_with_output().expect("it ends");
+    let o = run_closing(&eval, false);
     assert!(o.status.success(), "{:?}", o.status);
     assert!(
         stdout(&o).contains("nominal goals per episode"),

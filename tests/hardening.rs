@@ -14,7 +14,7 @@ use tonic::transport::Channel;
 
 mod common;
 use common::{
-    actor_fragment as fragment, learner_client, learner_status as status, nominal_job,
+    actor_fragment as fragment, free_port, learner_client, learner_status as status, nominal_job,
     start_learner, temp_dir,
 };
 
@@ -360,15 +360,6 @@ fn a_lock_that_cannot_be_refreshed_is_said_and_training_goes_on() {
     });
     drop(learner);
     std::fs::remove_dir_all(&dir).ok();
-}
-
-/// A free port on 127.0.0.1 (bound, then released for a server to take).
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
 }
 
 #[test]

@@ -7,15 +7,7 @@ mod common;
 
 use std::time::{Duration, Instant};
 
-use common::{Proc, http_get, metric_sum, nominal_job, nudge, start_learner, temp_dir};
-
-/// A port free now.
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .expect("a free port")
-}
+use common::{Proc, free_port, http_get, metric_sum, nominal_job, nudge, start_learner, temp_dir};
 
 /// An actor of 2 env copies serving its metrics on a port of its own;
 /// with the metrics URL.

@@ -10,16 +10,9 @@ mod common;
 use std::time::{Duration, Instant};
 
 use common::{
-    Proc, Service, http_get, metric_sum, nominal_job, nudge, spawn_actor, start_service, temp_dir,
+    Proc, Service, free_port, http_get, metric_sum, nominal_job, nudge, spawn_actor, start_service,
+    temp_dir,
 };
-
-/// A port free now, for a learner that must come back on the same address.
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .expect("a free port")
-}
 
 /// `nudge status --json`, or `None` while the learner does not answer.
 fn status(url: &str) -> Option<serde_json::Value> {

@@ -17,6 +17,15 @@ impl Drop for Proc {
     }
 }
 
+/// A free port on 127.0.0.1 (bound, then released for a server to take):
+/// for a server that must come back on the same address.
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .expect("a free port")
+}
+
 pub fn temp_dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("nudge-svc-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
