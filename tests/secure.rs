@@ -116,7 +116,11 @@ fn tls_learner(dir: &std::path::Path, job_id: &str) -> (common::Service, [String
     );
     (
         learner,
-        [file("ca.pem"), file("client.pem"), file("client.key")],
+        [
+            file("ca.pem"),
+            file("client-admin.pem"),
+            file("client-admin.key"),
+        ],
     )
 }
 
@@ -497,7 +501,7 @@ fn secret_files_are_capped_and_shared_ones_are_warned_about() {
         "--tls-ca",
         certs.join("ca.pem").to_str().unwrap(),
         "--tls-cert",
-        certs.join("client.pem").to_str().unwrap(),
+        certs.join("client-admin.pem").to_str().unwrap(),
         "--tls-key",
         "/dev/zero",
     ]);

@@ -1,12 +1,14 @@
 # TLS and a bearer token for the compose cluster, as an overlay:
 #
-#   nudge certs --out deploy/compose/certs   # a development CA, certificates, a token
+#   nudge certs --out deploy/compose/certs   # a development CA, certificates, a token per role
 #   chmod 0644 deploy/compose/certs/*        # development only: see README.md
 #   docker-compose -f deploy/compose/compose.yaml -f deploy/compose/compose.tls.yaml up -d
 #
 # Every server speaks TLS with its own certificate (its service name and
-# 127.0.0.1 are in it) and requires the token; clients trust ca.pem and
-# send the token. Health stays open (probes carry no token). The files are
+# 127.0.0.1 are in it) and requires a token: the admin's (`token`) or the
+# token of a role that may make the call (the README's roles table:
+# actors send token-actor, the policy server shows the learner
+# token-policy-server); clients trust ca.pem. Health stays open (probes carry no token). The files are
 # compose secrets, mounted under /run/secrets/.
 
 services:
@@ -29,7 +31,13 @@ services:
       - /run/secrets/learner-key
       - --token-file
       - /run/secrets/token
-    secrets: [ca, learner-cert, learner-key, token]
+      - --role-token
+      - actor=/run/secrets/token-actor
+      - --role-token
+      - policy-server=/run/secrets/token-policy-server
+      - --role-token
+      - observer=/run/secrets/token-observer
+    secrets: [ca, learner-cert, learner-key, token, token-actor, token-policy-server, token-observer]
     healthcheck:
       test: ["CMD", "/nudge", "health", "--server", "https://127.0.0.1:50051", "--tls-ca", "/run/secrets/ca"]
 
@@ -50,7 +58,15 @@ services:
       - /run/secrets/policy-server-key
       - --token-file
       - /run/secrets/token
-    secrets: [ca, policy-server-cert, policy-server-key, token]
+      - --role-token
+      - actor=/run/secrets/token-actor
+      - --role-token
+      - evaluation-client=/run/secrets/token-evaluation-client
+      - --role-token
+      - observer=/run/secrets/token-observer
+      - --learner-token-file
+      - /run/secrets/token-policy-server
+    secrets: [ca, policy-server-cert, policy-server-key, token, token-actor, token-evaluation-client, token-observer, token-policy-server]
     healthcheck:
       test: ["CMD", "/nudge", "health", "--server", "https://127.0.0.1:50052", "--tls-ca", "/run/secrets/ca"]
 
@@ -68,8 +84,8 @@ services:
       - --tls-ca
       - /run/secrets/ca
       - --token-file
-      - /run/secrets/token
-    secrets: [ca, token]
+      - /run/secrets/token-actor
+    secrets: [ca, token-actor]
 
   evaluator:
     command:
@@ -86,7 +102,11 @@ services:
       - /run/secrets/evaluator-key
       - --token-file
       - /run/secrets/token
-    secrets: [ca, evaluator-cert, evaluator-key, token]
+      - --role-token
+      - evaluation-client=/run/secrets/token-evaluation-client
+      - --role-token
+      - observer=/run/secrets/token-observer
+    secrets: [ca, evaluator-cert, evaluator-key, token, token-evaluation-client, token-observer]
     healthcheck:
       test: ["CMD", "/nudge", "health", "--server", "https://127.0.0.1:50053", "--tls-ca", "/run/secrets/ca"]
 
@@ -95,6 +115,14 @@ secrets:
     file: ${NUDGE_CERTS:-./certs}/ca.pem
   token:
     file: ${NUDGE_CERTS:-./certs}/token
+  token-actor:
+    file: ${NUDGE_CERTS:-./certs}/token-actor
+  token-policy-server:
+    file: ${NUDGE_CERTS:-./certs}/token-policy-server
+  token-evaluation-client:
+    file: ${NUDGE_CERTS:-./certs}/token-evaluation-client
+  token-observer:
+    file: ${NUDGE_CERTS:-./certs}/token-observer
   learner-cert:
     file: ${NUDGE_CERTS:-./certs}/learner.pem
   learner-key:

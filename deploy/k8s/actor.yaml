@@ -80,9 +80,13 @@ spec:
               mountPath: /ca
               readOnly: true
       volumes:
+        # The actor role's token only.
         - name: token
           secret:
-            secretName: nudge-token
+            secretName: nudge-tokens
+            items:
+              - key: actor
+                path: token
         - name: ca
           configMap:
             name: nudge-ca

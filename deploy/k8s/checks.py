@@ -21,7 +21,7 @@ TEST_INPUT = "validate.sh test input "
 # What placeholder secret content has looked like here (secrets.example.yaml).
 PLACEHOLDER = re.compile(r"REPLACE[-_ ]?ME|NOT A SECRET|PLACEHOLDER|CHANGE[-_ ]?ME", re.I)
 HASHED = re.compile(r"^(.*)-[a-z0-9]{10}$")
-SECRETS = {"nudge-token", "nudge-learner-tls", "nudge-policy-server-tls", "nudge-evaluator-tls"}
+SECRETS = {"nudge-tokens", "nudge-learner-tls", "nudge-policy-server-tls", "nudge-evaluator-tls"}
 ROLES = {"learner", "policy-server", "actor", "evaluator"}
 
 

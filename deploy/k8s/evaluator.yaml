@@ -49,7 +49,9 @@ spec:
             - --metrics-listen=0.0.0.0:9090
             - --tls-cert=/tls/tls.crt
             - --tls-key=/tls/tls.key
-            - --token-file=/token/token
+            - --token-file=/token/admin
+            - --role-token=evaluation-client=/token/evaluation-client
+            - --role-token=observer=/token/observer
           ports:
             - name: grpc
               containerPort: 50053
@@ -103,9 +105,10 @@ spec:
         - name: tls
           secret:
             secretName: nudge-evaluator-tls
+        # Every role's token: the server admits each for its role's calls.
         - name: token
           secret:
-            secretName: nudge-token
+            secretName: nudge-tokens
         - name: ca
           configMap:
             name: nudge-ca

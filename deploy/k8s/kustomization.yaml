@@ -5,7 +5,7 @@
 # The Secrets and the CA ConfigMap are generated from the files in
 # secrets/, which are not in the repository: until they are made, this
 # does not render (kustomize names the missing file) and nothing is
-# applied. Names are hashed (nudge-token-<hash>, nudge-job-<hash>, ...):
+# applied. Names are hashed (nudge-tokens-<hash>, nudge-job-<hash>, ...):
 # a changed file makes a new object and rolls the pods that mount it, and
 # a Secret made by hand under the plain name is never overwritten.
 apiVersion: kustomize.config.k8s.io/v1beta1
@@ -20,10 +20,16 @@ resources:
   - network-policy.yaml
   - pdb.yaml
 secretGenerator:
-  - name: nudge-token
+  # One token per role (README.md's roles table): servers mount them all
+  # (admin is what --token-file admits), actors their own only.
+  - name: nudge-tokens
     type: Opaque
     files:
-      - token=secrets/token
+      - admin=secrets/token
+      - actor=secrets/token-actor
+      - policy-server=secrets/token-policy-server
+      - evaluation-client=secrets/token-evaluation-client
+      - observer=secrets/token-observer
   - name: nudge-learner-tls
     type: kubernetes.io/tls
     files:

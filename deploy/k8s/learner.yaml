@@ -44,7 +44,10 @@ spec:
             - --quiet
             - --tls-cert=/tls/tls.crt
             - --tls-key=/tls/tls.key
-            - --token-file=/token/token
+            - --token-file=/token/admin
+            - --role-token=actor=/token/actor
+            - --role-token=policy-server=/token/policy-server
+            - --role-token=observer=/token/observer
           ports:
             - name: grpc
               containerPort: 50051
@@ -115,9 +118,10 @@ spec:
         - name: tls
           secret:
             secretName: nudge-learner-tls
+        # Every role's token: the server admits each for its role's calls.
         - name: token
           secret:
-            secretName: nudge-token
+            secretName: nudge-tokens
         - name: ca
           configMap:
             name: nudge-ca

@@ -48,7 +48,12 @@ spec:
             - --metrics-listen=0.0.0.0:9090
             - --tls-cert=/tls/tls.crt
             - --tls-key=/tls/tls.key
-            - --token-file=/token/token
+            - --token-file=/token/admin
+            - --role-token=actor=/token/actor
+            - --role-token=evaluation-client=/token/evaluation-client
+            - --role-token=observer=/token/observer
+            # What it shows the learner it follows: the policy-server role.
+            - --learner-token-file=/token/policy-server
           ports:
             - name: grpc
               containerPort: 50052
@@ -110,9 +115,10 @@ spec:
         - name: tls
           secret:
             secretName: nudge-policy-server-tls
+        # Every role's token: the server admits each for its role's calls.
         - name: token
           secret:
-            secretName: nudge-token
+            secretName: nudge-tokens
         - name: ca
           configMap:
             name: nudge-ca

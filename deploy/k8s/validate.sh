@@ -45,7 +45,7 @@ grep -q "secrets/" "$tmp/err" || fail "the base does not render, and not for wan
 
 # 2. Test files (the names the secretGenerator reads), then every variant
 # rendered and validated strictly.
-inputs=$(sed -n 's/^ *- [a-z.]*=secrets\/\([^ ]*\)$/\1/p' "$k/kustomization.yaml")
+inputs=$(sed -n 's/^ *- [a-z.-]*=secrets\/\([^ ]*\)$/\1/p' "$k/kustomization.yaml")
 [ -n "$inputs" ] || fail "kustomization.yaml's generators read no secrets/ file"
 for f in $inputs; do
   printf 'validate.sh test input %s\n' "$f" >"$k/secrets/$f"

@@ -1,8 +1,11 @@
 //! Development certificates and tokens (`nudge certs`): a CA, a server
-//! certificate per host name, a client certificate and a random token, so
-//! TLS and tokens can be tried, tested and used in the compose cluster
-//! without outside tools. For production, bring certificates from your own
-//! CA: the servers and clients read any PEM files.
+//! certificate per host name (for server authentication only), a client
+//! certificate and a random token per role (`roles`: the certificate's
+//! subject says `OU=<role>`), so TLS, tokens and roles can be tried,
+//! tested and used in the compose cluster without outside tools. For
+//! production, bring certificates from your own CA: the servers and
+//! clients read any PEM files, and a client certificate's OU names its
+//! roles.
 
 use std::path::{Path, PathBuf};
 
@@ -12,6 +15,7 @@ use rcgen::{
 };
 
 use crate::error::{ServiceError, invalid, io};
+use crate::roles::{ROLES, Role};
 
 /// One certificate and its private key, PEM.
 #[derive(Clone)]
@@ -26,10 +30,10 @@ pub struct DevCerts {
     pub ca: String,
     /// One server certificate per host name.
     pub servers: Vec<(String, Pem)>,
-    /// The client certificate.
-    pub client: Pem,
-    /// A random bearer token (64 hex digits).
-    pub token: String,
+    /// One client certificate per role (`OU=<role>`).
+    pub clients: Vec<(Role, Pem)>,
+    /// One random bearer token (64 hex digits) per role.
+    pub tokens: Vec<(Role, String)>,
 }
 
 impl std::fmt::Debug for DevCerts {
@@ -75,8 +79,9 @@ impl DevCerts {
     /// certificate instead (so any server answers as 127.0.0.1), and so is
     /// the name under each of `domains` (`nudge.svc` makes
     /// `learner.nudge.svc` for `learner`: a service's names in a cluster's
-    /// DNS). Server certificates may also act as clients (a policy server
-    /// following a learner that requires client certificates).
+    /// DNS). Server certificates authenticate servers only; a client (a
+    /// policy server following a learner, too) shows its role's client
+    /// certificate.
     pub fn generate(hosts: &[String], domains: &[String], days: u32) -> Result<Self, ServiceError> {
         let err = |e: rcgen::Error| invalid(format!("certificate: {e}"));
         let (local, names): (Vec<&String>, Vec<&String>) =
@@ -121,33 +126,38 @@ impl DevCerts {
         let ca_cert = ca_params.self_signed(&ca_key).map_err(err)?;
         let issuer = Issuer::new(ca_params, ca_key);
 
-        let leaf =
-            |common_name: &str, sans: Vec<String>, server: bool| -> Result<Pem, ServiceError> {
-                let mut params = CertificateParams::new(sans).map_err(err)?;
+        let leaf = |common_name: &str,
+                    sans: Vec<String>,
+                    role: Option<Role>|
+         -> Result<Pem, ServiceError> {
+            let server = role.is_none();
+            let mut params = CertificateParams::new(sans).map_err(err)?;
+            params
+                .distinguished_name
+                .push(DnType::CommonName, common_name);
+            if let Some(role) = role {
                 params
                     .distinguished_name
-                    .push(DnType::CommonName, common_name);
-                params.use_authority_key_identifier_extension = true;
-                params.key_usages = vec![
-                    KeyUsagePurpose::DigitalSignature,
-                    KeyUsagePurpose::KeyEncipherment,
-                ];
-                params.extended_key_usages = if server {
-                    vec![
-                        ExtendedKeyUsagePurpose::ServerAuth,
-                        ExtendedKeyUsagePurpose::ClientAuth,
-                    ]
-                } else {
-                    vec![ExtendedKeyUsagePurpose::ClientAuth]
-                };
-                validity(&mut params, days);
-                let key = KeyPair::generate().map_err(err)?;
-                let cert = params.signed_by(&key, &issuer).map_err(err)?;
-                Ok(Pem {
-                    cert: cert.pem(),
-                    key: key.serialize_pem(),
-                })
+                    .push(DnType::OrganizationalUnitName, role.name());
+            }
+            params.use_authority_key_identifier_extension = true;
+            params.key_usages = vec![
+                KeyUsagePurpose::DigitalSignature,
+                KeyUsagePurpose::KeyEncipherment,
+            ];
+            params.extended_key_usages = if server {
+                vec![ExtendedKeyUsagePurpose::ServerAuth]
+            } else {
+                vec![ExtendedKeyUsagePurpose::ClientAuth]
             };
+            validity(&mut params, days);
+            let key = KeyPair::generate().map_err(err)?;
+            let cert = params.signed_by(&key, &issuer).map_err(err)?;
+            Ok(Pem {
+                cert: cert.pem(),
+                key: key.serialize_pem(),
+            })
+        };
         let mut servers = Vec::new();
         for name in &names {
             let sans = std::iter::once((*name).clone())
@@ -158,30 +168,55 @@ impl DevCerts {
                 )
                 .chain(local.iter().map(|h| (*h).clone()))
                 .collect();
-            servers.push(((*name).clone(), leaf(name, sans, true)?));
+            servers.push(((*name).clone(), leaf(name, sans, None)?));
         }
-        let client = leaf("nudge client", vec!["nudge-client".into()], false)?;
+        let mut clients = Vec::new();
+        let mut tokens = Vec::new();
+        for role in ROLES {
+            let name = format!("nudge {role}");
+            let san = format!("nudge-{role}");
+            clients.push((role, leaf(&name, vec![san], Some(role))?));
+            tokens.push((role, random_token()?));
+        }
         Ok(DevCerts {
             ca: ca_cert.pem(),
             servers,
-            client,
-            token: random_token()?,
+            clients,
+            tokens,
         })
     }
 
-    /// Writes ca.pem, HOST.pem and HOST.key, client.pem and client.key,
-    /// and token into `dir` (keys and token readable by the owner only);
-    /// refuses to replace files unless `force`. Returns the paths written.
+    /// The file a role's token is written to: `token` for admin (what
+    /// `--token-file` takes on every server), `token-<role>` for the others.
+    pub fn token_file_name(role: Role) -> String {
+        match role {
+            Role::Admin => "token".to_string(),
+            role => format!("token-{role}"),
+        }
+    }
+
+    /// Writes ca.pem, HOST.pem and HOST.key, client-ROLE.pem and
+    /// client-ROLE.key, and the tokens (`token` for admin, `token-ROLE`)
+    /// into `dir` (keys and tokens readable by the owner only); refuses to
+    /// replace files unless `force`. Returns the paths written.
     pub fn write(&self, dir: &Path, force: bool) -> Result<Vec<PathBuf>, ServiceError> {
         let mut files: Vec<(String, &str, bool)> = vec![("ca.pem".into(), &self.ca, false)];
         for (host, pem) in &self.servers {
             files.push((format!("{host}.pem"), &pem.cert, false));
             files.push((format!("{host}.key"), &pem.key, true));
         }
-        files.push(("client.pem".into(), &self.client.cert, false));
-        files.push(("client.key".into(), &self.client.key, true));
-        let token = format!("{}\n", self.token);
-        files.push(("token".into(), &token, true));
+        for (role, pem) in &self.clients {
+            files.push((format!("client-{role}.pem"), &pem.cert, false));
+            files.push((format!("client-{role}.key"), &pem.key, true));
+        }
+        let tokens: Vec<(String, String)> = self
+            .tokens
+            .iter()
+            .map(|(role, token)| (Self::token_file_name(*role), format!("{token}\n")))
+            .collect();
+        for (name, token) in &tokens {
+            files.push((name.clone(), token, true));
+        }
         std::fs::create_dir_all(dir).map_err(io(dir.display().to_string()))?;
         if !force && let Some((name, _, _)) = files.iter().find(|(n, _, _)| dir.join(n).exists()) {
             return Err(invalid(format!(
@@ -223,6 +258,7 @@ fn write_file(path: &Path, content: &[u8], secret: bool) -> std::io::Result<()> 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rustls::pki_types::pem::PemObject;
 
     #[test]
     fn one_certificate_per_name_with_the_local_addresses() {
@@ -233,7 +269,16 @@ mod tests {
         let certs = DevCerts::generate(&hosts, &[], 30).unwrap();
         let names: Vec<&str> = certs.servers.iter().map(|(h, _)| h.as_str()).collect();
         assert_eq!(names, ["learner", "evaluator"]);
-        assert_eq!(certs.token.len(), 64);
+        assert_eq!(certs.tokens.len(), ROLES.len());
+        assert!(certs.tokens.iter().all(|(_, t)| t.len() == 64));
+        let clients: Vec<Role> = certs.clients.iter().map(|(r, _)| *r).collect();
+        assert_eq!(clients, ROLES);
+        let der =
+            rustls::pki_types::CertificateDer::pem_slice_iter(certs.clients[0].1.cert.as_bytes())
+                .next()
+                .unwrap()
+                .unwrap();
+        assert_eq!(crate::certificate_fields::subject_units(&der), ["actor"]);
         assert!(certs.ca.starts_with("-----BEGIN CERTIFICATE-----"));
         assert!(certs.servers[0].1.key.contains("PRIVATE KEY"));
         assert!(format!("{certs:?}").find("PRIVATE").is_none());

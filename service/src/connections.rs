@@ -105,8 +105,8 @@ impl FirstRequest {
 }
 
 /// Marks the connection a request came on as used (the gRPC servers'
-/// token gate calls it for every admitted call), over TLS or not.
-pub fn mark_first_request(extensions: &tonic::Extensions) {
+/// role gate calls it for every admitted call), over TLS or not.
+pub fn mark_first_request(extensions: &tonic::codegen::http::Extensions) {
     if let Some(first) = extensions.get::<FirstRequest>() {
         first.mark();
     } else if let Some(tls) =

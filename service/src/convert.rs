@@ -144,6 +144,9 @@ impl From<LeaseRefusal> for ServiceError {
             LeaseRefusal::TooLong(..) => ServiceError::Invalid(message),
             LeaseRefusal::Full => ServiceError::Exhausted(message),
             LeaseRefusal::HeldByAnother(_) => ServiceError::Taken(message),
+            LeaseRefusal::OtherCredential(_) => {
+                ServiceError::Call(Status::permission_denied(message))
+            }
         }
     }
 }

@@ -15,6 +15,14 @@
 //! an id, and renew only one no process claimed: they cannot keep a dead
 //! actor shown as live.
 //!
+//! An id is also bound to the *credential* that first claimed it (its
+//! [`Principal`](crate::roles::Principal)'s identity: which token, which
+//! client certificate): a claim under another credential is refused with
+//! `PERMISSION_DENIED`, live lease or not, until the id is forgotten, so a
+//! client holding another role's token or another actor's certificate
+//! cannot take an actor's place. On a server without credentials every
+//! caller has the same (empty) identity.
+//!
 //! The table is bounded: ids have at most [`MAX_ACTOR_ID_BYTES`], at most
 //! [`MAX_TRACKED_ACTORS`] are held, ids quiet for [`FORGET_AFTER`] (or ten
 //! leases, if longer) are forgotten, and when the table is full every id
@@ -48,6 +56,8 @@ pub enum LeaseRefusal {
     Full,
     /// Another live process holds the id.
     HeldByAnother(String),
+    /// Another credential claimed the id.
+    OtherCredential(String),
 }
 
 impl std::fmt::Display for LeaseRefusal {
@@ -64,6 +74,10 @@ impl std::fmt::Display for LeaseRefusal {
                 f,
                 "actor id {id:?} is held by another live actor; give each actor its own --id"
             ),
+            LeaseRefusal::OtherCredential(id) => write!(
+                f,
+                "actor id {id:?} was claimed under another credential; give this actor its own --id"
+            ),
         }
     }
 }
@@ -72,6 +86,9 @@ impl std::fmt::Display for LeaseRefusal {
 #[derive(Clone, Debug)]
 struct Lease {
     session: String,
+    /// The identity of the credential that claimed the id ("" until one
+    /// did, and on a server without credentials).
+    owner: Option<String>,
     last_heard: Instant,
     seed_index: u64,
     /// Marked expired by a sweep (so it is logged once).
@@ -180,11 +197,13 @@ impl Leases {
         FORGET_AFTER.max(self.lease * 10)
     }
 
-    /// A call from `actor_id` in `session` ("" for none) at `now`.
+    /// A call from `actor_id` in `session` ("" for none), made with the
+    /// credential `identity` names, at `now`.
     pub fn hear(
         &mut self,
         actor_id: &str,
         session: &str,
+        identity: &str,
         now: Instant,
     ) -> Result<Heard, LeaseRefusal> {
         check_id(actor_id)?;
@@ -205,6 +224,7 @@ impl Leases {
                 actor_id.to_string(),
                 Lease {
                     session: String::new(),
+                    owner: None,
                     last_heard: now,
                     seed_index,
                     expired: false,
@@ -230,11 +250,21 @@ impl Leases {
                 });
             }
         } else {
+            if entry
+                .owner
+                .as_deref()
+                .is_some_and(|owner| owner != identity)
+            {
+                return Err(LeaseRefusal::OtherCredential(actor_id.to_string()));
+            }
             if !was_expired && !entry.session.is_empty() && entry.session != session {
                 return Err(LeaseRefusal::HeldByAnother(actor_id.to_string()));
             }
             if entry.session != session {
                 entry.session = session.to_string();
+            }
+            if entry.owner.is_none() {
+                entry.owner = Some(identity.to_string());
             }
         }
         if entry.expired {
@@ -365,55 +395,81 @@ mod tests {
     fn ids_get_distinct_seed_indices_and_keep_them() {
         let mut leases = Leases::new(LEASE);
         let t = Instant::now();
-        let a = leases.hear("a", "s1", t).unwrap();
-        let b = leases.hear("b", "s2", t).unwrap();
+        let a = leases.hear("a", "s1", "", t).unwrap();
+        let b = leases.hear("b", "s2", "", t).unwrap();
         assert_ne!(a.seed_index, b.seed_index);
-        assert_eq!(leases.hear("a", "s1", t).unwrap().seed_index, a.seed_index);
+        assert_eq!(
+            leases.hear("a", "s1", "", t).unwrap().seed_index,
+            a.seed_index
+        );
     }
 
     #[test]
     fn a_second_live_session_is_refused_until_the_lease_runs_out() {
         let mut leases = Leases::new(LEASE);
         let t = Instant::now();
-        leases.hear("a", "first", t).unwrap();
+        leases.hear("a", "first", "", t).unwrap();
         // The same process, and session-less callers, are fine.
-        leases.hear("a", "first", t + LEASE / 2).unwrap();
-        leases.hear("a", "", t + LEASE / 2).unwrap();
+        leases.hear("a", "first", "", t + LEASE / 2).unwrap();
+        leases.hear("a", "", "", t + LEASE / 2).unwrap();
         // A session-less call does not renew a claimed lease: the id still
         // runs out a lease after its process was last heard.
         leases
-            .hear("a", "", t + LEASE / 2 + LEASE - Duration::from_secs(1))
+            .hear("a", "", "", t + LEASE / 2 + LEASE - Duration::from_secs(1))
             .unwrap();
         assert_eq!(leases.counts(t + LEASE / 2 + LEASE).1, 1, "expired");
         assert_eq!(
-            leases.hear("a", "second", t + LEASE / 2),
+            leases.hear("a", "second", "", t + LEASE / 2),
             Err(LeaseRefusal::HeldByAnother("a".into()))
         );
         // Once the first goes quiet for a lease, the id may be taken.
         let later = t + LEASE / 2 + LEASE;
-        let heard = leases.hear("a", "second", later).unwrap();
+        let heard = leases.hear("a", "second", "", later).unwrap();
         assert!(heard.was_expired);
-        assert!(leases.hear("a", "first", later).is_err());
+        assert!(leases.hear("a", "first", "", later).is_err());
+    }
+
+    #[test]
+    fn an_id_stays_with_the_credential_that_claimed_it() {
+        let mut leases = Leases::new(LEASE);
+        let t = Instant::now();
+        leases.hear("a", "s1", "certificate 01", t).unwrap();
+        // Another credential is refused, even once the lease ran out.
+        for at in [t, t + LEASE * 2] {
+            assert_eq!(
+                leases.hear("a", "s2", "certificate 02", at),
+                Err(LeaseRefusal::OtherCredential("a".into()))
+            );
+        }
+        // The same credential in a new process takes it back.
+        assert!(
+            leases
+                .hear("a", "s3", "certificate 01", t + LEASE * 2)
+                .is_ok()
+        );
+        // A session-less watcher claims nothing.
+        leases.hear("w", "", "token observer #1", t).unwrap();
+        assert!(leases.hear("w", "s4", "token actor #0", t).is_ok());
     }
 
     #[test]
     fn expiry_is_reported_once_and_renewed_by_any_call() {
         let mut leases = Leases::new(LEASE);
         let t = Instant::now();
-        leases.hear("a", "s", t).unwrap();
-        leases.hear("b", "s2", t).unwrap();
+        leases.hear("a", "s", "", t).unwrap();
+        leases.hear("b", "s2", "", t).unwrap();
         assert!(leases.sweep(t + LEASE / 2).is_empty());
-        leases.hear("b", "s2", t + LEASE / 2).unwrap();
+        leases.hear("b", "s2", "", t + LEASE / 2).unwrap();
         let now = t + LEASE + Duration::from_secs(1);
         assert_eq!(leases.sweep(now), vec!["a".to_string()]);
         assert!(leases.sweep(now).is_empty(), "logged once");
         assert_eq!(leases.counts(now), (1, 1));
         let view = leases.list(now);
         assert!(view[0].expired && !view[1].expired);
-        let back = leases.hear("a", "s", now).unwrap();
+        let back = leases.hear("a", "s", "", now).unwrap();
         assert!(back.was_expired);
         assert_eq!(leases.counts(now), (2, 0));
-        assert!(!leases.hear("a", "s", now).unwrap().was_expired);
+        assert!(!leases.hear("a", "s", "", now).unwrap().was_expired);
     }
 
     #[test]
@@ -421,17 +477,17 @@ mod tests {
         let mut leases = Leases::new(LEASE);
         let t = Instant::now();
         assert!(matches!(
-            leases.hear(&"x".repeat(MAX_ACTOR_ID_BYTES + 1), "", t),
+            leases.hear(&"x".repeat(MAX_ACTOR_ID_BYTES + 1), "", "", t),
             Err(LeaseRefusal::TooLong(..))
         ));
         for i in 0..MAX_TRACKED_ACTORS {
-            leases.hear(&format!("actor-{i}"), "", t).unwrap();
+            leases.hear(&format!("actor-{i}"), "", "", t).unwrap();
         }
-        assert_eq!(leases.hear("one-more", "", t), Err(LeaseRefusal::Full));
+        assert_eq!(leases.hear("one-more", "", "", t), Err(LeaseRefusal::Full));
         // Ids whose lease ran out make room at once, not after FORGET_AFTER.
         let expired = t + LEASE + Duration::from_secs(1);
-        leases.hear("actor-7", "", expired).unwrap();
-        assert!(leases.hear("one-more", "", expired).is_ok());
+        leases.hear("actor-7", "", "", expired).unwrap();
+        assert!(leases.hear("one-more", "", "", expired).is_ok());
         assert_eq!(
             leases.list(expired).len(),
             2,
@@ -451,12 +507,12 @@ mod tests {
         let store = StoreLayout::new(&root);
         let t = Instant::now();
         let mut leases = Leases::kept_in(LEASE, &store).unwrap();
-        assert_eq!(leases.hear("a", "s1", t).unwrap().seed_index, 0);
-        assert_eq!(leases.hear("b", "s2", t).unwrap().seed_index, 1);
+        assert_eq!(leases.hear("a", "s1", "", t).unwrap().seed_index, 0);
+        assert_eq!(leases.hear("b", "s2", "", t).unwrap().seed_index, 1);
         let mut again = Leases::kept_in(LEASE, &store).unwrap();
-        assert_eq!(again.hear("b", "s2", t).unwrap().seed_index, 1);
-        assert_eq!(again.hear("c", "s3", t).unwrap().seed_index, 2);
-        assert_eq!(again.hear("a", "s4", t).unwrap().seed_index, 0);
+        assert_eq!(again.hear("b", "s2", "", t).unwrap().seed_index, 1);
+        assert_eq!(again.hear("c", "s3", "", t).unwrap().seed_index, 2);
+        assert_eq!(again.hear("a", "s4", "", t).unwrap().seed_index, 0);
         // A book that does not read is refused, not started over.
         std::fs::write(store.actor_seeds(), "{not json").unwrap();
         assert!(Leases::kept_in(LEASE, &store).is_err());
@@ -467,12 +523,12 @@ mod tests {
     fn others_are_pending_only_while_an_actor_that_pushed_has_not_pushed_this_version() {
         let mut leases = Leases::new(LEASE);
         let t = Instant::now();
-        leases.hear("a", "s1", t).unwrap();
-        leases.hear("watcher", "", t).unwrap();
+        leases.hear("a", "s1", "", t).unwrap();
+        leases.hear("watcher", "", "", t).unwrap();
         // Alone, or beside callers that never push: nothing to wait for.
         leases.note_push("a", 3);
         assert!(!leases.others_pending("a", 3, t));
-        leases.hear("b", "s2", t).unwrap();
+        leases.hear("b", "s2", "", t).unwrap();
         leases.note_push("b", 2);
         assert!(leases.others_pending("a", 3, t), "b has yet to push for 3");
         leases.note_push("b", 3);

@@ -8,7 +8,7 @@
 //! own them; [`convert`] is the one place wire messages meet core types.
 
 pub mod actor;
-mod certificate_dates;
+mod certificate_fields;
 pub mod certs;
 pub mod client;
 pub mod connections;
@@ -20,6 +20,7 @@ pub mod learner;
 pub mod leases;
 pub mod metrics;
 pub mod policy_server;
+pub mod roles;
 pub mod security;
 pub mod token_source;
 
@@ -29,15 +30,15 @@ use std::net::SocketAddr;
 
 use tokio::net::TcpListener;
 use tokio::sync::watch;
-use tonic::service::interceptor::InterceptedService;
 
 use security::ServerSecurity;
 
 use crate::error::{invalid, io, unavailable};
 
 /// Serves `service` plus health and reflection on `listener` until `stop`
-/// turns true, with `security`'s TLS and token: the token guards `service`
-/// and reflection, never health (probes carry no token).
+/// turns true, with `security`'s TLS and credentials: the role gate
+/// (`roles`) guards `service` and reflection, never health (probes carry
+/// no credentials).
 pub async fn serve<S>(
     listener: TcpListener,
     service: S,
@@ -96,7 +97,7 @@ where
         tune,
     )
     .into_incoming();
-    let gate = security.gate();
+    let credentials = security.credentials();
     // HTTP/2 pings tell a live peer from a stopped one (a paused container
     // still answers TCP keepalive from its kernel).
     let server = security
@@ -106,16 +107,10 @@ where
         // a watch, a push and a unary call at a time).
         .max_concurrent_streams(Some(MAX_STREAMS_PER_CONNECTION))
         .http2_keepalive_timeout(Some(KEEPALIVE))
-        .add_service(InterceptedService::new(
-            health_service,
-            |request: tonic::Request<()>| {
-                connections::mark_first_request(request.extensions());
-                Ok(request)
-            },
-        ))
-        .add_service(InterceptedService::new(reflection_v1, gate.clone()))
-        .add_service(InterceptedService::new(reflection_v1alpha, gate.clone()))
-        .add_service(InterceptedService::new(service, gate))
+        .add_service(roles::Gated::open(health_service))
+        .add_service(roles::Gated::new(reflection_v1, credentials.clone()))
+        .add_service(roles::Gated::new(reflection_v1alpha, credentials.clone()))
+        .add_service(roles::Gated::new(service, credentials))
         .serve_with_incoming_shutdown(incoming, stopped(stop.clone()));
     tokio::pin!(server);
     tokio::select! {

@@ -1,13 +1,14 @@
 //! Who may talk to a nudge server, and how a client proves it: TLS
-//! (optionally mutual, with client certificates) and a bearer token.
+//! (optionally mutual, with client certificates) and bearer tokens.
 //!
 //! Both are read from files named on the command line, never from argv
 //! itself, and neither is ever printed: [`Token`]'s `Debug` says
-//! "redacted". A server with a token answers every `nudge.v1` call (and
-//! reflection) without the right `authorization: Bearer <token>` header
-//! with `UNAUTHENTICATED` before the call reaches its handler, so a refused
-//! call changes nothing. The gRPC health service stays open: probes carry
-//! no token.
+//! "redacted". A server with tokens answers every `nudge.v1` call (and
+//! reflection) without a known `authorization: Bearer <token>` header
+//! with `UNAUTHENTICATED`, and a call its credential's role does not allow
+//! with `PERMISSION_DENIED`, before the call reaches its handler
+//! (`roles`), so a refused call changes nothing. The gRPC health service
+//! stays open: probes carry no token.
 //!
 //! The token check hashes the presented token and compares SHA-256
 //! digests byte by byte without an early exit, so the time it takes says
@@ -37,8 +38,9 @@ use tonic::transport::{
 use tonic::{Request, Status};
 
 use super::KEEPALIVE;
-use crate::certificate_dates;
+use crate::certificate_fields;
 use crate::error::{ServiceError, invalid, io};
+use crate::roles::{Credentials, Role};
 use crate::token_source::TokenSource;
 
 /// Installs rustls's ring provider as the process default, once. tonic
@@ -183,43 +185,12 @@ impl Token {
     }
 }
 
-/// The server side's check of the bearer token (lets everything through
-/// when no token is set).
-#[derive(Clone, Debug, Default)]
-pub struct TokenGate {
-    token: Option<Arc<TokenSource>>,
-}
-
-impl Interceptor for TokenGate {
-    fn call(&mut self, request: Request<()>) -> Result<Request<()>, Status> {
-        // An admitted call makes its connection one of use: its
-        // first-request deadline no longer applies (`connections`).
-        let Some(token) = &self.token else {
-            crate::connections::mark_first_request(request.extensions());
-            return Ok(request);
-        };
-        let presented = request
-            .metadata()
-            .get("authorization")
-            .map(|v| v.as_bytes());
-        if token.admits(presented) {
-            crate::connections::mark_first_request(request.extensions());
-            Ok(request)
-        } else {
-            // One message whether the header is missing or wrong: a
-            // client learns nothing about the token from the refusal.
-            Err(Status::unauthenticated(
-                "this server needs a bearer token (authorization: Bearer <token>; --token-file)",
-            ))
-        }
-    }
-}
-
-/// A server's TLS identity and token, from the files its flags name.
+/// A server's TLS identity and the credentials it admits, from the files
+/// its flags name.
 #[derive(Clone, Debug, Default)]
 pub struct ServerSecurity {
     tls: Option<ServerTlsConfig>,
-    token: Option<Arc<TokenSource>>,
+    credentials: Arc<Credentials>,
 }
 
 /// The files a server's security comes from (its command-line flags).
@@ -231,8 +202,10 @@ pub struct ServerFiles {
     pub tls_key: Option<PathBuf>,
     /// PEM CA whose client certificates are required (`--tls-client-ca`).
     pub tls_client_ca: Option<PathBuf>,
-    /// The bearer token (`--token-file`).
+    /// The `admin` bearer token (`--token-file`).
     pub token_file: Option<PathBuf>,
+    /// Each role's bearer token (`--role-token ROLE=FILE`).
+    pub role_tokens: Vec<(Role, PathBuf)>,
 }
 
 fn read_pem(path: &Path, flag: &str) -> Result<Vec<u8>, ServiceError> {
@@ -282,16 +255,38 @@ impl ServerSecurity {
             (None, None) => None,
             _ => return Err(invalid("give both --tls-cert and --tls-key")),
         };
-        let token = match &files.token_file {
-            Some(path) => Some(Arc::new(TokenSource::from_file(path.clone())?)),
-            None => None,
+        let mut tokens = Vec::new();
+        if let Some(path) = &files.token_file {
+            tokens.push((Role::Admin, Arc::new(TokenSource::from_file(path.clone())?)));
+        }
+        for (role, path) in &files.role_tokens {
+            tokens.push((*role, Arc::new(TokenSource::from_file(path.clone())?)));
+        }
+        let credentials = Credentials {
+            tokens,
+            certificates: tls.is_some() && files.tls_client_ca.is_some(),
         };
-        Ok(ServerSecurity { tls, token })
+        Ok(ServerSecurity {
+            tls,
+            credentials: Arc::new(credentials),
+        })
     }
 
-    /// Adds a token to these settings.
-    pub fn with_token(mut self, token: Token) -> Self {
-        self.token = Some(Arc::new(TokenSource::fixed(token)));
+    /// Adds an `admin` token to these settings.
+    pub fn with_token(self, token: Token) -> Self {
+        self.with_role_token(Role::Admin, token)
+    }
+
+    /// Adds a token for `role` to these settings.
+    pub fn with_role_token(mut self, role: Role, token: Token) -> Self {
+        let mut credentials = Credentials {
+            tokens: self.credentials.tokens.clone(),
+            certificates: self.credentials.certificates,
+        };
+        credentials
+            .tokens
+            .push((role, Arc::new(TokenSource::fixed(token))));
+        self.credentials = Arc::new(credentials);
         self
     }
 
@@ -310,13 +305,14 @@ impl ServerSecurity {
         server: &str,
         insecure: bool,
     ) -> Result<(), ServiceError> {
-        if is_loopback(listen) || (self.tls.is_some() && self.token.is_some()) {
+        let credentials = !self.credentials.open();
+        if is_loopback(listen) || (self.tls.is_some() && credentials) {
             return Ok(());
         }
-        let missing = match (self.tls.is_some(), self.token.is_some()) {
+        let missing = match (self.tls.is_some(), credentials) {
             (false, false) => "TLS and a token",
             (false, true) => "TLS (its token would cross the network in plaintext)",
-            _ => "a token",
+            _ => "a token (or client certificates)",
         };
         if insecure {
             tracing::warn!(
@@ -329,11 +325,10 @@ impl ServerSecurity {
         )))
     }
 
-    /// The check in front of the server's `nudge.v1` services.
-    pub fn gate(&self) -> TokenGate {
-        TokenGate {
-            token: self.token.clone(),
-        }
+    /// The credentials the gate in front of the server's `nudge.v1`
+    /// services and reflection admits (`roles`).
+    pub fn credentials(&self) -> Arc<Credentials> {
+        self.credentials.clone()
     }
 
     /// A server builder with TLS, when set.
@@ -353,13 +348,13 @@ fn warn_if_expired(path: &Path, chain: &[u8]) {
     let now = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_secs() as i64);
-    if let Some(not_after) = certificate_dates::chain_not_after(chain)
+    if let Some(not_after) = certificate_fields::chain_not_after(chain)
         && not_after < now
     {
         tracing::warn!(
             "--tls-cert {}: expired on {}: every client will refuse the handshake",
             path.display(),
-            certificate_dates::date(not_after)
+            certificate_fields::date(not_after)
         );
     }
 }
@@ -626,35 +621,6 @@ fn with_causes(mut text: String, mut source: Option<&(dyn std::error::Error + 's
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn the_gate_admits_only_the_token() {
-        let token = Token::new("s3cret-token").unwrap();
-        let mut gate = TokenGate {
-            token: Some(Arc::new(TokenSource::fixed(token))),
-        };
-        let with = |value: Option<&str>| {
-            let mut r = Request::new(());
-            if let Some(v) = value {
-                r.metadata_mut().insert("authorization", v.parse().unwrap());
-            }
-            r
-        };
-        assert!(gate.call(with(Some("Bearer s3cret-token"))).is_ok());
-        for bad in [
-            None,
-            Some("Bearer s3cret-toke"),
-            Some("Bearer s3cret-token2"),
-            Some("s3cret-token"),
-            Some("Bearer "),
-            Some("Basic s3cret-token"),
-        ] {
-            let refused = gate.call(with(bad)).unwrap_err();
-            assert_eq!(refused.code(), tonic::Code::Unauthenticated, "{bad:?}");
-        }
-        // No token set: everything passes.
-        assert!(TokenGate::default().call(with(None)).is_ok());
-    }
 
     #[test]
     fn tokens_are_never_printed_and_must_be_plain() {

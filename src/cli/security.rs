@@ -21,9 +21,15 @@ pub struct ServerTlsArgs {
     #[arg(long, value_name = "FILE.pem", requires = "tls_cert")]
     pub tls_client_ca: Option<PathBuf>,
     /// Require `authorization: Bearer <token>` on every nudge call (and
-    /// reflection; health stays open); the token is this file's content.
+    /// reflection; health stays open); the token is this file's content,
+    /// and it may make every call (the admin role).
     #[arg(long, value_name = "FILE")]
     pub token_file: Option<PathBuf>,
+    /// Admit the token in FILE for ROLE's calls only (actor,
+    /// policy-server, evaluation-client, observer, admin; see the README's
+    /// roles table); repeat for each role.
+    #[arg(long = "role-token", value_name = "ROLE=FILE", value_parser = role_token)]
+    pub role_tokens: Vec<(nudge_service::roles::Role, PathBuf)>,
     /// Serve a non-loopback address without TLS and a token anyway
     /// (refused otherwise): for a private network you trust.
     #[arg(long)]
@@ -38,8 +44,23 @@ impl ServerTlsArgs {
             tls_key: self.tls_key.clone(),
             tls_client_ca: self.tls_client_ca.clone(),
             token_file: self.token_file.clone(),
+            role_tokens: self.role_tokens.clone(),
         }
     }
+}
+
+/// Parses `--role-token ROLE=FILE`.
+fn role_token(text: &str) -> Result<(nudge_service::roles::Role, PathBuf), String> {
+    let names = || nudge_service::roles::ROLES.map(|r| r.name()).join(", ");
+    let (role, file) = text
+        .split_once('=')
+        .ok_or_else(|| format!("expected ROLE=FILE (ROLE: {})", names()))?;
+    let role = nudge_service::roles::Role::parse(role)
+        .ok_or_else(|| format!("unknown role {role:?} (roles: {})", names()))?;
+    if file.is_empty() {
+        return Err("expected ROLE=FILE: the file is missing".to_string());
+    }
+    Ok((role, PathBuf::from(file)))
 }
 
 /// How many connections a server holds, and how long one may stay open
@@ -115,8 +136,9 @@ pub struct MetricsArgs {
 
 #[derive(Debug, Args)]
 pub struct CertsArgs {
-    /// Folder for ca.pem, HOST.pem/HOST.key per server name, client.pem/
-    /// client.key and a random token (keys and token mode 0600).
+    /// Folder for ca.pem, HOST.pem/HOST.key per server name,
+    /// client-ROLE.pem/.key and a random token per role (token: admin,
+    /// token-ROLE) (keys and tokens mode 0600).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
     /// Server names, comma-separated. Each name gets a certificate; IP

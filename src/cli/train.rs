@@ -159,11 +159,22 @@ pub struct PolicyServerArgs {
     /// refused with INVALID_ARGUMENT.
     #[arg(long, default_value_t = 65536, value_parser = clap::value_parser!(u32).range(1..=65536).map(|v| v as usize))]
     pub max_batch: usize,
-    /// Its certificate and key (--tls-cert/--tls-key) also name it to a
-    /// learner that requires client certificates; its token file is sent
-    /// to the learner too.
+    /// The credentials it serves with (--token-file, --role-token: who may
+    /// call Act; TLS: its server certificate).
     #[command(flatten)]
     pub security: ServerTlsArgs,
+    /// The token it sends the learner it follows (a policy-server role
+    /// token) [default: its --token-file].
+    #[arg(long, value_name = "FILE", requires = "follow_learner")]
+    pub learner_token_file: Option<PathBuf>,
+    /// A PEM client certificate naming it to a learner that requires one
+    /// (`nudge certs` writes client-policy-server.pem) [with
+    /// --learner-tls-key; default: its --tls-cert].
+    #[arg(long, value_name = "FILE.pem", requires = "tls_ca")]
+    pub learner_tls_cert: Option<PathBuf>,
+    /// Its private key.
+    #[arg(long, value_name = "FILE.key", requires = "learner_tls_cert")]
+    pub learner_tls_key: Option<PathBuf>,
     #[command(flatten)]
     pub connections: ConnectionArgs,
     /// Follow the learner over TLS, trusting this PEM CA (the URL must be

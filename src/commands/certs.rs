@@ -12,7 +12,7 @@ pub fn certs(args: CertsArgs) -> CommandResult {
     let written = certs.write(&args.out, args.force)?;
     let hosts: Vec<&str> = certs.servers.iter().map(|(h, _)| h.as_str()).collect();
     outln!(
-        "wrote {} files to {}: ca.pem, a certificate and key for {}, client.pem/client.key, token (valid {} days; for development: use your own CA in production)",
+        "wrote {} files to {}: ca.pem, a server certificate and key for {}, a client certificate and key per role (client-ROLE.pem/.key), a token per role (token for admin, token-ROLE) (valid {} days; for development: use your own CA in production)",
         written.len(),
         args.out.display(),
         hosts.join(", "),

@@ -141,13 +141,24 @@ pub fn learner(args: LearnerArgs) -> CommandResult {
 pub fn policy_server(args: PolicyServerArgs) -> CommandResult {
     let security = ServerSecurity::from_files(&args.security.files())?;
     security.check_exposure(&args.listen, "policy server", args.security.insecure)?;
-    // Following a learner: its own certificate names it, its token goes along.
+    // Following a learner: its own credentials for that (a policy-server
+    // role), else those it serves with.
+    let (follow_cert, follow_key) = match &args.learner_tls_cert {
+        Some(cert) => (Some(cert.clone()), args.learner_tls_key.clone()),
+        None => (
+            args.security.tls_cert.clone(),
+            args.security.tls_key.clone(),
+        ),
+    };
     let follower = ClientSecurity::from_files(&ClientFiles {
         tls_ca: args.tls_ca.clone(),
-        tls_cert: args.tls_ca.as_ref().and(args.security.tls_cert.clone()),
-        tls_key: args.tls_ca.as_ref().and(args.security.tls_key.clone()),
+        tls_cert: args.tls_ca.as_ref().and(follow_cert),
+        tls_key: args.tls_ca.as_ref().and(follow_key),
         tls_domain: args.tls_domain.clone(),
-        token_file: args.security.token_file.clone(),
+        token_file: args
+            .learner_token_file
+            .clone()
+            .or_else(|| args.security.token_file.clone()),
     })?;
     if let Some(url) = &args.follow_learner {
         follower.check_url(url)?;

@@ -18,4 +18,7 @@ spec:
             - --metrics-listen=0.0.0.0:9090
             - --tls-cert=/tls/tls.crt
             - --tls-key=/tls/tls.key
-            - --token-file=/token/token
+            - --token-file=/token/admin
+            - --role-token=actor=/token/actor
+            - --role-token=evaluation-client=/token/evaluation-client
+            - --role-token=observer=/token/observer

@@ -52,6 +52,7 @@ use crate::convert::{
 use crate::error::{ServiceError, invalid, io};
 use crate::leases::{DEFAULT_LEASE, Heard, Leases};
 use crate::metrics::{LearnerMetrics, Telemetry};
+use crate::roles::Principal;
 
 /// What handlers queue to the learner thread.
 enum Intake {
@@ -290,9 +291,12 @@ impl LearnerServer {
             .max_encoding_message_size(MAX_MESSAGE_BYTES)
     }
 
-    /// Notes a call from `actor_id` in `session` (renewing its lease).
-    fn hear(&self, actor_id: &str, session: &str) -> Result<Heard, ServiceError> {
-        Ok(self.leases().hear(actor_id, session, Instant::now())?)
+    /// Notes a call from `actor_id` in `session`, made with the
+    /// credential `identity` names (renewing its lease).
+    fn hear(&self, actor_id: &str, session: &str, identity: &str) -> Result<Heard, ServiceError> {
+        Ok(self
+            .leases()
+            .hear(actor_id, session, identity, Instant::now())?)
     }
 
     /// Counts a refused push of `fragments` fragments under its code.
@@ -357,8 +361,13 @@ impl LearnerService for LearnerServer {
     }
 
     async fn get_job(&self, request: Request<GetJobRequest>) -> Result<Response<Job>, Status> {
+        let identity = Principal::of(request.extensions()).identity;
         let heard = self
-            .hear(&request.get_ref().actor_id, &request.get_ref().session)
+            .hear(
+                &request.get_ref().actor_id,
+                &request.get_ref().session,
+                &identity,
+            )
             .map_err(error_status)?;
         let mut job = job_to_proto(&self.shared.job.actor_job());
         job.actor_seed = heard.seed_index;

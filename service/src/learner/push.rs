@@ -20,6 +20,7 @@ use super::{
 use crate::ServiceError;
 use crate::convert::{error_status, fragment_from_proto, sha256_hex, slot_to_proto, wire_error};
 use crate::error::{invalid, unavailable};
+use crate::roles::Principal;
 
 /// A push read and checked, not yet queued.
 #[derive(Default)]
@@ -40,6 +41,8 @@ struct CheckedPush {
 #[derive(Default)]
 pub(super) struct PushTally {
     pub(super) actor_id: String,
+    /// The identity of the pushing credential (`roles::Principal`).
+    pub(super) identity: String,
     pub(super) fragments: u64,
 }
 
@@ -55,6 +58,7 @@ impl LearnerServer {
                 "the learner reads at most {MAX_CONCURRENT_PUSHES} pushes at once; try again"
             )));
         };
+        push.identity = Principal::of(request.extensions()).identity;
         let checked = self.read_push(request.into_inner(), push).await?;
         let stale_total: u64 = checked.stale.values().sum();
         if checked.was_expired && stale_total > 0 {
@@ -123,7 +127,7 @@ impl LearnerServer {
             if push.actor_id.is_empty() {
                 push.actor_id = message.actor_id.clone();
             }
-            self.check_fragment(message, &mut checked)?;
+            self.check_fragment(message, &push.identity, &mut checked)?;
         }
     }
 
@@ -131,6 +135,7 @@ impl LearnerServer {
     fn check_fragment(
         &self,
         message: RolloutFragment,
+        identity: &str,
         checked: &mut CheckedPush,
     ) -> Result<(), ServiceError> {
         let shared = &self.shared;
@@ -145,7 +150,7 @@ impl LearnerServer {
                 "a push carries at most {MAX_PUSH_FRAGMENTS} fragments"
             )));
         }
-        let heard = self.hear(&message.actor_id, &message.session)?;
+        let heard = self.hear(&message.actor_id, &message.session, identity)?;
         checked.was_expired |= heard.was_expired;
         let slot = parse_slot(message.slot)?;
         let view = shared.slot(slot).ok_or_else(|| {
@@ -225,7 +230,8 @@ impl LearnerServer {
         if watch.session.is_empty() {
             crate::leases::check_id(&watch.actor_id)?;
         } else {
-            self.hear(&watch.actor_id, &watch.session)?;
+            let identity = Principal::of(request.extensions()).identity;
+            self.hear(&watch.actor_id, &watch.session, &identity)?;
         }
         let slot = parse_slot(request.get_ref().slot)?;
         let view = self.shared.slot(slot).ok_or_else(|| {

@@ -1,7 +1,9 @@
-//! When a PEM certificate stops being valid: its `notAfter`, read from the
-//! DER without a full X.509 parser (a few tag-length-value steps into
-//! `tbsCertificate.validity`), so that a server starting with an expired
-//! certificate can say so before its first client refuses the handshake.
+//! The two things nudge reads from a certificate, from its DER without a
+//! full X.509 parser (a few tag-length-value steps into `tbsCertificate`):
+//! when it stops being valid (`validity.notAfter`), so that a server
+//! starting with an expired certificate can say so before its first client
+//! refuses the handshake; and the organisational units of its subject
+//! (`OU=actor`), which name a client certificate's roles (`roles`).
 
 use rustls::pki_types::CertificateDer;
 use rustls::pki_types::pem::PemObject;
@@ -44,28 +46,74 @@ const SEQUENCE: u8 = 0x30;
 const UTC_TIME: u8 = 0x17;
 const GENERALIZED_TIME: u8 = 0x18;
 
-/// The `notAfter` of a DER certificate, in seconds since the Unix epoch.
-pub fn not_after(der: &[u8]) -> Option<i64> {
+/// The `index`th field of a DER certificate's `tbsCertificate`, counted
+/// without its optional `[0] version`: 0 serialNumber, 1 signature,
+/// 2 issuer, 3 validity, 4 subject.
+fn tbs_field(der: &[u8], index: usize) -> Option<Element<'_>> {
     let certificate = element(der).filter(|e| e.tag == SEQUENCE)?;
     let tbs = element(certificate.contents).filter(|e| e.tag == SEQUENCE)?;
     let mut fields = tbs.contents;
-    // [0] version (explicit, optional), serialNumber, signature, issuer.
-    let mut skipped = 0;
+    let mut counted = 0;
     loop {
         let field = element(fields)?;
         fields = field.rest;
         if field.tag == 0xa0 {
             continue;
         }
-        skipped += 1;
-        if skipped == 3 {
-            break;
+        if counted == index {
+            return Some(field);
         }
+        counted += 1;
     }
-    let validity = element(fields).filter(|e| e.tag == SEQUENCE)?;
+}
+
+/// The `notAfter` of a DER certificate, in seconds since the Unix epoch.
+pub fn not_after(der: &[u8]) -> Option<i64> {
+    let validity = tbs_field(der, 3).filter(|e| e.tag == SEQUENCE)?;
     let not_before = element(validity.contents)?;
     let not_after = element(not_before.rest)?;
     time(not_after.tag, not_after.contents)
+}
+
+/// The DER of the `organizationalUnitName` attribute type (2.5.4.11).
+const OU_OID: &[u8] = &[0x55, 0x04, 0x0b];
+const SET: u8 = 0x31;
+const OID: u8 = 0x06;
+/// The string types an OU is written in (UTF8String, PrintableString,
+/// IA5String).
+const TEXT_TAGS: [u8; 3] = [0x0c, 0x13, 0x16];
+
+/// The organisational units (`OU=`) of a DER certificate's subject, in
+/// order; nothing for a certificate that cannot be read.
+pub fn subject_units(der: &[u8]) -> Vec<String> {
+    let mut units = Vec::new();
+    let Some(subject) = tbs_field(der, 4).filter(|e| e.tag == SEQUENCE) else {
+        return units;
+    };
+    // Name ::= SEQUENCE OF SET OF SEQUENCE { type OID, value ANY }
+    let mut names = subject.contents;
+    while let Some(set) = element(names) {
+        names = set.rest;
+        if set.tag != SET {
+            break;
+        }
+        let mut attributes = set.contents;
+        while let Some(attribute) = element(attributes) {
+            attributes = attribute.rest;
+            let Some(kind) = element(attribute.contents).filter(|e| e.tag == OID) else {
+                continue;
+            };
+            if kind.contents != OU_OID {
+                continue;
+            }
+            if let Some(value) = element(kind.rest).filter(|e| TEXT_TAGS.contains(&e.tag))
+                && let Ok(text) = std::str::from_utf8(value.contents)
+            {
+                units.push(text.to_string());
+            }
+        }
+    }
+    units
 }
 
 /// A UTCTime (`YYMMDDHHMMSSZ`) or GeneralizedTime (`YYYYMMDDHHMMSSZ`), as
@@ -137,6 +185,24 @@ mod tests {
             let seconds = chain_not_after(pem.as_bytes()).expect("a notAfter");
             assert_eq!(date(seconds), text);
         }
+    }
+
+    #[test]
+    fn reads_the_subject_units_in_order() {
+        let mut params = rcgen::CertificateParams::new(vec!["client".to_string()]).unwrap();
+        params
+            .distinguished_name
+            .push(rcgen::DnType::CommonName, "nudge client");
+        params
+            .distinguished_name
+            .push(rcgen::DnType::OrganizationalUnitName, "observer");
+        let key = rcgen::KeyPair::generate().unwrap();
+        let der = params.self_signed(&key).unwrap().der().to_vec();
+        assert_eq!(subject_units(&der), ["observer"]);
+        let plain = certificate((2040, 1, 1));
+        let der = CertificateDer::from_pem_slice(plain.as_bytes()).unwrap();
+        assert!(subject_units(der.as_ref()).is_empty());
+        assert!(subject_units(&[0x30, 0x03, 0x02, 0x01]).is_empty());
     }
 
     #[test]
