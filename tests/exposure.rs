@@ -257,8 +257,8 @@ fn parse_metrics(text: &str) -> std::collections::HashMap<String, f64> {
                 parts.next().unwrap_or(""),
             );
             assert!(
-                name.starts_with("nudge_"),
-                "a family without the nudge_ prefix: {line}"
+                name.starts_with("nudge_") || name.starts_with("process_"),
+                "a family without the nudge_ (or process_) prefix: {line}"
             );
             match kind {
                 "HELP" | "UNIT" => {}
@@ -383,6 +383,27 @@ fn a_stopped_actor_expires_its_stale_pushes_are_refused_and_it_comes_back() {
         steps_seen.push(sample(&samples, "nudge_env_steps_total", &[]));
         (samples, text)
     };
+    // Before any actor, the series a dashboard reads exist (at zero where
+    // nothing happened yet), with the process's own and the build's.
+    let (first, _) = scrape();
+    for series in [
+        "nudge_build_info{version=",
+        "process_cpu_seconds_total",
+        "process_resident_memory_bytes",
+        "process_open_fds",
+        "nudge_episode_return_mean{role=\"learner\",slot=\"trained\"}",
+        "nudge_episode_adversarial_goals_mean{role=\"learner\",slot=\"trained\"}",
+        "nudge_fragments_refused_total{role=\"learner\",code=\"invalid_argument\"}",
+        "nudge_stale_fragments_total{role=\"learner\",slot=\"trained\"}",
+        "nudge_job_target_env_steps{role=\"learner\"}",
+    ] {
+        assert!(
+            first.keys().any(|k| k.starts_with(series)),
+            "{series} is missing: {:?}",
+            first.keys().collect::<Vec<_>>()
+        );
+    }
+    assert!(sample(&first, "process_resident_memory_bytes", &[]) > 0.0);
     let _steady = common::spawn_actor(&["--learner", &url, "--envs", "8", "--id", "steady"]);
     let sleeper = common::spawn_actor(&["--learner", &url, "--envs", "8", "--id", "sleeper"]);
     let wait = |what: &str, limit: Duration, pred: &dyn Fn(&serde_json::Value) -> bool| {

@@ -483,12 +483,15 @@ fn a_checkpoint_of_another_shape_is_not_swapped_in_and_actors_wait() {
     let attacker = dir.join("attacker.safetensors");
     save_attacker(&attacker);
     let (_wrong, wrong_url) = start_policy_server(&attacker, &[]);
+    // The job names a true victim (a learner refuses one of the wrong width).
+    let true_victim = dir.join("true-victim.safetensors");
+    save_victim(&true_victim);
     let job = dir.join("adversary.toml");
     std::fs::write(
         &job,
         format!(
             "job_id = \"faults\"\nkind = \"adversary\"\nvariant = \"state-unaware\"\nrobot = \"point\"\nvictim = {:?}\nstore = {:?}\n",
-            victim.display().to_string(),
+            true_victim.display().to_string(),
             dir.join("store").display().to_string()
         ),
     )

@@ -45,6 +45,9 @@ services:
     volumes:
       - ./jobs:/jobs:ro
       - store:/data
+      # Victims and attackers trained elsewhere, for job files to name
+      # (/victims/FILE.safetensors).
+      - ./victims:/victims:ro
     ports:
       - ${NUDGE_BIND:-127.0.0.1}:${NUDGE_LEARNER_PORT:-50051}:50051
       - ${NUDGE_BIND:-127.0.0.1}:${NUDGE_LEARNER_METRICS_PORT:-9091}:9090
@@ -58,21 +61,21 @@ services:
 
   policy-server:
     <<: *nudge
-    # Serves the learner's newest policy (swapped in as it trains), for
-    # evaluations and for jobs whose actors need a frozen one. For an
-    # adversary job, serve its victim instead:
-    # NUDGE_POLICY_SOURCE_FLAG=--checkpoint NUDGE_POLICY_SOURCE=/data/victim.safetensors
+    # Follows the learner and serves what its job needs: the trained π_nom
+    # of a nominal job (swapped in as it trains), the victim of an
+    # adversary job, the frozen attacker of a defence job (read by the
+    # learner from the file its job names). Asked again whenever the
+    # learner comes back, so a learner restarted on another job
+    # (NUDGE_JOB=adversary docker-compose up -d) is followed to it.
     command:
       - policy-server
-      - ${NUDGE_POLICY_SOURCE_FLAG:---follow-learner}
-      - ${NUDGE_POLICY_SOURCE:-http://learner:50051}
+      - --follow-learner
+      - http://learner:50051
       - --listen
       - 0.0.0.0:50052
       - --metrics-listen
       - 0.0.0.0:9090
       - --insecure
-    volumes:
-      - store:/data:ro
     ports:
       - ${NUDGE_BIND:-127.0.0.1}:${NUDGE_POLICY_PORT:-50052}:50052
       - ${NUDGE_BIND:-127.0.0.1}:${NUDGE_POLICY_METRICS_PORT:-9092}:9090

@@ -2,7 +2,7 @@
 
 python3 checks.py RENDERED_DIR MONITORING.yaml K8S_DIR CLI_SRC_DIR
 
-RENDERED_DIR holds setup.yaml, base.yaml, adversary.yaml and train.yaml,
+RENDERED_DIR holds setup.yaml, base.yaml, adversary.yaml, defence.yaml and train.yaml,
 rendered from a copy of K8S_DIR whose secrets/ holds validate.sh's test
 files (each reads "validate.sh test input NAME"). Prints nothing and exits
 0 when every check passes; otherwise one line per problem and exit 1.
@@ -65,7 +65,7 @@ claims = set(named(setup, "PersistentVolumeClaim"))
 if "Namespace" not in {d["kind"] for d in setup}:
     problems.append("setup/ creates no Namespace")
 
-for variant in ("setup.yaml", "base.yaml", "adversary.yaml", "train.yaml"):
+for variant in ("setup.yaml", "base.yaml", "adversary.yaml", "defence.yaml", "train.yaml"):
     docs = load(variant)
     kinds = {d["kind"] for d in docs}
     secrets, config_maps = named(docs, "Secret"), named(docs, "ConfigMap")
@@ -96,7 +96,7 @@ for variant in ("setup.yaml", "base.yaml", "adversary.yaml", "train.yaml"):
             problems.append(f"{variant}: ConfigMap {name} is not generated (no hashed name)")
         elif base.group(1) == "nudge-ca" and not cm["data"]["ca.pem"].startswith(TEST_INPUT):
             problems.append(f"{variant}: ConfigMap {name} does not come from secrets/ca.pem")
-    services = variant in ("base.yaml", "adversary.yaml")
+    services = variant in ("base.yaml", "adversary.yaml", "defence.yaml")
     if set(generated) != (SECRETS if services else set()):
         problems.append(f"{variant}: Secrets {sorted(generated)}, expected {sorted(SECRETS) if services else 'none'}")
     if services:
@@ -162,13 +162,17 @@ for variant in ("setup.yaml", "base.yaml", "adversary.yaml", "train.yaml"):
         problems.append(f"{variant}: the evaluator's --runs {runs} does not hold the job's store {store_path}")
     elif volume_at("evaluator", runs) != (store_claim, True):
         problems.append(f"{variant}: the evaluator's {runs} is not the learner's claim {store_claim}, read-only")
-    if "victim = " in job_file:
-        victim = re.search(r'^victim = "([^"]+)"', job_file, re.M).group(1)
-        ps_args = pod_spec(by_role["policy-server"])[0]["containers"][0]["args"]
-        if f"--checkpoint={victim}" not in ps_args:
-            problems.append(f"{variant}: the policy server does not serve the job's victim {victim}")
-        if volume_at("policy-server", victim)[0] is None:
-            problems.append(f"{variant}: the victim {victim} is on no claim in the policy server")
+    # The learner reads the job's victim and attacker and serves them to
+    # the policy server, which follows the learner for every job kind.
+    ps_args = pod_spec(by_role["policy-server"])[0]["containers"][0]["args"]
+    if not any(a.startswith("--follow-learner=") for a in ps_args) or any(
+        a.startswith("--checkpoint=") or (a.startswith("--slot=") and a != "--slot=job") for a in ps_args
+    ):
+        problems.append(f"{variant}: the policy server does not follow what the learner's job needs (--follow-learner, --slot job)")
+    for field in ("victim", "attacker"):
+        found = re.search(rf'^{field} = "([^"]+)"', job_file, re.M)
+        if found and volume_at("learner", found.group(1))[0] is None:
+            problems.append(f"{variant}: the job's {field} {found.group(1)} is on no claim in the learner")
     for role in ("learner", "policy-server", "evaluator"):
         if volume_at(role, "/victims/x")[0] != "nudge-victims":
             problems.append(f"{variant}: the {role} does not mount the victims volume at /victims")

@@ -1,7 +1,8 @@
-# The policy server: follows the learner and serves its newest policy
-# (for an adversary job, serve the victim instead: --checkpoint FILE from
-# the store or the victims volume, as ../adversary does). Actors reach it
-# as nudge-policy-server:50052.
+# The policy server: follows the learner and serves what its job needs
+# (--slot job, the default): the trained π_nom of a nominal job, swapped in
+# as it trains; the victim of an adversary job and the frozen attacker of a
+# defence job, which the learner reads from the files the job names.
+# Actors reach it as nudge-policy-server:50052.
 apiVersion: apps/v1
 kind: Deployment
 metadata:

@@ -56,12 +56,14 @@ kubectl kustomize "$k/train" >"$out/train.yaml"
 sed -i 's/^# components:$/components:/; s/^#   - adversary$/  - adversary/' "$k/kustomization.yaml"
 grep -q '^  - adversary$' "$k/kustomization.yaml" || fail "kustomization.yaml lost its commented-out adversary component"
 kubectl kustomize "$k" >"$out/adversary.yaml"
+sed -i 's/^  - adversary$/  - defence/' "$k/kustomization.yaml"
+kubectl kustomize "$k" >"$out/defence.yaml"
 kubectl kustomize "$k/monitoring" >"$tmp/monitoring.yaml"
 cp "$k/setup/victims-loader.yaml" "$out/victims-loader.yaml"
-report=$(cd "$out" && kubernetes-validate --strict --quiet setup.yaml base.yaml train.yaml adversary.yaml victims-loader.yaml 2>&1) ||
+report=$(cd "$out" && kubernetes-validate --strict --quiet setup.yaml base.yaml train.yaml adversary.yaml defence.yaml victims-loader.yaml 2>&1) ||
   fail "$report"
 [ -z "$report" ] || fail "$report"
 
 # 3 and 4.
 python3 "$here/checks.py" "$out" "$tmp/monitoring.yaml" "$here" "$here/../../src/cli"
-echo "deploy/k8s: $(grep -c '^kind:' "$out"/*.yaml | awk -F: '{n += $2} END {print n}') rendered objects valid (strict) in setup, base, adversary, train, victims-loader; no Secret without secrets/ files; monitoring parses"
+echo "deploy/k8s: $(grep -c '^kind:' "$out"/*.yaml | awk -F: '{n += $2} END {print n}') rendered objects valid (strict) in setup, base, adversary, defence, train, victims-loader; no Secret without secrets/ files; monitoring parses"

@@ -79,6 +79,12 @@ fn the_compose_cluster_survives_its_faults() {
         || steps::down_and_up(&cluster),
     );
     drop(running);
+    let mut cluster = cluster;
+    step(
+        t,
+        "the shipped nominal, adversary and defence jobs, one after another",
+        || steps::adversary_then_defence(&mut cluster, true),
+    );
     drop(cluster);
     step(t, "TLS and a token", || {
         steps::tls_and_token(&image.0, &format!("nudgetls{pid}"))

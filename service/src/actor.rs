@@ -18,12 +18,13 @@ use nudge_proto::v1::policy_service_client::PolicyServiceClient;
 use nudge_proto::v1::{ActRequest, DescribeRequest, GetJobRequest};
 use tokio::sync::watch;
 
-use super::client::{Watcher, connect, follow_checkpoints, is_final};
+use super::client::{Follow, Watcher, connect, follow_checkpoints, is_final};
 use super::convert::{
     FragmentOrigin, MAX_MESSAGE_BYTES, fragment_to_proto, job_from_proto, slot_from_proto,
 };
 use super::metrics::Telemetry;
 use super::security::{AuthChannel, ClientSecurity};
+use crate::convert::Watched;
 use crate::error::{ServiceError, invalid, unavailable};
 
 /// How an actor is started.
@@ -322,9 +323,9 @@ fn follow_trained(
     follow_checkpoints(
         options.learner.clone(),
         watcher,
-        Slot::Trained,
+        Follow::Only(Watched::Slot(Slot::Trained)),
         stop.clone(),
-        move |version, c| {
+        move |version, c, _first| {
             let _ = latest_tx.send(Some((version, Arc::new(c.model))));
         },
     );

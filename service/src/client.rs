@@ -1,19 +1,18 @@
 //! What every client of nudge's servers does alike: connect with backoff,
 //! tell a refusal that retrying cannot mend from one that it can, and
-//! follow a learner's checkpoint stream (actors follow the trained slot,
-//! a policy server in a tandem job the adversary slot).
+//! follow a learner's checkpoint stream (actors follow the trained slot; a
+//! policy server what its learner's job says it serves, [`Follow::Job`]).
 
 use std::collections::BTreeSet;
 use std::sync::Mutex;
 use std::time::Duration;
 
-use nudge_core::Slot;
 use nudge_policy::Checkpoint;
-use nudge_proto::v1::WatchRequest;
 use nudge_proto::v1::learner_service_client::LearnerServiceClient;
+use nudge_proto::v1::{GetJobRequest, WatchRequest};
 use tokio::sync::watch;
 
-use crate::convert::{MAX_MESSAGE_BYTES, sha256_hex, slot_to_proto};
+use crate::convert::{MAX_MESSAGE_BYTES, Watched, job_from_proto, sha256_hex};
 use crate::error::{ServiceError, unavailable};
 use crate::security::{AuthChannel, ClientSecurity, source_chain};
 
@@ -69,7 +68,7 @@ fn first_of_its_kind(url: &str, reason: &str) -> bool {
 /// connects.
 #[derive(Clone, Debug)]
 pub struct Watcher {
-    /// The id it reports (an actor's own, or `policy-server-SLOT`).
+    /// The id it reports (an actor's own, or `policy-server-FOLLOWED`).
     pub id: String,
     /// Its session (an actor's lease); empty for a policy server.
     pub session: String,
@@ -77,18 +76,63 @@ pub struct Watcher {
     pub security: ClientSecurity,
 }
 
-/// Follows a learner's `WatchCheckpoints` stream for `slot` until
-/// `stop`, reconnecting as needed: every update whose
-/// digest matches and whose bytes read as a checkpoint goes to `on_update`
-/// with its version; the others are reported and skipped. A refusal that
-/// retrying cannot mend (a wrong token, an id another actor holds) is
-/// logged and ends the watch.
+/// What a follower of a learner follows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Follow {
+    /// What the learner's job says its policy server serves
+    /// ([`Watched::served_for`]), asked again at every connection, so a
+    /// learner restarted on another job is followed to it.
+    Job,
+    /// One stream, whatever the job.
+    Only(Watched),
+}
+
+impl Follow {
+    /// The name in ids and logs (`job`, `trained`, `adversary`, `frozen`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Follow::Job => "job",
+            Follow::Only(watched) => watched.name(),
+        }
+    }
+}
+
+/// What `follow` names on the learner `client` reaches now.
+pub async fn resolve(
+    client: &mut LearnerServiceClient<AuthChannel>,
+    follow: Follow,
+    watcher_id: &str,
+) -> Result<Watched, tonic::Status> {
+    match follow {
+        Follow::Only(watched) => Ok(watched),
+        Follow::Job => {
+            // No session: a follower claims no actor id.
+            let job = client
+                .get_job(GetJobRequest {
+                    actor_id: watcher_id.to_string(),
+                    session: String::new(),
+                })
+                .await?;
+            let job = job_from_proto(job.get_ref())
+                .map_err(|e| tonic::Status::invalid_argument(e.to_string()))?;
+            Ok(Watched::served_for(job.kind))
+        }
+    }
+}
+
+/// Follows a learner's `WatchCheckpoints` stream for `follow` until
+/// `stop`, reconnecting as needed: every update whose digest matches and
+/// whose bytes read as a checkpoint goes to `on_update` with its version
+/// and whether it is the first of its stream (the learner's current one,
+/// after a reconnection perhaps of another job); the others are reported
+/// and skipped. A refusal that retrying cannot mend (a wrong token, a role
+/// that may not watch) is logged and ends the watch.
 pub fn follow_checkpoints(
     url: String,
     watcher: Watcher,
-    slot: Slot,
+    follow: Follow,
     mut stop: watch::Receiver<bool>,
-    mut on_update: impl FnMut(u64, Checkpoint) + Send + 'static,
+    mut on_update: impl FnMut(u64, Checkpoint, bool) + Send + 'static,
 ) -> tokio::task::JoinHandle<()> {
     tokio::spawn(async move {
         loop {
@@ -103,13 +147,18 @@ pub fn follow_checkpoints(
             };
             let mut client =
                 LearnerServiceClient::new(channel).max_decoding_message_size(MAX_MESSAGE_BYTES);
-            let stream = client
-                .watch_checkpoints(WatchRequest {
-                    actor_id: watcher.id.clone(),
-                    slot: slot_to_proto(slot) as i32,
-                    session: watcher.session.clone(),
-                })
-                .await;
+            let stream = match resolve(&mut client, follow, &watcher.id).await {
+                Ok(watched) => {
+                    client
+                        .watch_checkpoints(WatchRequest {
+                            actor_id: watcher.id.clone(),
+                            slot: watched.to_proto() as i32,
+                            session: watcher.session.clone(),
+                        })
+                        .await
+                }
+                Err(e) => Err(e),
+            };
             if let Err(e) = &stream
                 && is_final(e.code())
             {
@@ -118,6 +167,7 @@ pub fn follow_checkpoints(
             }
             if let Ok(response) = stream {
                 let mut stream = response.into_inner();
+                let mut first = true;
                 loop {
                     let update = tokio::select! {
                         m = stream.message() => match m {
@@ -134,7 +184,7 @@ pub fn follow_checkpoints(
                         continue;
                     }
                     match Checkpoint::from_bytes(&update.checkpoint, "broadcast") {
-                        Ok(c) => on_update(update.version, c),
+                        Ok(c) => on_update(update.version, c, std::mem::take(&mut first)),
                         Err(e) => tracing::warn!("broadcast checkpoint unreadable: {e}"),
                     }
                 }

@@ -29,11 +29,63 @@ pub fn slot_to_proto(slot: Slot) -> v1::PolicySlot {
     }
 }
 
-/// The slot a wire field names (unspecified: the trained one).
+/// The slot a wire field names (unspecified: the trained one). The
+/// frozen policy is no slot a job trains: only a watch names it
+/// ([`watched_from_proto`]).
 pub fn slot_from_proto(slot: i32) -> Result<Slot, ServiceError> {
+    match watched_from_proto(slot)? {
+        Watched::Slot(slot) => Ok(slot),
+        Watched::Frozen => Err(invalid(
+            "the frozen policy is not trained: fragments and versions belong to the trained or adversary slot",
+        )),
+    }
+}
+
+/// What a checkpoint stream follows: one of the slots a job trains, or
+/// its frozen policy (the checkpoint its job file names).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Watched {
+    Slot(Slot),
+    Frozen,
+}
+
+impl Watched {
+    /// The name in ids and logs.
+    pub fn name(self) -> &'static str {
+        match self {
+            Watched::Slot(slot) => slot.name(),
+            Watched::Frozen => "frozen",
+        }
+    }
+
+    /// On the wire.
+    pub fn to_proto(self) -> v1::PolicySlot {
+        match self {
+            Watched::Slot(slot) => slot_to_proto(slot),
+            Watched::Frozen => v1::PolicySlot::Frozen,
+        }
+    }
+
+    /// What the policy server of a job of `kind` serves: its frozen policy
+    /// (π_adv's slot in tandem), or, for a nominal job, the trained one
+    /// (`JobKind::frozen_policy` decides).
+    pub fn served_for(kind: nudge_core::JobKind) -> Watched {
+        match kind.frozen_policy() {
+            None => Watched::Slot(Slot::Trained),
+            Some(nudge_core::FrozenPolicy::LearningAttacker) => Watched::Slot(Slot::Adversary),
+            Some(_) => Watched::Frozen,
+        }
+    }
+}
+
+/// What a watch's slot field names (unspecified: the trained slot).
+pub fn watched_from_proto(slot: i32) -> Result<Watched, ServiceError> {
     match v1::PolicySlot::try_from(slot) {
-        Ok(v1::PolicySlot::Unspecified | v1::PolicySlot::Trained) => Ok(Slot::Trained),
-        Ok(v1::PolicySlot::Adversary) => Ok(Slot::Adversary),
+        Ok(v1::PolicySlot::Unspecified | v1::PolicySlot::Trained) => {
+            Ok(Watched::Slot(Slot::Trained))
+        }
+        Ok(v1::PolicySlot::Adversary) => Ok(Watched::Slot(Slot::Adversary)),
+        Ok(v1::PolicySlot::Frozen) => Ok(Watched::Frozen),
         Err(_) => Err(invalid(format!("unknown policy slot {slot}"))),
     }
 }

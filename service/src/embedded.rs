@@ -11,13 +11,15 @@ use std::time::{Duration, Instant};
 
 use tokio::sync::watch;
 
-use nudge_core::{FrozenPolicy, Slot};
+use nudge_core::Slot;
 use nudge_learner::{JobConfig, open_job};
 
 use super::actor::{ActorOptions, run_actor};
+use super::client::Follow;
+use super::convert::Watched;
 use super::learner::LearnerServer;
 use super::metrics::Telemetry;
-use super::policy_server::{PolicyServer, ServedPolicy};
+use super::policy_server::{FrozenCheckpoint, PolicyServer, ServedPolicy};
 use super::security::{ClientSecurity, ServerSecurity};
 use super::{bind, serve};
 use crate::connections::ConnectionLimits;
@@ -48,7 +50,7 @@ pub async fn train(
     };
     let (stop_tx, stop_rx) = watch::channel(false);
     // The frozen policy first: a bad one should not leave a store behind.
-    let frozen = load_frozen(&job)?;
+    let frozen = FrozenCheckpoint::of_job(&job)?.map(|f| f.policy);
     let slots = open_job(&job, resume)?;
     let learner = LearnerServer::start(job.clone(), slots, stop_rx.clone(), telemetry)?;
     let (listener, learner_addr) = bind("127.0.0.1:0").await?;
@@ -78,7 +80,7 @@ pub async fn train(
         if learner.checkpoint(Slot::Adversary).is_some() {
             server.follow_learner(
                 format!("{scheme}://{learner_addr}"),
-                Slot::Adversary,
+                Follow::Only(Watched::Slot(Slot::Adversary)),
                 loopback.client.clone(),
                 stop_rx.clone(),
             );
@@ -151,34 +153,6 @@ pub async fn train(
         );
     }
     Ok(s)
-}
-
-/// The frozen policy the job's policy server serves (the victim, or a
-/// fixed attacker), loaded and checked against the job's shape; `None`
-/// when the job needs none (or, in tandem, follows the learner's π_adv).
-fn load_frozen(job: &JobConfig) -> Result<Option<ServedPolicy>, ServiceError> {
-    let frozen_file = match job.kind.frozen_policy() {
-        None | Some(FrozenPolicy::LearningAttacker) => None,
-        Some(f @ FrozenPolicy::Victim) => Some((job.victim.clone(), f)),
-        Some(f @ FrozenPolicy::Attacker) => Some((job.attacker.clone(), f)),
-    };
-    match frozen_file {
-        Some((Some(path), f)) => {
-            let policy = ServedPolicy::load(&path)?;
-            if policy.model.obs_dim() != f.obs_dim() {
-                return Err(invalid(format!(
-                    "the {} {} reads {} values, this job needs {}",
-                    f.describe(),
-                    path.display(),
-                    policy.model.obs_dim(),
-                    f.obs_dim()
-                )));
-            }
-            Ok(Some(policy))
-        }
-        Some((None, f)) => Err(invalid(format!("this job needs its {}", f.describe()))),
-        None => Ok(None),
-    }
 }
 
 /// One progress line: steps, speed, version, policy lag, return, goals.

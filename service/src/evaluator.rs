@@ -356,7 +356,9 @@ impl EvaluationService for EvaluatorServer {
                 }
                 true
             };
+            let began = std::time::Instant::now();
             let outcome = evaluation.run(&mut progress);
+            metrics.seconds.observe(began.elapsed().as_secs_f64());
             // The permit goes before the answer, so a client that sees the
             // end of this call finds the evaluator free again.
             drop(permit);

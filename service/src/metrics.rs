@@ -29,11 +29,17 @@ use tokio::sync::watch;
 
 use crate::error::{ServiceError, unavailable};
 
+mod process;
+use process::ProcessMetrics;
+
 /// A label set of one pair (`code`, `state`, `outcome`, `slot`).
 pub type Label = [(&'static str, &'static str); 1];
 
 /// A family of histograms with the seconds buckets.
 type SecondsFamily = Family<Label, Histogram, fn() -> Histogram>;
+
+/// A gauge of a real value.
+pub type RealGauge = Gauge<f64, std::sync::atomic::AtomicU64>;
 
 /// The learner's metrics. Those of one learning policy carry a `slot`
 /// label (`trained`; `adversary` in tandem defence jobs): see
@@ -67,6 +73,12 @@ pub struct LearnerMetrics {
     pub poisoned_fragments: Family<Label, Counter>,
     /// 1 while the slot's store refuses the last update's files.
     pub store_failing: Family<Label, Gauge>,
+    /// Mean return of the slot's recent episodes.
+    pub episode_return: Family<Label, RealGauge>,
+    /// Mean nominal goals per recent episode.
+    pub nominal_goals: Family<Label, RealGauge>,
+    /// Mean adversarial goals per recent episode.
+    pub adversarial_goals: Family<Label, RealGauge>,
     /// Learner version minus behaviour version of each fragment taken.
     pub policy_lag: Histogram,
     /// Fragments of refused pushes, by gRPC code (`failed_precondition`
@@ -98,6 +110,8 @@ pub struct SlotMetrics {
     pub poisoned_fragments: Counter,
     /// 1 while the store refuses writes.
     pub store_failing: Gauge,
+    /// Recent episodes' mean return, nominal and adversarial goals.
+    pub episodes: [RealGauge; 3],
 }
 
 impl LearnerMetrics {
@@ -120,6 +134,11 @@ impl LearnerMetrics {
             refused_updates: self.refused_updates.get_or_create(&label).clone(),
             poisoned_fragments: self.poisoned_fragments.get_or_create(&label).clone(),
             store_failing: self.store_failing.get_or_create(&label).clone(),
+            episodes: [
+                self.episode_return.get_or_create(&label).clone(),
+                self.nominal_goals.get_or_create(&label).clone(),
+                self.adversarial_goals.get_or_create(&label).clone(),
+            ],
         }
     }
 }
@@ -143,6 +162,12 @@ pub struct PolicyMetrics {
     pub act_seconds: Histogram,
     /// Rows answered.
     pub act_rows: Counter,
+    /// The version of the policy served now.
+    pub version: Gauge,
+    /// Versions swapped in (from a file or a learner).
+    pub swaps: Counter,
+    /// Versions refused for their shape.
+    pub refused_swaps: Counter,
 }
 
 /// The evaluator's metrics.
@@ -153,7 +178,26 @@ pub struct EvaluatorMetrics {
     pub evaluations: Family<Label, Counter>,
     /// Evaluations running now.
     pub running: Gauge,
+    /// Time of one evaluation that ran (any outcome but `refused`).
+    pub seconds: Histogram,
 }
+
+/// The gRPC codes a refused push is counted under, present at zero from
+/// the start (a dashboard's series exist before the first refusal).
+pub const REFUSAL_CODES: [&str; 9] = [
+    "invalid_argument",
+    "failed_precondition",
+    "resource_exhausted",
+    "not_found",
+    "already_exists",
+    "permission_denied",
+    "deadline_exceeded",
+    "unavailable",
+    "internal",
+];
+
+/// An evaluation's outcomes, present at zero from the start.
+pub const EVALUATION_OUTCOMES: [&str; 4] = ["completed", "failed", "cancelled", "refused"];
 
 /// Connections of a process's servers (registered under `role="connections"`):
 /// held now, per server, and closed by the servers' bounds
@@ -250,12 +294,18 @@ impl RoleMetrics for LearnerMetrics {
             refused_updates: Family::default(),
             poisoned_fragments: Family::default(),
             store_failing: Family::default(),
+            episode_return: Family::default(),
+            nominal_goals: Family::default(),
+            adversarial_goals: Family::default(),
             policy_lag: Histogram::new([0.0, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0]),
             fragments_refused: Family::default(),
             actors: Family::default(),
         };
         for state in ["live", "expired"] {
             let _ = m.actors.get_or_create(&[("state", state)]);
+        }
+        for code in REFUSAL_CODES {
+            let _ = m.fragments_refused.get_or_create(&[("code", code)]);
         }
         m
     }
@@ -317,6 +367,21 @@ impl RoleMetrics for LearnerMetrics {
             self.store_failing.clone(),
         );
         registry.register(
+            "nudge_episode_return_mean",
+            "Mean return of the slot's recent episodes",
+            self.episode_return.clone(),
+        );
+        registry.register(
+            "nudge_episode_nominal_goals_mean",
+            "Mean nominal goals reached per recent episode",
+            self.nominal_goals.clone(),
+        );
+        registry.register(
+            "nudge_episode_adversarial_goals_mean",
+            "Mean adversarial goals reached per recent episode (attack and defence jobs)",
+            self.adversarial_goals.clone(),
+        );
+        registry.register(
             "nudge_policy_lag",
             "Learner version minus behaviour version of each fragment taken",
             self.policy_lag.clone(),
@@ -371,6 +436,9 @@ impl RoleMetrics for PolicyMetrics {
         PolicyMetrics {
             act_seconds: Histogram::new(exponential_buckets(1e-5, 3.0, 12)),
             act_rows: Counter::default(),
+            version: Gauge::default(),
+            swaps: Counter::default(),
+            refused_swaps: Counter::default(),
         }
     }
 
@@ -381,6 +449,21 @@ impl RoleMetrics for PolicyMetrics {
             self.act_seconds.clone(),
         );
         registry.register("nudge_act_rows", "Rows answered", self.act_rows.clone());
+        registry.register(
+            "nudge_policy_version",
+            "Version of the policy served now",
+            self.version.clone(),
+        );
+        registry.register(
+            "nudge_policy_swaps",
+            "Versions swapped in (from the checkpoint file or the learner followed)",
+            self.swaps.clone(),
+        );
+        registry.register(
+            "nudge_policy_refused_swaps",
+            "Versions refused for another shape than the one served",
+            self.refused_swaps.clone(),
+        );
     }
 }
 
@@ -388,10 +471,15 @@ impl RoleMetrics for EvaluatorMetrics {
     const ROLE: &'static str = "evaluator";
 
     fn new() -> Self {
-        EvaluatorMetrics {
+        let m = EvaluatorMetrics {
             evaluations: Family::default(),
             running: Gauge::default(),
+            seconds: Histogram::new(exponential_buckets(0.01, 3.0, 12)),
+        };
+        for outcome in EVALUATION_OUTCOMES {
+            let _ = m.evaluations.get_or_create(&[("outcome", outcome)]);
         }
+        m
     }
 
     fn register(&self, registry: &mut Registry) {
@@ -404,6 +492,11 @@ impl RoleMetrics for EvaluatorMetrics {
             "nudge_evaluations_running",
             "Evaluations running now",
             self.running.clone(),
+        );
+        registry.register(
+            "nudge_evaluation_seconds",
+            "Time of one evaluation that ran, whatever its outcome",
+            self.seconds.clone(),
         );
     }
 }
@@ -447,6 +540,8 @@ struct Inner {
     policy: OnceLock<PolicyMetrics>,
     evaluator: OnceLock<EvaluatorMetrics>,
     connections: OnceLock<ConnectionMetrics>,
+    /// `process_*` and `nudge_build_info`, registered at the first render.
+    process: OnceLock<ProcessMetrics>,
     readiness: Mutex<Vec<Readiness>>,
 }
 
@@ -528,13 +623,20 @@ impl Telemetry {
         flag
     }
 
-    /// The registry in Prometheus's text (OpenMetrics) format.
+    /// The registry in Prometheus's text (OpenMetrics) format, the
+    /// process's own series read afresh.
     pub fn render(&self) -> String {
-        let registry = self
+        let mut registry = self
             .inner
             .registry
             .lock()
             .unwrap_or_else(|e| e.into_inner());
+        let process = self.inner.process.get_or_init(|| {
+            let m = ProcessMetrics::default();
+            m.register(&mut registry);
+            m
+        });
+        process.refresh();
         let mut text = String::new();
         // Writing to a String cannot fail.
         let _ = encode(&mut text, &registry);

@@ -10,7 +10,8 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, RwLock};
 use std::time::{Duration, SystemTime};
 
-use nudge_core::{Role, Slot};
+use nudge_core::{FrozenPolicy, Role};
+use nudge_learner::JobConfig;
 use nudge_policy::{ActMode, ActWorkspace, ActorCritic, Checkpoint};
 use nudge_proto::v1::policy_service_server::{PolicyService, PolicyServiceServer};
 use nudge_proto::v1::{ActRequest, ActResponse, DescribeRequest, DescribeResponse};
@@ -19,6 +20,7 @@ use rand_pcg::Pcg64Mcg;
 use tokio::sync::Semaphore;
 use tonic::{Request, Response, Status};
 
+use super::client::Follow;
 use super::convert::{MAX_MESSAGE_BYTES, error_status, robot_to_proto, role_to_proto};
 use super::metrics::{PolicyMetrics, Telemetry};
 use super::security::ClientSecurity;
@@ -63,6 +65,63 @@ impl ServedPolicy {
             run_id: c.meta.run_id,
             robot: c.meta.robot,
         }
+    }
+}
+
+/// A job's frozen policy (its victim, or a fixed attacker), read once from
+/// the file its job file names, as the learner streams it to policy
+/// servers (`WatchCheckpoints` for the frozen slot) and the embedded path
+/// serves it.
+pub struct FrozenCheckpoint {
+    /// The file's bytes, streamed as they are.
+    pub bytes: Vec<u8>,
+    /// What they serve.
+    pub policy: ServedPolicy,
+}
+
+impl FrozenCheckpoint {
+    /// The frozen policy of `job`, loaded and checked against the job's
+    /// shape; `None` when the job needs none (or, in tandem, follows the
+    /// learner's π_adv). A file missing, unreadable, larger than a
+    /// checkpoint message may be, or of the wrong width is a one-line
+    /// error naming it.
+    pub fn of_job(job: &JobConfig) -> Result<Option<Self>, ServiceError> {
+        let frozen = match job.kind.frozen_policy() {
+            None | Some(FrozenPolicy::LearningAttacker) => return Ok(None),
+            Some(f @ FrozenPolicy::Victim) => (job.victim.clone(), f),
+            Some(f @ FrozenPolicy::Attacker) => (job.attacker.clone(), f),
+        };
+        let (Some(path), f) = frozen else {
+            return Err(invalid(format!(
+                "this job needs its {}",
+                frozen.1.describe()
+            )));
+        };
+        let shown = path.display();
+        let mut bytes = Vec::new();
+        std::fs::File::open(&path)
+            .and_then(|file| {
+                use std::io::Read;
+                file.take(MAX_MESSAGE_BYTES as u64 + 1)
+                    .read_to_end(&mut bytes)
+            })
+            .map_err(|e| invalid(format!("the {} {shown}: cannot read: {e}", f.describe())))?;
+        if bytes.len() > MAX_MESSAGE_BYTES {
+            return Err(invalid(format!(
+                "the {} {shown}: more than {MAX_MESSAGE_BYTES} bytes, larger than a checkpoint may be",
+                f.describe()
+            )));
+        }
+        let policy = ServedPolicy::from_bytes(&bytes, &shown.to_string())?;
+        if policy.model.obs_dim() != f.obs_dim() {
+            return Err(invalid(format!(
+                "the {} {shown} reads {} values, this job needs {}",
+                f.describe(),
+                policy.model.obs_dim(),
+                f.obs_dim()
+            )));
+        }
+        Ok(Some(FrozenCheckpoint { bytes, policy }))
     }
 }
 
@@ -128,14 +187,27 @@ impl PolicyServer {
         // Large batches may take all cores but one, which stays with the
         // async workers and the small calls.
         let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
+        let metrics = telemetry.policy();
+        metrics
+            .version
+            .set(i64::try_from(policy.version).unwrap_or(i64::MAX));
         PolicyServer {
             current: Arc::new(RwLock::new(Arc::new(policy))),
             workspaces: Arc::new(Mutex::new(Vec::new())),
             refused_swaps: Arc::new(std::sync::atomic::AtomicU64::new(0)),
             max_batch: MAX_ACT_BATCH,
             large_lane: Arc::new(Semaphore::new(cores.saturating_sub(1).max(1))),
-            metrics: telemetry.policy(),
+            metrics,
         }
+    }
+
+    /// `policy` in place of the one served, counted.
+    fn put(&self, guard: &mut Arc<ServedPolicy>, policy: ServedPolicy) {
+        self.metrics
+            .version
+            .set(i64::try_from(policy.version).unwrap_or(i64::MAX));
+        self.metrics.swaps.inc();
+        *guard = Arc::new(policy);
     }
 
     /// Refuses calls of more than `max_batch` rows (at most [`MAX_ACT_BATCH`]).
@@ -164,6 +236,7 @@ impl PolicyServer {
         {
             self.refused_swaps
                 .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            self.metrics.refused_swaps.inc();
             return Err(invalid(format!(
                 "version {} reads {} and writes {} values for {:?}; this server serves {} and {} for {:?}: kept the old version",
                 policy.version,
@@ -175,8 +248,25 @@ impl PolicyServer {
                 guard.robot
             )));
         }
-        *guard = Arc::new(policy);
+        self.put(&mut guard, policy);
         Ok(())
+    }
+
+    /// Serves `policy` from now on, whatever its shape (said at INFO when
+    /// it changes: the learner's job did).
+    fn replace(&self, policy: ServedPolicy) {
+        let mut guard = self.current.write().unwrap_or_else(|e| e.into_inner());
+        let (old, new) = (&guard.model, &policy.model);
+        if (old.obs_dim(), old.act_dim(), guard.role) != (new.obs_dim(), new.act_dim(), policy.role)
+        {
+            tracing::info!(
+                "policy server: the learner's job needs a {} reading {} values (version {}); serving it",
+                policy.role,
+                new.obs_dim(),
+                policy.version
+            );
+        }
+        self.put(&mut guard, policy);
     }
 
     /// Swaps refused for their shape so far.
@@ -223,13 +313,19 @@ impl PolicyServer {
         })
     }
 
-    /// Follows a learner's `WatchCheckpoints` stream for `slot` and swaps in
-    /// every newer version (digest checked; an unreadable one is skipped),
-    /// reconnecting when the learner goes away, until `stop`.
+    /// Follows the learner at `url` (see [`Follow`]) and serves each
+    /// version it sends: the first of every stream (the learner's current
+    /// policy, perhaps of another job after a reconnection) and every
+    /// newer one after it. Following the job ([`Follow::Job`]), the first
+    /// of a stream is served whatever its shape: the learner's job decides
+    /// what this server serves, and a learner restarted on another job
+    /// (an adversary job after a nominal one) needs another policy.
+    /// Following one stream, a policy of another shape is refused and
+    /// kept out.
     pub fn follow_learner(
         &self,
         url: String,
-        slot: Slot,
+        follow: Follow,
         security: ClientSecurity,
         stop: tokio::sync::watch::Receiver<bool>,
     ) -> tokio::task::JoinHandle<()> {
@@ -237,13 +333,16 @@ impl PolicyServer {
         // No session: a policy server follows, it holds no actor lease (and
         // several may follow one learner under this id).
         let watcher = crate::client::Watcher {
-            id: format!("policy-server-{slot}"),
+            id: format!("policy-server-{}", follow.name()),
             session: String::new(),
             security,
         };
-        crate::client::follow_checkpoints(url, watcher, slot, stop, move |version, c| {
-            if (version > server.current().version || version == 0)
-                && let Err(e) = server.swap(ServedPolicy::from_checkpoint(c))
+        crate::client::follow_checkpoints(url, watcher, follow, stop, move |version, c, first| {
+            let policy = ServedPolicy::from_checkpoint(c);
+            if first && follow == Follow::Job {
+                server.replace(policy);
+            } else if (first || version > server.current().version || version == 0)
+                && let Err(e) = server.swap(policy)
             {
                 tracing::warn!("policy server: refused a broadcast version: {e}");
             }

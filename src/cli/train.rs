@@ -148,10 +148,11 @@ pub struct PolicyServerArgs {
     /// version (without --checkpoint: wait for the first one).
     #[arg(long, value_name = "URL")]
     pub follow_learner: Option<String>,
-    /// Which of the learner's policies to follow: trained or adversary
-    /// (π_adv in tandem defence jobs).
-    #[arg(long, default_value = "trained", value_parser = super::values::slot())]
-    pub slot: nudge_core::Slot,
+    /// Which of the learner's policies to follow [default: job, what the
+    /// learner's job says its policy server serves, asked again whenever
+    /// the learner comes back].
+    #[arg(long, default_value = "job", value_parser = super::values::follow())]
+    pub slot: nudge_service::client::Follow,
     /// Address to listen on.
     #[arg(long, default_value = "127.0.0.1:50052")]
     pub listen: String,

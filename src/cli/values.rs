@@ -6,6 +6,8 @@ use std::str::FromStr;
 use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
 use nudge_actor::Baseline;
 use nudge_core::{Budget, Norm, Protocol, Robot, Slot, Variant};
+use nudge_service::client::Follow;
+use nudge_service::convert::Watched;
 
 /// `unbounded`, `linf:EPS` or `l2:EPS`.
 pub fn parse_budget(s: &str) -> Result<Budget, String> {
@@ -43,14 +45,24 @@ pub fn protocol() -> impl TypedValueParser<Value = Protocol> {
     }))
 }
 
-/// One of [`Slot::ALL`], by its name.
-pub fn slot() -> impl TypedValueParser<Value = Slot> {
-    by_name(Slot::ALL.map(|s| {
-        PossibleValue::new(s.name()).help(match s {
-            Slot::Trained => "the policy the job trains",
-            Slot::Adversary => "π_adv in a tandem defence job",
-        })
-    }))
+/// What a policy server follows: `job` (what the learner's job says), or
+/// one slot, or the frozen policy.
+pub fn follow() -> impl TypedValueParser<Value = Follow> {
+    PossibleValuesParser::new([
+        PossibleValue::new("job").help(
+            "what the learner's job needs served: its frozen victim or attacker, π_adv in tandem, the trained π_nom of a nominal job",
+        ),
+        PossibleValue::new("trained").help("the policy the job trains"),
+        PossibleValue::new("adversary").help("π_adv in a tandem defence job"),
+        PossibleValue::new("frozen")
+            .help("the job's frozen policy (its victim, or its fixed attacker)"),
+    ])
+    .map(|name| match name.as_str() {
+        "trained" => Follow::Only(Watched::Slot(Slot::Trained)),
+        "adversary" => Follow::Only(Watched::Slot(Slot::Adversary)),
+        "frozen" => Follow::Only(Watched::Frozen),
+        _ => Follow::Job,
+    })
 }
 
 /// The paper's two attackers, with nudge's first names as aliases.

@@ -13,6 +13,7 @@ use super::train::runtime;
 use crate::cli::{ActorArgs, EvaluatorArgs, LearnerArgs, MetricsArgs, PolicyServerArgs};
 use nudge_learner::{JobConfig, open_job};
 use nudge_service::actor::{ActorOptions, run_actor};
+use nudge_service::client::Follow;
 use nudge_service::learner::LearnerServer;
 use nudge_service::metrics::Telemetry;
 use nudge_service::policy_server::{PolicyServer, ServedPolicy};
@@ -203,25 +204,34 @@ pub fn policy_server(args: PolicyServerArgs) -> CommandResult {
     })
 }
 
-/// The learner's current version of `slot`, waiting for the learner to come up.
+/// The learner's current version of what `follow` names, waiting for the
+/// learner to come up.
 async fn first_broadcast(
     url: &str,
-    slot: nudge_core::Slot,
+    follow: Follow,
     security: &ClientSecurity,
     stop: &watch::Receiver<bool>,
 ) -> anyhow::Result<ServedPolicy> {
     use nudge_proto::v1::WatchRequest;
     use nudge_proto::v1::learner_service_client::LearnerServiceClient;
+    let watcher_id = format!("policy-server-{}", follow.name());
     loop {
         let channel = nudge_service::client::connect(url, security, stop).await?;
         let mut client = LearnerServiceClient::new(channel)
             .max_decoding_message_size(nudge_service::convert::MAX_MESSAGE_BYTES);
-        let request = WatchRequest {
-            actor_id: format!("policy-server-{slot}"),
-            slot: nudge_service::convert::slot_to_proto(slot) as i32,
-            session: String::new(),
+        let watched = nudge_service::client::resolve(&mut client, follow, &watcher_id).await;
+        let stream = match watched {
+            Ok(watched) => {
+                let request = WatchRequest {
+                    actor_id: watcher_id.clone(),
+                    slot: watched.to_proto() as i32,
+                    session: String::new(),
+                };
+                client.watch_checkpoints(request).await
+            }
+            Err(e) => Err(e),
         };
-        match client.watch_checkpoints(request).await {
+        match stream {
             Ok(response) => {
                 if let Ok(Some(update)) = response.into_inner().message().await {
                     return Ok(ServedPolicy::from_bytes(
@@ -233,7 +243,9 @@ async fn first_broadcast(
             Err(e)
                 if matches!(
                     e.code(),
-                    tonic::Code::NotFound | tonic::Code::Unauthenticated
+                    tonic::Code::NotFound
+                        | tonic::Code::Unauthenticated
+                        | tonic::Code::PermissionDenied
                 ) =>
             {
                 return Err(anyhow::Error::msg(format!("{url}: {}", e.message())));

@@ -1,6 +1,7 @@
 # A kustomize Component: the services running an adversary job
-# (adversary.toml) instead of the nominal one, with the policy server
-# serving the victim (policy-server.yaml). Switched on in
+# (adversary.toml) instead of the nominal one. The learner reads the
+# job's victim and serves it to the policy server, which follows the
+# learner for every job kind: nothing else changes. Switched on in
 # ../kustomization.yaml (uncomment `components: [adversary]`), then
 #   kubectl apply -k deploy/k8s
 # The learner rolls (a new nudge-job-<hash>) and starts the job in its own
@@ -13,5 +14,3 @@ configMapGenerator:
     behavior: replace
     files:
       - job.toml=adversary.toml
-patches:
-  - path: policy-server.yaml

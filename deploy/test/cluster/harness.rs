@@ -123,6 +123,15 @@ impl Cluster {
         self
     }
 
+    /// Runs the job file `jobs/JOB.toml` from the next `up` on.
+    pub fn set_job(&mut self, job: &str) {
+        for (key, value) in &mut self.env {
+            if key == "NUDGE_JOB" {
+                *value = job.to_string();
+            }
+        }
+    }
+
     pub fn compose(&self, args: &[&str]) -> Output {
         let mut command = Command::new("docker-compose");
         command.args(["--ansi", "never", "-p", &self.project]);

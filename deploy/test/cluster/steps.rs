@@ -320,6 +320,33 @@ pub fn down_and_up(cluster: &Cluster) {
     assert_eq!(version(&s), 0, "{s}");
 }
 
+/// The shipped job files, one after another, as the compose README says:
+/// `nominal` until it has a checkpoint, then `adversary` (its victim the
+/// nominal job's checkpoint on the volume) and, with `defence`, a
+/// finetune against the adversary job's π_adv. Only the learner is
+/// recreated each time (`NUDGE_JOB=... up -d`); the policy server, left
+/// alone, follows the learner to what each job needs (the victim, the
+/// attacker), which the actors must get to train at all.
+pub fn adversary_then_defence(cluster: &mut Cluster, defence: bool) {
+    let mut jobs = vec!["nominal", "adversary"];
+    if defence {
+        jobs.push("defence");
+    }
+    for job in jobs {
+        cluster.set_job(job);
+        cluster.compose_ok(&["up", "-d", "--scale", "actor=2"]);
+        wait_for(
+            &format!("the {job} job trains (version 2, two live actors)"),
+            Duration::from_secs(120),
+            || {
+                cluster
+                    .status()
+                    .filter(|s| s["job_id"] == job && version(s) >= 2 && live(s) == 2)
+            },
+        );
+    }
+}
+
 /// TLS and a token: a stranger without the token is refused and changes
 /// nothing; the cluster trains the job to its end and the actors exit 0.
 pub fn tls_and_token(image: &str, project: &str) {
@@ -380,6 +407,9 @@ pub fn tls_and_token(image: &str, project: &str) {
         });
         assert_eq!(inspect(a, "{{.State.ExitCode}}"), "0");
     }
+    // The shipped adversary job under TLS and the roles' tokens.
+    let mut tls = tls;
+    adversary_then_defence(&mut tls, false);
     drop(tls);
     std::fs::remove_dir_all(&certs_dir).ok();
 }

@@ -52,6 +52,7 @@ use crate::convert::{
 use crate::error::{ServiceError, invalid, io};
 use crate::leases::{DEFAULT_LEASE, Heard, Leases};
 use crate::metrics::{LearnerMetrics, Telemetry};
+use crate::policy_server::FrozenCheckpoint;
 use crate::roles::Principal;
 
 /// What handlers queue to the learner thread.
@@ -100,6 +101,9 @@ struct SyncReply {
 /// State the handlers share.
 struct Shared {
     job: JobConfig,
+    /// The job's frozen policy as its file holds it (the victim, a fixed
+    /// attacker), streamed to policy servers that follow the frozen slot.
+    frozen: Option<Arc<FrozenStream>>,
     /// Every slot the job trains, the trained one first.
     slots: Vec<Arc<SlotView>>,
     intake: std::sync::mpsc::Sender<Intake>,
@@ -121,6 +125,13 @@ struct Shared {
     failure: watch::Sender<Option<String>>,
     /// Whether every store's lock could be refreshed (`/readyz`).
     lock_ready: crate::metrics::Readiness,
+}
+
+/// The job's frozen checkpoint, ready to stream.
+struct FrozenStream {
+    version: u64,
+    bytes: Vec<u8>,
+    sha256: String,
 }
 
 /// How long a push may go without a message, unless the learner is told
@@ -182,11 +193,22 @@ impl LearnerServer {
             .into_iter()
             .map(|opened| PolicySlot::new(opened, &metrics))
             .unzip();
+        // The frozen policy the job's policy server serves, read and
+        // checked now: a job naming a missing or wrong victim does not
+        // start, rather than leave its actors waiting on a policy server.
+        let frozen = FrozenCheckpoint::of_job(&job)?.map(|f| {
+            Arc::new(FrozenStream {
+                version: f.policy.version,
+                sha256: crate::convert::sha256_hex(&f.bytes),
+                bytes: f.bytes,
+            })
+        });
         // The seed book lives in the trained slot's store.
         let leases = Leases::kept_in(DEFAULT_LEASE, &job.store())
             .map_err(|e| invalid(format!("the actors' seed book: {e}")))?;
         let shared = Arc::new(Shared {
             slots: views,
+            frozen,
             job,
             intake: intake_tx,
             leases: Mutex::new(leases),

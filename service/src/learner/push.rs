@@ -18,7 +18,10 @@ use super::{
     MAX_PUSH_FRAGMENTS, MAX_WATCHERS, QueuedPush, SyncReply, parse_slot,
 };
 use crate::ServiceError;
-use crate::convert::{error_status, fragment_from_proto, sha256_hex, slot_to_proto, wire_error};
+use crate::convert::{
+    Watched, error_status, fragment_from_proto, sha256_hex, slot_to_proto, watched_from_proto,
+    wire_error,
+};
 use crate::error::{invalid, unavailable};
 use crate::roles::Principal;
 
@@ -233,7 +236,12 @@ impl LearnerServer {
             let identity = Principal::of(request.extensions()).identity;
             self.hear(&watch.actor_id, &watch.session, &identity)?;
         }
-        let slot = parse_slot(request.get_ref().slot)?;
+        let slot = match watched_from_proto(request.get_ref().slot)? {
+            Watched::Slot(slot) => slot,
+            // In tandem, π_adv learns: its slot's versions.
+            Watched::Frozen if self.shared.job.kind.trains_adversary() => Slot::Adversary,
+            Watched::Frozen => return self.watch_frozen(),
+        };
         let view = self.shared.slot(slot).ok_or_else(|| {
             ServiceError::NotFound(format!(
                 "job {:?} trains no {slot} slot",
@@ -269,6 +277,50 @@ impl LearnerServer {
                     _ = crate::stopped(stop.clone()) => break,
                     _ = tx.closed() => return,
                 }
+            }
+            let _ = tx
+                .send(Err(error_status(unavailable(
+                    "the learner is shutting down",
+                ))))
+                .await;
+        });
+        let stream = tokio_stream::wrappers::ReceiverStream::new(rx);
+        Ok(Response::new(Box::pin(stream)))
+    }
+
+    /// Streams the job's frozen policy: its one version, then nothing
+    /// until the client goes or the server stops (then `UNAVAILABLE`, as
+    /// for a slot, so a follower reconnects and finds what a restarted
+    /// learner serves).
+    fn watch_frozen(&self) -> Result<Response<CheckpointStream>, ServiceError> {
+        let frozen = self.shared.frozen.clone().ok_or_else(|| {
+            ServiceError::NotFound(format!(
+                "job {:?} ({}) has no frozen policy: follow its trained slot",
+                self.shared.job.job_id,
+                self.shared.job.kind.kind_name()
+            ))
+        })?;
+        let Ok(place) = self.shared.watchers.clone().try_acquire_owned() else {
+            return Err(ServiceError::Exhausted(format!(
+                "the learner serves at most {MAX_WATCHERS} checkpoint streams at once; try again"
+            )));
+        };
+        let (tx, rx) = tokio::sync::mpsc::channel(1);
+        let stop = self.shared.stop.clone();
+        tokio::spawn(async move {
+            let _place = place;
+            let update = CheckpointUpdate {
+                version: frozen.version,
+                sha256: frozen.sha256.clone(),
+                checkpoint: frozen.bytes.clone(),
+                slot: Watched::Frozen.to_proto() as i32,
+            };
+            if tx.send(Ok(update)).await.is_err() {
+                return;
+            }
+            tokio::select! {
+                _ = crate::stopped(stop) => {}
+                _ = tx.closed() => return,
             }
             let _ = tx
                 .send(Err(error_status(unavailable(

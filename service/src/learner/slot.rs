@@ -384,6 +384,17 @@ impl UpdateClock {
         m.stale_fragments.inc_by(grew(2));
         m.refused_updates.inc_by(grew(3));
         m.poisoned_fragments.inc_by(grew(4));
+        let s = core.status();
+        let means = [
+            s.mean_episode_return,
+            s.mean_nominal_goals,
+            s.mean_adversarial_goals,
+        ];
+        for (gauge, mean) in m.episodes.iter().zip(means) {
+            if mean.is_finite() {
+                gauge.set(mean);
+            }
+        }
         for (counted, now) in self.counted.iter_mut().zip(now) {
             *counted = (*counted).max(now);
         }
