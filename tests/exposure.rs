@@ -71,8 +71,11 @@ fn actor(learner: &str) -> (Proc, String) {
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
         for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            if line.starts_with("actor ") {
-                let _ = tx.send(line);
+            // An INFO line: `TIMESTAMP  INFO target: actor ID: job ...`.
+            if let Some(at) = line.find(": actor ")
+                && line.contains(" INFO ")
+            {
+                let _ = tx.send(line[at + 2..].to_string());
             }
         }
     });

@@ -22,7 +22,6 @@ services:
       - --metrics-listen
       - 0.0.0.0:9090
       - --resume
-      - --quiet
       - --actor-lease
       - "${NUDGE_ACTOR_LEASE:-30}"
       - --tls-cert

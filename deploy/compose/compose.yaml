@@ -20,7 +20,9 @@ x-nudge: &nudge
   # SIGTERM first: servers finish open calls, actors exit 0.
   stop_grace_period: 15s
   environment:
-    RUST_LOG: ${RUST_LOG:-warn}
+    # The services log at INFO by default: job loaded, resumed, progress
+    # every 10 s, actors joining and expiring, the job's end, evaluations.
+    RUST_LOG: ${RUST_LOG:-info}
 
 services:
   learner:
@@ -36,7 +38,6 @@ services:
       - --metrics-listen
       - 0.0.0.0:9090
       - --resume
-      - --quiet
       - --actor-lease
       - "${NUDGE_ACTOR_LEASE:-30}"
       # Plaintext on the cluster's private network (compose.tls.yaml adds

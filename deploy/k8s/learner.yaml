@@ -41,7 +41,6 @@ spec:
             - --listen=0.0.0.0:50051
             - --metrics-listen=0.0.0.0:9090
             - --resume
-            - --quiet
             - --tls-cert=/tls/tls.crt
             - --tls-key=/tls/tls.key
             - --token-file=/token/admin

@@ -5,7 +5,6 @@
 //! away. The game and the rollout loop are `nudge-actor`'s; this file is
 //! connections, retries and messages.
 
-use std::io::Write as _;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -269,7 +268,7 @@ pub async fn run_actor(
             Ok(client) => client,
             Err(Retry::Fatal(e)) => return Err(e),
             Err(Retry::Later(e)) => {
-                tracing::warn!("{e}; retrying");
+                crate::warn_limited!("{e}; retrying");
                 tokio::time::sleep(backoff).await;
                 continue;
             }
@@ -299,7 +298,7 @@ pub async fn run_actor(
         match rounds.play().await? {
             SessionEnd::Done => return Ok(()),
             SessionEnd::Lost(failure) => {
-                tracing::warn!("{}: {failure}; reconnecting", options.actor_id);
+                crate::warn_limited!("{}: {failure}; reconnecting", options.actor_id);
                 tokio::time::sleep(backoff).await;
                 backoff = (backoff * 2).min(Duration::from_secs(2));
             }
@@ -472,14 +471,14 @@ async fn fetch_job(
             e.message()
         ))),
         Err(e) if e.code() == tonic::Code::AlreadyExists => {
-            tracing::warn!(
+            crate::warn_limited!(
                 "{}; waiting until its lease runs out (the learner's --actor-lease)",
                 e.message()
             );
             Ok(None)
         }
         Err(e) => {
-            tracing::warn!("GetJob: {}; retrying", e.message());
+            crate::warn_limited!("GetJob: {}; retrying", e.message());
             Ok(None)
         }
     }
@@ -491,8 +490,10 @@ fn new_worker(
     options: &ActorOptions,
     seed: u64,
 ) -> Result<RolloutWorker, ServiceError> {
-    let _ = writeln!(
-        std::io::stderr(),
+    tracing::info!(
+        actor = %options.actor_id,
+        job = %job.job_id,
+        seed,
         "actor {}: job {}, seed {seed} ({})",
         options.actor_id,
         job.job_id,

@@ -359,6 +359,7 @@ impl EvaluationService for EvaluatorServer {
             let began = std::time::Instant::now();
             let outcome = evaluation.run(&mut progress);
             metrics.seconds.observe(began.elapsed().as_secs_f64());
+
             // The permit goes before the answer, so a client that sees the
             // end of this call finds the evaluator free again.
             drop(permit);
@@ -368,6 +369,19 @@ impl EvaluationService for EvaluatorServer {
                 Err(ActorError::Cancelled) => "cancelled",
                 Err(_) => "failed",
             };
+            let seconds = began.elapsed().as_secs_f64();
+            match &outcome {
+                Err(e) if !matches!(e, ActorError::Cancelled) => tracing::info!(
+                    outcome = outcome_name,
+                    seconds,
+                    "evaluation {outcome_name} after {seconds:.1} s: {e}"
+                ),
+                _ => tracing::info!(
+                    outcome = outcome_name,
+                    seconds,
+                    "evaluation {outcome_name} in {seconds:.1} s"
+                ),
+            }
             count(&metrics, outcome_name);
             match outcome {
                 Ok(report) => {

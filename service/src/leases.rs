@@ -261,6 +261,11 @@ impl Leases {
                 return Err(LeaseRefusal::HeldByAnother(actor_id.to_string()));
             }
             if entry.session != session {
+                if entry.session.is_empty() {
+                    tracing::info!("actor {actor_id} joined (seed index {})", entry.seed_index);
+                } else {
+                    tracing::info!("actor {actor_id} is back as a new process");
+                }
                 entry.session = session.to_string();
             }
             if entry.owner.is_none() {

@@ -18,6 +18,7 @@ mod error;
 pub mod evaluator;
 pub mod learner;
 pub mod leases;
+pub mod log_limit;
 pub mod metrics;
 pub mod policy_server;
 pub mod roles;

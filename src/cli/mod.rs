@@ -23,6 +23,37 @@ pub use train::*;
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
+    /// How log lines are written on stderr: text (a timestamp, the level,
+    /// the fields) or json (one object per line, for log collectors).
+    /// RUST_LOG picks what is logged [default: info for the learner,
+    /// policy-server, actor and evaluator, warn for the other verbs].
+    #[arg(long, global = true, value_enum, default_value = "text")]
+    pub log_format: LogFormat,
+}
+
+/// How log lines are written.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum LogFormat {
+    /// `TIMESTAMP LEVEL target: message fields`.
+    Text,
+    /// One JSON object per line: `timestamp`, `level`, `fields` (with
+    /// `message`), `target`, `span`.
+    Json,
+}
+
+impl Command {
+    /// Whether the verb runs a long-lived service, whose info-level
+    /// events (job loaded, progress, actors joining, evaluations) are
+    /// worth a log by default.
+    pub fn is_service(&self) -> bool {
+        matches!(
+            self,
+            Command::Learner(_)
+                | Command::PolicyServer(_)
+                | Command::Actor(_)
+                | Command::Evaluator(_)
+        )
+    }
 }
 
 #[derive(Debug, Subcommand)]

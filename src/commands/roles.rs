@@ -2,7 +2,7 @@
 //! the roles as separate services; `nudge health` and `nudge status`,
 //! their probes.
 
-use crate::output::{errln, noteln, outln};
+use crate::output::{noteln, outln};
 
 use std::time::Duration;
 
@@ -19,6 +19,7 @@ use nudge_service::metrics::Telemetry;
 use nudge_service::policy_server::{PolicyServer, ServedPolicy};
 use nudge_service::security::{ClientFiles, ClientSecurity, ServerSecurity};
 use nudge_service::{bind, serve};
+use tracing::Instrument as _;
 
 /// The process's telemetry, served when `--metrics-listen` is given.
 async fn telemetry(args: &MetricsArgs, stop: &watch::Receiver<bool>) -> anyhow::Result<Telemetry> {
@@ -66,12 +67,30 @@ fn stop_on_signal() -> watch::Receiver<bool> {
     rx
 }
 
+/// How often a learner logs its progress (while versions advance).
+const PROGRESS_EVERY: Duration = Duration::from_secs(10);
+
 pub fn learner(args: LearnerArgs) -> CommandResult {
     let job = JobConfig::load(&args.config)?;
     let security = ServerSecurity::from_files(&args.security.files())?;
     security.check_exposure(&args.listen, "learner", args.security.insecure)?;
+    // Every event of the learner's own tasks carries its job.
+    let span = tracing::info_span!("learner", job = %job.job_id);
+    let progress_span = span.clone();
     run(async move {
         let slots = open_job(&job, args.resume)?;
+        tracing::info!(
+            job = %job.job_id,
+            kind = job.kind.kind_name(),
+            robot = %job.robot,
+            steps = job.steps,
+            store = %job.store().root().display(),
+            "job {} loaded ({} on {}, {} env steps)",
+            job.job_id,
+            job.kind.kind_name(),
+            job.robot,
+            job.steps
+        );
         let signal = stop_on_signal();
         // The server stops on a signal, or when the learner lost its store
         // to another learner (then the process exits non-zero).
@@ -81,6 +100,19 @@ pub fn learner(args: LearnerArgs) -> CommandResult {
         let server = LearnerServer::start(job.clone(), slots, stop.clone(), &telemetry)?
             .with_idle_timeout(Duration::from_secs(args.idle_timeout))
             .with_actor_lease(Duration::from_secs(args.actor_lease));
+        let start = server.status();
+        if start.version > 0 {
+            tracing::info!(
+                job = %job.job_id,
+                version = start.version,
+                env_steps = start.env_steps,
+                "resumed from version {} ({} env steps done)",
+                start.version,
+                start.env_steps
+            );
+        } else {
+            tracing::info!(job = %job.job_id, "starting at version 0");
+        }
         let mut failures = server.failures();
         tokio::spawn(async move {
             let mut signal = signal;
@@ -99,24 +131,38 @@ pub fn learner(args: LearnerArgs) -> CommandResult {
         let status_server = server.clone();
         let quiet = args.quiet;
         let job_id = job.job_id.clone();
+        let target = job.steps;
         tokio::spawn(async move {
+            // Progress at INFO every PROGRESS_EVERY while versions advance
+            // (not with --quiet), and the job's end once.
+            let mut said = (u64::MAX, false);
             loop {
-                tokio::time::sleep(Duration::from_secs(1)).await;
                 let s = status_server.status();
-                if !quiet {
-                    errln!(
-                        "[{job_id}] {} steps, {:.0} steps/s, v{}, lag {:.2}, return {:.2}, goals nom {:.2} adv {:.2}",
+                if !quiet && s.version != said.0 {
+                    tracing::info!(
+                        job = %job_id,
+                        version = s.version,
+                        env_steps = s.env_steps,
+                        steps_per_second = s.steps_per_second.round(),
+                        policy_lag = s.policy_lag,
+                        mean_return = s.mean_episode_return,
+                        nominal_goals = s.mean_nominal_goals,
+                        adversarial_goals = s.mean_adversarial_goals,
+                        "progress: {}/{target} env steps, version {}, {:.0} steps/s",
                         s.env_steps,
-                        s.steps_per_second,
                         s.version,
-                        s.policy_lag,
-                        s.mean_episode_return,
-                        s.mean_nominal_goals,
-                        s.mean_adversarial_goals
+                        s.steps_per_second
                     );
+                    said.0 = s.version;
                 }
+                if s.finished && !said.1 {
+                    tracing::info!(job = %job_id, version = s.version, env_steps = s.env_steps, "job finished: {} env steps, version {}", s.env_steps, s.version);
+                    said.1 = true;
+                }
+                tokio::time::sleep(PROGRESS_EVERY).await;
             }
-        });
+        }
+        .instrument(progress_span));
         let served = serve(
             listener,
             server.clone().into_service(),
@@ -136,7 +182,8 @@ pub fn learner(args: LearnerArgs) -> CommandResult {
             return Err(anyhow::Error::msg(why));
         }
         Ok(served?)
-    })
+    }
+    .instrument(span))
 }
 
 pub fn policy_server(args: PolicyServerArgs) -> CommandResult {
@@ -278,11 +325,14 @@ pub fn actor(args: ActorArgs) -> CommandResult {
         security,
         telemetry: Telemetry::new(),
     };
+    // Every event of the actor's own loop carries its id.
+    let span = tracing::info_span!("actor", id = %options.actor_id);
     run(async move {
         let stop = stop_on_signal();
         options.telemetry = telemetry(&metrics, &stop).await?;
         Ok(run_actor(options, stop).await?)
-    })
+    }
+    .instrument(span))
 }
 
 pub fn evaluator(args: EvaluatorArgs) -> CommandResult {

@@ -57,6 +57,20 @@ pub fn up<'a>(cluster: &'a Cluster, image: &'a str) -> Running<'a> {
     );
     let ids: Vec<String> = leases(&s).into_iter().map(|l| l.0).collect();
     assert_ne!(ids[0], ids[1]);
+    // The learner's log, at its default level: the job, and each actor.
+    let log = cluster.compose_ok(&["logs", "--no-color", "learner"]);
+    for wanted in ["job cluster loaded", "starting at version 0", " INFO "] {
+        assert!(
+            log.contains(wanted),
+            "the learner's log lacks {wanted:?}: {log}"
+        );
+    }
+    for id in &ids {
+        assert!(
+            log.contains(&format!("actor {id} joined")),
+            "{id} never joined: {log}"
+        );
+    }
     let actors = cluster.containers("actor");
     assert_eq!(actors.len(), 2);
     Running {
