@@ -4,15 +4,20 @@
 Needs only `python3 -m pip install grpcio grpcio-tools`: the stubs are
 generated from nudge's .proto file into a temporary folder at start-up.
 
-    python3 python/evaluate_client.py --server 127.0.0.1:50053 \
-        --proto-dir proto/proto --victim runs/point-s0/checkpoint.safetensors \
-        --adversary runs/point-action-s0/checkpoint.safetensors --episodes 10
+    python3 python/evaluate_client.py --server http://127.0.0.1:50053 \
+        --proto-dir proto/proto --nominal runs/point-s0/checkpoint.safetensors \
+        --adversary run:adversary --episodes 10
 
-Over TLS (a server started with --tls-cert/--tls-key) give --tls-ca, and
---tls-cert/--tls-key when it requires client certificates; with a token
-(--token-file on the server) give the same --token-file.
+The flags are `nudge eval remote`'s: a source is FILE (its bytes are
+sent), path:FILE (a file on the evaluator) or run:NAME[@VERSION] (from
+the evaluator's runs folder); --victim is --nominal's old name, and a
+--server of host:port means http://host:port. Over TLS (an https:// URL)
+give --tls-ca, and --tls-cert/--tls-key when it requires client
+certificates; with a token (--token-file on the server) give a token it
+admits (the evaluation-client role's, or the admin's).
 
-Prints progress to stderr and the report as one JSON line on stdout.
+Prints progress to stderr and the report as one JSON line on stdout; a
+failure is one line on stderr (`error: ...`) and exit status 1.
 """
 import argparse
 import importlib
@@ -53,12 +58,28 @@ def budget_text(pb, budget):
     return f"{enum_name(pb.Norm, budget.norm, 'NORM_')}:{budget.epsilon:g}"
 
 
+def policy_source(pb, spec):
+    """A source as `nudge eval remote` reads one: FILE, file:FILE, path:FILE, run:NAME[@V]."""
+    if spec.startswith("path:"):
+        return pb.PolicySource(path=spec[len("path:"):])
+    if spec.startswith("run:"):
+        run, _, version = spec[len("run:"):].partition("@")
+        if version and not version.isdigit():
+            raise ValueError(f"bad version {version!r} in {spec!r}: expected a number")
+        return pb.PolicySource(store=pb.StoreVersion(run=run, version=int(version or 0)))
+    path = spec[len("file:"):] if spec.startswith("file:") else spec
+    with open(path, "rb") as f:
+        return pb.PolicySource(checkpoint=f.read())
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--server", default="127.0.0.1:50053")
+    p.add_argument("--server", default="http://127.0.0.1:50053",
+                   help="the evaluator's URL (http:// or https://)")
     p.add_argument("--proto-dir", default="proto/proto")
-    p.add_argument("--victim", required=True, help="checkpoint file (its bytes are sent)")
-    p.add_argument("--adversary", help="attacker checkpoint file")
+    p.add_argument("--nominal", "--victim", dest="nominal", required=True,
+                   help="the victim: FILE, path:FILE or run:NAME[@VERSION]")
+    p.add_argument("--adversary", help="the attacker, named like --nominal")
     p.add_argument("--baseline", choices=["none", "random", "oracle"])
     p.add_argument("--episodes", type=int, default=10)
     p.add_argument("--steps", type=int, default=1000)
@@ -67,32 +88,43 @@ def main():
     p.add_argument("--tls-cert", help="PEM client certificate (with --tls-key)")
     p.add_argument("--tls-key", help="its PEM private key")
     p.add_argument("--tls-domain", help="the name the server's certificate carries, "
-                   "when it is not the address's host")
+                   "when it is not the URL's host")
     p.add_argument("--token-file", help="file holding the bearer token")
     args = p.parse_args()
+    try:
+        run(args)
+    except grpc.RpcError as e:
+        sys.exit(f"error: {args.server}: {e.code().name}: {e.details()}")
+    except (OSError, ValueError) as e:
+        sys.exit(f"error: {e}")
+    except KeyboardInterrupt:
+        sys.exit("error: interrupted")
+
+
+def run(args):
     if (args.tls_cert or args.tls_key or args.tls_domain) and not args.tls_ca:
-        sys.exit("--tls-cert, --tls-key and --tls-domain need --tls-ca FILE")
+        raise ValueError("--tls-cert, --tls-key and --tls-domain need --tls-ca FILE")
     if bool(args.tls_cert) != bool(args.tls_key):
-        sys.exit("give both --tls-cert and --tls-key")
-    if "://" in args.server:
-        sys.exit(f"--server is host:port, got {args.server!r}")
+        raise ValueError("give both --tls-cert and --tls-key")
+    scheme, _, address = args.server.rpartition("://")
+    if scheme not in ("", "http", "https") or not address:
+        raise ValueError(f"{args.server}: expected an http:// or https:// URL (http://host:port)")
+    if scheme == "https" and not args.tls_ca:
+        raise ValueError(f"{args.server}: an https:// URL needs --tls-ca FILE")
+    if scheme == "http" and args.tls_ca:
+        raise ValueError(f"{args.server}: TLS options given for an http:// URL (plaintext); use https://")
     pb, rpc = load_stubs(args.proto_dir)
-
-    def source(path):
-        with open(path, "rb") as f:
-            return pb.PolicySource(checkpoint=f.read())
-
-    request = pb.EvaluateRequest(victim=source(args.victim), episodes=args.episodes,
+    request = pb.EvaluateRequest(victim=policy_source(pb, args.nominal), episodes=args.episodes,
                                  steps_per_episode=args.steps, seed=args.seed)
     if args.adversary:
-        request.attacker.policy.CopyFrom(source(args.adversary))
+        request.attacker.policy.CopyFrom(policy_source(pb, args.adversary))
     elif args.baseline:
         request.attacker.baseline = {"none": pb.BASELINE_NONE, "random": pb.BASELINE_RANDOM,
                                      "oracle": pb.BASELINE_ORACLE}[args.baseline]
     metadata = []
     if args.token_file:
         with open(args.token_file) as f:
-            metadata.append(("authorization", "Bearer " + f.read().strip()))
+            metadata.append(("authorization", "Bearer " + f.read(4097).strip()))
     if args.tls_ca:
         def read(path):
             with open(path, "rb") as f:
@@ -103,9 +135,9 @@ def main():
             certificate_chain=read(args.tls_cert) if args.tls_cert else None)
         options = ([("grpc.ssl_target_name_override", args.tls_domain)]
                    if args.tls_domain else [])
-        channel = grpc.secure_channel(args.server, credentials, options=options)
+        channel = grpc.secure_channel(address, credentials, options=options)
     else:
-        channel = grpc.insecure_channel(args.server)
+        channel = grpc.insecure_channel(address)
     with channel:
         stub = rpc.EvaluationServiceStub(channel)
         for update in stub.Evaluate(request, metadata=metadata):

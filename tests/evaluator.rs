@@ -262,10 +262,13 @@ fn a_python_grpc_client_gets_a_report() {
     }
     let dir = temp_dir("evaluator-python");
     let (victim, _) = layout(&dir);
+    let runs = dir.join("runs");
     let (_server, url) = start_server(&[
         "evaluator",
         "--listen",
         "127.0.0.1:0",
+        "--runs",
+        runs.to_str().unwrap(),
         "--allow-path",
         dir.to_str().unwrap(),
     ]);
@@ -298,4 +301,45 @@ fn a_python_grpc_client_gets_a_report() {
     let report: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
     assert_eq!(report["attacker"], "oracle");
     assert_eq!(report["results"].as_array().unwrap().len(), 3);
+    // `nudge eval remote`'s flags and sources: a URL, path: and run:.
+    let client = |args: &[&str]| {
+        Command::new("python3")
+            .arg(format!("{root}/python/evaluate_client.py"))
+            .args([
+                "--server",
+                &url,
+                "--proto-dir",
+                &format!("{root}/proto/proto"),
+            ])
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let victim_path = format!("path:{}", victim.display());
+    let out = client(&[
+        "--nominal",
+        &victim_path,
+        "--adversary",
+        "run:attacker-run",
+        "--episodes",
+        "1",
+        "--steps",
+        "50",
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    assert_eq!(report["attacker"], "policy");
+    // A refusal: one line, exit status 1.
+    let out = client(&["--nominal", "run:no-such-run"]);
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.starts_with("error: ") && stderr.trim().lines().count() == 1,
+        "{stderr}"
+    );
 }

@@ -427,12 +427,22 @@ fn invented_actor_ids_cost_the_learner_nothing_lasting() {
             .await
             .unwrap_err();
         assert_eq!(long.code(), Code::InvalidArgument, "{long:?}");
+        // Without a session a call claims nothing: no id is tracked.
+        for i in 0..100 {
+            c.get_job(GetJobRequest {
+                actor_id: format!("follower-{i}"),
+                session: String::new(),
+            })
+            .await
+            .unwrap();
+        }
+        assert_eq!(status(&mut c).await.actors.len(), 0);
         let mut refused = 0;
         for i in 0..1500 {
             let r = c
                 .get_job(GetJobRequest {
                     actor_id: format!("invented-{i}"),
-                    session: String::new(),
+                    session: format!("session-{i}"),
                 })
                 .await;
             if let Err(s) = r {

@@ -13,6 +13,8 @@
 #   NUDGE_BIND    host address of the ports      [127.0.0.1]
 #   NUDGE_ACTOR_LEASE  seconds an actor may go unheard [30]
 #   NUDGE_*_PORT  host ports (see `ports:` below)
+#   NUDGE_PROMETHEUS_IMAGE  Prometheus's image (profile observability)
+#                           [nudge-prometheus:latest]
 # The TLS and token variant is compose.tls.yaml, an overlay of this file.
 
 x-nudge: &nudge
@@ -133,6 +135,29 @@ services:
       start_period: 30s
     restart: unless-stopped
 
+  prometheus:
+    # Profile `observability` (`docker-compose --profile observability up
+    # -d`): Prometheus scraping every role, each actor replica found by
+    # DNS, with nudge's alert and recording rules. Its image is built
+    # here from Debian's package, nothing pulled:
+    # deploy/observability/build.sh.
+    image: ${NUDGE_PROMETHEUS_IMAGE:-nudge-prometheus:latest}
+    profiles: [observability]
+    command:
+      - --config.file=/etc/prometheus/prometheus.yml
+      - --storage.tsdb.path=/prometheus
+      - --storage.tsdb.retention.time=2d
+      - --web.listen-address=0.0.0.0:9090
+    volumes:
+      - ../observability/prometheus.yml:/etc/prometheus/prometheus.yml:ro
+      - ../observability/rules.yml:/etc/prometheus/rules.yml:ro
+      - prometheus:/prometheus
+    ports:
+      - ${NUDGE_BIND:-127.0.0.1}:${NUDGE_PROMETHEUS_PORT:-9094}:9090
+    restart: unless-stopped
+
 volumes:
   # The learner's store: checkpoints, snapshots, metrics.jsonl.
   store:
+  # Prometheus's time series (profile observability).
+  prometheus:

@@ -85,6 +85,11 @@ fn the_compose_cluster_survives_its_faults() {
         "the shipped nominal, adversary and defence jobs, one after another",
         || steps::adversary_then_defence(&mut cluster, true),
     );
+    step(
+        t,
+        "Prometheus (profile observability) scrapes every role",
+        || steps::prometheus_scrapes_every_role(&mut cluster),
+    );
     drop(cluster);
     step(t, "TLS and a token", || {
         steps::tls_and_token(&image.0, &format!("nudgetls{pid}"))

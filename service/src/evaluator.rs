@@ -65,12 +65,16 @@ impl EvaluatorServer {
     ) -> Self {
         let allowed = std::iter::once(&runs).chain(allowed).cloned().collect();
         let max_running = max_running.max(1);
+        let metrics = telemetry.evaluator();
+        metrics
+            .capacity
+            .set(i64::try_from(max_running).unwrap_or(i64::MAX));
         EvaluatorServer {
             runs,
             allowed: Arc::new(allowed),
             running: Arc::new(Semaphore::new(max_running)),
             max_running,
-            metrics: telemetry.evaluator(),
+            metrics,
         }
     }
 

@@ -178,6 +178,8 @@ pub struct EvaluatorMetrics {
     pub evaluations: Family<Label, Counter>,
     /// Evaluations running now.
     pub running: Gauge,
+    /// Evaluations that may run at once (`--max-running`).
+    pub capacity: Gauge,
     /// Time of one evaluation that ran (any outcome but `refused`).
     pub seconds: Histogram,
 }
@@ -474,6 +476,7 @@ impl RoleMetrics for EvaluatorMetrics {
         let m = EvaluatorMetrics {
             evaluations: Family::default(),
             running: Gauge::default(),
+            capacity: Gauge::default(),
             seconds: Histogram::new(exponential_buckets(0.01, 3.0, 12)),
         };
         for outcome in EVALUATION_OUTCOMES {
@@ -492,6 +495,11 @@ impl RoleMetrics for EvaluatorMetrics {
             "nudge_evaluations_running",
             "Evaluations running now",
             self.running.clone(),
+        );
+        registry.register(
+            "nudge_evaluations_capacity",
+            "Evaluations that may run at once",
+            self.capacity.clone(),
         );
         registry.register(
             "nudge_evaluation_seconds",
@@ -582,10 +590,15 @@ impl Telemetry {
         &self,
         server: &'static str,
     ) -> Arc<dyn crate::connections::ConnectionCounter> {
-        Arc::new(ServerConnections {
-            server,
-            metrics: self.handles(&self.inner.connections),
-        })
+        let metrics: ConnectionMetrics = self.handles(&self.inner.connections);
+        // The server's series exist from the start, at zero.
+        let _ = metrics.open.get_or_create(&[("server", server)]);
+        for reason in ["full", "no_request"] {
+            let _ = metrics
+                .closed
+                .get_or_create(&[("server", server), ("reason", reason)]);
+        }
+        Arc::new(ServerConnections { server, metrics })
     }
 
     /// The learner's handles (registered on first use).

@@ -147,7 +147,10 @@ pub fn attack(args: crate::cli::EvalAttackArgs) -> CommandResult {
     )
 }
 
-/// The report as a table, or as one JSON object naming the policies.
+/// The report as a table, or as one JSON object naming the policies,
+/// each key once: `victim` the victim's source, `attacker` what attacked
+/// (`policy` or a baseline's name, from the report), `attacker_source`
+/// the attacking policy's source when it is one.
 fn print_report(
     report: &EvaluationReport,
     victim: &str,
@@ -157,8 +160,10 @@ fn print_report(
     if json {
         let mut out =
             serde_json::to_value(report).map_err(|e| anyhow::Error::msg(e.to_string()))?;
-        out["nominal"] = victim.into();
-        out["adversary"] = attacker.into();
+        out["victim"] = victim.into();
+        if out["attacker"] == "policy" {
+            out["attacker_source"] = attacker.into();
+        }
         outln!("{out}");
     } else {
         out!("{}", report.table(victim, attacker));

@@ -94,6 +94,7 @@ impl Cluster {
                 "NUDGE_EVALUATOR_METRICS_PORT".into(),
                 free_port().to_string(),
             ),
+            ("NUDGE_PROMETHEUS_PORT".into(), free_port().to_string()),
         ];
         Cluster {
             project: project.into(),
@@ -121,6 +122,20 @@ impl Cluster {
         ];
         self.scheme = "https";
         self
+    }
+
+    /// The value of one of the cluster's settings.
+    pub fn setting(&self, key: &str) -> Option<&str> {
+        self.env
+            .iter()
+            .find(|(k, _)| k == key)
+            .map(|(_, v)| v.as_str())
+    }
+
+    /// Adds a setting (an image tag) for the next commands.
+    pub fn set(&mut self, key: &str, value: &str) {
+        self.env.retain(|(k, _)| k != key);
+        self.env.push((key.to_string(), value.to_string()));
     }
 
     /// Runs the job file `jobs/JOB.toml` from the next `up` on.
@@ -225,7 +240,17 @@ impl Cluster {
     }
 
     pub fn down(&self) {
-        let _ = self.compose(&["down", "-v", "--remove-orphans", "--timeout", "5"]);
+        // With the observability profile, so that its Prometheus and its
+        // volume go too.
+        let _ = self.compose(&[
+            "--profile",
+            "observability",
+            "down",
+            "-v",
+            "--remove-orphans",
+            "--timeout",
+            "5",
+        ]);
     }
 }
 

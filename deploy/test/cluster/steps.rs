@@ -65,7 +65,8 @@ pub fn up<'a>(cluster: &'a Cluster, image: &'a str) -> Running<'a> {
             "the learner's log lacks {wanted:?}: {log}"
         );
     }
-    for id in &ids {
+    for container in cluster.containers("actor") {
+        let id = actor_id(&container);
         assert!(
             log.contains(&format!("actor {id} joined")),
             "{id} never joined: {log}"
@@ -359,6 +360,76 @@ pub fn adversary_then_defence(cluster: &mut Cluster, defence: bool) {
             },
         );
     }
+}
+
+/// The `observability` profile: Prometheus, from an image built here out
+/// of Debian's package, scrapes every role, both actors among them, and
+/// loads nudge's rules. Skipped (said) without the `prometheus` binary;
+/// CI installs it.
+pub fn prometheus_scrapes_every_role(cluster: &mut Cluster) {
+    if run("sh", &["-c", "command -v prometheus"]).status.code() != Some(0) {
+        eprintln!("skipped: no prometheus binary here (apt-get install prometheus)");
+        return;
+    }
+    let tag = format!("nudge-prometheus:cluster-test-{}", std::process::id());
+    let script = format!("{ROOT}/deploy/observability/build.sh");
+    let built = run(&script, &["--tag", &tag]);
+    assert!(built.status.success(), "{}", text(&built));
+    let _image = super::harness::Image(tag.clone());
+    cluster.set("NUDGE_PROMETHEUS_IMAGE", &tag);
+    cluster.compose_ok(&[
+        "--profile",
+        "observability",
+        "up",
+        "-d",
+        "--scale",
+        "actor=2",
+    ]);
+    let port = cluster
+        .setting("NUDGE_PROMETHEUS_PORT")
+        .expect("a port")
+        .to_string();
+    let query = |q: &str| -> Option<serde_json::Value> {
+        let (code, body) =
+            common::http_get(&format!("http://127.0.0.1:{port}/api/v1/query?query={q}")).ok()?;
+        (code == 200).then(|| serde_json::from_str(&body).ok())?
+    };
+    let ups = wait_for(
+        "Prometheus finds every role up (both actors)",
+        Duration::from_secs(90),
+        || {
+            let answer = query("up")?;
+            let results = answer["data"]["result"].as_array()?.clone();
+            let up = |job: &str| {
+                results
+                    .iter()
+                    .filter(|r| r["metric"]["job"] == job && r["value"][1] == "1")
+                    .count()
+            };
+            (up("learner") == 1
+                && up("policy-server") == 1
+                && up("evaluator") == 1
+                && up("actor") == 2)
+                .then_some(results)
+        },
+    );
+    assert_eq!(ups.len(), 5, "{ups:?}");
+    // Its rules loaded, and a series of nudge's through them.
+    let rules = common::http_get(&format!("http://127.0.0.1:{port}/api/v1/rules"))
+        .expect("rules")
+        .1;
+    assert!(rules.contains("NudgeLearnerNotAdvancing"), "{rules}");
+    wait_for(
+        "a recorded rate of env steps",
+        Duration::from_secs(60),
+        || {
+            query("nudge:env_steps:rate1m")?["data"]["result"][0]["value"][1]
+                .as_str()
+                .and_then(|v| v.parse::<f64>().ok())
+                .filter(|v| *v > 0.0)
+        },
+    );
+    cluster.compose_ok(&["--profile", "observability", "rm", "-s", "-f", "prometheus"]);
 }
 
 /// TLS and a token: a stranger without the token is refused and changes

@@ -383,16 +383,19 @@ impl LearnerService for LearnerServer {
     }
 
     async fn get_job(&self, request: Request<GetJobRequest>) -> Result<Response<Job>, Status> {
-        let identity = Principal::of(request.extensions()).identity;
-        let heard = self
-            .hear(
-                &request.get_ref().actor_id,
-                &request.get_ref().session,
-                &identity,
-            )
-            .map_err(error_status)?;
         let mut job = job_to_proto(&self.shared.job.actor_job());
-        job.actor_seed = heard.seed_index;
+        let asked = request.get_ref();
+        if asked.session.is_empty() {
+            // A follower (a policy server asking what to serve) is no
+            // actor: it claims no id, holds no lease, gets no seed.
+            crate::leases::check_id(&asked.actor_id).map_err(error_status)?;
+        } else {
+            let identity = Principal::of(request.extensions()).identity;
+            let heard = self
+                .hear(&asked.actor_id, &asked.session, &identity)
+                .map_err(error_status)?;
+            job.actor_seed = heard.seed_index;
+        }
         Ok(Response::new(job))
     }
 
