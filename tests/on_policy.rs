@@ -1,7 +1,8 @@
 //! On-policy jobs on fewer env copies than they planned, with real
 //! processes: an actor whose rounds are all the learner gets goes on at
 //! once instead of waiting for a version no other actor will help make;
-//! with two actors, each waits for the other's round, which ends its wait.
+//! with two actors, each waits for the other's round, which ends its wait;
+//! live actors short of the plan are said (WARN) and shown (a gauge).
 
 mod common;
 
@@ -77,5 +78,79 @@ fn an_actor_alone_on_a_job_planned_for_more_copies_never_waits_on_a_timer() {
     for page in [&metrics, &other_metrics] {
         assert_eq!(idle_waits(page), Some(0.0), "{page}: a wait ran out");
     }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn live_actors_short_of_the_plan_are_said_and_shown() {
+    use std::io::{BufRead, BufReader};
+    use std::process::{Command, Stdio};
+    let dir = temp_dir("on-policy-plan");
+    let job = dir.join("job.toml");
+    std::fs::write(
+        &job,
+        format!(
+            "job_id = \"planned\"\nkind = \"nominal\"\nrobot = \"point\"\nsteps = 100000000\nactors = 3\nenvs = 2\nstore = {:?}\n[ppo]\nupdate_interval = 384\nminibatch_size = 192\nepochs = 1\n",
+            dir.join("store").display().to_string()
+        ),
+    )
+    .unwrap();
+    let metrics = format!("127.0.0.1:{}", free_port());
+    let mut learner = Proc(
+        Command::new(env!("CARGO_BIN_EXE_nudge"))
+            .args([
+                "learner",
+                "--config",
+                job.to_str().unwrap(),
+                "--listen",
+                "127.0.0.1:0",
+            ])
+            .args([
+                "--quiet",
+                "--actor-lease",
+                "1",
+                "--metrics-listen",
+                &metrics,
+            ])
+            .env_remove("RUST_LOG")
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    let mut stdout = BufReader::new(learner.0.stdout.take().unwrap());
+    let url = loop {
+        let mut line = String::new();
+        assert!(
+            stdout.read_line(&mut line).unwrap() > 0,
+            "the learner ended"
+        );
+        if let Some(addr) = line.trim().strip_prefix("learner listening on ") {
+            break format!("http://{addr}");
+        }
+    };
+    let (tx, rx) = std::sync::mpsc::channel();
+    let stderr = learner.0.stderr.take().unwrap();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            let _ = tx.send(line);
+        }
+    });
+    let page = http_get(&format!("http://{metrics}/metrics")).unwrap().1;
+    assert_eq!(metric_sum(&page, "nudge_job_planned_actors", &[]), 3.0);
+    let (_actor, _) = actor(&url, "only-one");
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let said = loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        match rx.recv_timeout(left) {
+            Ok(line) if line.contains("planned for 3 actors") => break line,
+            Ok(_) => {}
+            Err(_) => panic!("the learner never said its live actors are short of the plan"),
+        }
+    };
+    assert!(
+        said.contains(" WARN ") && said.contains("1 are live"),
+        "{said}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -107,12 +107,10 @@ impl FirstRequest {
 /// Marks the connection a request came on as used (the gRPC servers'
 /// role gate calls it for every admitted call), over TLS or not.
 pub fn mark_first_request(extensions: &tonic::codegen::http::Extensions) {
-    if let Some(first) = extensions.get::<FirstRequest>() {
+    if let Some(info) = extensions.get::<crate::server_tls::ConnectionInfo>() {
+        info.first_request.mark();
+    } else if let Some(first) = extensions.get::<FirstRequest>() {
         first.mark();
-    } else if let Some(tls) =
-        extensions.get::<tonic::transport::server::TlsConnectInfo<FirstRequest>>()
-    {
-        tls.get_ref().mark();
     }
 }
 
@@ -224,10 +222,9 @@ impl AsyncWrite for Guarded {
     }
 }
 
-impl tonic::transport::server::Connected for Guarded {
-    type ConnectInfo = FirstRequest;
-
-    fn connect_info(&self) -> FirstRequest {
+impl Guarded {
+    /// The mark its first admitted request sets.
+    pub fn first_request(&self) -> FirstRequest {
         self.first_request.clone()
     }
 }

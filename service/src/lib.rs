@@ -23,6 +23,7 @@ pub mod metrics;
 pub mod policy_server;
 pub mod roles;
 pub mod security;
+pub mod server_tls;
 pub mod token_source;
 
 pub use error::ServiceError;
@@ -98,11 +99,13 @@ where
         tune,
     )
     .into_incoming();
+    // TLS handshakes beside one another, each with the configuration its
+    // files hold then (`server_tls`).
+    let incoming = server_tls::connections(incoming, security.server_tls());
     let credentials = security.credentials();
     // HTTP/2 pings tell a live peer from a stopped one (a paused container
     // still answers TCP keepalive from its kernel).
-    let server = security
-        .builder()?
+    let server = tonic::transport::Server::builder()
         .http2_keepalive_interval(Some(KEEPALIVE))
         // One connection cannot open streams without bound (an actor uses
         // a watch, a push and a unary call at a time).

@@ -86,6 +86,8 @@ pub struct LearnerMetrics {
     pub fragments_refused: Family<Label, Counter>,
     /// Actors by lease state (`live`, `expired`).
     pub actors: Family<Label, Gauge>,
+    /// Actors the job was planned for (its `actors`).
+    pub planned_actors: Gauge,
 }
 
 /// One slot's handles of the learner's metrics.
@@ -302,6 +304,7 @@ impl RoleMetrics for LearnerMetrics {
             policy_lag: Histogram::new([0.0, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0]),
             fragments_refused: Family::default(),
             actors: Family::default(),
+            planned_actors: Gauge::default(),
         };
         for state in ["live", "expired"] {
             let _ = m.actors.get_or_create(&[("state", state)]);
@@ -397,6 +400,11 @@ impl RoleMetrics for LearnerMetrics {
             "nudge_actors",
             "Actors the learner holds a lease for, by state",
             self.actors.clone(),
+        );
+        registry.register(
+            "nudge_job_planned_actors",
+            "Actors the job was planned for (its actors); updates come from the live ones",
+            self.planned_actors.clone(),
         );
     }
 }

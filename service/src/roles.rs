@@ -332,9 +332,8 @@ impl<S: NamedService> NamedService for Gated<S> {
 
 /// The DER of the TLS client certificate a request came with, if any.
 fn client_certificate(extensions: &http::Extensions) -> Option<Vec<u8>> {
-    let tls = extensions
-        .get::<tonic::transport::server::TlsConnectInfo<crate::connections::FirstRequest>>()?;
-    let certificates = tls.peer_certs()?;
+    let info = extensions.get::<crate::server_tls::ConnectionInfo>()?;
+    let certificates = info.peer_certificates.as_ref()?;
     certificates.first().map(|c| c.as_ref().to_vec())
 }
 

@@ -32,15 +32,14 @@ use sha2::{Digest, Sha256};
 use tonic::metadata::{Ascii, MetadataValue};
 use tonic::service::Interceptor;
 use tonic::service::interceptor::InterceptedService;
-use tonic::transport::{
-    Certificate, Channel, ClientTlsConfig, Endpoint, Identity, Server, ServerTlsConfig,
-};
+use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint, Identity};
 use tonic::{Request, Status};
 
 use super::KEEPALIVE;
 use crate::certificate_fields;
 use crate::error::{ServiceError, invalid, io};
 use crate::roles::{Credentials, Role};
+use crate::server_tls::{ServerTls, TlsFiles};
 use crate::token_source::TokenSource;
 
 /// Installs rustls's ring provider as the process default, once. tonic
@@ -189,7 +188,7 @@ impl Token {
 /// its flags name.
 #[derive(Clone, Debug, Default)]
 pub struct ServerSecurity {
-    tls: Option<ServerTlsConfig>,
+    tls: Option<Arc<ServerTls>>,
     credentials: Arc<Credentials>,
 }
 
@@ -208,11 +207,9 @@ pub struct ServerFiles {
     pub role_tokens: Vec<(Role, PathBuf)>,
 }
 
-fn read_pem(path: &Path, flag: &str) -> Result<Vec<u8>, ServiceError> {
+/// Reads a PEM file named by `flag` (capped), refusing what is not PEM.
+pub(crate) fn read_pem(path: &Path, flag: &str) -> Result<Vec<u8>, ServiceError> {
     let bytes = read_capped(path, MAX_PEM_BYTES, flag)?;
-    if flag == "--tls-key" {
-        warn_if_readable_by_others(path, flag);
-    }
     if !bytes.starts_with(b"-----BEGIN") && !String::from_utf8_lossy(&bytes).contains("-----BEGIN")
     {
         return Err(invalid(format!(
@@ -234,20 +231,15 @@ impl ServerSecurity {
         install_crypto_provider();
         let tls = match (&files.tls_cert, &files.tls_key) {
             (Some(cert), Some(key)) => {
-                let chain = read_pem(cert, "--tls-cert")?;
-                warn_if_expired(cert, &chain);
-                let identity = Identity::from_pem(chain, read_pem(key, "--tls-key")?);
-                let mut config = ServerTlsConfig::new().identity(identity);
-                if let Some(ca) = &files.tls_client_ca {
-                    config = config
-                        .client_ca_root(Certificate::from_pem(read_pem(ca, "--tls-client-ca")?));
-                }
-                // Build it once now, so a bad certificate or key fails at
-                // start-up with its flag's name, not at the first handshake.
-                Server::builder()
-                    .tls_config(config.clone())
-                    .map_err(|e| invalid(format!("--tls-cert/--tls-key: {}", source_chain(&e))))?;
-                Some(config)
+                warn_if_readable_by_others(key, "--tls-key");
+                warn_if_expired(cert, &read_pem(cert, "--tls-cert")?);
+                // Built once now, so a bad certificate or key fails at
+                // start-up with its flag's name; followed from then on.
+                Some(Arc::new(ServerTls::from_files(TlsFiles {
+                    cert: cert.clone(),
+                    key: key.clone(),
+                    client_ca: files.tls_client_ca.clone(),
+                })?))
             }
             (None, None) if files.tls_client_ca.is_some() => {
                 return Err(invalid("--tls-client-ca needs --tls-cert and --tls-key"));
@@ -331,14 +323,9 @@ impl ServerSecurity {
         self.credentials.clone()
     }
 
-    /// A server builder with TLS, when set.
-    pub(crate) fn builder(&self) -> Result<Server, ServiceError> {
-        match &self.tls {
-            Some(config) => Server::builder()
-                .tls_config(config.clone())
-                .map_err(|e| invalid(format!("TLS: {}", source_chain(&e)))),
-            None => Ok(Server::builder()),
-        }
+    /// The server's TLS, which follows its files (`server_tls`), when set.
+    pub(crate) fn server_tls(&self) -> Option<Arc<ServerTls>> {
+        self.tls.clone()
     }
 }
 
@@ -414,6 +401,9 @@ pub struct ClientFiles {
 #[derive(Clone, Debug, Default)]
 pub struct ClientSecurity {
     tls: Option<ClientTlsConfig>,
+    /// The TLS files, read again at each connection (a rotated CA or
+    /// client certificate is used from the next one on).
+    tls_files: Option<Arc<ClientFiles>>,
     token: Option<Arc<TokenSource>>,
     /// Whether the TLS settings carry a client certificate.
     client_certificate: bool,
@@ -428,43 +418,64 @@ impl ClientSecurity {
     /// Reads the files; every mistake is a one-line error naming the flag.
     pub fn from_files(files: &ClientFiles) -> Result<Self, ServiceError> {
         install_crypto_provider();
-        let wants_tls =
-            files.tls_cert.is_some() || files.tls_key.is_some() || files.tls_domain.is_some();
-        let tls = match &files.tls_ca {
-            Some(ca) => {
-                let mut config = ClientTlsConfig::new()
-                    .ca_certificate(Certificate::from_pem(read_pem(ca, "--tls-ca")?));
-                match (&files.tls_cert, &files.tls_key) {
-                    (Some(cert), Some(key)) => {
-                        config = config.identity(Identity::from_pem(
-                            read_pem(cert, "--tls-cert")?,
-                            read_pem(key, "--tls-key")?,
-                        ));
-                    }
-                    (None, None) => {}
-                    _ => return Err(invalid("give both --tls-cert and --tls-key")),
-                }
-                if let Some(domain) = &files.tls_domain {
-                    config = config.domain_name(domain.clone());
-                }
-                Some(config)
-            }
-            None if wants_tls => {
-                return Err(invalid(
-                    "--tls-cert, --tls-key and --tls-domain need --tls-ca FILE",
-                ));
-            }
-            None => None,
-        };
+        if let (Some(_), Some(key)) = (&files.tls_ca, &files.tls_key) {
+            warn_if_readable_by_others(key, "--tls-key");
+        }
+        let tls = Self::tls_config(files)?;
         let token = match &files.token_file {
             Some(path) => Some(Arc::new(TokenSource::from_file(path.clone())?)),
             None => None,
         };
         Ok(ClientSecurity {
+            tls_files: tls.is_some().then(|| Arc::new(files.clone())),
             tls,
             token,
             client_certificate: files.tls_cert.is_some(),
         })
+    }
+
+    /// The TLS settings `files` give (none without `--tls-ca`).
+    fn tls_config(files: &ClientFiles) -> Result<Option<ClientTlsConfig>, ServiceError> {
+        let wants_tls =
+            files.tls_cert.is_some() || files.tls_key.is_some() || files.tls_domain.is_some();
+        let Some(ca) = &files.tls_ca else {
+            if wants_tls {
+                return Err(invalid(
+                    "--tls-cert, --tls-key and --tls-domain need --tls-ca FILE",
+                ));
+            }
+            return Ok(None);
+        };
+        let mut config =
+            ClientTlsConfig::new().ca_certificate(Certificate::from_pem(read_pem(ca, "--tls-ca")?));
+        match (&files.tls_cert, &files.tls_key) {
+            (Some(cert), Some(key)) => {
+                config = config.identity(Identity::from_pem(
+                    read_pem(cert, "--tls-cert")?,
+                    read_pem(key, "--tls-key")?,
+                ));
+            }
+            (None, None) => {}
+            _ => return Err(invalid("give both --tls-cert and --tls-key")),
+        }
+        if let Some(domain) = &files.tls_domain {
+            config = config.domain_name(domain.clone());
+        }
+        Ok(Some(config))
+    }
+
+    /// The TLS settings for a new connection: the files as they are now,
+    /// or, when they cannot be read, those read before (said at WARN).
+    fn current_tls(&self) -> Option<ClientTlsConfig> {
+        let files = self.tls_files.as_ref()?;
+        match Self::tls_config(files) {
+            Ok(Some(config)) => Some(config),
+            Ok(None) => self.tls.clone(),
+            Err(e) => {
+                crate::warn_limited!("{e}; the TLS files read before are used");
+                self.tls.clone()
+            }
+        }
     }
 
     /// Adds a token to these settings.
@@ -517,9 +528,9 @@ impl ClientSecurity {
             .http2_keep_alive_interval(KEEPALIVE)
             .keep_alive_timeout(KEEPALIVE)
             .keep_alive_while_idle(true);
-        if let Some(tls) = &self.tls {
+        if let Some(tls) = self.current_tls() {
             endpoint = endpoint
-                .tls_config(tls.clone())
+                .tls_config(tls)
                 .map_err(|e| invalid(format!("{url}: TLS: {}", source_chain(&e))))?;
         }
         Ok(endpoint)
@@ -639,6 +650,7 @@ mod tests {
         assert!(plain.check_url("127.0.0.1:1").is_err());
         let tls = ClientSecurity {
             tls: Some(ClientTlsConfig::new()),
+            tls_files: None,
             token: None,
             client_certificate: false,
         };

@@ -125,6 +125,8 @@ struct Shared {
     failure: watch::Sender<Option<String>>,
     /// Whether every store's lock could be refreshed (`/readyz`).
     lock_ready: crate::metrics::Readiness,
+    /// Live actors against the job's plan, as last said.
+    plan_note: Mutex<thread::PlanNote>,
 }
 
 /// The job's frozen checkpoint, ready to stream.
@@ -220,7 +222,12 @@ impl LearnerServer {
             watchers: Arc::new(tokio::sync::Semaphore::new(MAX_WATCHERS)),
             failure: watch::channel(None).0,
             lock_ready: telemetry.readiness("learner store lock"),
+            plan_note: Mutex::new(thread::PlanNote::default()),
         });
+        shared
+            .metrics
+            .planned_actors
+            .set(i64::try_from(shared.job.actors).unwrap_or(i64::MAX));
         shared.lock_ready.set(true);
         let thread_shared = shared.clone();
         let thread = std::thread::Builder::new()

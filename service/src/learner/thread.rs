@@ -25,6 +25,7 @@ pub(super) fn sweep_leases(shared: &Shared) {
         );
     }
     let (live, expired) = leases.counts(now);
+    let lease = leases.lease();
     let gauge = |state| {
         shared
             .metrics
@@ -34,6 +35,47 @@ pub(super) fn sweep_leases(shared: &Shared) {
     };
     gauge("live").set(live as i64);
     gauge("expired").set(expired as i64);
+    drop(leases);
+    note_plan(shared, live, lease, now);
+}
+
+/// Says (at WARN, once per live count) when the live actors have differed
+/// from the number the job was planned for (`actors`) for a lease (so that
+/// actors joining one by one at the start say nothing): updates then come
+/// from the live ones, and an
+/// on-policy round does not wait for the missing; says (at INFO) when the
+/// plan is met again. `nudge_job_planned_actors` beside
+/// `nudge_actors{state="live"}` shows the same on a dashboard.
+fn note_plan(shared: &Shared, live: usize, grace: std::time::Duration, now: Instant) {
+    let planned = shared.job.actors;
+    let mut note = shared.plan_note.lock().unwrap_or_else(|e| e.into_inner());
+    if live == planned || live == 0 {
+        if note.said.is_some_and(|said| said != planned) && live == planned {
+            tracing::info!("all {planned} actors the job was planned for are live again");
+        }
+        *note = PlanNote {
+            since: None,
+            said: (live == planned).then_some(planned),
+        };
+        return;
+    }
+    let since = *note.since.get_or_insert(now);
+    if now.saturating_duration_since(since) >= grace && note.said != Some(live) {
+        tracing::warn!(
+            "the job was planned for {planned} actors of {} env copies, {live} are live: updates come from the live ones",
+            shared.job.envs
+        );
+        note.said = Some(live);
+    }
+}
+
+/// What [`note_plan`] last saw and said.
+#[derive(Debug, Default)]
+pub(super) struct PlanNote {
+    /// Since when the live actors differ from the plan.
+    since: Option<Instant>,
+    /// The live count last said (or met).
+    said: Option<usize>,
 }
 
 /// The learner thread's loop, until the server stops, the intake closes
