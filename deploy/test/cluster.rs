@@ -87,6 +87,11 @@ fn the_compose_cluster_survives_its_faults() {
     );
     step(
         t,
+        "the on-policy bench job on fewer env copies than planned",
+        || steps::on_policy_on_fewer_copies(&mut cluster),
+    );
+    step(
+        t,
         "Prometheus (profile observability) scrapes every role",
         || steps::prometheus_scrapes_every_role(&mut cluster),
     );

@@ -19,6 +19,7 @@ pub mod evaluator;
 pub mod learner;
 pub mod leases;
 pub mod log_limit;
+pub mod memory;
 pub mod metrics;
 pub mod policy_server;
 pub mod roles;
@@ -62,6 +63,8 @@ where
         + 'static,
     S::Future: Send + 'static,
 {
+    // Memory a burst took goes back to the system (`memory`).
+    memory::spawn_trimmer(stop.clone());
     let (health_reporter, health_service) = tonic_health::server::health_reporter();
     health_reporter.set_serving::<S>().await;
     // Reflection in both versions: many clients still speak only v1alpha

@@ -144,9 +144,30 @@ pub fn pause_an_actor(r: &Running) {
 /// What the learner restarts must leave as it was.
 pub struct BeforeRestarts {
     steps: u64,
+    /// Each actor's seed index before the restarts.
+    seeds: Vec<(String, u64)>,
     actor_starts: Vec<String>,
     policy_server: String,
     policy_started: String,
+}
+
+/// Each actor's seed index in a status, by id (sorted).
+fn seeds(s: &serde_json::Value) -> Vec<(String, u64)> {
+    let mut seeds: Vec<(String, u64)> = s["actors"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .map(|l| {
+                    (
+                        l["actor_id"].as_str().unwrap_or("").to_string(),
+                        l["seed_index"].as_u64().unwrap_or(u64::MAX),
+                    )
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    seeds.sort();
+    seeds
 }
 
 fn started_at(containers: &[String]) -> Vec<String> {
@@ -168,6 +189,7 @@ pub fn sigkill_the_learner(r: &Running) -> BeforeRestarts {
         .expect("a policy server");
     let kept = BeforeRestarts {
         steps,
+        seeds: seeds(&before),
         actor_starts: started_at(&r.actors),
         policy_started: inspect(&policy_server, "{{.State.StartedAt}}"),
         policy_server,
@@ -232,6 +254,18 @@ pub fn recreate_the_learner(r: &mut Running, before: &BeforeRestarts) {
         before.actor_starts,
         started_at(&r.actors),
         "an actor was restarted"
+    );
+    // Each actor keeps its seed index across the SIGKILL and the new
+    // container (the store's seed book), so no two play the same episodes.
+    let after = seeds(&cluster.status().expect("status"));
+    assert_eq!(
+        before.seeds, after,
+        "seed indexes changed across the restarts"
+    );
+    assert_eq!(before.seeds.len(), 2);
+    assert_ne!(
+        before.seeds[0].1, before.seeds[1].1,
+        "two actors share a seed"
     );
     // The policy server followed the learner across both and serves its
     // newer versions, without a restart either.
@@ -430,6 +464,31 @@ pub fn prometheus_scrapes_every_role(cluster: &mut Cluster) {
         },
     );
     cluster.compose_ok(&["--profile", "observability", "rm", "-s", "-f", "prometheus"]);
+}
+
+/// The on-policy `bench` job (planned for 2 actors × 8 env copies) on 2
+/// actors × 4: it trains without an actor's wait for the next version
+/// ever running out (each waits only while the other has yet to push),
+/// read from each actor's own metrics port.
+pub fn on_policy_on_fewer_copies(cluster: &mut Cluster) {
+    cluster.set_job("bench");
+    cluster.compose_ok(&["up", "-d", "--scale", "actor=2"]);
+    wait_for(
+        "the bench job reaches version 8",
+        Duration::from_secs(120),
+        || {
+            cluster
+                .status()
+                .filter(|s| s["job_id"] == "bench" && version(s) >= 8 && live(s) == 2)
+        },
+    );
+    let address = "{{range .NetworkSettings.Networks}}{{.IPAddress}}{{end}}";
+    for actor in cluster.containers("actor") {
+        let url = format!("http://{}:9090/metrics", inspect(&actor, address));
+        let page = common::http_get(&url).expect("the actor's metrics").1;
+        let waits = common::metric_sum(&page, "nudge_actor_idle_waits_total", &[]);
+        assert_eq!(waits, 0.0, "{actor} waited on a timer: {page}");
+    }
 }
 
 /// TLS and a token: a stranger without the token is refused and changes
