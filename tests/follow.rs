@@ -205,3 +205,64 @@ fn a_job_whose_victim_is_missing_or_of_the_wrong_width_does_not_start() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// An actor in the middle of an on-policy job whose learner comes back on
+/// another job (a fresh store: versions start again at 0) starts over
+/// with the new job instead of waiting for a version that will never
+/// come, and trains it to its end.
+#[test]
+fn an_actor_follows_its_learner_to_another_job() {
+    let dir = temp_dir("follow-actor");
+    // Long updates (8192 transitions, 20 epochs): most of the time the
+    // actor waits for the next version, which is when it must notice.
+    let first_job = dir.join("first.toml");
+    std::fs::write(
+        &first_job,
+        format!(
+            "job_id = \"first\"\nkind = \"nominal\"\nmax_policy_lag = 0\nrobot = \"point\"\nsteps = 100000000\nenvs = 4\nstore = {:?}\n[ppo]\nupdate_interval = 8192\nminibatch_size = 128\nepochs = 20\n",
+            dir.join("first").display().to_string()
+        ),
+    )
+    .unwrap();
+    let second_job = job(
+        &dir,
+        "second",
+        "kind = \"nominal\"\nmax_policy_lag = 0",
+        4096,
+    );
+    let listen = format!("127.0.0.1:{}", free_port());
+    let url = format!("http://{listen}");
+    let mut first = learner(&first_job, &listen);
+    let mut actor = common::spawn_actor(&["--learner", &url, "--envs", "4"]);
+    let version = || {
+        let out = nudge(&["status", "--learner", &url, "--json"]);
+        serde_json::from_slice::<serde_json::Value>(&out.stdout)
+            .ok()
+            .and_then(|s| Some((s["job_id"].as_str()?.to_string(), s["version"].as_u64()?)))
+    };
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while version().is_none_or(|(_, v)| v < 2) {
+        assert!(Instant::now() < deadline, "the first job does not train");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    first.process.0.kill().unwrap();
+    let _ = first.process.0.wait();
+    let _second = learner(&second_job, &listen);
+    // The actor trains the second job to its end and exits 0 (well within
+    // its 30 s wait for weights it can use).
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let exit = loop {
+        if let Some(status) = actor.0.try_wait().unwrap() {
+            break status;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the actor is stuck on the old job: {:?}",
+            version()
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    };
+    assert!(exit.success(), "{exit:?}");
+    assert_eq!(version().map(|(job, _)| job), Some("second".to_string()));
+    std::fs::remove_dir_all(&dir).ok();
+}

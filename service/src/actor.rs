@@ -358,11 +358,21 @@ impl Rounds<'_> {
     async fn play(mut self) -> Result<SessionEnd, ServiceError> {
         let max_lag = self.job.max_policy_lag;
         let mut target_version = 0u64;
+        // The version of the last round played, this session.
+        let mut played = 0u64;
         loop {
             if *self.stop.borrow() {
                 return Ok(SessionEnd::Done);
             }
-            let (version, model) = self.weights_for(target_version).await?;
+            let Some((version, model)) = self.weights_for(target_version, played).await? else {
+                // The learner's versions went back, or none came for long:
+                // it runs another job (or an older store) now. Start over
+                // from GetJob.
+                return Ok(SessionEnd::Lost(unavailable(
+                    "the learner's versions went back or stopped coming (another job?); fetching the job again",
+                )));
+            };
+            played = version;
             let round = Round::start(self.worker, self.job, &model, version);
             let out = match self.answerer.play(round).await? {
                 Ok(out) => out,
@@ -430,23 +440,40 @@ impl Rounds<'_> {
     }
 
     /// The newest weights, once they are within `max_policy_lag` of
-    /// `target_version` (on-policy: the target itself).
+    /// `target_version` (on-policy: the target itself); `None` when the
+    /// learner's versions go back below `played` (the last round's) or
+    /// below one seen meanwhile (a learner restarted on another job, or
+    /// on an older store: the target will never come), or when none has
+    /// come for [`WEIGHTS_WAIT`].
     async fn weights_for(
         &mut self,
         target_version: u64,
-    ) -> Result<(u64, Arc<ActorCritic>), ServiceError> {
+        played: u64,
+    ) -> Result<Option<(u64, Arc<ActorCritic>)>, ServiceError> {
+        let deadline = tokio::time::Instant::now() + WEIGHTS_WAIT;
+        let mut newest = played;
         loop {
-            if let Some((v, m)) = self.latest_rx.borrow().clone()
-                && within_policy_lag(target_version, v, self.job.max_policy_lag)
-            {
-                return Ok((v, m));
+            if let Some((v, m)) = self.latest_rx.borrow().clone() {
+                if within_policy_lag(target_version, v, self.job.max_policy_lag) {
+                    return Ok(Some((v, m)));
+                }
+                if v < newest {
+                    return Ok(None);
+                }
+                newest = v;
             }
-            if self.latest_rx.changed().await.is_err() {
-                return Err(unavailable("weight watcher stopped"));
+            match tokio::time::timeout_at(deadline, self.latest_rx.changed()).await {
+                Ok(Ok(())) => {}
+                Ok(Err(_)) => return Err(unavailable("weight watcher stopped")),
+                Err(_) => return Ok(None),
             }
         }
     }
 }
+
+/// Longest wait for weights a round can use before the actor asks the
+/// learner for its job again.
+const WEIGHTS_WAIT: Duration = Duration::from_secs(30);
 
 /// Asks the learner for its job and this actor's seed (given, or the one
 /// the learner assigns); `Ok(None)` when the call failed in passing and is

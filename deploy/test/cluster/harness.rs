@@ -179,6 +179,17 @@ impl Cluster {
             .collect()
     }
 
+    /// The evaluator's URL from the host.
+    pub fn evaluator_url(&self) -> String {
+        let port = self.setting("NUDGE_EVALUATOR_PORT").unwrap_or("50053");
+        format!("{}://127.0.0.1:{port}", self.scheme)
+    }
+
+    /// The flags a host client needs (TLS and the admin token, when set).
+    pub fn client_flags(&self) -> Vec<&str> {
+        self.client_flags.iter().map(String::as_str).collect()
+    }
+
     pub fn learner_url(&self) -> String {
         format!("{}://127.0.0.1:{}", self.scheme, self.learner_port)
     }

@@ -394,6 +394,32 @@ pub fn adversary_then_defence(cluster: &mut Cluster, defence: bool) {
             },
         );
     }
+    if !defence {
+        return;
+    }
+    // The attack evaluated from the host, as the README says; the
+    // evaluator logs it with its duration.
+    let server = cluster.evaluator_url();
+    let mut args = vec![
+        "eval",
+        "remote",
+        "--server",
+        &server,
+        "--nominal",
+        "run:nominal",
+        "--adversary",
+        "run:adversary",
+        "--episodes",
+        "1",
+        "--steps",
+        "100",
+        "--json",
+    ];
+    args.extend(cluster.client_flags());
+    let evaluated = run(NUDGE, &args);
+    assert!(evaluated.status.success(), "{}", text(&evaluated));
+    let log = cluster.compose_ok(&["logs", "--no-color", "evaluator"]);
+    assert!(log.contains("evaluation completed in "), "{log}");
 }
 
 /// The `observability` profile: Prometheus, from an image built here out
@@ -411,6 +437,9 @@ pub fn prometheus_scrapes_every_role(cluster: &mut Cluster) {
     assert!(built.status.success(), "{}", text(&built));
     let _image = super::harness::Image(tag.clone());
     cluster.set("NUDGE_PROMETHEUS_IMAGE", &tag);
+    // A job that runs for the whole step (the bench job before it ends on
+    // its own, and its actors with it).
+    cluster.set_job("cluster");
     cluster.compose_ok(&[
         "--profile",
         "observability",
@@ -423,6 +452,19 @@ pub fn prometheus_scrapes_every_role(cluster: &mut Cluster) {
         .setting("NUDGE_PROMETHEUS_PORT")
         .expect("a port")
         .to_string();
+    let mut looks = 0;
+    wait_for("the cluster job trains", Duration::from_secs(90), || {
+        let s = cluster.status();
+        looks += 1;
+        if looks % 20 == 0 {
+            eprintln!("status: {s:?}");
+            eprintln!(
+                "{}",
+                text(&cluster.compose(&["logs", "--no-color", "--tail", "5"]))
+            );
+        }
+        s.filter(|s| s["job_id"] == "cluster" && version(s) >= 1 && live(s) == 2)
+    });
     let query = |q: &str| -> Option<serde_json::Value> {
         let (code, body) =
             common::http_get(&format!("http://127.0.0.1:{port}/api/v1/query?query={q}")).ok()?;
@@ -453,6 +495,16 @@ pub fn prometheus_scrapes_every_role(cluster: &mut Cluster) {
         .expect("rules")
         .1;
     assert!(rules.contains("NudgeLearnerNotAdvancing"), "{rules}");
+    wait_for(
+        "the learner's env steps scraped",
+        Duration::from_secs(60),
+        || {
+            query("nudge_env_steps_total")?["data"]["result"][0]["value"][1]
+                .as_str()
+                .and_then(|v| v.parse::<f64>().ok())
+                .filter(|v| *v > 0.0)
+        },
+    );
     wait_for(
         "a recorded rate of env steps",
         Duration::from_secs(60),
@@ -551,9 +603,10 @@ pub fn tls_and_token(image: &str, project: &str) {
         });
         assert_eq!(inspect(a, "{{.State.ExitCode}}"), "0");
     }
-    // The shipped adversary job under TLS and the roles' tokens.
+    // The shipped adversary and defence jobs under TLS and the roles'
+    // tokens.
     let mut tls = tls;
-    adversary_then_defence(&mut tls, false);
+    adversary_then_defence(&mut tls, true);
     drop(tls);
     std::fs::remove_dir_all(&certs_dir).ok();
 }
