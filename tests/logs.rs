@@ -3,8 +3,7 @@
 //! info-level events an operator reads are there by default (job loaded,
 //! start, actors joining, progress, the job's end). Real processes.
 
-use std::io::{BufRead, BufReader, Read};
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 mod common;
@@ -23,33 +22,14 @@ fn json_log_lines_parse_and_carry_the_info_events() {
     )
     .unwrap();
     // No RUST_LOG: the services' default level (info) applies.
-    let mut learner = Command::new(env!("CARGO_BIN_EXE_nudge"))
-        .args([
-            "learner",
-            "--config",
-            job.to_str().unwrap(),
-            "--listen",
-            "127.0.0.1:0",
-            "--log-format",
-            "json",
-        ])
-        .env_remove("RUST_LOG")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut stdout = BufReader::new(learner.stdout.take().unwrap());
-    let mut line = String::new();
-    let url = loop {
-        line.clear();
-        assert!(
-            stdout.read_line(&mut line).unwrap() > 0,
-            "the learner ended"
-        );
-        if let Some(addr) = line.trim().strip_prefix("learner listening on ") {
-            break format!("http://{addr}");
-        }
-    };
+    let (learner, url, lines) = common::start_logged_learner(&[
+        "--config",
+        job.to_str().unwrap(),
+        "--listen",
+        "127.0.0.1:0",
+        "--log-format",
+        "json",
+    ]);
     let actor = Command::new(env!("CARGO_BIN_EXE_nudge"))
         .args([
             "actor",
@@ -79,15 +59,8 @@ fn json_log_lines_parse_and_carry_the_info_events() {
         std::thread::sleep(Duration::from_millis(200));
     }
     std::thread::sleep(Duration::from_secs(11));
-    let _ = learner.kill();
-    let _ = learner.wait();
-    let mut learner_log = String::new();
-    learner
-        .stderr
-        .take()
-        .unwrap()
-        .read_to_string(&mut learner_log)
-        .unwrap();
+    drop(learner);
+    let learner_log: String = lines.iter().map(|l| l + "\n").collect();
     let messages = |log: &str, who: &str| -> Vec<String> {
         log.lines()
             .filter(|l| !l.trim().is_empty())

@@ -83,8 +83,6 @@ fn an_actor_alone_on_a_job_planned_for_more_copies_never_waits_on_a_timer() {
 
 #[test]
 fn live_actors_short_of_the_plan_are_said_and_shown() {
-    use std::io::{BufRead, BufReader};
-    use std::process::{Command, Stdio};
     let dir = temp_dir("on-policy-plan");
     let job = dir.join("job.toml");
     std::fs::write(
@@ -96,46 +94,17 @@ fn live_actors_short_of_the_plan_are_said_and_shown() {
     )
     .unwrap();
     let metrics = format!("127.0.0.1:{}", free_port());
-    let mut learner = Proc(
-        Command::new(env!("CARGO_BIN_EXE_nudge"))
-            .args([
-                "learner",
-                "--config",
-                job.to_str().unwrap(),
-                "--listen",
-                "127.0.0.1:0",
-            ])
-            .args([
-                "--quiet",
-                "--actor-lease",
-                "1",
-                "--metrics-listen",
-                &metrics,
-            ])
-            .env_remove("RUST_LOG")
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap(),
-    );
-    let mut stdout = BufReader::new(learner.0.stdout.take().unwrap());
-    let url = loop {
-        let mut line = String::new();
-        assert!(
-            stdout.read_line(&mut line).unwrap() > 0,
-            "the learner ended"
-        );
-        if let Some(addr) = line.trim().strip_prefix("learner listening on ") {
-            break format!("http://{addr}");
-        }
-    };
-    let (tx, rx) = std::sync::mpsc::channel();
-    let stderr = learner.0.stderr.take().unwrap();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            let _ = tx.send(line);
-        }
-    });
+    let (_learner, url, rx) = common::start_logged_learner(&[
+        "--config",
+        job.to_str().unwrap(),
+        "--listen",
+        "127.0.0.1:0",
+        "--quiet",
+        "--actor-lease",
+        "1",
+        "--metrics-listen",
+        &metrics,
+    ]);
     let page = http_get(&format!("http://{metrics}/metrics")).unwrap().1;
     assert_eq!(metric_sum(&page, "nudge_job_planned_actors", &[]), 3.0);
     let (_actor, _) = actor(&url, "only-one");

@@ -89,6 +89,38 @@ pub fn start_service(args: &[&str]) -> Service {
     }
 }
 
+/// Starts `nudge learner ARGS` at its default log level (RUST_LOG unset),
+/// its stderr read line by line: the process, its URL and its log lines.
+pub fn start_logged_learner(args: &[&str]) -> (Proc, String, std::sync::mpsc::Receiver<String>) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_nudge"))
+        .arg("learner")
+        .args(args)
+        .env_remove("RUST_LOG")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("nudge starts");
+    let mut stdout = BufReader::new(child.stdout.take().unwrap());
+    let url = loop {
+        let mut line = String::new();
+        if stdout.read_line(&mut line).unwrap_or(0) == 0 {
+            panic!("nudge learner {args:?} ended before it said where it listens");
+        }
+        if let Some(addr) = line.trim().strip_prefix("learner listening on ") {
+            break format!("http://{addr}");
+        }
+    };
+    let (tx, rx) = std::sync::mpsc::channel();
+    let stderr = child.stderr.take().unwrap();
+    std::thread::spawn(move || {
+        use std::io::BufRead as _;
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            let _ = tx.send(line);
+        }
+    });
+    (Proc(child), url, rx)
+}
+
 /// `nudge ARGS`, run to its end.
 pub fn nudge(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_nudge"))

@@ -103,7 +103,7 @@ struct Shared {
     job: JobConfig,
     /// The job's frozen policy as its file holds it (the victim, a fixed
     /// attacker), streamed to policy servers that follow the frozen slot.
-    frozen: Option<Arc<FrozenStream>>,
+    frozen: Option<watch::Sender<Arc<Published>>>,
     /// Every slot the job trains, the trained one first.
     slots: Vec<Arc<SlotView>>,
     intake: std::sync::mpsc::Sender<Intake>,
@@ -127,13 +127,6 @@ struct Shared {
     lock_ready: crate::metrics::Readiness,
     /// Live actors against the job's plan, as last said.
     plan_note: Mutex<thread::PlanNote>,
-}
-
-/// The job's frozen checkpoint, ready to stream.
-struct FrozenStream {
-    version: u64,
-    bytes: Vec<u8>,
-    sha256: String,
 }
 
 /// How long a push may go without a message, unless the learner is told
@@ -199,11 +192,11 @@ impl LearnerServer {
         // checked now: a job naming a missing or wrong victim does not
         // start, rather than leave its actors waiting on a policy server.
         let frozen = FrozenCheckpoint::of_job(&job)?.map(|f| {
-            Arc::new(FrozenStream {
+            watch::channel(Arc::new(Published {
                 version: f.policy.version,
-                sha256: crate::convert::sha256_hex(&f.bytes),
                 bytes: f.bytes,
-            })
+            }))
+            .0
         });
         // The seed book lives in the trained slot's store.
         let leases = Leases::kept_in(DEFAULT_LEASE, &job.store())

@@ -236,18 +236,33 @@ impl LearnerServer {
             let identity = Principal::of(request.extensions()).identity;
             self.hear(&watch.actor_id, &watch.session, &identity)?;
         }
-        let slot = match watched_from_proto(request.get_ref().slot)? {
-            Watched::Slot(slot) => slot,
-            // In tandem, π_adv learns: its slot's versions.
-            Watched::Frozen if self.shared.job.kind.trains_adversary() => Slot::Adversary,
-            Watched::Frozen => return self.watch_frozen(),
+        // What to stream: a slot's versions, or the job's frozen policy
+        // (one version that never changes; in tandem, π_adv's slot).
+        let (mut versions, wire_slot) = match watched_from_proto(request.get_ref().slot)? {
+            Watched::Frozen if !self.shared.job.kind.trains_adversary() => {
+                let frozen = self.shared.frozen.as_ref().ok_or_else(|| {
+                    ServiceError::NotFound(format!(
+                        "job {:?} ({}) has no frozen policy: follow its trained slot",
+                        self.shared.job.job_id,
+                        self.shared.job.kind.kind_name()
+                    ))
+                })?;
+                (frozen.subscribe(), Watched::Frozen.to_proto())
+            }
+            watched => {
+                let slot = match watched {
+                    Watched::Slot(slot) => slot,
+                    Watched::Frozen => Slot::Adversary,
+                };
+                let view = self.shared.slot(slot).ok_or_else(|| {
+                    ServiceError::NotFound(format!(
+                        "job {:?} trains no {slot} slot",
+                        self.shared.job.job_id
+                    ))
+                })?;
+                (view.checkpoints.clone(), slot_to_proto(slot))
+            }
         };
-        let view = self.shared.slot(slot).ok_or_else(|| {
-            ServiceError::NotFound(format!(
-                "job {:?} trains no {slot} slot",
-                self.shared.job.job_id
-            ))
-        })?;
         let Ok(place) = self.shared.watchers.clone().try_acquire_owned() else {
             return Err(ServiceError::Exhausted(format!(
                 "the learner serves at most {MAX_WATCHERS} checkpoint streams at once; try again"
@@ -256,7 +271,6 @@ impl LearnerServer {
         // Every new version, the newest first, until the client goes or the
         // server stops (then UNAVAILABLE, so the client knows to retry).
         let (tx, rx) = tokio::sync::mpsc::channel(2);
-        let mut versions = view.checkpoints.clone();
         let stop = self.shared.stop.clone();
         tokio::spawn(async move {
             // The stream's place is given back when it ends.
@@ -267,7 +281,7 @@ impl LearnerServer {
                     version: p.version,
                     sha256: sha256_hex(&p.bytes),
                     checkpoint: p.bytes.clone(),
-                    slot: slot_to_proto(slot) as i32,
+                    slot: wire_slot as i32,
                 };
                 if tx.send(Ok(update)).await.is_err() {
                     return;
@@ -277,50 +291,6 @@ impl LearnerServer {
                     _ = crate::stopped(stop.clone()) => break,
                     _ = tx.closed() => return,
                 }
-            }
-            let _ = tx
-                .send(Err(error_status(unavailable(
-                    "the learner is shutting down",
-                ))))
-                .await;
-        });
-        let stream = tokio_stream::wrappers::ReceiverStream::new(rx);
-        Ok(Response::new(Box::pin(stream)))
-    }
-
-    /// Streams the job's frozen policy: its one version, then nothing
-    /// until the client goes or the server stops (then `UNAVAILABLE`, as
-    /// for a slot, so a follower reconnects and finds what a restarted
-    /// learner serves).
-    fn watch_frozen(&self) -> Result<Response<CheckpointStream>, ServiceError> {
-        let frozen = self.shared.frozen.clone().ok_or_else(|| {
-            ServiceError::NotFound(format!(
-                "job {:?} ({}) has no frozen policy: follow its trained slot",
-                self.shared.job.job_id,
-                self.shared.job.kind.kind_name()
-            ))
-        })?;
-        let Ok(place) = self.shared.watchers.clone().try_acquire_owned() else {
-            return Err(ServiceError::Exhausted(format!(
-                "the learner serves at most {MAX_WATCHERS} checkpoint streams at once; try again"
-            )));
-        };
-        let (tx, rx) = tokio::sync::mpsc::channel(1);
-        let stop = self.shared.stop.clone();
-        tokio::spawn(async move {
-            let _place = place;
-            let update = CheckpointUpdate {
-                version: frozen.version,
-                sha256: frozen.sha256.clone(),
-                checkpoint: frozen.bytes.clone(),
-                slot: Watched::Frozen.to_proto() as i32,
-            };
-            if tx.send(Ok(update)).await.is_err() {
-                return;
-            }
-            tokio::select! {
-                _ = crate::stopped(stop) => {}
-                _ = tx.closed() => return,
             }
             let _ = tx
                 .send(Err(error_status(unavailable(
