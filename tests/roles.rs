@@ -6,7 +6,9 @@
 //! roles' credentials only.
 
 mod common;
-use common::{dev_certs, nudge, runtime, save_checkpoint, start_service, temp_dir};
+use common::{
+    channel, dev_certs, nudge, runtime, save_checkpoint, start_service, temp_dir, with_token,
+};
 use nudge_proto::v1::evaluation_service_client::EvaluationServiceClient;
 use nudge_proto::v1::learner_service_client::LearnerServiceClient;
 use nudge_proto::v1::policy_service_client::PolicyServiceClient;
@@ -14,7 +16,6 @@ use nudge_proto::v1::{
     ActRequest, DescribeRequest, EvaluateRequest, GetJobRequest, StatusRequest, WatchRequest,
 };
 use tonic::Code;
-use tonic::metadata::MetadataValue;
 use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint, Identity};
 
 /// The calls tried, in order.
@@ -61,27 +62,6 @@ fn token_file(role: &str) -> String {
     } else {
         format!("token-{role}")
     }
-}
-
-/// `message` with `authorization: Bearer TOKEN` (when given).
-fn with_token<T>(message: T, token: Option<&str>) -> tonic::Request<T> {
-    let mut request = tonic::Request::new(message);
-    if let Some(t) = token {
-        let value: MetadataValue<_> = format!("Bearer {t}").parse().unwrap();
-        request.metadata_mut().insert("authorization", value);
-    }
-    request
-}
-
-/// A nominal job of 2048 env steps in `dir`.
-fn job(dir: &std::path::Path, job_id: &str) -> std::path::PathBuf {
-    let path = dir.join("job.toml");
-    let text = format!(
-        "job_id = {job_id:?}\nkind = \"nominal\"\nrobot = \"point\"\nsteps = 2048\nenvs = 4\nstore = {:?}\n[ppo]\nupdate_interval = 256\nminibatch_size = 128\nepochs = 1\n",
-        dir.join("store").display().to_string()
-    );
-    std::fs::write(&path, text).unwrap();
-    path
 }
 
 /// The three servers' channels.
@@ -174,14 +154,6 @@ async fn try_every_call(servers: &Servers, token: Option<&str>, id: &str) -> Vec
     .collect()
 }
 
-async fn channel(url: &str) -> Channel {
-    Endpoint::from_shared(url.to_string())
-        .unwrap()
-        .connect()
-        .await
-        .unwrap()
-}
-
 #[test]
 fn each_role_token_makes_its_calls_only_and_ids_stay_with_their_credential() {
     let dir = temp_dir("roles-tokens");
@@ -208,7 +180,7 @@ fn each_role_token_makes_its_calls_only_and_ids_stay_with_their_credential() {
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
         start_service(&args)
     };
-    let job = job(&dir, "roles");
+    let job = common::short_job(&dir, "roles", 2048);
     let learner = start(with(&[
         "learner",
         "--config",
@@ -342,7 +314,7 @@ fn client_certificates_name_their_roles() {
     let dir = temp_dir("roles-certificates");
     let certs = dev_certs(&dir);
     let file = |name: &str| certs.join(name).to_str().unwrap().to_string();
-    let job = job(&dir, "roles");
+    let job = common::short_job(&dir, "roles", 2048);
     let learner = start_service(&[
         "learner",
         "--config",

@@ -7,8 +7,8 @@ use std::time::{Duration, Instant};
 
 mod common;
 use common::{
-    dev_certs, nudge, rollout_fragment, runtime, save_checkpoint, start_learner_service,
-    start_service, temp_dir,
+    channel, dev_certs, nudge, rollout_fragment, runtime, save_checkpoint, short_job,
+    start_learner_service, start_service, temp_dir, with_token,
 };
 use nudge_proto::v1::evaluation_service_client::EvaluationServiceClient;
 use nudge_proto::v1::learner_service_client::LearnerServiceClient;
@@ -17,19 +17,6 @@ use nudge_proto::v1::{
     ActRequest, EvaluateRequest, GetJobRequest, StatusRequest, StatusResponse, WatchRequest,
 };
 use tonic::Code;
-use tonic::metadata::MetadataValue;
-use tonic::transport::Channel;
-
-/// A nominal job that ends after `steps` env steps (updates every 256).
-fn short_job(dir: &std::path::Path, job_id: &str, steps: u64) -> std::path::PathBuf {
-    let path = dir.join("job.toml");
-    let text = format!(
-        "job_id = {job_id:?}\nkind = \"nominal\"\nrobot = \"point\"\nsteps = {steps}\nenvs = 4\nstore = {:?}\n[ppo]\nupdate_interval = 256\nminibatch_size = 128\nepochs = 1\n",
-        dir.join("store").display().to_string()
-    );
-    std::fs::write(&path, text).unwrap();
-    path
-}
 
 /// Runs `nudge actor ARGS` to its end (at most `limit`): its exit status
 /// and stderr.
@@ -122,24 +109,6 @@ fn tls_learner(dir: &std::path::Path, job_id: &str) -> (common::Service, [String
             file("client-admin.key"),
         ],
     )
-}
-
-/// Adds `authorization: Bearer TOKEN` (when given) to a request.
-fn with_token<T>(message: T, token: Option<&str>) -> tonic::Request<T> {
-    let mut request = tonic::Request::new(message);
-    if let Some(t) = token {
-        let value: MetadataValue<_> = format!("Bearer {t}").parse().unwrap();
-        request.metadata_mut().insert("authorization", value);
-    }
-    request
-}
-
-async fn channel(url: &str) -> Channel {
-    tonic::transport::Endpoint::from_shared(url.to_string())
-        .unwrap()
-        .connect()
-        .await
-        .unwrap()
 }
 
 /// What must not change when a call is refused.

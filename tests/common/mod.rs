@@ -121,6 +121,37 @@ pub fn start_logged_learner(args: &[&str]) -> (Proc, String, std::sync::mpsc::Re
     (Proc(child), url, rx)
 }
 
+/// A nominal Point job of `steps` env steps in `dir` (store `dir/store`),
+/// updating every 256 transitions.
+pub fn short_job(dir: &std::path::Path, job_id: &str, steps: u64) -> PathBuf {
+    let path = dir.join("job.toml");
+    let text = format!(
+        "job_id = {job_id:?}\nkind = \"nominal\"\nrobot = \"point\"\nsteps = {steps}\nenvs = 4\nstore = {:?}\n[ppo]\nupdate_interval = 256\nminibatch_size = 128\nepochs = 1\n",
+        dir.join("store").display().to_string()
+    );
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// `message` with `authorization: Bearer TOKEN` (when given).
+pub fn with_token<T>(message: T, token: Option<&str>) -> tonic::Request<T> {
+    let mut request = tonic::Request::new(message);
+    if let Some(t) = token {
+        let value: tonic::metadata::MetadataValue<_> = format!("Bearer {t}").parse().unwrap();
+        request.metadata_mut().insert("authorization", value);
+    }
+    request
+}
+
+/// A plaintext channel to `url`.
+pub async fn channel(url: &str) -> tonic::transport::Channel {
+    tonic::transport::Endpoint::from_shared(url.to_string())
+        .unwrap()
+        .connect()
+        .await
+        .unwrap()
+}
+
 /// `nudge ARGS`, run to its end.
 pub fn nudge(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_nudge"))
