@@ -11,7 +11,7 @@ use std::path::Path;
 use std::process::Command;
 
 mod common;
-use common::{http_get, save_checkpoint, spawn_actor, start_service, temp_dir};
+use common::{http_get, spawn_actor, start_service, temp_dir};
 
 const DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/deploy/observability");
 
@@ -54,31 +54,9 @@ fn exported(page: &str) -> BTreeSet<String> {
 fn the_dashboard_and_the_rules_name_only_metrics_nudge_exports() {
     let dir = temp_dir("observability");
     let job = common::nominal_job(&dir, "watched", 4, 512, 0);
-    let learner = start_service(&[
-        "learner",
-        "--config",
-        job.to_str().unwrap(),
-        "--listen",
-        "127.0.0.1:0",
-        "--quiet",
-        "--metrics-listen",
-        "127.0.0.1:0",
-    ]);
-    let checkpoint = dir.join("victim.safetensors");
-    save_checkpoint(
-        &checkpoint,
-        "nominal",
-        nudge_policy::Architecture::nominal(28, 2),
-    );
-    let policy = start_service(&[
-        "policy-server",
-        "--checkpoint",
-        checkpoint.to_str().unwrap(),
-        "--listen",
-        "127.0.0.1:0",
-        "--metrics-listen",
-        "127.0.0.1:0",
-    ]);
+    let learner = common::start_learner_service(&job, &["--metrics-listen", "127.0.0.1:0"]);
+    let checkpoint = common::save_victim_in(&dir);
+    let policy = common::start_policy_service(&checkpoint, &["--metrics-listen", "127.0.0.1:0"]);
     let evaluator = start_service(&[
         "evaluator",
         "--listen",

@@ -6,9 +6,7 @@
 //! roles' credentials only.
 
 mod common;
-use common::{
-    channel, dev_certs, nudge, runtime, save_checkpoint, start_service, temp_dir, with_token,
-};
+use common::{channel, dev_certs, nudge, runtime, start_service, temp_dir, with_token};
 use nudge_proto::v1::evaluation_service_client::EvaluationServiceClient;
 use nudge_proto::v1::learner_service_client::LearnerServiceClient;
 use nudge_proto::v1::policy_service_client::PolicyServiceClient;
@@ -180,28 +178,11 @@ fn each_role_token_makes_its_calls_only_and_ids_stay_with_their_credential() {
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
         start_service(&args)
     };
+    let credential_args: Vec<&str> = credentials.iter().map(String::as_str).collect();
     let job = common::short_job(&dir, "roles", 2048);
-    let learner = start(with(&[
-        "learner",
-        "--config",
-        job.to_str().unwrap(),
-        "--listen",
-        "127.0.0.1:0",
-        "--quiet",
-    ]));
-    let checkpoint = dir.join("victim.safetensors");
-    save_checkpoint(
-        &checkpoint,
-        "nominal",
-        nudge_policy::Architecture::nominal(28, 2),
-    );
-    let policy = start(with(&[
-        "policy-server",
-        "--checkpoint",
-        checkpoint.to_str().unwrap(),
-        "--listen",
-        "127.0.0.1:0",
-    ]));
+    let learner = common::start_learner_service(&job, &credential_args);
+    let checkpoint = common::save_victim_in(&dir);
+    let policy = common::start_policy_service(&checkpoint, &credential_args);
     let evaluator = start(with(&[
         "evaluator",
         "--listen",
@@ -315,20 +296,17 @@ fn client_certificates_name_their_roles() {
     let certs = dev_certs(&dir);
     let file = |name: &str| certs.join(name).to_str().unwrap().to_string();
     let job = common::short_job(&dir, "roles", 2048);
-    let learner = start_service(&[
-        "learner",
-        "--config",
-        job.to_str().unwrap(),
-        "--listen",
-        "127.0.0.1:0",
-        "--quiet",
-        "--tls-cert",
-        &file("learner.pem"),
-        "--tls-key",
-        &file("learner.key"),
-        "--tls-client-ca",
-        &file("ca.pem"),
-    ]);
+    let learner = common::start_learner_service(
+        &job,
+        &[
+            "--tls-cert",
+            &file("learner.pem"),
+            "--tls-key",
+            &file("learner.key"),
+            "--tls-client-ca",
+            &file("ca.pem"),
+        ],
+    );
     let ca = std::fs::read(certs.join("ca.pem")).unwrap();
     let as_role = |role: &str| {
         let cert = std::fs::read(certs.join(format!("client-{role}.pem"))).unwrap();

@@ -134,21 +134,8 @@ fn a_token_guards_every_call_and_a_refusal_changes_nothing() {
     let job = short_job(&dir, "guarded", 2048);
     let tf = token_file.to_str().unwrap();
     let learner = start_learner_service(&job, &["--token-file", tf]);
-    let checkpoint = dir.join("victim.safetensors");
-    save_checkpoint(
-        &checkpoint,
-        "nominal",
-        nudge_policy::Architecture::nominal(28, 2),
-    );
-    let policy = start_service(&[
-        "policy-server",
-        "--checkpoint",
-        checkpoint.to_str().unwrap(),
-        "--listen",
-        "127.0.0.1:0",
-        "--token-file",
-        tf,
-    ]);
+    let checkpoint = common::save_victim_in(&dir);
+    let policy = common::start_policy_service(&checkpoint, &["--token-file", tf]);
     let evaluator = start_service(&[
         "evaluator",
         "--listen",

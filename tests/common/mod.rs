@@ -286,6 +286,12 @@ pub fn start_learner_service(job: &std::path::Path, extra: &[&str]) -> Service {
 
 /// Starts `nudge policy-server` serving `checkpoint` on a free port.
 pub fn start_policy_server(checkpoint: &std::path::Path, extra: &[&str]) -> (Proc, String) {
+    let policy = start_policy_service(checkpoint, extra);
+    (policy.process, policy.url)
+}
+
+/// [`start_policy_server`], with the metrics URL when `extra` asks for one.
+pub fn start_policy_service(checkpoint: &std::path::Path, extra: &[&str]) -> Service {
     let file = checkpoint.to_str().unwrap();
     let mut args = vec![
         "policy-server",
@@ -295,7 +301,15 @@ pub fn start_policy_server(checkpoint: &std::path::Path, extra: &[&str]) -> (Pro
         "127.0.0.1:0",
     ];
     args.extend_from_slice(extra);
-    start_server(&args)
+    start_service(&args)
+}
+
+/// A fresh Point π_nom (28 observations, 2 actions) at
+/// `dir/victim.safetensors`: the victim a test's policy server serves.
+pub fn save_victim_in(dir: &std::path::Path) -> PathBuf {
+    let path = dir.join("victim.safetensors");
+    save_checkpoint(&path, "nominal", nudge_policy::Architecture::nominal(28, 2));
+    path
 }
 
 /// Starts `nudge actor ARGS`, its output discarded.
