@@ -9,6 +9,7 @@
 //!   checkpoints/v000100.safetensors   numbered snapshots
 //!   metrics.jsonl                one MetricsRow per update
 //!   actor_seeds.json             the seed index each actor id was given
+//!   tensorboard/                 the metrics log as TensorBoard event files
 //!   adversary/                   π_adv's own store in tandem defence jobs
 //! ```
 
@@ -20,6 +21,7 @@ use serde::{Deserialize, Serialize};
 use crate::CoreError;
 
 mod lock;
+pub mod tensorboard;
 
 pub use lock::{ClaimCheck, LOCK_REFRESH, LOCK_STALE_AFTER, StoreLock, host_name};
 
@@ -71,6 +73,11 @@ impl StoreLayout {
     /// The metrics log.
     pub fn metrics(&self) -> PathBuf {
         self.root.join("metrics.jsonl")
+    }
+
+    /// The folder of TensorBoard event files (one per learner stint).
+    pub fn tensorboard(&self) -> PathBuf {
+        self.root.join("tensorboard")
     }
 
     /// The job file the learner wrote.
@@ -266,6 +273,21 @@ pub struct MetricsRow {
     /// Batches dropped so far because the update left a non-finite state.
     #[serde(default)]
     pub refused_updates: u64,
+}
+
+impl MetricsRow {
+    /// Every column that holds a number, by its name in `metrics.jsonl`
+    /// (the TensorBoard scalars of the row; columns not measured yet are
+    /// left out).
+    pub fn scalars(&self) -> Vec<(String, f64)> {
+        let Ok(serde_json::Value::Object(columns)) = serde_json::to_value(self) else {
+            return Vec::new();
+        };
+        columns
+            .into_iter()
+            .filter_map(|(name, value)| value.as_f64().map(|v| (name, v)))
+            .collect()
+    }
 }
 
 /// A column of the metrics log that charts and reports read.

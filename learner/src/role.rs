@@ -11,6 +11,7 @@
 use std::collections::{BTreeMap, VecDeque};
 use std::time::Instant;
 
+use nudge_core::store::tensorboard::EventFile;
 use nudge_core::store::{ClaimCheck, finite};
 use nudge_core::{
     EpisodeStats, Fragment, MetricsRow, Robot, Role, StoreLayout, StoreLock, within_policy_lag,
@@ -210,6 +211,18 @@ pub struct LearnerCore {
     lock: StoreLock,
     /// An update the store has not taken yet.
     unpublished: Option<Unpublished>,
+    /// The metrics log again as a TensorBoard event file, opened at the
+    /// first update.
+    tensorboard: TensorBoardLog,
+}
+
+/// This stint's TensorBoard event file. It is a second copy of
+/// `metrics.jsonl`: when it cannot be written the learner says so once and
+/// trains on without it.
+enum TensorBoardLog {
+    NotOpened,
+    Open(EventFile),
+    Failed,
 }
 
 /// An update made in memory whose files are not written yet.
@@ -331,6 +344,7 @@ impl LearnerCore {
             },
             lock,
             unpublished: None,
+            tensorboard: TensorBoardLog::NotOpened,
         };
         core.current = core.write_checkpoint()?;
         Ok(core)
@@ -585,8 +599,9 @@ impl LearnerCore {
         let Some(pending) = self.unpublished.take() else {
             return Ok(self.current.clone());
         };
+        let version = self.ppo.updates;
         let refused = |source| LearnerError::StoreRefused {
-            version: self.ppo.updates,
+            version,
             source: Box::new(source),
         };
         if !pending.metrics_written
@@ -612,7 +627,7 @@ impl LearnerCore {
         }
     }
 
-    fn write_metrics(&self, stats: &UpdateStats) -> Result<(), LearnerError> {
+    fn write_metrics(&mut self, stats: &UpdateStats) -> Result<(), LearnerError> {
         let s = &self.status;
         let recent = |v: f64| {
             if self.recent.is_empty() {
@@ -622,7 +637,7 @@ impl LearnerCore {
             }
         };
         let stat = |v: f32| finite(v as f64);
-        Ok(self.setup.store.append_metrics(&MetricsRow {
+        let row = MetricsRow {
             update: s.updates,
             env_steps: s.env_steps,
             wall_time: self.started.elapsed().as_secs_f64(),
@@ -642,7 +657,30 @@ impl LearnerCore {
             log_std: stat(stats.log_std),
             stale_fragments: s.stale_fragments,
             refused_updates: s.refused_updates,
-        })?)
+        };
+        self.setup.store.append_metrics(&row)?;
+        self.write_tensorboard(&row);
+        Ok(())
+    }
+
+    /// Appends `row` to this stint's TensorBoard event file, at its
+    /// environment step (the x axis RL curves are read against).
+    fn write_tensorboard(&mut self, row: &MetricsRow) {
+        if let TensorBoardLog::NotOpened = self.tensorboard {
+            self.tensorboard = match EventFile::create(&self.setup.store.tensorboard()) {
+                Ok(events) => TensorBoardLog::Open(events),
+                Err(e) => {
+                    tracing::warn!("no TensorBoard events this stint: {e}");
+                    TensorBoardLog::Failed
+                }
+            };
+        }
+        if let TensorBoardLog::Open(events) = &mut self.tensorboard
+            && let Err(e) = events.write_scalars(row.env_steps, &row.scalars())
+        {
+            tracing::warn!("TensorBoard events stop here: {e}");
+            self.tensorboard = TensorBoardLog::Failed;
+        }
     }
 
     /// Writes the newest version atomically (and a numbered snapshot when
