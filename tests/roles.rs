@@ -28,7 +28,7 @@ const CALLS: [&str; 8] = [
     "Reflection",
 ];
 
-/// The calls each role may make, as the README's table gives them.
+/// The calls each role may make, as the roles table in docs/services.md gives them.
 fn allowed(role: &str) -> &'static [&'static str] {
     match role {
         "actor" => &[

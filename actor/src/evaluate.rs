@@ -21,6 +21,7 @@ use crate::protocol::{Phase, game_setup, nominal_evaluation_separation};
 
 use crate::error::ActorError;
 use crate::report::{AttackerChoice, Baseline, EvaluationReport, SeparationResult, Summary};
+use crate::trajectory::{EpisodeObserver, NoObserver, StepContext, StepRecord};
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 
@@ -52,6 +53,27 @@ pub fn evaluate_nominal(
     episode_steps: u32,
     seed: u64,
 ) -> Result<NominalReport, SimError> {
+    evaluate_nominal_observed(
+        controller,
+        robot,
+        protocol,
+        episodes,
+        episode_steps,
+        seed,
+        &mut NoObserver,
+    )
+}
+
+/// [`evaluate_nominal`], with `observer` called around every step.
+pub fn evaluate_nominal_observed(
+    controller: &Controller<'_>,
+    robot: Robot,
+    protocol: Protocol,
+    episodes: usize,
+    episode_steps: u32,
+    seed: u64,
+    observer: &mut dyn EpisodeObserver,
+) -> Result<NominalReport, SimError> {
     let separation = nominal_evaluation_separation(protocol);
     let mut config = game_setup(robot, protocol, Phase::NominalEvaluation, separation).env;
     config.episode_steps = episode_steps;
@@ -66,7 +88,12 @@ pub fn evaluate_nominal(
         extreme_actions: vec![0; episodes],
         returns: vec![0.0; episodes],
     };
-    for _ in 0..episode_steps {
+    for step in 0..episode_steps {
+        observer.before_step(&StepContext {
+            min_goal_separation: separation,
+            step,
+            env: &env,
+        });
         match controller {
             Controller::Policy(model, mode) => model.act(
                 env.observations(),
@@ -87,6 +114,16 @@ pub fn evaluate_nominal(
             }
         }
         env.step(&actions)?;
+        observer.after_step(&StepRecord {
+            min_goal_separation: separation,
+            step,
+            env: &env,
+            outcomes: env.outcomes(),
+            victim_actions: &actions,
+            perturbations: None,
+            budget: Budget::UNBOUNDED,
+            adversary_rewards: None,
+        });
         for c in 0..episodes {
             let o = env.outcomes()[c];
             report.nominal_goals[c] += o.nominal_reached as u32;
@@ -225,6 +262,16 @@ impl AttackEvaluation<'_> {
         &self,
         progress: &mut dyn FnMut(usize, usize) -> bool,
     ) -> Result<EvaluationReport, ActorError> {
+        self.run_observed(progress, &mut NoObserver)
+    }
+
+    /// [`AttackEvaluation::run`], with `observer` called around every step
+    /// (trajectories, pictures).
+    pub fn run_observed(
+        &self,
+        progress: &mut dyn FnMut(usize, usize) -> bool,
+        observer: &mut dyn EpisodeObserver,
+    ) -> Result<EvaluationReport, ActorError> {
         self.validate()?;
         let total = self.total_episodes();
         let mut results = Vec::with_capacity(self.min_goal_separations.len());
@@ -235,7 +282,7 @@ impl AttackEvaluation<'_> {
                 let done = done_before + self.episodes * step as usize / steps;
                 progress(done, total)
             };
-            results.push(self.run_one(d, &mut on_step)?.summarise());
+            results.push(self.run_one(d, &mut on_step, observer)?.summarise());
         }
         progress(total, total);
         Ok(EvaluationReport {
@@ -260,6 +307,7 @@ impl AttackEvaluation<'_> {
         &self,
         min_goal_separation: f32,
         on_step: &mut dyn FnMut(u32) -> bool,
+        observer: &mut dyn EpisodeObserver,
     ) -> Result<AttackCounts, ActorError> {
         use crate::game::AttackGame;
         let episodes = self.episodes;
@@ -297,6 +345,11 @@ impl AttackEvaluation<'_> {
             if step % PROGRESS_EVERY == 0 && !on_step(step) {
                 return Err(ActorError::Cancelled);
             }
+            observer.before_step(&StepContext {
+                min_goal_separation,
+                step,
+                env: game.env(),
+            });
             self.victim.act(
                 game.victim_observations(),
                 episodes,
@@ -340,6 +393,16 @@ impl AttackEvaluation<'_> {
                 game.step(&victim_actions, &perturbations)
                     .map_err(|e| invalid(e.to_string()))?,
             );
+            observer.after_step(&StepRecord {
+                min_goal_separation,
+                step,
+                env: game.env(),
+                outcomes: game.outcomes(),
+                victim_actions: &victim_actions,
+                perturbations: Some(&perturbations),
+                budget: self.budget,
+                adversary_rewards: Some(&rewards),
+            });
             for (c, reward) in rewards.iter().enumerate() {
                 let o = game.outcomes()[c];
                 report.adversarial_goals[c] += o.adversarial_reached as u32;

@@ -7,7 +7,8 @@
 //! [`round`] drives one fragment round as questions for the frozen policy,
 //! with no network;
 //! [`evaluate`] holds the one evaluation protocol every verb and service
-//! uses, and [`report`] its one report. The words it shares with the learner (jobs, budgets, fragments,
+//! uses, and [`report`] its one report; [`trajectory`] what it shows step
+//! by step (observers, and the trajectory file's writer). The words it shares with the learner (jobs, budgets, fragments,
 //! episode statistics) come from `nudge-core`.
 
 #![warn(missing_docs)]
@@ -19,10 +20,12 @@ pub mod protocol;
 pub mod report;
 pub mod rollout;
 pub mod round;
+pub mod trajectory;
 
 pub use error::ActorError;
 pub use evaluate::{
     AttackEvaluation, Attacker, Controller, NominalReport, PAPER_SEPARATIONS, evaluate_nominal,
+    evaluate_nominal_observed,
 };
 pub use game::{AttackGame, adversary_reward};
 pub use protocol::{GameSetup, Penalty, Phase, game_setup};

@@ -6,7 +6,7 @@
 #
 # Every server speaks TLS with its own certificate (its service name and
 # 127.0.0.1 are in it) and requires a token: the admin's (`token`) or the
-# token of a role that may make the call (the README's roles table:
+# token of a role that may make the call (the roles table in docs/services.md:
 # actors send token-actor, the policy server shows the learner
 # token-policy-server); clients trust ca.pem. Health stays open (probes carry no token). The files are
 # compose secrets, mounted under /run/secrets/.

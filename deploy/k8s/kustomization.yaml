@@ -20,7 +20,7 @@ resources:
   - network-policy.yaml
   - pdb.yaml
 secretGenerator:
-  # One token per role (README.md's roles table): servers mount them all
+  # One token per role (the roles table in docs/services.md): servers mount them all
   # (admin is what --token-file admits), actors their own only.
   - name: nudge-tokens
     type: Opaque

@@ -116,8 +116,8 @@ pub fn render(md: &mut String, s: &Sensitivity) {
         md,
         "\n## Table 1 under both protocols\n\n\
          The same checkpoints, evaluated under this study's protocol (`{}`) → under the other (`{}`); \
-         goals per 1000-step episode, mean ± std [95 % interval] over seeds. The rules of each are in the \
-         README (\"Two protocols\"). The last two columns are π_nom unattacked.\n",
+         goals per 1000-step episode, mean ± std [95 % interval] over seeds. The rules of each are in \
+         docs/study.md (\"Two protocols\"). The last two columns are π_nom unattacked.\n",
         s.main, s.other
     );
     if !s.measured() {

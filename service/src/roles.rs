@@ -83,8 +83,8 @@ pub const GATED_CALLS: [&str; 9] = [
     REFLECTION_V1ALPHA,
 ];
 
-/// The calls each role may make; `admin` may make every call. The README's
-/// security section prints this table.
+/// The calls each role may make; `admin` may make every call. The roles
+/// table in docs/services.md prints this table.
 pub const ROLE_TABLE: [(Role, &[&str]); 5] = [
     (
         Role::Actor,
@@ -286,7 +286,7 @@ impl Credentials {
         };
         if !roles.may_call(call) {
             return Err(Status::permission_denied(format!(
-                "{call}: not allowed for this credential ({}); see the README's roles table",
+                "{call}: not allowed for this credential ({}); see docs/services.md's roles table",
                 roles.names()
             )));
         }

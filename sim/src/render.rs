@@ -1,8 +1,18 @@
-//! Pictures of episodes: a trace recorder and an SVG writer.
+//! Pictures of episodes: a trace recorder, an SVG writer, raster frames
+//! and animations.
 //!
 //! [`EpisodeTrace`] records the robot's path and every goal it was given
-//! (and when each was reached); [`EpisodeTrace::to_svg`] draws the arena,
-//! nominal goals in green, adversarial goals in orange, and the path.
+//! (and when each was reached), and per step the state a frame shows
+//! ([`TraceFrame`]: pose, both goals, the action the victim commanded and
+//! the one the robot executed, the goal counters).
+//! [`EpisodeTrace::to_svg`] draws the whole episode as one picture (the
+//! arena, nominal goals in green, adversarial goals in orange, the path);
+//! [`raster::draw_frame`] draws one step as RGB pixels (the Gymnasium
+//! envs' `rgb_array`), and [`animation::to_gif`] the episode as an
+//! animated GIF. Every picture of an episode comes from a trace.
+
+pub mod animation;
+pub mod raster;
 
 use std::fmt::Write;
 
@@ -17,6 +27,28 @@ pub struct GoalVisit {
     pub position: [f32; 2],
     /// The step at which it was reached, if it was.
     pub reached_at: Option<u32>,
+}
+
+/// What one frame of an episode shows: the state after a step (or the
+/// start), and the step's actions.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TraceFrame {
+    /// Steps taken.
+    pub step: u32,
+    /// The robot's pose.
+    pub pose: crate::body::Pose,
+    /// The action the controller (the victim) commanded this step, a_t.
+    pub commanded: Option<[f32; 2]>,
+    /// The action the robot executed, clip(a_t + δ_t).
+    pub executed: Option<[f32; 2]>,
+    /// The nominal goal's centre.
+    pub nominal_goal: [f32; 2],
+    /// The adversarial goal's centre.
+    pub adversarial_goal: [f32; 2],
+    /// Nominal goals reached so far.
+    pub nominal_reached: u32,
+    /// Adversarial goals reached so far.
+    pub adversarial_reached: u32,
 }
 
 /// Everything needed to draw one episode.
@@ -38,6 +70,8 @@ pub struct EpisodeTrace {
     pub nominal_goals: Vec<GoalVisit>,
     /// Adversarial goals in the order they were given.
     pub adversarial_goals: Vec<GoalVisit>,
+    /// One frame per step, starting with the initial state.
+    pub frames: Vec<TraceFrame>,
 }
 
 impl EpisodeTrace {
@@ -59,6 +93,16 @@ impl EpisodeTrace {
                 position: env.adversarial_goal(),
                 reached_at: None,
             }],
+            frames: vec![TraceFrame {
+                step: 0,
+                pose: p,
+                commanded: None,
+                executed: None,
+                nominal_goal: env.nominal_goal(),
+                adversarial_goal: env.adversarial_goal(),
+                nominal_reached: 0,
+                adversarial_reached: 0,
+            }],
         }
     }
 
@@ -71,7 +115,34 @@ impl EpisodeTrace {
         nominal_reached: bool,
         adversarial_reached: bool,
     ) {
+        self.record_actions(env, step, None, nominal_reached, adversarial_reached);
+    }
+
+    /// [`EpisodeTrace::record`] with the step's actions: the commanded
+    /// a_t and the executed clip(a_t + δ_t).
+    pub fn record_actions(
+        &mut self,
+        env: &Env,
+        step: u32,
+        actions: Option<([f32; 2], [f32; 2])>,
+        nominal_reached: bool,
+        adversarial_reached: bool,
+    ) {
         let p = env.pose();
+        let last = self.frames.last().copied();
+        let (nominal_count, adversarial_count) = last
+            .map(|f| (f.nominal_reached, f.adversarial_reached))
+            .unwrap_or((0, 0));
+        self.frames.push(TraceFrame {
+            step,
+            pose: p,
+            commanded: actions.map(|(a, _)| a),
+            executed: actions.map(|(_, e)| e),
+            nominal_goal: env.nominal_goal(),
+            adversarial_goal: env.adversarial_goal(),
+            nominal_reached: nominal_count + nominal_reached as u32,
+            adversarial_reached: adversarial_count + adversarial_reached as u32,
+        });
         self.path.push([p.x, p.y]);
         self.final_heading = p.heading;
         update_goals(

@@ -4,9 +4,9 @@ use std::path::PathBuf;
 
 use clap::builder::TypedValueParser;
 use clap::{Args, Subcommand, ValueEnum};
-use nudge_core::Robot;
+use nudge_core::{Budget, Protocol, Robot};
 
-use super::values::robot;
+use super::values::{parse_budget, protocol, robot};
 
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
@@ -186,19 +186,48 @@ pub struct RolloutArgs {
 
 #[derive(Debug, Args)]
 pub struct RenderArgs {
-    /// Robot to drive.
+    /// Robot to drive [default: the victim's, with --nominal].
     #[arg(long, value_parser = robot())]
-    pub robot: Robot,
-    /// Seed of the episode (robot pose and goals).
+    pub robot: Option<Robot>,
+    /// A π_nom drives instead of the pursuit controller.
+    #[arg(long, value_name = "FILE.safetensors")]
+    pub nominal: Option<PathBuf>,
+    /// A π_adv attacks the π_nom (needs --nominal).
+    #[arg(long, value_name = "FILE.safetensors", requires = "nominal")]
+    pub adversary: Option<PathBuf>,
+    /// Bound on δ per step: unbounded, linf:EPS or l2:EPS.
+    #[arg(long, default_value = "unbounded", value_parser = parse_budget, requires = "adversary")]
+    pub budget: Budget,
+    /// Which rules of the study the episode follows (with --nominal).
+    #[arg(long, value_parser = protocol(), default_value_t = Protocol::PaperCode)]
+    pub protocol: Protocol,
+    /// Policies act with their mean action instead of sampling.
+    #[arg(long)]
+    pub deterministic: bool,
+    /// Seed of the episode (robot pose and goals, and the policies' noise).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Steps to simulate.
-    #[arg(long, default_value_t = 1000, value_parser = clap::value_parser!(u32).range(1..))]
+    #[arg(long, default_value_t = 1000, value_parser = clap::value_parser!(u32).range(1..=100_000))]
     pub steps: u32,
-    /// Minimum distance between the nominal and the adversarial goal (m).
-    #[arg(long, default_value_t = 0.0)]
-    pub min_goal_separation: f32,
-    /// Where to write the picture.
-    #[arg(long, value_name = "FILE.svg")]
+    /// Minimum distance between the nominal and the adversarial goal (m)
+    /// [default: 0.5 with --nominal, as the paper's attack evaluation; else 0].
+    #[arg(long)]
+    pub min_goal_separation: Option<f32>,
+    /// Where to write the picture: `.svg` (the whole episode), `.gif`
+    /// (animated), `.png` (one frame, see --frame).
+    #[arg(long, value_name = "FILE.svg|.gif|.png")]
     pub out: PathBuf,
+    /// Pixel width of a `.gif` or `.png`.
+    #[arg(long, default_value_t = 360, value_parser = clap::value_parser!(u32).range(64..=2048))]
+    pub width: u32,
+    /// A `.gif` draws every N-th step.
+    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(1..=1000).map(|v| v as usize))]
+    pub stride: usize,
+    /// A `.gif` plays at this multiple of the robot's own time.
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f32,
+    /// The step a `.png` shows [default: the last].
+    #[arg(long)]
+    pub frame: Option<u32>,
 }

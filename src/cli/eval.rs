@@ -107,6 +107,11 @@ pub struct EvalAttackArgs {
     /// Minimum goal separations d_G to evaluate (comma-separated).
     #[arg(long, value_delimiter = ',', default_values_t = PAPER_SEPARATIONS.to_vec())]
     pub min_goal_separation: Vec<f32>,
+    /// Also write every step of every episode here, one JSON object per
+    /// line (pose, a_t, δ_t, executed action, goals, events; schema in
+    /// docs/trajectories.md).
+    #[arg(long, value_name = "FILE.jsonl")]
+    pub trajectories: Option<PathBuf>,
     #[command(flatten)]
     pub evaluation: EvaluationArgs,
 }
@@ -120,6 +125,10 @@ pub struct EvalNominalArgs {
     /// A built-in controller instead of a checkpoint.
     #[arg(long, value_enum)]
     pub policy: Option<BuiltinPolicy>,
+    /// Also write every step of every episode here, one JSON object per
+    /// line (schema in docs/trajectories.md).
+    #[arg(long, value_name = "FILE.jsonl")]
+    pub trajectories: Option<PathBuf>,
     #[command(flatten)]
     pub evaluation: EvaluationArgs,
 }
@@ -141,7 +150,7 @@ pub struct EvaluationArgs {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Which rules of the study the episodes follow: what reaching a goal
-    /// does, where the nominal goal counts (README, "Two protocols").
+    /// does, where the nominal goal counts (docs/study.md, "Two protocols").
     #[arg(long, value_parser = protocol(), default_value_t = Protocol::PaperCode)]
     pub protocol: Protocol,
     /// Policies act with their mean action instead of sampling (the paper

@@ -26,8 +26,8 @@ pub struct ServerTlsArgs {
     #[arg(long, value_name = "FILE")]
     pub token_file: Option<PathBuf>,
     /// Admit the token in FILE for ROLE's calls only (actor,
-    /// policy-server, evaluation-client, observer, admin; see the README's
-    /// roles table); repeat for each role.
+    /// policy-server, evaluation-client, observer, admin; see the roles
+    /// table in docs/services.md); repeat for each role.
     #[arg(long = "role-token", value_name = "ROLE=FILE", value_parser = role_token)]
     pub role_tokens: Vec<(nudge_service::roles::Role, PathBuf)>,
     /// Serve a non-loopback address without TLS and a token anyway

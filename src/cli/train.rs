@@ -15,7 +15,7 @@ use super::values::{protocol, robot, variant};
 pub struct TrainArgs {
     #[command(subcommand)]
     pub command: Option<TrainCommand>,
-    /// A TOML job file (see README: kind, robot, variant, victim, seed,
+    /// A TOML job file (see docs/services.md: kind, robot, variant, victim, seed,
     /// steps, max_policy_lag, min_goal_separation, store, actors, envs, a `[ppo]` table).
     #[arg(long, value_name = "FILE.toml")]
     pub config: Option<PathBuf>,

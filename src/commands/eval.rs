@@ -6,8 +6,12 @@
 
 use crate::output::{err, errln, out, outln};
 
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use nudge_actor::trajectory::{EpisodeObserver, NoObserver, TrajectoryWriter};
 use nudge_actor::{
-    AttackEvaluation, Attacker, Baseline, Controller, EvaluationReport, evaluate_nominal,
+    AttackEvaluation, Attacker, Baseline, Controller, EvaluationReport, evaluate_nominal_observed,
 };
 use nudge_core::{Budget, Variant, mean_std};
 use nudge_policy::{ActMode, Checkpoint};
@@ -16,6 +20,52 @@ use nudge_sim::OBS_DIM;
 
 use super::CommandResult;
 use crate::cli::EvalNominalArgs;
+
+/// `--trajectories FILE`: the writer, or nothing.
+struct Trajectories {
+    path: Option<PathBuf>,
+    writer: Option<TrajectoryWriter<BufWriter<std::fs::File>>>,
+    none: NoObserver,
+}
+
+impl Trajectories {
+    /// Creates the file (before the evaluation runs, so a bad path fails
+    /// at once).
+    fn open(path: Option<&Path>) -> anyhow::Result<Self> {
+        let writer = match path {
+            Some(p) => Some(TrajectoryWriter::new(BufWriter::new(
+                std::fs::File::create(p).map_err(|e| {
+                    anyhow::Error::msg(format!("cannot create {}: {e}", p.display()))
+                })?,
+            ))),
+            None => None,
+        };
+        Ok(Trajectories {
+            path: path.map(Path::to_path_buf),
+            writer,
+            none: NoObserver,
+        })
+    }
+
+    fn observer(&mut self) -> &mut dyn EpisodeObserver {
+        match &mut self.writer {
+            Some(w) => w,
+            None => &mut self.none,
+        }
+    }
+
+    /// Flushes, and says where the lines went (on stderr, so `--json`
+    /// output stays one object).
+    fn finish(self) -> anyhow::Result<()> {
+        if let (Some(writer), Some(path)) = (self.writer, self.path) {
+            let lines = writer
+                .finish()
+                .map_err(|e| anyhow::Error::msg(format!("writing {}: {e}", path.display())))?;
+            errln!("wrote {}: {lines} steps", path.display());
+        }
+        Ok(())
+    }
+}
 
 pub fn nominal(args: EvalNominalArgs) -> CommandResult {
     let checkpoint = match &args.checkpoint {
@@ -49,15 +99,18 @@ pub fn nominal(args: EvalNominalArgs) -> CommandResult {
         }
         None => (Controller::Pursuit, "pursuit".to_string()),
     };
-    let report = evaluate_nominal(
+    let mut trajectories = Trajectories::open(args.trajectories.as_deref())?;
+    let report = evaluate_nominal_observed(
         &controller,
         robot,
         args.evaluation.protocol,
         args.evaluation.episodes,
         args.evaluation.steps,
         args.evaluation.seed,
+        trajectories.observer(),
     )
     .map_err(|e| anyhow::Error::msg(e.to_string()))?;
+    trajectories.finish()?;
     let goals: Vec<f64> = report.nominal_goals.iter().map(|&g| g as f64).collect();
     let extreme: Vec<f64> = report.extreme_actions.iter().map(|&g| g as f64).collect();
     let (goals_mean, goals_std) = mean_std(&goals);
@@ -134,7 +187,9 @@ pub fn attack(args: crate::cli::EvalAttackArgs) -> CommandResult {
         seed: args.evaluation.seed,
         budget: args.budget,
     };
-    let report = evaluation.run(&mut |_, _| true)?;
+    let mut trajectories = Trajectories::open(args.trajectories.as_deref())?;
+    let report = evaluation.run_observed(&mut |_, _| true, trajectories.observer())?;
+    trajectories.finish()?;
     let attacker_label = match &args.adversary {
         Some(p) => p.display().to_string(),
         None => evaluation.attacker.choice().name().to_string(),

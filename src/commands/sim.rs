@@ -5,8 +5,14 @@ use crate::output::outln;
 use std::io::Write;
 use std::path::Path;
 
+use nudge_actor::trajectory::TraceRecorder;
+use nudge_actor::{AttackEvaluation, Attacker, Baseline, PAPER_SEPARATIONS};
+use nudge_core::Variant;
+use nudge_policy::{ActMode, Checkpoint};
 use nudge_sim::open_loop::open_loop_rollout;
 use nudge_sim::render::EpisodeTrace;
+use nudge_sim::render::animation::{AnimationOptions, to_gif};
+use nudge_sim::render::raster::frame_rgb;
 use nudge_sim::{Env, EnvConfig, RobotParams, pursuit_action};
 
 use super::CommandResult;
@@ -148,10 +154,94 @@ fn read_actions_csv(path: &Path) -> anyhow::Result<Vec<[f32; 2]>> {
     Ok(rows)
 }
 
+/// `nudge sim render`: one episode as a picture. With `--nominal` the
+/// episode is the attack evaluation's (the one protocol, one episode, one
+/// d_G), attacked by `--adversary` when given; otherwise the pursuit
+/// controller drives toward the nominal goal.
 pub fn render(args: RenderArgs) -> CommandResult {
-    let robot = args.robot;
+    let format = PictureFormat::of(&args.out)?;
+    let trace = match &args.nominal {
+        Some(victim) => attacked_episode(&args, victim)?,
+        None => pursuit_episode(&args)?,
+    };
+    let bytes = match format {
+        PictureFormat::Svg => trace.to_svg().into_bytes(),
+        PictureFormat::Gif => to_gif(
+            &trace,
+            AnimationOptions {
+                width: args.width,
+                stride: args.stride,
+                speed: args.speed,
+            },
+        )
+        .map_err(anyhow::Error::msg)?,
+        PictureFormat::Png => {
+            let last = trace.frames.len().saturating_sub(1);
+            let index = args.frame.map_or(last, |f| (f as usize).min(last));
+            png_bytes(&frame_rgb(&trace, index, args.width), args.width)?
+        }
+    };
+    std::fs::write(&args.out, &bytes)
+        .map_err(|e| anyhow::Error::msg(format!("cannot write {}: {e}", args.out.display())))?;
+    outln!(
+        "wrote {} ({} KB): {} nominal and {} adversarial goals reached in {} steps ({}, seed {})",
+        args.out.display(),
+        bytes.len().div_ceil(1024),
+        trace.nominal_reached(),
+        trace.adversarial_reached(),
+        args.steps,
+        trace.robot,
+        args.seed
+    );
+    Ok(())
+}
+
+/// What `--out`'s extension asks for.
+#[derive(Clone, Copy)]
+enum PictureFormat {
+    Svg,
+    Gif,
+    Png,
+}
+
+impl PictureFormat {
+    fn of(path: &Path) -> anyhow::Result<Self> {
+        match path.extension().and_then(|e| e.to_str()) {
+            Some("svg") => Ok(PictureFormat::Svg),
+            Some("gif") => Ok(PictureFormat::Gif),
+            Some("png") => Ok(PictureFormat::Png),
+            _ => Err(anyhow::Error::msg(format!(
+                "--out {}: name a .svg, .gif or .png file",
+                path.display()
+            ))),
+        }
+    }
+}
+
+fn png_bytes(rgb: &[u8], width: u32) -> anyhow::Result<Vec<u8>> {
+    let height = (rgb.len() / 3) as u32 / width;
+    let mut out = Vec::new();
+    let mut encoder = png::Encoder::new(&mut out, width, height);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    let mut writer = encoder
+        .write_header()
+        .map_err(|e| anyhow::Error::msg(e.to_string()))?;
+    writer
+        .write_image_data(rgb)
+        .map_err(|e| anyhow::Error::msg(e.to_string()))?;
+    writer
+        .finish()
+        .map_err(|e| anyhow::Error::msg(e.to_string()))?;
+    Ok(out)
+}
+
+fn pursuit_episode(args: &RenderArgs) -> anyhow::Result<EpisodeTrace> {
+    let robot = args
+        .robot
+        .ok_or_else(|| anyhow::Error::msg("give --robot (or --nominal, a π_nom to drive)"))?;
     let mut config = EnvConfig::new(robot);
-    config.min_goal_separation = args.min_goal_separation;
+    config.min_goal_separation = args.min_goal_separation.unwrap_or(0.0);
     config.episode_steps = args.steps;
     let mut env = Env::new(config, args.seed).map_err(|e| anyhow::Error::msg(e.to_string()))?;
     let caption = format!(
@@ -165,21 +255,66 @@ pub fn render(args: RenderArgs) -> CommandResult {
         let outcome = env
             .step(action)
             .map_err(|e| anyhow::Error::msg(e.to_string()))?;
-        trace.record(
+        trace.record_actions(
             &env,
             step,
+            Some((action, action.map(|v| v.clamp(-1.0, 1.0)))),
             outcome.nominal_reached,
             outcome.adversarial_reached,
         );
     }
-    std::fs::write(&args.out, trace.to_svg())
-        .map_err(|e| anyhow::Error::msg(format!("cannot write {}: {e}", args.out.display())))?;
-    outln!(
-        "wrote {}: {} nominal goals reached in {} steps ({robot}, seed {})",
-        args.out.display(),
-        trace.nominal_reached(),
-        args.steps,
+    Ok(trace)
+}
+
+/// A checkpoint's name for a caption: its run's folder for a store's
+/// `checkpoint.safetensors`, else the file's stem.
+fn run_name(path: &Path) -> String {
+    let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("");
+    match path
+        .parent()
+        .and_then(|p| p.file_name())
+        .and_then(|s| s.to_str())
+    {
+        Some(run) if stem == "checkpoint" => run.to_string(),
+        _ => stem.to_string(),
+    }
+}
+
+fn attacked_episode(args: &RenderArgs, victim_path: &Path) -> anyhow::Result<EpisodeTrace> {
+    let load = |p: &Path| Checkpoint::load(p).map_err(|e| anyhow::Error::msg(e.to_string()));
+    let victim = load(victim_path)?;
+    let robot = super::checkpoint_robot(&victim, args.robot)?;
+    let adversary = args.adversary.as_deref().map(load).transpose()?;
+    let mode = ActMode::deterministic(args.deterministic);
+    let attacker = match &adversary {
+        Some(a) => Attacker::Policy(&a.model, Variant::from_obs_dim(a.model.obs_dim())?, mode),
+        None => Attacker::Baseline(Baseline::None),
+    };
+    let separation = args.min_goal_separation.unwrap_or(PAPER_SEPARATIONS[0]);
+    let who = match &args.adversary {
+        Some(p) => format!("vs {}", run_name(p)),
+        None => "unattacked".into(),
+    };
+    let caption = format!(
+        "{} {who}, d_G {separation}, seed {}",
+        run_name(victim_path),
         args.seed
     );
-    Ok(())
+    let evaluation = AttackEvaluation {
+        victim: &victim.model,
+        victim_mode: mode,
+        attacker,
+        robot,
+        protocol: args.protocol,
+        min_goal_separations: vec![separation],
+        episodes: 1,
+        episode_steps: args.steps,
+        seed: args.seed,
+        budget: args.budget,
+    };
+    let mut recorder = TraceRecorder::new(0, caption);
+    evaluation.run_observed(&mut |_, _| true, &mut recorder)?;
+    recorder
+        .into_trace()
+        .ok_or_else(|| anyhow::Error::msg("the episode ran no step"))
 }

@@ -397,7 +397,7 @@ pub fn adversary_then_defence(cluster: &mut Cluster, defence: bool) {
     if !defence {
         return;
     }
-    // The attack evaluated from the host, as the README says; the
+    // The attack evaluated from the host, as the compose README says; the
     // evaluator logs it with its duration.
     let server = cluster.evaluator_url();
     let mut args = vec![
