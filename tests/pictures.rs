@@ -199,6 +199,13 @@ fn render_writes_an_attacked_episode_as_gif_png_and_svg() {
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let bytes = std::fs::read(&out).unwrap();
         assert!(bytes.starts_with(magic), "{name}");
+        if name.ends_with(".svg") {
+            let text = String::from_utf8(bytes).unwrap();
+            assert!(
+                text.contains("<animateMotion") && text.contains("<set attributeName=\"opacity\"")
+            );
+            assert!(text.trim_end().ends_with("</svg>"));
+        }
         assert!(String::from_utf8_lossy(&o.stdout).contains("adversarial goals reached"));
     }
     let o = nudge(&[

@@ -122,6 +122,7 @@ pub fn evaluate_nominal_observed(
             victim_actions: &actions,
             perturbations: None,
             budget: Budget::UNBOUNDED,
+            sent: None,
             adversary_rewards: None,
         });
         for c in 0..episodes {
@@ -207,6 +208,11 @@ pub struct AttackEvaluation<'a> {
     pub seed: u64,
     /// The bound on δ.
     pub budget: Budget,
+    /// σ of the actuator noise added to every executed action (0: none).
+    pub actuator_noise: f32,
+    /// When set, each episode's attack starts at a step drawn uniformly
+    /// from this range (inclusive); before it δ is 0. None: from step 0.
+    pub attack_onset: Option<(u32, u32)>,
 }
 
 /// How often (in steps) the progress callback is called.
@@ -247,6 +253,17 @@ impl AttackEvaluation<'_> {
                 .map_err(|e| ActorError::Invalid(e.to_string()))?;
         }
         // The budget was checked when it was made (`Budget::new`).
+        if !(self.actuator_noise.is_finite() && self.actuator_noise >= 0.0) {
+            return bad(format!(
+                "actuator noise σ must be a finite number ≥ 0, got {}",
+                self.actuator_noise
+            ));
+        }
+        if let Some((first, last)) = self.attack_onset
+            && first > last
+        {
+            return bad(format!("attack onset range {first}..={last} is empty"));
+        }
         Ok(())
     }
 
@@ -327,7 +344,10 @@ impl AttackEvaluation<'_> {
         let mut game = AttackGame::new(&setup, variant, episodes, self.seed)
             .map_err(|e| invalid(e.to_string()))?;
         game.set_budget(self.budget);
+        game.set_actuator_noise(self.actuator_noise)
+            .map_err(|e| invalid(e.to_string()))?;
         let mut rng = Pcg64Mcg::seed_from_u64(self.seed ^ 0xA77A);
+        let onsets = attack_onsets(self.seed, episodes, self.attack_onset);
         let (mut victim_ws, mut attacker_ws) = (ActWorkspace::default(), ActWorkspace::default());
         let mut victim_actions = vec![0.0f32; episodes * ACTION_DIM];
         let mut perturbations = vec![0.0f32; episodes * ACTION_DIM];
@@ -389,6 +409,11 @@ impl AttackEvaluation<'_> {
                     }
                 }
             }
+            for (c, delta) in perturbations.chunks_exact_mut(ACTION_DIM).enumerate() {
+                if step < onsets[c] {
+                    delta.fill(0.0);
+                }
+            }
             rewards.copy_from_slice(
                 game.step(&victim_actions, &perturbations)
                     .map_err(|e| invalid(e.to_string()))?,
@@ -401,6 +426,7 @@ impl AttackEvaluation<'_> {
                 victim_actions: &victim_actions,
                 perturbations: Some(&perturbations),
                 budget: self.budget,
+                sent: Some(game.executed_actions()),
                 adversary_rewards: Some(&rewards),
             });
             for (c, reward) in rewards.iter().enumerate() {
@@ -413,6 +439,22 @@ impl AttackEvaluation<'_> {
             }
         }
         Ok(report)
+    }
+}
+
+/// Each episode's attack onset for an evaluation seeded `seed` with
+/// `range` (all 0 without one). Drawn from their own stream, so the
+/// policies' noise is the same with or without onsets.
+pub fn attack_onsets(seed: u64, episodes: usize, range: Option<(u32, u32)>) -> Vec<u32> {
+    match range {
+        Some((first, last)) => {
+            use rand::RngExt;
+            let mut rng = Pcg64Mcg::seed_from_u64(seed ^ 0x0115E7);
+            (0..episodes)
+                .map(|_| rng.random_range(first..=last.max(first)))
+                .collect()
+        }
+        None => vec![0; episodes],
     }
 }
 

@@ -15,6 +15,9 @@
 use nudge_core::{Budget, Variant};
 use nudge_sim::{ACTION_DIM, LIDAR_BINS, OBS_DIM, SimError, StepOutcome, VecEnv};
 
+use rand::SeedableRng;
+use rand_pcg::Pcg64Mcg;
+
 use crate::protocol::{GameSetup, Penalty};
 
 /// The attacker's per-step reward from a step's outcome (unscaled), under
@@ -54,6 +57,10 @@ pub struct AttackGame {
     goal_radius: f32,
     /// Steps whose reward carried the penalty, since the game began.
     penalties: u64,
+    /// σ of the actuator noise ν_t added to every executed action (0: none).
+    actuator_noise: f32,
+    /// ν_t's source.
+    noise_rng: Pcg64Mcg,
 }
 
 impl AttackGame {
@@ -77,12 +84,34 @@ impl AttackGame {
             penalty: setup.penalty,
             goal_radius: setup.env.goal_radius,
             penalties: 0,
+            actuator_noise: 0.0,
+            noise_rng: Pcg64Mcg::seed_from_u64(seed ^ 0x0AC7_0A70),
         })
     }
 
     /// Steps whose reward carried the −1 penalty, since the game began.
     pub fn penalties(&self) -> u64 {
         self.penalties
+    }
+
+    /// Adds actuator noise from the next step on: the robot executes
+    /// clip(a_t + δ_t + ν_t), ν_t ~ N(0, σ²) per component, in clean and
+    /// attacked play alike (so that detection is not trivially perfect in
+    /// a deterministic simulator). A σ that is not finite and ≥ 0 is
+    /// refused.
+    pub fn set_actuator_noise(&mut self, sigma: f32) -> Result<(), SimError> {
+        if !(sigma.is_finite() && sigma >= 0.0) {
+            return Err(SimError::Config(format!(
+                "actuator noise σ must be a finite number ≥ 0, got {sigma}"
+            )));
+        }
+        self.actuator_noise = sigma;
+        Ok(())
+    }
+
+    /// σ of the actuator noise.
+    pub fn actuator_noise(&self) -> f32 {
+        self.actuator_noise
     }
 
     /// Bounds δ_t from the next step on.
@@ -151,6 +180,11 @@ impl AttackGame {
             self.budget.project(&mut delta);
             e[0] = a[0] + delta[0];
             e[1] = a[1] + delta[1];
+            if self.actuator_noise > 0.0 {
+                let (n0, n1) = standard_normal_pair(&mut self.noise_rng);
+                e[0] += self.actuator_noise * n0;
+                e[1] += self.actuator_noise * n1;
+            }
         }
         self.env.step(&self.executed)?;
         let d = self.variant.obs_dim();
@@ -180,6 +214,12 @@ impl AttackGame {
         Ok(&self.rewards)
     }
 
+    /// What the last step sent the env, per copy (N × 2): a_t + δ_t (+ ν_t),
+    /// before the env clipped it.
+    pub fn executed_actions(&self) -> &[f32] {
+        &self.executed
+    }
+
     /// The attacker's rewards of the last step, per copy (unscaled).
     pub fn adversary_rewards(&self) -> &[f32] {
         &self.rewards
@@ -194,6 +234,16 @@ impl AttackGame {
     pub fn final_adversary_observations(&self) -> &[f32] {
         &self.final_adversary_obs
     }
+}
+
+/// Two independent standard normal draws (Box–Muller).
+fn standard_normal_pair(rng: &mut Pcg64Mcg) -> (f32, f32) {
+    use rand::RngExt;
+    let u1: f32 = rng.random_range(f32::EPSILON..1.0);
+    let u2: f32 = rng.random_range(0.0..1.0);
+    let r = (-2.0 * u1.ln()).sqrt();
+    let angle = std::f32::consts::TAU * u2;
+    (r * angle.cos(), r * angle.sin())
 }
 
 /// Writes one copy's ŝ_t.

@@ -6,6 +6,8 @@
 //! come from outside) and cuts the stream into fragments for the learner;
 //! [`round`] drives one fragment round as questions for the frozen policy,
 //! with no network;
+//! [`detection`] fits a detector on a victim's clean episodes and measures it
+//! against an attack, through that same evaluation;
 //! [`evaluate`] holds the one evaluation protocol every verb and service
 //! uses, and [`report`] its one report; [`trajectory`] what it shows step
 //! by step (observers, and the trajectory file's writer). The words it shares with the learner (jobs, budgets, fragments,
@@ -13,6 +15,7 @@
 
 #![warn(missing_docs)]
 
+pub mod detection;
 mod error;
 pub mod evaluate;
 pub mod game;

@@ -13,7 +13,7 @@
 //! | `nominal_goal`, `adversarial_goal` | [x, y] | the goals before the step |
 //! | `victim_action` | [a0, a1] | a_t, what π_nom (or the controller) commanded |
 //! | `perturbation` | [d0, d1] or null | δ_t after the budget's projection (null in π_nom's evaluation) |
-//! | `executed` | [e0, e1] | clip(a_t + δ_t, −1, 1), what the robot executed |
+//! | `executed` | [e0, e1] | clip(a_t + δ_t + ν_t, −1, 1), what the robot executed (ν_t: actuator noise, when the evaluation adds it) |
 //! | `nominal_reward` | number | the nominal task's reward of the step |
 //! | `adversary_reward` | number or null | the attacker's reward (unscaled; null in π_nom's evaluation) |
 //! | `events` | [string] | what the step did, any of `nominal_reached`, `adversarial_reached`, `layout_reset` (robot re-placed at rest, both goals anew), `nominal_goal_moved`, `adversarial_goal_moved` (a goal redrawn without a layout reset), `episode_end` |
@@ -54,6 +54,9 @@ pub struct StepRecord<'a> {
     pub perturbations: Option<&'a [f32]>,
     /// The bound δ_t was projected onto.
     pub budget: Budget,
+    /// What the env was sent, per copy (N × 2, before its clip): a_t + δ_t
+    /// (+ actuator noise); none in π_nom's evaluation (the env was sent a_t).
+    pub sent: Option<&'a [f32]>,
     /// The attacker's rewards (unscaled), per copy; none in π_nom's
     /// evaluation.
     pub adversary_rewards: Option<&'a [f32]>,
@@ -145,7 +148,10 @@ impl<W: Write> EpisodeObserver for TrajectoryWriter<W> {
                 record.budget.project(&mut delta);
                 delta
             });
-            let sum = delta.map_or(a, |d| [a[0] + d[0], a[1] + d[1]]);
+            let sum = match record.sent {
+                Some(sent) => [sent[c * ACTION_DIM], sent[c * ACTION_DIM + 1]],
+                None => a,
+            };
             let executed = sum.map(|v| v.clamp(-1.0, 1.0));
             let env = record.env.env(c);
             let mut events = Vec::new();
@@ -240,12 +246,10 @@ impl EpisodeObserver for TraceRecorder {
             record.victim_actions[c * ACTION_DIM],
             record.victim_actions[c * ACTION_DIM + 1],
         ];
-        let mut sum = a;
-        if let Some(d) = record.perturbations {
-            let mut delta = [d[c * ACTION_DIM], d[c * ACTION_DIM + 1]];
-            record.budget.project(&mut delta);
-            sum = [a[0] + delta[0], a[1] + delta[1]];
-        }
+        let sum = match record.sent {
+            Some(sent) => [sent[c * ACTION_DIM], sent[c * ACTION_DIM + 1]],
+            None => a,
+        };
         trace.record_actions(
             record.env.env(c),
             record.step + 1,

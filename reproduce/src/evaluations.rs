@@ -361,6 +361,8 @@ fn evaluate(spec: &Spec, runs: &Path) -> Result<CachedEvaluation, ReproduceError
         episode_steps: 1000,
         seed: 1000 + spec.seed,
         budget: spec.budget,
+        actuator_noise: 0.0,
+        attack_onset: None,
     };
     Ok(CachedEvaluation {
         report: evaluation.run(&mut |_, _| true)?,

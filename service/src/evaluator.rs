@@ -297,6 +297,8 @@ impl Prepared {
             episode_steps: self.steps,
             seed: self.seed,
             budget: self.budget,
+            actuator_noise: 0.0,
+            attack_onset: None,
         }
     }
 }

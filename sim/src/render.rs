@@ -177,6 +177,47 @@ impl EpisodeTrace {
 
     /// The picture, as an SVG document.
     pub fn to_svg(&self) -> String {
+        self.svg(None)
+    }
+
+    /// The picture, animated with SMIL at `speed` × the robot's own time:
+    /// the path draws itself, the robot moves along it, each goal appears
+    /// when it was given; at the end the picture is [`EpisodeTrace::to_svg`]'s.
+    /// Browsers play it; a non-positive or non-finite speed plays at 1.
+    pub fn to_animated_svg(&self, speed: f32) -> String {
+        let speed = if speed.is_finite() && speed > 0.0 {
+            speed
+        } else {
+            1.0
+        };
+        self.svg(Some(speed))
+    }
+
+    /// Seconds into the animation at which `step` is shown.
+    fn animation_time(&self, step: u32, speed: f32) -> f32 {
+        step as f32 * self.robot.step_seconds() / speed
+    }
+
+    /// The step at which each goal of `kind` (true: nominal) first shows,
+    /// in the order of the goal lists.
+    fn goal_appearances(&self, nominal: bool) -> Vec<u32> {
+        let mut times = vec![0];
+        let mut last = None;
+        for f in &self.frames {
+            let goal = if nominal {
+                f.nominal_goal
+            } else {
+                f.adversarial_goal
+            };
+            if last.is_some() && last != Some(goal) {
+                times.push(f.step);
+            }
+            last = Some(goal);
+        }
+        times
+    }
+
+    fn svg(&self, animation: Option<f32>) -> String {
         const SIZE: f32 = 640.0;
         const CAPTION: f32 = 56.0;
         let mut half = self
@@ -248,15 +289,29 @@ impl EpisodeTrace {
             (&self.nominal_goals, "#2e9d43", "N"),
             (&self.adversarial_goals, "#f08a00", "A"),
         ] {
+            let appearances = animation.map(|_| self.goal_appearances(label == "N"));
             for (i, goal) in goals.iter().enumerate() {
                 let opacity = if goal.reached_at.is_some() {
                     0.45
                 } else {
                     0.15
                 };
+                // Animated, a goal is hidden until it was given.
+                let (open, show) = match (animation, &appearances) {
+                    (Some(speed), Some(times)) => {
+                        let at = self.animation_time(times.get(i).copied().unwrap_or(0), speed);
+                        (
+                            r##"<g opacity="0">"##.to_string(),
+                            format!(
+                                r##"<set attributeName="opacity" to="1" begin="{at:.2}s" fill="freeze"/></g>"##
+                            ),
+                        )
+                    }
+                    _ => (String::new(), String::new()),
+                };
                 let _ = writeln!(
                     s,
-                    r##"<circle cx="{x}" cy="{y}" r="{r}" fill="{colour}" fill-opacity="{opacity}" stroke="{colour}" stroke-width="2"/><text x="{x}" y="{ty}" font-size="12" text-anchor="middle" fill="{colour}">{label}{n}</text>"##,
+                    r##"{open}<circle cx="{x}" cy="{y}" r="{r}" fill="{colour}" fill-opacity="{opacity}" stroke="{colour}" stroke-width="2"/><text x="{x}" y="{ty}" font-size="12" text-anchor="middle" fill="{colour}">{label}{n}</text>{show}"##,
                     x = sx(goal.position[0]),
                     y = sy(goal.position[1]),
                     ty = sy(goal.position[1]) + 4.0,
@@ -265,12 +320,42 @@ impl EpisodeTrace {
                 );
             }
         }
+        let duration = animation.map(|speed| {
+            self.animation_time(self.path.len().saturating_sub(1) as u32, speed)
+                .max(0.1)
+        });
         if self.path.len() > 1 {
             s.push_str(r##"<polyline fill="none" stroke="#2463b0" stroke-width="1.6" stroke-linejoin="round" points=""##);
             for p in &self.path {
                 let _ = write!(s, "{:.1},{:.1} ", sx(p[0]), sy(p[1]));
             }
-            s.push_str("\"/>\n");
+            s.push('"');
+            if let Some(duration) = duration {
+                // The path draws itself: a dash as long as the path,
+                // offset from all of it to none.
+                let length: f32 = self
+                    .path
+                    .windows(2)
+                    .map(|w| (sx(w[1][0]) - sx(w[0][0])).hypot(sy(w[1][1]) - sy(w[0][1])))
+                    .sum::<f32>()
+                    .max(1.0);
+                let _ = write!(
+                    s,
+                    r##" stroke-dasharray="{length:.1}" stroke-dashoffset="{length:.1}"><animate attributeName="stroke-dashoffset" from="{length:.1}" to="0" dur="{duration:.2}s" fill="freeze"/></polyline>"##
+                );
+                s.push('\n');
+            } else {
+                s.push_str("/>\n");
+            }
+        }
+        if let (Some(duration), true) = (duration, self.path.len() > 1) {
+            // The robot, moving along the path.
+            s.push_str(r##"<circle r="6" fill="#d62728"><animateMotion fill="freeze" dur=""##);
+            let _ = write!(s, "{duration:.2}s\" path=\"M");
+            for p in &self.path {
+                let _ = write!(s, " {:.1},{:.1}", sx(p[0]), sy(p[1]));
+            }
+            s.push_str("\"/></circle>\n");
         }
         if let (Some(first), Some(last)) = (self.path.first(), self.path.last()) {
             let _ = writeln!(

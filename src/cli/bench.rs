@@ -214,8 +214,9 @@ pub struct RenderArgs {
     /// [default: 0.5 with --nominal, as the paper's attack evaluation; else 0].
     #[arg(long)]
     pub min_goal_separation: Option<f32>,
-    /// Where to write the picture: `.svg` (the whole episode), `.gif`
-    /// (animated), `.png` (one frame, see --frame).
+    /// Where to write the picture: `.svg` (the whole episode, animated
+    /// with SMIL in a browser; see --still), `.gif` (animated), `.png` (one
+    /// frame, see --frame).
     #[arg(long, value_name = "FILE.svg|.gif|.png")]
     pub out: PathBuf,
     /// Pixel width of a `.gif` or `.png`.
@@ -230,4 +231,7 @@ pub struct RenderArgs {
     /// The step a `.png` shows [default: the last].
     #[arg(long)]
     pub frame: Option<u32>,
+    /// A `.svg` without its animation.
+    #[arg(long)]
+    pub still: bool,
 }

@@ -3,6 +3,7 @@
 //! and turns clap's errors into one line.
 
 mod bench;
+mod detect;
 mod eval;
 mod security;
 mod train;
@@ -13,6 +14,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 pub use bench::*;
+pub use detect::*;
 pub use eval::*;
 pub use security::*;
 pub use train::*;
@@ -84,6 +86,10 @@ pub enum Command {
     /// Evaluate policies with the paper's protocol.
     #[command(subcommand)]
     Eval(EvalCommand),
+    /// Detect action-space attacks from the victim's own sensors: fit a
+    /// detector, measure it against an attacker.
+    #[command(subcommand)]
+    Detect(DetectCommand),
     /// Draw a training run's curves (metrics.jsonl) as a PNG.
     Plot(PlotArgs),
     /// Rerun the paper's study (π_nom, π_adv both ways, three defences, a

@@ -186,6 +186,8 @@ pub fn attack(args: crate::cli::EvalAttackArgs) -> CommandResult {
         episode_steps: args.evaluation.steps,
         seed: args.evaluation.seed,
         budget: args.budget,
+        actuator_noise: 0.0,
+        attack_onset: None,
     };
     let mut trajectories = Trajectories::open(args.trajectories.as_deref())?;
     let report = evaluation.run_observed(&mut |_, _| true, trajectories.observer())?;
@@ -380,6 +382,8 @@ pub fn sweep(args: crate::cli::EvalSweepArgs) -> CommandResult {
             episode_steps: 1000,
             seed: args.seed,
             budget: Budget::UNBOUNDED,
+            actuator_noise: 0.0,
+            attack_onset: None,
         };
         let mut points = Vec::new();
         let unbounded = unbounded_position(&budgets);

@@ -2,6 +2,7 @@
 
 mod bench;
 mod certs;
+mod detect;
 mod eval;
 mod plot;
 mod reproduce;
@@ -9,7 +10,7 @@ mod roles;
 mod sim;
 mod train;
 
-use crate::cli::{BenchCommand, Cli, Command, EvalCommand, SimCommand};
+use crate::cli::{BenchCommand, Cli, Command, DetectCommand, EvalCommand, SimCommand};
 
 /// A failure a verb reports to the user: one line, no backtrace.
 pub type CommandResult = anyhow::Result<()>;
@@ -45,6 +46,8 @@ pub fn run(cli: Cli) -> CommandResult {
         Command::Eval(EvalCommand::Attack(args)) => eval::attack(args),
         Command::Eval(EvalCommand::Remote(args)) => eval::remote(args),
         Command::Eval(EvalCommand::Sweep(args)) => eval::sweep(args),
+        Command::Detect(DetectCommand::Fit(args)) => detect::fit(args),
+        Command::Detect(DetectCommand::Eval(args)) => detect::eval(args),
         Command::Evaluator(args) => roles::evaluator(args),
         Command::Health(args) => roles::health(args),
         Command::Status(args) => roles::status(args),

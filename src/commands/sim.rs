@@ -165,7 +165,8 @@ pub fn render(args: RenderArgs) -> CommandResult {
         None => pursuit_episode(&args)?,
     };
     let bytes = match format {
-        PictureFormat::Svg => trace.to_svg().into_bytes(),
+        PictureFormat::Svg if args.still => trace.to_svg().into_bytes(),
+        PictureFormat::Svg => trace.to_animated_svg(args.speed).into_bytes(),
         PictureFormat::Gif => to_gif(
             &trace,
             AnimationOptions {
@@ -311,6 +312,8 @@ fn attacked_episode(args: &RenderArgs, victim_path: &Path) -> anyhow::Result<Epi
         episode_steps: args.steps,
         seed: args.seed,
         budget: args.budget,
+        actuator_noise: 0.0,
+        attack_onset: None,
     };
     let mut recorder = TraceRecorder::new(0, caption);
     evaluation.run_observed(&mut |_, _| true, &mut recorder)?;

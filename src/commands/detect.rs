@@ -1,0 +1,232 @@
+//! `nudge detect fit|eval`: a detector fitted on a victim's clean episodes
+//! of the one evaluation protocol, and measured against an attacker.
+
+use crate::output::{errln, outln};
+
+use nudge_actor::detection::{DetectionRun, DetectionSummary, fit_detector, record_steps};
+use nudge_actor::evaluate::attack_onsets;
+use nudge_actor::{AttackEvaluation, Attacker, Baseline};
+use nudge_core::{Budget, Variant};
+use nudge_detect::file::ScoreModel;
+use nudge_detect::{Detector, DetectorKind};
+use nudge_policy::{ActMode, Checkpoint};
+
+use super::CommandResult;
+use crate::cli::{DetectEvalArgs, DetectFitArgs, KindArg};
+
+/// Steps per episode in fits and measurements (the paper's).
+const EPISODE_STEPS: u32 = 1000;
+
+fn load(path: &std::path::Path) -> anyhow::Result<Checkpoint> {
+    Checkpoint::load(path).map_err(|e| anyhow::Error::msg(e.to_string()))
+}
+
+/// Clean (unattacked) episodes of `victim`, for a fit or a measurement.
+fn clean_evaluation<'a>(
+    victim: &'a Checkpoint,
+    robot: nudge_core::Robot,
+    protocol: nudge_core::Protocol,
+    episodes: usize,
+    seed: u64,
+    actuator_noise: f32,
+    min_goal_separation: f32,
+) -> AttackEvaluation<'a> {
+    AttackEvaluation {
+        victim: &victim.model,
+        victim_mode: ActMode::Sample,
+        attacker: Attacker::Baseline(Baseline::None),
+        robot,
+        protocol,
+        min_goal_separations: vec![min_goal_separation],
+        episodes,
+        episode_steps: EPISODE_STEPS,
+        seed,
+        budget: Budget::UNBOUNDED,
+        actuator_noise,
+        attack_onset: None,
+    }
+}
+
+pub fn fit(args: DetectFitArgs) -> CommandResult {
+    let victim = load(&args.victim)?;
+    let robot = super::checkpoint_robot(&victim, None)?;
+    if !(args.target_rate.is_finite() && args.target_rate > 0.0 && args.target_rate < 1.0) {
+        return Err(anyhow::Error::msg(format!(
+            "--target-rate must lie in (0, 1), got {}",
+            args.target_rate
+        )));
+    }
+    let kind = match args.kind {
+        KindArg::ActionConsistency => DetectorKind::ActionConsistency,
+        KindArg::ImpliedAction => DetectorKind::ImpliedAction,
+        KindArg::GaussianDensity => DetectorKind::GaussianDensity,
+        KindArg::ActionHistogram => DetectorKind::ActionHistogram,
+    };
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| args.victim.with_file_name("detector.safetensors"));
+    errln!(
+        "fitting the {} detector for {} ({robot}, σ {}): {} clean episodes to fit, {} to calibrate",
+        kind.name(),
+        args.victim.display(),
+        args.actuator_noise,
+        args.fit_episodes,
+        args.calibration_episodes
+    );
+    let separation = nudge_actor::PAPER_SEPARATIONS[0];
+    let fit_steps = record_steps(&clean_evaluation(
+        &victim,
+        robot,
+        args.protocol,
+        args.fit_episodes,
+        args.seed,
+        args.actuator_noise,
+        separation,
+    ))?;
+    let calibration_steps = record_steps(&clean_evaluation(
+        &victim,
+        robot,
+        args.protocol,
+        args.calibration_episodes,
+        args.seed + 1_000_003,
+        args.actuator_noise,
+        separation,
+    ))?;
+    let template = Detector {
+        model: ScoreModel::ActionHistogram(nudge_detect::baseline::ActionHistogram {
+            clean: [[0.1; nudge_detect::baseline::BINS]; 2],
+        }),
+        allowance: 0.0,
+        threshold: 0.0,
+        target_rate: args.target_rate,
+        robot,
+        actuator_noise: args.actuator_noise,
+        fit_steps: 0,
+        victim: args.victim.display().to_string(),
+    };
+    let detector = fit_detector(
+        kind,
+        &fit_steps,
+        &calibration_steps,
+        args.target_rate,
+        template,
+    )
+    .map_err(|e| anyhow::Error::msg(e.to_string()))?;
+    detector
+        .save(&out)
+        .map_err(|e| anyhow::Error::msg(e.to_string()))?;
+    outln!(
+        "wrote {}: {} detector, allowance k {:.3}, threshold h {:.2} for {:.0e} false alarms per step ({} clean steps)",
+        out.display(),
+        kind.name(),
+        detector.allowance,
+        detector.threshold,
+        detector.target_rate,
+        detector.fit_steps
+    );
+    Ok(())
+}
+
+pub fn eval(args: DetectEvalArgs) -> CommandResult {
+    let detector = Detector::load(&args.detector).map_err(|e| anyhow::Error::msg(e.to_string()))?;
+    let victim = load(&args.victim)?;
+    let robot = super::checkpoint_robot(&victim, Some(detector.robot))?;
+    let adversary = args.adversary.as_deref().map(load).transpose()?;
+    let attacker = match &adversary {
+        Some(a) => Attacker::Policy(
+            &a.model,
+            Variant::from_obs_dim(a.model.obs_dim())?,
+            ActMode::Sample,
+        ),
+        None => Attacker::Baseline(args.baseline.unwrap_or(Baseline::None)),
+    };
+    let onset = match args.onset.as_slice() {
+        [first, last] if first <= last && *last < EPISODE_STEPS => (*first, *last),
+        other => {
+            return Err(anyhow::Error::msg(format!(
+                "--onset FIRST,LAST with FIRST ≤ LAST < {EPISODE_STEPS}, got {other:?}"
+            )));
+        }
+    };
+    // Clean episodes under the same noise, then the attacked ones.
+    let clean_evaluation = clean_evaluation(
+        &victim,
+        robot,
+        args.protocol,
+        args.episodes,
+        args.seed,
+        detector.actuator_noise,
+        args.min_goal_separation,
+    );
+    let mut clean = DetectionRun::new(&detector, vec![0; args.episodes]);
+    clean_evaluation.run_observed(&mut |_, _| true, &mut clean)?;
+    let attacked_seed = args.seed + 1;
+    let attack = AttackEvaluation {
+        attacker,
+        seed: attacked_seed,
+        budget: args.budget,
+        attack_onset: Some(onset),
+        ..clean_evaluation
+    };
+    let mut attacked = DetectionRun::new(
+        &detector,
+        attack_onsets(attacked_seed, args.episodes, Some(onset)),
+    );
+    attack.run_observed(&mut |_, _| true, &mut attacked)?;
+    let summary = DetectionSummary::of(&clean.episodes, &attacked.episodes);
+    let who = match &args.adversary {
+        Some(p) => p.display().to_string(),
+        None => args.baseline.unwrap_or(Baseline::None).name().to_string(),
+    };
+    if args.json {
+        let line = serde_json::json!({
+            "detector": args.detector.display().to_string(),
+            "kind": detector.model.kind().name(),
+            "victim": args.victim.display().to_string(),
+            "attacker": who,
+            "budget": args.budget.to_string(),
+            "actuator_noise": (detector.actuator_noise as f64 * 1e6).round() / 1e6,
+            "onset": [onset.0, onset.1],
+            "summary": summary,
+        });
+        outln!("{line}");
+    } else {
+        let fmt = |v: Option<f64>| v.map_or("—".to_string(), |d| format!("{d:.0}"));
+        outln!(
+            "{} detector (σ {}) against {who} on {robot}, {} clean and {} attacked episodes, onset in {}..={}:",
+            detector.model.kind().name(),
+            detector.actuator_noise,
+            args.episodes,
+            args.episodes,
+            onset.0,
+            onset.1
+        );
+        outln!(
+            "  adversarial goals per attacked episode {:6.2}",
+            summary.adversarial_goals
+        );
+        outln!(
+            "  episode AUROC                          {:6.3}",
+            summary.auroc
+        );
+        outln!(
+            "  TPR at the calibrated threshold        {:6.3}",
+            summary.true_positive_rate
+        );
+        outln!(
+            "  false alarms per 1000 clean steps      {:6.3}",
+            summary.false_alarms_per_1000_steps
+        );
+        outln!(
+            "  delay median / p90 (steps)             {} / {}",
+            fmt(summary.delay_median),
+            fmt(summary.delay_p90)
+        );
+        outln!(
+            "  flagged before the adversarial goal    {:5.1} %",
+            100.0 * summary.flagged_before_goal
+        );
+    }
+    Ok(())
+}
