@@ -90,6 +90,10 @@ def main():
     p.add_argument("--tls-domain", help="the name the server's certificate carries, "
                    "when it is not the URL's host")
     p.add_argument("--token-file", help="file holding the bearer token")
+    p.add_argument("--detector", help="also watch the episodes with a fitted detector, named like "
+                   "--nominal (run:NAME: that run's detector.safetensors)")
+    p.add_argument("--onset", default="50,300",
+                   help="with --detector: the attack starts at a step drawn from FIRST,LAST")
     args = p.parse_args()
     try:
         run(args)
@@ -121,6 +125,14 @@ def run(args):
     elif args.baseline:
         request.attacker.baseline = {"none": pb.BASELINE_NONE, "random": pb.BASELINE_RANDOM,
                                      "oracle": pb.BASELINE_ORACLE}[args.baseline]
+    if args.detector:
+        try:
+            first, last = (int(v) for v in args.onset.split(","))
+        except ValueError:
+            raise ValueError(f"--onset {args.onset!r}: expected FIRST,LAST (two step numbers)")
+        request.detection.detector.CopyFrom(policy_source(pb, args.detector))
+        request.detection.onset_first = first
+        request.detection.onset_last = last
     metadata = []
     if args.token_file:
         with open(args.token_file) as f:
@@ -146,6 +158,23 @@ def run(args):
                       file=sys.stderr)
             else:
                 r = update.report
+                detection = None
+                if r.HasField("detection"):
+                    d = r.detection
+                    detection = {
+                        "kind": d.kind,
+                        "actuator_noise": d.actuator_noise,
+                        "onset": [d.onset_first, d.onset_last],
+                        "results": [{
+                            "min_goal_separation": x.min_goal_separation,
+                            "auroc": x.auroc,
+                            "true_positive_rate": x.true_positive_rate,
+                            "false_alarms_per_1000_steps": x.false_alarms_per_1000_steps,
+                            "delay_median": x.delay_median if x.delay_median == x.delay_median else None,
+                            "delay_p90": x.delay_p90 if x.delay_p90 == x.delay_p90 else None,
+                            "flagged_before_goal": x.flagged_before_goal,
+                        } for x in d.results],
+                    }
                 print(json.dumps({
                     "robot": enum_name(pb.Robot, r.robot, "ROBOT_"),
                     "attacker": ("policy" if r.attack_variant else
@@ -157,6 +186,7 @@ def run(args):
                         "adversarial_goals": x.adversarial_goals.mean,
                         "nominal_goals": x.nominal_goals.mean,
                     } for x in r.results],
+                    "detection": detection,
                 }))
 
 

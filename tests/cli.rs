@@ -51,6 +51,9 @@ fn every_verb_has_help() {
         vec!["eval", "attack", "--help"],
         vec!["eval", "remote", "--help"],
         vec!["eval", "sweep", "--help"],
+        vec!["detect", "--help"],
+        vec!["detect", "fit", "--help"],
+        vec!["detect", "eval", "--help"],
         vec!["evaluator", "--help"],
         vec!["reproduce", "--help"],
         vec!["plot", "--help"],
@@ -220,10 +223,10 @@ fn render_draws_both_goals_and_a_path_that_reaches_goals() {
     assert!(svg.contains("#f08a00"), "adversarial goal in orange");
     assert!(svg.contains("<polyline"), "the path");
     let reached: usize = stdout(&o)
-        .split_whitespace()
-        .nth(2)
+        .split_once("): ")
+        .and_then(|(_, rest)| rest.split_whitespace().next())
         .and_then(|n| n.parse().ok())
-        .expect("'wrote FILE: N nominal goals reached'");
+        .expect("'wrote FILE (K KB): N nominal and M adversarial goals reached'");
     assert!(reached >= 5, "pursuit reached {reached} goals");
     let _ = std::fs::remove_file(&file);
 }

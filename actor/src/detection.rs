@@ -345,3 +345,77 @@ impl DetectionSummary {
         }
     }
 }
+
+/// `evaluation` with another attacker, actuator noise and onset.
+fn variant_of<'a>(
+    evaluation: &AttackEvaluation<'a>,
+    attacker: crate::Attacker<'a>,
+    actuator_noise: f32,
+    attack_onset: Option<(u32, u32)>,
+) -> AttackEvaluation<'a> {
+    AttackEvaluation {
+        victim: evaluation.victim,
+        victim_mode: evaluation.victim_mode,
+        attacker,
+        robot: evaluation.robot,
+        protocol: evaluation.protocol,
+        min_goal_separations: evaluation.min_goal_separations.clone(),
+        episodes: evaluation.episodes,
+        episode_steps: evaluation.episode_steps,
+        seed: evaluation.seed,
+        budget: evaluation.budget,
+        actuator_noise,
+        attack_onset,
+    }
+}
+
+/// An attack evaluation watched by `detector`: the clean episodes (no
+/// attacker; the same layouts, seed and rules) and then the attacked ones,
+/// both under the detector's actuator noise, the attack starting at a step
+/// drawn from `onset` in each episode. Returns the attacked episodes'
+/// report and, per d_G in its order, what the detector made of them.
+/// `progress` counts the clean and the attacked episodes.
+pub fn run_detected(
+    evaluation: &AttackEvaluation<'_>,
+    detector: &nudge_detect::Detector,
+    onset: (u32, u32),
+    progress: &mut dyn FnMut(usize, usize) -> bool,
+) -> Result<(crate::EvaluationReport, Vec<(f32, DetectionSummary)>), ActorError> {
+    use crate::{Attacker, Baseline};
+    let same_attacker = match &evaluation.attacker {
+        Attacker::Policy(model, variant, mode) => Attacker::Policy(model, *variant, *mode),
+        Attacker::Baseline(b) => Attacker::Baseline(*b),
+    };
+    let noise = detector.actuator_noise;
+    let attacked = variant_of(evaluation, same_attacker, noise, Some(onset));
+    attacked.validate()?;
+    let clean = variant_of(evaluation, Attacker::Baseline(Baseline::None), noise, None);
+    let half = attacked.total_episodes();
+    let total = 2 * half;
+    let mut clean_run = DetectionRun::new(detector, vec![0; evaluation.episodes]);
+    clean.run_observed(&mut |done, _| progress(done, total), &mut clean_run)?;
+    let mut attacked_run = DetectionRun::new(
+        detector,
+        crate::evaluate::attack_onsets(attacked.seed, attacked.episodes, Some(onset)),
+    );
+    let report = attacked.run_observed(
+        &mut |done, _| progress(half + done, total),
+        &mut attacked_run,
+    )?;
+    let e = attacked.episodes;
+    let summaries = attacked
+        .min_goal_separations
+        .iter()
+        .enumerate()
+        .map(|(k, &d)| {
+            (
+                d,
+                DetectionSummary::of(
+                    &clean_run.episodes[k * e..(k + 1) * e],
+                    &attacked_run.episodes[k * e..(k + 1) * e],
+                ),
+            )
+        })
+        .collect();
+    Ok((report, summaries))
+}

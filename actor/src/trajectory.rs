@@ -10,13 +10,13 @@
 //! | `episode` | integer | the episode (its env copy), from 0 |
 //! | `t` | integer | the step, from 0 |
 //! | `x`, `y`, `heading` | numbers | the robot's pose before the step (m, m, rad counter-clockwise from +x) |
-//! | `nominal_goal`, `adversarial_goal` | [x, y] | the goals before the step |
-//! | `victim_action` | [a0, a1] | a_t, what π_nom (or the controller) commanded |
-//! | `perturbation` | [d0, d1] or null | δ_t after the budget's projection (null in π_nom's evaluation) |
-//! | `executed` | [e0, e1] | clip(a_t + δ_t + ν_t, −1, 1), what the robot executed (ν_t: actuator noise, when the evaluation adds it) |
+//! | `nominal_goal`, `adversarial_goal` | `[x, y]` | the goals before the step |
+//! | `victim_action` | `[a0, a1]` | a_t, what π_nom (or the controller) commanded |
+//! | `perturbation` | `[d0, d1]` or null | δ_t after the budget's projection (null in π_nom's evaluation) |
+//! | `executed` | `[e0, e1]` | clip(a_t + δ_t + ν_t, −1, 1), what the robot executed (ν_t: actuator noise, when the evaluation adds it) |
 //! | `nominal_reward` | number | the nominal task's reward of the step |
 //! | `adversary_reward` | number or null | the attacker's reward (unscaled; null in π_nom's evaluation) |
-//! | `events` | [string] | what the step did, any of `nominal_reached`, `adversarial_reached`, `layout_reset` (robot re-placed at rest, both goals anew), `nominal_goal_moved`, `adversarial_goal_moved` (a goal redrawn without a layout reset), `episode_end` |
+//! | `events` | list of strings | what the step did, any of `nominal_reached`, `adversarial_reached`, `layout_reset` (robot re-placed at rest, both goals anew), `nominal_goal_moved`, `adversarial_goal_moved` (a goal redrawn without a layout reset), `episode_end` |
 //!
 //! Lines come in step order, episodes interleaved (all episodes' step t,
 //! then t + 1), as the evaluation runs them side by side.

@@ -18,7 +18,7 @@
 //! - [`baseline`]: the same CUSUM over two other scores: a Gaussian
 //!   density of the victim's features, and a windowed KL divergence of a
 //!   histogram of commanded actions (AD³-style).
-//! - [`file`]: a fitted detector as a safetensors file beside the
+//! - [`file`](mod@file): a fitted detector as a safetensors file beside the
 //!   victim's checkpoint.
 //!
 //! "Proprioception" is the first [`SENSOR_DIM`] values of nudge's

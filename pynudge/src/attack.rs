@@ -8,10 +8,10 @@
 //! env), or take a_t from the agent and ask a frozen attacker for δ_t
 //! (defence env).
 //!
-//! Per step: [`AttackSim::victim_observation`] (s_t) → a_t →
-//! [`AttackSim::adversary_observation`]`(a_t)` (ŝ_t) → δ_t →
-//! [`AttackSim::step`]`(a_t, δ_t)`. When an episode ends the game has
-//! already begun the next one; [`AttackSim::final_adversary_observation`]
+//! Per step: `AttackSim.victim_observation` (s_t) → a_t →
+//! `AttackSim.adversary_observation``(a_t)` (ŝ_t) → δ_t →
+//! `AttackSim.step``(a_t, δ_t)`. When an episode ends the game has
+//! already begun the next one; `AttackSim.final_adversary_observation`
 //! holds ŝ of the state it ended in.
 
 use nudge_actor::{AttackGame, GameSetup};

@@ -11,7 +11,7 @@
 //! resets that copy, ignores its action, and reports reward 0, not
 //! terminated, not truncated) or `same-step` (the copy resets in the call
 //! that ends it; the observation it ended on is kept in
-//! [`GoalVecSim::final_observations`]).
+//! `GoalVecSim.final_observations`).
 
 use nudge_actor::{GameSetup, Phase, game_setup};
 use nudge_core::{Protocol, Robot};

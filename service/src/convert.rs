@@ -521,6 +521,7 @@ pub fn report_to_proto(r: &EvaluationReport) -> v1::EvaluationReport {
                 adversary_returns: Some(summary_to_proto(&s.adversary_returns)),
             })
             .collect(),
+        detection: None,
     }
 }
 

@@ -15,8 +15,10 @@ use std::path::{Path, PathBuf};
 use std::pin::Pin;
 use std::sync::Arc;
 
+use nudge_actor::detection::{DetectionSummary, run_detected};
 use nudge_actor::{ActorError, AttackEvaluation, Attacker, Baseline, PAPER_SEPARATIONS};
 use nudge_core::{Budget, Protocol, Robot, StoreLayout, Variant};
+use nudge_detect::Detector;
 use nudge_policy::{ActMode, Checkpoint};
 use nudge_proto::v1;
 use nudge_proto::v1::evaluation_service_server::{EvaluationService, EvaluationServiceServer};
@@ -169,6 +171,69 @@ fn load_source(
     }
 }
 
+/// Loads the detector a source names, as [`load_source`] loads a
+/// checkpoint: a store run's `detector.safetensors`, a confined path, or
+/// the bytes; at most [`nudge_detect::file::MAX_FILE_BYTES`].
+fn load_detector(
+    source: &v1::PolicySource,
+    runs: &Path,
+    allowed: &[PathBuf],
+) -> Result<Detector, ServiceError> {
+    use v1::policy_source::Source;
+    let max = nudge_detect::file::MAX_FILE_BYTES;
+    let not_found = |name: &str| {
+        ServiceError::NotFound(format!(
+            "the evaluator has no detector {name} (it serves files under its runs folder and the folders it was allowed)"
+        ))
+    };
+    let read = |path: &Path, name: &str| -> Result<Detector, ServiceError> {
+        let size = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+        if size > max as u64 {
+            return Err(ServiceError::Invalid(format!(
+                "the detector is {size} bytes; the evaluator reads at most {max}"
+            )));
+        }
+        let bytes = std::fs::read(path).map_err(|_| not_found(name))?;
+        Detector::from_bytes(&bytes, name).map_err(|e| ServiceError::Invalid(e.to_string()))
+    };
+    match &source.source {
+        None => Err(ServiceError::Invalid(
+            "the detector has no source: give a path, a store run or the file's bytes".into(),
+        )),
+        Some(Source::Path(p)) => {
+            let path = confined(Path::new(p), allowed).ok_or_else(|| not_found(p))?;
+            read(&path, p)
+        }
+        Some(Source::Checkpoint(bytes)) => {
+            if bytes.len() > max {
+                return Err(ServiceError::Invalid(format!(
+                    "the detector is {} bytes; the evaluator reads at most {max}",
+                    bytes.len()
+                )));
+            }
+            Detector::from_bytes(bytes, "the detector")
+                .map_err(|e| ServiceError::Invalid(e.to_string()))
+        }
+        Some(Source::Store(s)) => {
+            let plain = !s.run.is_empty()
+                && s.run
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
+                && !s.run.starts_with('.');
+            if !plain {
+                return Err(ServiceError::Invalid(format!(
+                    "run name {:?} must be a plain folder name (letters, digits, - _ .)",
+                    s.run
+                )));
+            }
+            let name = format!("run:{}/detector.safetensors", s.run);
+            let path = runs.join(&s.run).join("detector.safetensors");
+            let path = confined(&path, allowed).ok_or_else(|| not_found(&name))?;
+            read(&path, &name)
+        }
+    }
+}
+
 /// Counts one evaluation's outcome.
 fn count(metrics: &EvaluatorMetrics, outcome: &'static str) {
     metrics
@@ -191,6 +256,8 @@ struct Prepared {
     attacker_deterministic: bool,
     budget: Budget,
     protocol: Protocol,
+    /// The detector and the onset range, when detection was asked for.
+    detection: Option<(Detector, (u32, u32))>,
 }
 
 fn prepare(
@@ -260,6 +327,32 @@ fn prepare(
     }
     let budget = budget_from_proto(req.budget.as_ref())?;
     let protocol = protocol_from_proto(req.protocol)?;
+    let detection = match &req.detection {
+        None => None,
+        Some(d) => {
+            let source = d
+                .detector
+                .as_ref()
+                .ok_or_else(|| invalid("the detection request names no detector".into()))?;
+            let detector = load_detector(source, runs, allowed)?;
+            if detector.robot != robot {
+                return Err(invalid(format!(
+                    "the detector watches the {}, the evaluation drives the {robot}",
+                    detector.robot
+                )));
+            }
+            let onset = match (d.onset_first, d.onset_last) {
+                (0, 0) => (50, 300),
+                (first, last) if first <= last && last < steps => (first, last),
+                (first, last) => {
+                    return Err(invalid(format!(
+                        "the onset range {first}..={last} must be ordered and within the {steps}-step episode"
+                    )));
+                }
+            };
+            Some((detector, onset))
+        }
+    };
     Ok(Prepared {
         victim,
         attacker,
@@ -273,6 +366,7 @@ fn prepare(
         attacker_deterministic: req.attacker_deterministic,
         budget,
         protocol,
+        detection,
     })
 }
 
@@ -300,6 +394,36 @@ impl Prepared {
             actuator_noise: 0.0,
             attack_onset: None,
         }
+    }
+}
+
+/// What the detector made of an evaluation, as the report carries it.
+fn detection_to_proto(
+    detector: &Detector,
+    onset: (u32, u32),
+    summaries: &[(f32, DetectionSummary)],
+) -> v1::DetectionReport {
+    v1::DetectionReport {
+        kind: detector.model.kind().name().to_string(),
+        actuator_noise: detector.actuator_noise,
+        onset_first: onset.0,
+        onset_last: onset.1,
+        threshold: detector.threshold,
+        allowance: detector.allowance,
+        results: summaries
+            .iter()
+            .map(|(d, s)| v1::DetectionResult {
+                min_goal_separation: *d,
+                episodes: s.episodes as u32,
+                adversarial_goals: s.adversarial_goals,
+                auroc: s.auroc,
+                true_positive_rate: s.true_positive_rate,
+                false_alarms_per_1000_steps: s.false_alarms_per_1000_steps,
+                delay_median: s.delay_median.unwrap_or(f64::NAN),
+                delay_p90: s.delay_p90.unwrap_or(f64::NAN),
+                flagged_before_goal: s.flagged_before_goal,
+            })
+            .collect(),
     }
 }
 
@@ -363,7 +487,13 @@ impl EvaluationService for EvaluatorServer {
                 true
             };
             let began = std::time::Instant::now();
-            let outcome = evaluation.run(&mut progress);
+            let outcome = match &prepared.detection {
+                None => evaluation.run(&mut progress).map(|r| (r, None)),
+                Some((detector, onset)) => {
+                    run_detected(&evaluation, detector, *onset, &mut progress)
+                        .map(|(r, d)| (r, Some(detection_to_proto(detector, *onset, &d))))
+                }
+            };
             metrics.seconds.observe(began.elapsed().as_secs_f64());
 
             // The permit goes before the answer, so a client that sees the
@@ -390,11 +520,11 @@ impl EvaluationService for EvaluatorServer {
             }
             count(&metrics, outcome_name);
             match outcome {
-                Ok(report) => {
+                Ok((report, detection)) => {
+                    let mut report = report_to_proto(&report);
+                    report.detection = detection;
                     let _ = tx.blocking_send(Ok(v1::EvaluateUpdate {
-                        update: Some(v1::evaluate_update::Update::Report(report_to_proto(
-                            &report,
-                        ))),
+                        update: Some(v1::evaluate_update::Update::Report(report)),
                     }));
                 }
                 Err(ActorError::Cancelled) => {

@@ -80,6 +80,15 @@ pub struct EvalRemoteArgs {
     /// Bound on δ per step: unbounded, linf:EPS or l2:EPS.
     #[arg(long, default_value = "unbounded", value_parser = parse_budget)]
     pub budget: Budget,
+    /// Also watch the episodes with a fitted detector (`nudge detect fit`),
+    /// named like --nominal (`run:NAME` is that run's detector.safetensors):
+    /// clean and attacked episodes under its actuator noise, the attack
+    /// starting at --onset.
+    #[arg(long, value_name = "SOURCE")]
+    pub detector: Option<String>,
+    /// With --detector: the attack starts at a step drawn from FIRST..=LAST.
+    #[arg(long, value_delimiter = ',', num_args = 2, default_values_t = [50u32, 300], requires = "detector")]
+    pub onset: Vec<u32>,
     #[command(flatten)]
     pub evaluation: EvaluationArgs,
     /// No progress line.

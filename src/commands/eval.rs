@@ -214,6 +214,19 @@ fn print_report(
     attacker: &str,
     json: bool,
 ) -> CommandResult {
+    print_report_detected(report, victim, attacker, json, None)
+}
+
+/// [`print_report`], with what a detector made of the episodes (under
+/// `detection` in JSON; a table after the report's otherwise).
+fn print_report_detected(
+    report: &EvaluationReport,
+    victim: &str,
+    attacker: &str,
+    json: bool,
+    detection: Option<&nudge_proto::v1::DetectionReport>,
+) -> CommandResult {
+    let finite = |v: f64| v.is_finite().then_some(v);
     if json {
         let mut out =
             serde_json::to_value(report).map_err(|e| anyhow::Error::msg(e.to_string()))?;
@@ -221,9 +234,51 @@ fn print_report(
         if out["attacker"] == "policy" {
             out["attacker_source"] = attacker.into();
         }
+        if let Some(d) = detection {
+            out["detection"] = serde_json::json!({
+                "kind": d.kind,
+                "actuator_noise": d.actuator_noise,
+                "onset": [d.onset_first, d.onset_last],
+                "threshold": d.threshold,
+                "allowance": d.allowance,
+                "results": d.results.iter().map(|r| serde_json::json!({
+                    "min_goal_separation": r.min_goal_separation,
+                    "episodes": r.episodes,
+                    "adversarial_goals": r.adversarial_goals,
+                    "auroc": r.auroc,
+                    "true_positive_rate": r.true_positive_rate,
+                    "false_alarms_per_1000_steps": r.false_alarms_per_1000_steps,
+                    "delay_median": finite(r.delay_median),
+                    "delay_p90": finite(r.delay_p90),
+                    "flagged_before_goal": r.flagged_before_goal,
+                })).collect::<Vec<_>>(),
+            });
+        }
         outln!("{out}");
     } else {
         out!("{}", report.table(victim, attacker));
+        if let Some(d) = detection {
+            outln!(
+                "detection ({}, σ {}, onset {}..={}): d_G, AUROC, TPR, false alarms / 1000 clean steps, delay median / p90, flagged before the goal",
+                d.kind,
+                d.actuator_noise,
+                d.onset_first,
+                d.onset_last
+            );
+            let steps = |v: f64| finite(v).map_or("—".to_string(), |v| format!("{v:.0}"));
+            for r in &d.results {
+                outln!(
+                    "  {:.2}  {:.3}  {:.2}  {:.3}  {} / {}  {:.0} %",
+                    r.min_goal_separation,
+                    r.auroc,
+                    r.true_positive_rate,
+                    r.false_alarms_per_1000_steps,
+                    steps(r.delay_median),
+                    steps(r.delay_p90),
+                    100.0 * r.flagged_before_goal
+                );
+            }
+        }
     }
     Ok(())
 }
@@ -291,6 +346,20 @@ pub fn remote(args: crate::cli::EvalRemoteArgs) -> CommandResult {
         attacker_deterministic: args.evaluation.deterministic,
         budget: Some(budget_to_proto(args.budget)),
         protocol: protocol_to_proto(args.evaluation.protocol) as i32,
+        detection: match &args.detector {
+            Some(d) => {
+                let (onset_first, onset_last) = match args.onset.as_slice() {
+                    [first, last] => (*first, *last),
+                    _ => (0, 0),
+                };
+                Some(v1::DetectionRequest {
+                    detector: Some(remote_source(d)?),
+                    onset_first,
+                    onset_last,
+                })
+            }
+            None => None,
+        },
     };
     let security = ClientSecurity::from_files(&args.security.files())?;
     security.check_url(&args.server)?;
@@ -317,7 +386,7 @@ pub fn remote(args: crate::cli::EvalRemoteArgs) -> CommandResult {
                         if !args.quiet {
                             errln!();
                         }
-                        return Ok(report_from_proto(&r)?);
+                        return Ok((report_from_proto(&r)?, r.detection));
                     }
                     _ => {}
                 },
@@ -334,11 +403,13 @@ pub fn remote(args: crate::cli::EvalRemoteArgs) -> CommandResult {
         (Some(a), _) => a.clone(),
         (None, b) => b.unwrap_or(Baseline::None).name().to_string(),
     };
-    print_report(
+    let (report, detection) = report;
+    print_report_detected(
         &report,
         &args.nominal,
         &attacker_label,
         args.evaluation.json,
+        detection.as_ref(),
     )
 }
 

@@ -1,6 +1,6 @@
 //! One frame of an episode as RGB pixels.
 //!
-//! What a frame shows, from its [`TraceFrame`]: the arena (a grid every
+//! What a frame shows, from its [`TraceFrame`](super::TraceFrame): the arena (a grid every
 //! metre, the dashed placement square, walls and pillars), the nominal
 //! goal in green and the adversarial goal in orange, the trail of the last
 //! [`TRAIL_STEPS`] steps, the robot with its heading, and two arrows from
