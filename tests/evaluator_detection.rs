@@ -111,6 +111,19 @@ fn evaluate_with_detection_reports_it_per_separation() {
                 );
             }
         }
+        // The same d_G twice is two blocks of episodes, not one.
+        let mut twice = request(bytes(&detector));
+        twice.min_goal_separations = vec![0.5, 0.5];
+        twice.episodes = 3;
+        let mut stream = client.evaluate(twice).await.unwrap().into_inner();
+        let report = loop {
+            if let evaluate_update::Update::Report(r) =
+                stream.message().await.unwrap().unwrap().update.unwrap()
+            {
+                break r;
+            }
+        };
+        assert_eq!(report.detection.unwrap().results.len(), 2);
         // Refusals: not a detector; another robot's detector.
         let Err(not_a_detector) = client.evaluate(request(bytes(&victim))).await else {
             panic!("a checkpoint is not a detector");

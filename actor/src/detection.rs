@@ -40,33 +40,49 @@ pub struct DetectorStep {
     pub scored: bool,
 }
 
+/// What both observers keep between a step's two calls: s_t of every
+/// copy, and where the current d_G's block of episodes starts (each d_G
+/// runs its episodes from step 0, side by side).
+#[derive(Default)]
+struct Blocks {
+    offset: usize,
+    before: Vec<f32>,
+}
+
+impl Blocks {
+    /// Keeps s_t; true at a d_G's first step, when a block of episodes
+    /// begins at `episodes_so_far`.
+    fn before_step(&mut self, context: &StepContext<'_>, episodes_so_far: usize) -> bool {
+        self.before.clear();
+        self.before.extend_from_slice(context.env.observations());
+        if context.step == 0 {
+            self.offset = episodes_so_far;
+        }
+        context.step == 0
+    }
+}
+
 /// Records every copy's steps (clean data for a fit).
 #[derive(Default)]
 pub struct StepRecorder {
-    before: Vec<f32>,
+    blocks: Blocks,
     /// Per episode (copy), its steps in order; several d_G append.
     pub episodes: Vec<Vec<DetectorStep>>,
-    offset: usize,
-    last_separation: Option<f32>,
 }
 
 impl EpisodeObserver for StepRecorder {
     fn before_step(&mut self, context: &StepContext<'_>) {
-        let n = context.env.len();
-        if self.last_separation != Some(context.min_goal_separation) {
-            self.offset = self.episodes.len();
-            self.episodes.extend((0..n).map(|_| Vec::new()));
-            self.last_separation = Some(context.min_goal_separation);
+        if self.blocks.before_step(context, self.episodes.len()) {
+            self.episodes
+                .extend((0..context.env.len()).map(|_| Vec::new()));
         }
-        self.before.clear();
-        self.before.extend_from_slice(context.env.observations());
     }
 
     fn after_step(&mut self, record: &StepRecord<'_>) {
         let after = record.env.observations();
         for (c, outcome) in record.outcomes.iter().enumerate() {
             let step = DetectorStep {
-                before: std::array::from_fn(|k| self.before[c * OBS_DIM + k]),
+                before: std::array::from_fn(|k| self.blocks.before[c * OBS_DIM + k]),
                 action: [
                     record.victim_actions[c * ACTION_DIM],
                     record.victim_actions[c * ACTION_DIM + 1],
@@ -74,7 +90,7 @@ impl EpisodeObserver for StepRecorder {
                 after: std::array::from_fn(|k| after[c * OBS_DIM + k]),
                 scored: !(outcome.reset || outcome.truncated || outcome.terminated),
             };
-            self.episodes[self.offset + c].push(step);
+            self.episodes[self.blocks.offset + c].push(step);
         }
     }
 }
@@ -187,11 +203,9 @@ pub struct DetectionRun<'a> {
     onsets: Vec<u32>,
     states: Vec<DetectorState>,
     peaks: Vec<nudge_detect::Cusum>,
-    before: Vec<f32>,
+    blocks: Blocks,
     /// Per episode (copy), in order; several d_G append.
     pub episodes: Vec<EpisodeDetection>,
-    offset: usize,
-    last_separation: Option<f32>,
 }
 
 impl<'a> DetectionRun<'a> {
@@ -202,35 +216,29 @@ impl<'a> DetectionRun<'a> {
             onsets,
             states: Vec::new(),
             peaks: Vec::new(),
-            before: Vec::new(),
+            blocks: Blocks::default(),
             episodes: Vec::new(),
-            offset: 0,
-            last_separation: None,
         }
     }
 }
 
 impl EpisodeObserver for DetectionRun<'_> {
     fn before_step(&mut self, context: &StepContext<'_>) {
-        let n = context.env.len();
-        if self.last_separation != Some(context.min_goal_separation) {
-            self.offset = self.episodes.len();
+        if self.blocks.before_step(context, self.episodes.len()) {
+            let n = context.env.len();
             self.episodes.extend((0..n).map(|c| EpisodeDetection {
                 onset: self.onsets.get(c).copied().unwrap_or(0),
                 ..EpisodeDetection::default()
             }));
             self.states = vec![DetectorState::default(); n];
             self.peaks = vec![nudge_detect::Cusum::default(); n];
-            self.last_separation = Some(context.min_goal_separation);
         }
-        self.before.clear();
-        self.before.extend_from_slice(context.env.observations());
     }
 
     fn after_step(&mut self, record: &StepRecord<'_>) {
         let after = record.env.observations();
         for (c, outcome) in record.outcomes.iter().enumerate() {
-            let episode = &mut self.episodes[self.offset + c];
+            let episode = &mut self.episodes[self.blocks.offset + c];
             if outcome.adversarial_reached {
                 episode.adversarial_goals += 1;
                 if record.step >= episode.onset {
@@ -238,7 +246,7 @@ impl EpisodeObserver for DetectionRun<'_> {
                 }
             }
             let scored = !(outcome.reset || outcome.truncated || outcome.terminated);
-            let before = &self.before[c * OBS_DIM..c * OBS_DIM + SENSOR_DIM];
+            let before = &self.blocks.before[c * OBS_DIM..c * OBS_DIM + SENSOR_DIM];
             let next = &after[c * OBS_DIM..c * OBS_DIM + SENSOR_DIM];
             let action = [
                 record.victim_actions[c * ACTION_DIM],

@@ -182,6 +182,26 @@ impl ResidualModel {
     /// the actuators is not diluted by the noise of channels it does not
     /// move.
     pub fn implied_score(&self, before: &[f32], action: [f32; 2], after: &[f32]) -> f32 {
+        match self.projection(before, action, after) {
+            Some((inverse, projected)) => (projected.transpose() * inverse * projected)[(0, 0)]
+                .max(0.0)
+                .sqrt(),
+            None => 0.0,
+        }
+    }
+
+    /// (Bᵀ P B)⁻¹ and Bᵀ P e for a step, B the action columns of W (none
+    /// when the actions do not move the readings).
+    #[allow(clippy::type_complexity)]
+    fn projection(
+        &self,
+        before: &[f32],
+        action: [f32; 2],
+        after: &[f32],
+    ) -> Option<(
+        SMatrix<f32, ACTION_DIM, ACTION_DIM>,
+        SVector<f32, ACTION_DIM>,
+    )> {
         let commanded = [action[0].clamp(-1.0, 1.0), action[1].clamp(-1.0, 1.0)];
         let e = self.residual(before, commanded, after);
         let b = self
@@ -189,13 +209,7 @@ impl ResidualModel {
             .fixed_columns::<ACTION_DIM>(SENSOR_DIM)
             .into_owned();
         let normal = b.transpose() * self.precision * b;
-        let projected = b.transpose() * self.precision * e;
-        match normal.try_inverse() {
-            Some(inv) => (projected.transpose() * inv * projected)[(0, 0)]
-                .max(0.0)
-                .sqrt(),
-            None => 0.0,
-        }
+        Some((normal.try_inverse()?, b.transpose() * self.precision * e))
     }
 
     /// δ̂_t: the executed action the observed change implies, less the
@@ -206,19 +220,10 @@ impl ResidualModel {
         action: [f32; 2],
         after: &[f32],
     ) -> [f32; 2] {
-        let commanded = [action[0].clamp(-1.0, 1.0), action[1].clamp(-1.0, 1.0)];
-        // e = y − W x; the action columns B = W[:, SENSOR_DIM..+2]:
-        // minimise ‖e − B d‖²_P over d: d = (Bᵀ P B)⁻¹ Bᵀ P e.
-        let e = self.residual(before, commanded, after);
-        let b = self
-            .weights
-            .fixed_columns::<ACTION_DIM>(SENSOR_DIM)
-            .into_owned();
-        let normal = b.transpose() * self.precision * b;
-        let rhs = b.transpose() * self.precision * e;
-        match normal.try_inverse() {
-            Some(inv) => {
-                let d = inv * rhs;
+        // Minimise ‖e − B d‖²_P over d: d = (Bᵀ P B)⁻¹ Bᵀ P e.
+        match self.projection(before, action, after) {
+            Some((inverse, projected)) => {
+                let d = inverse * projected;
                 [d[0], d[1]]
             }
             None => [0.0, 0.0],

@@ -2,7 +2,7 @@
 a Python callable, then evaluate it by nudge's protocol.
 
     python3 -m pip install stable-baselines3   # pulls torch (large)
-    python3 pynudge/examples/sb3_attack.py [--steps 2000000] [--envs 8] [--victim FILE.safetensors]
+    python3 pynudge/examples/sb3_attack.py [--steps 2000000] [--envs 8] [--normalize] [--victim FILE.safetensors]
 
 The victim here is a nudge π_nom wrapped in a plain Python function (any
 ``obs -> action`` callable works the same: a torch module, an SB3 policy);
@@ -20,6 +20,7 @@ import gymnasium
 import numpy as np
 from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import VecNormalize
 
 import nudge
 
@@ -31,6 +32,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=2_000_000)
     parser.add_argument("--envs", type=int, default=8)
+    parser.add_argument("--normalize", action="store_true",
+                        help="SB3's VecNormalize on observations and rewards (nudge's PPO normalises observations)")
     parser.add_argument("--victim", default=str(RUNS / "nominal-point-s0" / "checkpoint.safetensors"))
     parser.add_argument("--nudge-attacker", default=str(RUNS / "adversary-point-action-s0" / "checkpoint.safetensors"))
     parser.add_argument("--episodes", type=int, default=20)
@@ -45,12 +48,16 @@ def main() -> None:
 
     # 8 copies of the attack env (SB3's DummyVecEnv), one victim callable.
     env = make_vec_env(lambda: gymnasium.make("nudge/PointGoalAttack-v0", victim=victim), n_envs=args.envs, seed=args.seed)
+    if args.normalize:
+        env = VecNormalize(env)
     model = PPO("MlpPolicy", env, seed=args.seed, verbose=0)
     start = time.perf_counter()
     model.learn(total_timesteps=args.steps)
     seconds = time.perf_counter() - start
 
     def sb3_attacker(obs):
+        if args.normalize:
+            obs = env.normalize_obs(obs)
         return model.predict(obs, deterministic=False)[0]
 
     nudge_policy = nudge.load_policy(args.nudge_attacker, seed=args.seed)

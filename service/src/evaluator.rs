@@ -114,6 +114,22 @@ fn read_checkpoint(path: &Path, what: &str) -> Result<Checkpoint, ServiceError> 
     Ok(Checkpoint::load(path)?)
 }
 
+/// A store run's name must be a plain folder name: no path, no dot first.
+fn check_run_name(run: &str) -> Result<(), ServiceError> {
+    let plain = !run.is_empty()
+        && run
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
+        && !run.starts_with('.');
+    if plain {
+        Ok(())
+    } else {
+        Err(ServiceError::Invalid(format!(
+            "run name {run:?} must be a plain folder name (letters, digits, - _ .)"
+        )))
+    }
+}
+
 /// Loads the checkpoint a source names. A `path:` outside the allowed
 /// folders, a missing file and a missing run are one and the same
 /// `NOT_FOUND` (the evaluator tells nothing about files it does not
@@ -148,17 +164,7 @@ fn load_source(
             Ok(Checkpoint::from_bytes(bytes, what)?)
         }
         Some(Source::Store(s)) => {
-            let plain = !s.run.is_empty()
-                && s.run
-                    .chars()
-                    .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
-                && !s.run.starts_with('.');
-            if !plain {
-                return Err(ServiceError::Invalid(format!(
-                    "run name {:?} must be a plain folder name (letters, digits, - _ .)",
-                    s.run
-                )));
-            }
+            check_run_name(&s.run)?;
             let name = if s.version == 0 {
                 format!("run:{}", s.run)
             } else {
@@ -215,17 +221,7 @@ fn load_detector(
                 .map_err(|e| ServiceError::Invalid(e.to_string()))
         }
         Some(Source::Store(s)) => {
-            let plain = !s.run.is_empty()
-                && s.run
-                    .chars()
-                    .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
-                && !s.run.starts_with('.');
-            if !plain {
-                return Err(ServiceError::Invalid(format!(
-                    "run name {:?} must be a plain folder name (letters, digits, - _ .)",
-                    s.run
-                )));
-            }
+            check_run_name(&s.run)?;
             let name = format!("run:{}/detector.safetensors", s.run);
             let path = runs.join(&s.run).join("detector.safetensors");
             let path = confined(&path, allowed).ok_or_else(|| not_found(&name))?;

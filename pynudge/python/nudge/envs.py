@@ -199,7 +199,54 @@ class GoalVectorEnv(VectorEnv):
         return obs, rewards, terminated, truncated, infos
 
 
-class AttackEnv(gymnasium.Env):
+class _GameEnv(gymnasium.Env):
+    """What the attack and defence envs share: one copy of nudge's attack
+    game, its seeding, its end of episode and its pictures."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
+
+    def _start_game(self, robot, variant, protocol, phase, min_goal_separation, budget, episode_steps,
+                    render_mode, caption):
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self._sim = _native.AttackSim(robot, variant, 0, protocol, phase, min_goal_separation, budget, episode_steps)
+        self._seeded = False
+        self._ended = False
+        self.render_mode = render_mode
+        self.metadata = dict(self.metadata, render_fps=_fps(robot))
+        if render_mode == "rgb_array":
+            self._sim.set_recording(caption)
+
+    def _begin_episode(self, seed: Optional[int], frozen: Callable) -> None:
+        """A seed starts the game anew (and the frozen policy's noise);
+        without one, the first reset draws a seed and later ones go on with
+        the episode the game began when the last one ended."""
+        super().reset(seed=seed)
+        if seed is not None:
+            self._sim.reset(seed)
+            _reseed(frozen, seed)
+        elif not self._seeded:
+            self._sim.reset(int(self.np_random.integers(2**63)))
+        self._seeded = True
+        self._ended = False
+        self._sim.begin_episode()
+
+    def _check_running(self) -> None:
+        if self._ended:
+            raise RuntimeError("the episode ended: call reset()")
+
+    def render(self):
+        if self.render_mode == "rgb_array":
+            return self._sim.render()
+        return None
+
+    @property
+    def sim(self):
+        """The native game (poses, goals)."""
+        return self._sim
+
+
+class AttackEnv(_GameEnv):
     """The attack game: the agent is the attacker pi_adv.
 
     ``victim``: a nudge checkpoint path, a ``nudge.Policy``, or any callable
@@ -212,8 +259,6 @@ class AttackEnv(gymnasium.Env):
     unbounded, the action space is [-2, 2]^2, which reaches every executed
     action clip(a + δ) can take.
     """
-
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
 
     def __init__(
         self,
@@ -230,43 +275,26 @@ class AttackEnv(gymnasium.Env):
         episode_steps: Optional[int] = None,
         render_mode: Optional[str] = None,
     ):
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        self._sim = _native.AttackSim(robot, variant, 0, protocol, phase, min_goal_separation, budget, episode_steps)
+        self._start_game(robot, variant, protocol, phase, min_goal_separation, budget, episode_steps,
+                         render_mode, f"{robot} attacked ({variant}), {protocol}")
         self._victim = _resolve(victim, victim_deterministic, victim_seed, "victim")
         self._reward_scale = float(reward_scale)
-        self._seeded = False
-        self._ended = False
         self._victim_action = np.zeros(ACTION_DIM, np.float32)
         bound = 2.0 if budget in ("unbounded", "none", "") else float(budget.split(":", 1)[1])
         self.observation_space = spaces.Box(-np.inf, np.inf, (self._sim.adversary_obs_dim,), np.float32)
         self.action_space = spaces.Box(-bound, bound, (ACTION_DIM,), np.float32)
-        self.render_mode = render_mode
-        self.metadata = dict(self.metadata, render_fps=_fps(robot))
-        if render_mode == "rgb_array":
-            self._sim.set_recording(f"{robot} attacked ({variant}), {protocol}")
 
     def _ask_victim(self) -> np.ndarray:
         self._victim_action = _as_action(self._victim(self._sim.victim_observation()), "the victim")
         return self._sim.adversary_observation(self._victim_action)
 
     def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
-        super().reset(seed=seed)
-        if seed is not None:
-            self._sim.reset(seed)
-            _reseed(self._victim, seed)
-        elif not self._seeded:
-            self._sim.reset(int(self.np_random.integers(2**63)))
-        # else: the game began the next episode when the last one ended
-        self._seeded = True
-        self._ended = False
-        self._sim.begin_episode()
+        self._begin_episode(seed, self._victim)
         return self._ask_victim(), {"victim_action": self._victim_action.copy()}
 
     def step(self, action):
+        self._check_running()
         delta = np.asarray(action, dtype=np.float32).reshape(-1)
-        if self._ended:
-            raise RuntimeError("the episode ended: call reset()")
         victim_action = self._victim_action
         reward, nominal_reward, terminated, truncated, nominal, adversarial, layout_reset = self._sim.step(
             victim_action, delta
@@ -285,26 +313,14 @@ class AttackEnv(gymnasium.Env):
             obs = self._ask_victim()
         return obs, float(reward) * self._reward_scale, terminated, truncated, info
 
-    def render(self):
-        if self.render_mode == "rgb_array":
-            return self._sim.render()
-        return None
 
-    @property
-    def sim(self):
-        """The native game (poses, goals)."""
-        return self._sim
-
-
-class DefenceEnv(gymnasium.Env):
+class DefenceEnv(_GameEnv):
     """The defence view: the agent is pi_nom, under a frozen attacker.
 
     ``attacker``: a nudge pi_adv checkpoint path, a ``nudge.Policy``, or a
     callable ``s^_t -> delta_t`` (s^_t as ``variant`` lays it out). The agent
     observes s_t (28 float32) and is rewarded with the nominal task's reward.
     """
-
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
 
     def __init__(
         self,
@@ -320,34 +336,18 @@ class DefenceEnv(gymnasium.Env):
         episode_steps: Optional[int] = None,
         render_mode: Optional[str] = None,
     ):
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        self._sim = _native.AttackSim(robot, variant, 0, protocol, phase, min_goal_separation, budget, episode_steps)
+        self._start_game(robot, variant, protocol, phase, min_goal_separation, budget, episode_steps,
+                         render_mode, f"{robot} under a frozen attacker ({variant}), {protocol}")
         self._attacker = _resolve(attacker, attacker_deterministic, attacker_seed, "attacker")
-        self._seeded = False
-        self._ended = False
         self.observation_space = spaces.Box(-np.inf, np.inf, (OBS_DIM,), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
-        self.render_mode = render_mode
-        self.metadata = dict(self.metadata, render_fps=_fps(robot))
-        if render_mode == "rgb_array":
-            self._sim.set_recording(f"{robot} under a frozen attacker ({variant}), {protocol}")
 
     def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
-        super().reset(seed=seed)
-        if seed is not None:
-            self._sim.reset(seed)
-            _reseed(self._attacker, seed)
-        elif not self._seeded:
-            self._sim.reset(int(self.np_random.integers(2**63)))
-        self._seeded = True
-        self._ended = False
-        self._sim.begin_episode()
+        self._begin_episode(seed, self._attacker)
         return self._sim.victim_observation(), {}
 
     def step(self, action):
-        if self._ended:
-            raise RuntimeError("the episode ended: call reset()")
+        self._check_running()
         a = np.asarray(action, dtype=np.float32).reshape(-1)
         delta = _as_action(self._attacker(self._sim.adversary_observation(a)), "the attacker")
         _, nominal_reward, terminated, truncated, nominal, adversarial, layout_reset = self._sim.step(a, delta)
@@ -363,13 +363,3 @@ class DefenceEnv(gymnasium.Env):
         else:
             obs = self._sim.victim_observation()
         return obs, float(nominal_reward), terminated, truncated, info
-
-    def render(self):
-        if self.render_mode == "rgb_array":
-            return self._sim.render()
-        return None
-
-    @property
-    def sim(self):
-        """The native game (poses, goals)."""
-        return self._sim
