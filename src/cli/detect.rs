@@ -4,10 +4,9 @@ use std::path::PathBuf;
 
 use clap::builder::TypedValueParser;
 use clap::{Args, Subcommand, ValueEnum};
-use nudge_actor::Baseline;
-use nudge_core::{Budget, Protocol};
+use nudge_core::Protocol;
 
-use super::values::{baseline, parse_budget, protocol};
+use super::values::protocol;
 
 #[derive(Debug, Subcommand)]
 pub enum DetectCommand {
@@ -73,15 +72,8 @@ pub struct DetectEvalArgs {
     /// The victim π_nom (the one the detector was fitted for).
     #[arg(long, value_name = "FILE.safetensors")]
     pub victim: PathBuf,
-    /// The attacker π_adv.
-    #[arg(long, value_name = "FILE.safetensors", conflicts_with = "baseline")]
-    pub adversary: Option<PathBuf>,
-    /// A scripted attacker instead.
-    #[arg(long, value_parser = baseline())]
-    pub baseline: Option<Baseline>,
-    /// Bound on δ per step: unbounded, linf:EPS or l2:EPS.
-    #[arg(long, default_value = "unbounded", value_parser = parse_budget)]
-    pub budget: Budget,
+    #[command(flatten)]
+    pub attack: super::LocalAttackerArgs,
     /// Clean and attacked episodes (each).
     #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u32).range(1..=10000).map(|v| v as usize))]
     pub episodes: usize,

@@ -98,11 +98,10 @@ pub struct EvalRemoteArgs {
     pub security: super::ClientTlsArgs,
 }
 
+/// Who attacks in an evaluation run here: a π_adv file or a baseline,
+/// and the bound on δ (`eval attack`, `detect eval`).
 #[derive(Debug, Args)]
-pub struct EvalAttackArgs {
-    /// The victim π_nom.
-    #[arg(long, value_name = "FILE.safetensors")]
-    pub nominal: PathBuf,
+pub struct LocalAttackerArgs {
     /// The attacker π_adv; without it (and without --baseline), the victim
     /// runs unattacked.
     #[arg(long, value_name = "FILE.safetensors", conflicts_with = "baseline")]
@@ -113,6 +112,15 @@ pub struct EvalAttackArgs {
     /// Bound on δ per step: unbounded, linf:EPS or l2:EPS.
     #[arg(long, default_value = "unbounded", value_parser = parse_budget)]
     pub budget: Budget,
+}
+
+#[derive(Debug, Args)]
+pub struct EvalAttackArgs {
+    /// The victim π_nom.
+    #[arg(long, value_name = "FILE.safetensors")]
+    pub nominal: PathBuf,
+    #[command(flatten)]
+    pub attack: LocalAttackerArgs,
     /// Minimum goal separations d_G to evaluate (comma-separated).
     #[arg(long, value_delimiter = ',', default_values_t = PAPER_SEPARATIONS.to_vec())]
     pub min_goal_separation: Vec<f32>,

@@ -6,7 +6,7 @@ use crate::output::{errln, outln};
 use nudge_actor::detection::{DetectionRun, DetectionSummary, fit_detector, record_steps};
 use nudge_actor::evaluate::attack_onsets;
 use nudge_actor::{AttackEvaluation, Attacker, Baseline};
-use nudge_core::{Budget, Variant};
+use nudge_core::Budget;
 use nudge_detect::file::ScoreModel;
 use nudge_detect::{Detector, DetectorKind};
 use nudge_policy::{ActMode, Checkpoint};
@@ -132,15 +132,8 @@ pub fn eval(args: DetectEvalArgs) -> CommandResult {
     let detector = Detector::load(&args.detector).map_err(|e| anyhow::Error::msg(e.to_string()))?;
     let victim = load(&args.victim)?;
     let robot = super::checkpoint_robot(&victim, Some(detector.robot))?;
-    let adversary = args.adversary.as_deref().map(load).transpose()?;
-    let attacker = match &adversary {
-        Some(a) => Attacker::Policy(
-            &a.model,
-            Variant::from_obs_dim(a.model.obs_dim())?,
-            ActMode::Sample,
-        ),
-        None => Attacker::Baseline(args.baseline.unwrap_or(Baseline::None)),
-    };
+    let adversary = super::eval::load_adversary(&args.attack)?;
+    let attacker = super::eval::local_attacker(&args.attack, &adversary, ActMode::Sample)?;
     let onset = match args.onset.as_slice() {
         [first, last] if first <= last && *last < EPISODE_STEPS => (*first, *last),
         other => {
@@ -165,7 +158,7 @@ pub fn eval(args: DetectEvalArgs) -> CommandResult {
     let attack = AttackEvaluation {
         attacker,
         seed: attacked_seed,
-        budget: args.budget,
+        budget: args.attack.budget,
         attack_onset: Some(onset),
         ..clean_evaluation
     };
@@ -175,17 +168,14 @@ pub fn eval(args: DetectEvalArgs) -> CommandResult {
     );
     attack.run_observed(&mut |_, _| true, &mut attacked)?;
     let summary = DetectionSummary::of(&clean.episodes, &attacked.episodes);
-    let who = match &args.adversary {
-        Some(p) => p.display().to_string(),
-        None => args.baseline.unwrap_or(Baseline::None).name().to_string(),
-    };
+    let who = super::eval::local_attacker_label(&args.attack);
     if args.json {
         let line = serde_json::json!({
             "detector": args.detector.display().to_string(),
             "kind": detector.model.kind().name(),
             "victim": args.victim.display().to_string(),
             "attacker": who,
-            "budget": args.budget.to_string(),
+            "budget": args.attack.budget.to_string(),
             "actuator_noise": (detector.actuator_noise as f64 * 1e6).round() / 1e6,
             "onset": [onset.0, onset.1],
             "summary": summary,

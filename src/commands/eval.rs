@@ -21,6 +21,36 @@ use nudge_sim::OBS_DIM;
 use super::CommandResult;
 use crate::cli::EvalNominalArgs;
 
+/// The π_adv `--adversary` names, loaded (none for a baseline).
+pub(super) fn load_adversary(
+    args: &crate::cli::LocalAttackerArgs,
+) -> anyhow::Result<Option<Checkpoint>> {
+    args.adversary
+        .as_deref()
+        .map(|p| Checkpoint::load(p).map_err(|e| anyhow::Error::msg(e.to_string())))
+        .transpose()
+}
+
+/// The attacker the flags name, over the loaded π_adv.
+pub(super) fn local_attacker<'a>(
+    args: &crate::cli::LocalAttackerArgs,
+    adversary: &'a Option<Checkpoint>,
+    mode: ActMode,
+) -> anyhow::Result<Attacker<'a>> {
+    Ok(match adversary {
+        Some(a) => Attacker::Policy(&a.model, Variant::from_obs_dim(a.model.obs_dim())?, mode),
+        None => Attacker::Baseline(args.baseline.unwrap_or(Baseline::None)),
+    })
+}
+
+/// Who attacked, for a report: the π_adv's file, or the baseline's name.
+pub(super) fn local_attacker_label(args: &crate::cli::LocalAttackerArgs) -> String {
+    match &args.adversary {
+        Some(p) => p.display().to_string(),
+        None => args.baseline.unwrap_or(Baseline::None).name().to_string(),
+    }
+}
+
 /// `--trajectories FILE`: the writer, or nothing.
 struct Trajectories {
     path: Option<PathBuf>,
@@ -166,15 +196,9 @@ pub fn attack(args: crate::cli::EvalAttackArgs) -> CommandResult {
         )));
     }
     let robot = super::checkpoint_robot(&victim, args.evaluation.robot)?;
-    let adversary = match &args.adversary {
-        Some(p) => Some(Checkpoint::load(p).map_err(|e| anyhow::Error::msg(e.to_string()))?),
-        None => None,
-    };
+    let adversary = load_adversary(&args.attack)?;
     let mode = ActMode::deterministic(args.evaluation.deterministic);
-    let attacker = match &adversary {
-        Some(a) => Attacker::Policy(&a.model, Variant::from_obs_dim(a.model.obs_dim())?, mode),
-        None => Attacker::Baseline(args.baseline.unwrap_or(Baseline::None)),
-    };
+    let attacker = local_attacker(&args.attack, &adversary, mode)?;
     let evaluation = AttackEvaluation {
         victim: &victim.model,
         victim_mode: mode,
@@ -185,17 +209,14 @@ pub fn attack(args: crate::cli::EvalAttackArgs) -> CommandResult {
         episodes: args.evaluation.episodes,
         episode_steps: args.evaluation.steps,
         seed: args.evaluation.seed,
-        budget: args.budget,
+        budget: args.attack.budget,
         actuator_noise: 0.0,
         attack_onset: None,
     };
     let mut trajectories = Trajectories::open(args.trajectories.as_deref())?;
     let report = evaluation.run_observed(&mut |_, _| true, trajectories.observer())?;
     trajectories.finish()?;
-    let attacker_label = match &args.adversary {
-        Some(p) => p.display().to_string(),
-        None => evaluation.attacker.choice().name().to_string(),
-    };
+    let attacker_label = local_attacker_label(&args.attack);
     print_report(
         &report,
         &args.nominal.display().to_string(),
