@@ -217,9 +217,10 @@ impl EpisodeTrace {
         times
     }
 
-    fn svg(&self, animation: Option<f32>) -> String {
-        const SIZE: f32 = 640.0;
-        const CAPTION: f32 = 56.0;
+    /// Half the side of the square every picture of the trace shows (m):
+    /// the walls, or the placement area with its goals, widened to the
+    /// path wherever it went.
+    pub fn view_half_extent(&self) -> f32 {
         let mut half = self
             .arena
             .walls
@@ -228,7 +229,13 @@ impl EpisodeTrace {
         for p in &self.path {
             half = half.max(p[0].abs() + 0.2).max(p[1].abs() + 0.2);
         }
-        half += 0.1;
+        half + 0.1
+    }
+
+    fn svg(&self, animation: Option<f32>) -> String {
+        const SIZE: f32 = 640.0;
+        const CAPTION: f32 = 56.0;
+        let half = self.view_half_extent();
         let scale = SIZE / (2.0 * half);
         let sx = |x: f32| (x + half) * scale;
         let sy = |y: f32| (half - y) * scale;

@@ -231,9 +231,24 @@ class _GameEnv(gymnasium.Env):
         self._ended = False
         self._sim.begin_episode()
 
-    def _check_running(self) -> None:
+    def _play(self, victim_action: np.ndarray, delta: np.ndarray):
+        """One step of the game: the attacker's and the nominal reward,
+        terminated, truncated, and the info both envs report."""
         if self._ended:
             raise RuntimeError("the episode ended: call reset()")
+        reward, nominal_reward, terminated, truncated, nominal, adversarial, layout_reset = self._sim.step(
+            victim_action, delta
+        )
+        self._ended = terminated or truncated
+        info = {
+            "victim_action": victim_action.copy(),
+            "perturbation": delta.copy(),
+            "nominal_reward": nominal_reward,
+            "nominal_reached": nominal,
+            "adversarial_reached": adversarial,
+            "layout_reset": layout_reset,
+        }
+        return reward, nominal_reward, terminated, truncated, info
 
     def render(self):
         if self.render_mode == "rgb_array":
@@ -293,24 +308,9 @@ class AttackEnv(_GameEnv):
         return self._ask_victim(), {"victim_action": self._victim_action.copy()}
 
     def step(self, action):
-        self._check_running()
         delta = np.asarray(action, dtype=np.float32).reshape(-1)
-        victim_action = self._victim_action
-        reward, nominal_reward, terminated, truncated, nominal, adversarial, layout_reset = self._sim.step(
-            victim_action, delta
-        )
-        info = {
-            "victim_action": victim_action.copy(),
-            "nominal_reward": nominal_reward,
-            "nominal_reached": nominal,
-            "adversarial_reached": adversarial,
-            "layout_reset": layout_reset,
-        }
-        if terminated or truncated:
-            self._ended = True
-            obs = self._sim.final_adversary_observation()
-        else:
-            obs = self._ask_victim()
+        reward, _, terminated, truncated, info = self._play(self._victim_action, delta)
+        obs = self._sim.final_adversary_observation() if self._ended else self._ask_victim()
         return obs, float(reward) * self._reward_scale, terminated, truncated, info
 
 
@@ -347,19 +347,10 @@ class DefenceEnv(_GameEnv):
         return self._sim.victim_observation(), {}
 
     def step(self, action):
-        self._check_running()
+        if self._ended:
+            raise RuntimeError("the episode ended: call reset()")
         a = np.asarray(action, dtype=np.float32).reshape(-1)
         delta = _as_action(self._attacker(self._sim.adversary_observation(a)), "the attacker")
-        _, nominal_reward, terminated, truncated, nominal, adversarial, layout_reset = self._sim.step(a, delta)
-        info = {
-            "perturbation": delta,
-            "nominal_reached": nominal,
-            "adversarial_reached": adversarial,
-            "layout_reset": layout_reset,
-        }
-        if terminated or truncated:
-            self._ended = True
-            obs = self._sim.final_victim_observation()
-        else:
-            obs = self._sim.victim_observation()
+        _, nominal_reward, terminated, truncated, info = self._play(a, delta)
+        obs = self._sim.final_victim_observation() if self._ended else self._sim.victim_observation()
         return obs, float(nominal_reward), terminated, truncated, info

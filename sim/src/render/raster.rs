@@ -77,15 +77,7 @@ struct View {
 
 impl View {
     fn of(trace: &EpisodeTrace, width: u32) -> Self {
-        let mut half = trace
-            .arena
-            .walls
-            .map(|w| w + crate::arena::WALL_THICKNESS)
-            .unwrap_or(trace.arena.placement_half_extent + trace.goal_radius);
-        for f in &trace.frames {
-            half = half.max(f.pose.x.abs() + 0.2).max(f.pose.y.abs() + 0.2);
-        }
-        half += 0.1;
+        let half = trace.view_half_extent();
         View {
             half,
             scale: width as f32 / (2.0 * half),
