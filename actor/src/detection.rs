@@ -360,6 +360,7 @@ fn variant_of<'a>(
     attacker: crate::Attacker<'a>,
     actuator_noise: f32,
     attack_onset: Option<(u32, u32)>,
+    known_detector: Option<&'a nudge_detect::Detector>,
 ) -> AttackEvaluation<'a> {
     AttackEvaluation {
         victim: evaluation.victim,
@@ -374,6 +375,7 @@ fn variant_of<'a>(
         budget: evaluation.budget,
         actuator_noise,
         attack_onset,
+        known_detector,
     }
 }
 
@@ -382,10 +384,11 @@ fn variant_of<'a>(
 /// both under the detector's actuator noise, the attack starting at a step
 /// drawn from `onset` in each episode. Returns the attacked episodes'
 /// report and, per d_G in its order, what the detector made of them.
-/// `progress` counts the clean and the attacked episodes.
-pub fn run_detected(
-    evaluation: &AttackEvaluation<'_>,
-    detector: &nudge_detect::Detector,
+/// `progress` counts the clean and the attacked episodes. An
+/// evasion-aware attacker knows `detector` (it reads its margin).
+pub fn run_detected<'a>(
+    evaluation: &AttackEvaluation<'a>,
+    detector: &'a nudge_detect::Detector,
     onset: (u32, u32),
     progress: &mut dyn FnMut(usize, usize) -> bool,
 ) -> Result<(crate::EvaluationReport, Vec<(f32, DetectionSummary)>), ActorError> {
@@ -395,9 +398,21 @@ pub fn run_detected(
         Attacker::Baseline(b) => Attacker::Baseline(*b),
     };
     let noise = detector.actuator_noise;
-    let attacked = variant_of(evaluation, same_attacker, noise, Some(onset));
+    let attacked = variant_of(
+        evaluation,
+        same_attacker,
+        noise,
+        Some(onset),
+        Some(detector),
+    );
     attacked.validate()?;
-    let clean = variant_of(evaluation, Attacker::Baseline(Baseline::None), noise, None);
+    let clean = variant_of(
+        evaluation,
+        Attacker::Baseline(Baseline::None),
+        noise,
+        None,
+        None,
+    );
     let half = attacked.total_episodes();
     let total = 2 * half;
     let mut clean_run = DetectionRun::new(detector, vec![0; evaluation.episodes]);

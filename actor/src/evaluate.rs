@@ -213,6 +213,10 @@ pub struct AttackEvaluation<'a> {
     /// When set, each episode's attack starts at a step drawn uniformly
     /// from this range (inclusive); before it δ is 0. None: from step 0.
     pub attack_onset: Option<(u32, u32)>,
+    /// The victim's detector as an evasion-aware StateAware attacker knows
+    /// it: such an attacker reads the margin h − S_t, so it cannot be
+    /// evaluated without one. Other attackers ignore it.
+    pub known_detector: Option<&'a nudge_detect::Detector>,
 }
 
 /// How often (in steps) the progress callback is called.
@@ -229,15 +233,35 @@ impl AttackEvaluation<'_> {
                 self.victim.act_dim()
             ));
         }
-        if let Attacker::Policy(model, v, _) = &self.attacker
-            && (model.obs_dim() != v.obs_dim() || model.act_dim() != ACTION_DIM)
-        {
-            return bad(format!(
-                "the attacker reads {} and writes {} values; variant {v} needs {} and {ACTION_DIM}",
-                model.obs_dim(),
-                model.act_dim(),
-                v.obs_dim()
-            ));
+        if let Attacker::Policy(model, v, _) = &self.attacker {
+            let width = model.obs_dim();
+            if (width != v.obs_dim() && !v.reads_margin_at(width)) || model.act_dim() != ACTION_DIM
+            {
+                return bad(format!(
+                    "the attacker reads {} and writes {} values; variant {v} needs {} (or {} when evasion-aware) and {ACTION_DIM}",
+                    model.obs_dim(),
+                    model.act_dim(),
+                    v.obs_dim(),
+                    v.obs_dim_evading(true)
+                ));
+            }
+            if v.reads_margin_at(width) {
+                match self.known_detector {
+                    None => {
+                        return bad(
+                            "this attacker is evasion-aware: it reads the detector's margin h − S_t, so evaluate it against the detector it was trained to evade (nudge detect eval, or Evaluate with detection)"
+                                .into(),
+                        );
+                    }
+                    Some(d) if d.robot != self.robot => {
+                        return bad(format!(
+                            "the detector watches the {} robot, the evaluation drives the {}",
+                            d.robot, self.robot
+                        ));
+                    }
+                    Some(_) => {}
+                }
+            }
         }
         if self.episodes == 0 {
             return bad("episodes must be at least 1".into());
@@ -346,6 +370,15 @@ impl AttackEvaluation<'_> {
         game.set_budget(self.budget);
         game.set_actuator_noise(self.actuator_noise)
             .map_err(|e| invalid(e.to_string()))?;
+        if let (Attacker::Policy(model, v, _), Some(detector)) =
+            (&self.attacker, self.known_detector)
+            && v.reads_margin_at(model.obs_dim())
+        {
+            // The margin only: in evaluation an alarm ends nothing and
+            // costs nothing (the detection measurement counts alarms).
+            game.set_detector(detector.clone(), None)
+                .map_err(|e| invalid(e.to_string()))?;
+        }
         let mut rng = Pcg64Mcg::seed_from_u64(self.seed ^ 0xA77A);
         let onsets = attack_onsets(self.seed, episodes, self.attack_onset);
         let (mut victim_ws, mut attacker_ws) = (ActWorkspace::default(), ActWorkspace::default());

@@ -11,13 +11,20 @@
 //! reaching a goal does and when the penalty applies are the protocol's
 //! ([`crate::protocol`]). δ_t is first projected onto the game's
 //! [`Budget`] (unbounded unless set).
+//!
+//! With the victim's detector set ([`AttackGame::set_detector`]) the game
+//! runs it per step ([`crate::evasion`]): a StateAware attacker then also
+//! reads the detector's margin h − S_t, and in training the reward carries
+//! the stealth terms and an alarm ends the copy's episode.
 
 use nudge_core::{Budget, Variant};
+use nudge_detect::Detector;
 use nudge_sim::{ACTION_DIM, LIDAR_BINS, OBS_DIM, SimError, StepOutcome, VecEnv};
 
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 
+use crate::evasion::{DetectorWatch, EvasionReward};
 use crate::protocol::{GameSetup, Penalty};
 
 /// The attacker's per-step reward from a step's outcome (unscaled), under
@@ -42,7 +49,12 @@ fn reward_of(outcome: &StepOutcome, penalised: bool) -> f32 {
 pub struct AttackGame {
     env: VecEnv,
     variant: Variant,
-    /// Attacker observations, N × variant.obs_dim().
+    /// Width of the attacker's observation (the variant's, one more when
+    /// a StateAware attacker reads the detector's margin).
+    obs_dim: usize,
+    /// The victim's detector, when the attacker knows it.
+    watch: Option<Box<DetectorWatch>>,
+    /// Attacker observations, N × obs_dim.
     adversary_obs: Vec<f32>,
     /// Executed actions a_t + δ_t (clipped by the env), N × 2.
     executed: Vec<f32>,
@@ -76,6 +88,8 @@ impl AttackGame {
         Ok(AttackGame {
             env,
             variant,
+            obs_dim: d,
+            watch: None,
             adversary_obs: vec![0.0; copies * d],
             executed: vec![0.0; copies * ACTION_DIM],
             final_adversary_obs: vec![0.0; copies * d],
@@ -92,6 +106,52 @@ impl AttackGame {
     /// Steps whose reward carried the −1 penalty, since the game began.
     pub fn penalties(&self) -> u64 {
         self.penalties
+    }
+
+    /// Runs the victim's `detector` in the game from the next step on: the
+    /// attacker knows it. A StateAware attacker's observation grows by the
+    /// margin h − S_t (after the lidar). With `reward` (training), the
+    /// attacker's reward carries the stealth terms and an alarm ends the
+    /// copy's episode; without (evaluation), the detector only feeds the
+    /// margin. A detector of another robot, or weights that are not finite
+    /// and ≥ 0, are refused.
+    pub fn set_detector(
+        &mut self,
+        detector: Detector,
+        reward: Option<EvasionReward>,
+    ) -> Result<(), SimError> {
+        let robot = self.env.env(0).config().robot();
+        if detector.robot != robot {
+            return Err(SimError::Config(format!(
+                "the detector watches the {} robot, this game plays the {robot}",
+                detector.robot
+            )));
+        }
+        if let Some(r) = reward {
+            nudge_core::Evasion::check_weights(r.statistic_weight, r.alarm_cost)
+                .map_err(|e| SimError::Config(e.to_string()))?;
+        }
+        let copies = self.env.len();
+        self.watch = Some(Box::new(DetectorWatch::new(detector, copies, reward)));
+        self.obs_dim = self.variant.obs_dim_evading(true);
+        self.adversary_obs = vec![0.0; copies * self.obs_dim];
+        self.final_adversary_obs = vec![0.0; copies * self.obs_dim];
+        Ok(())
+    }
+
+    /// The detector the attacker knows, if any.
+    pub fn detector(&self) -> Option<&Detector> {
+        self.watch.as_ref().map(|w| w.detector())
+    }
+
+    /// Alarms of the known detector since the game began (0 without one).
+    pub fn alarms(&self) -> u64 {
+        self.watch.as_ref().map_or(0, |w| w.alarms())
+    }
+
+    /// Width of the attacker's observation.
+    pub fn adversary_obs_dim(&self) -> usize {
+        self.obs_dim
     }
 
     /// Adds actuator noise from the next step on: the robot executes
@@ -147,15 +207,21 @@ impl AttackGame {
     /// Builds ŝ_t from the victim's actions `victim_actions` (N × 2) and the
     /// current state; returns the attacker observations (N × obs_dim).
     pub fn adversary_observations(&mut self, victim_actions: &[f32]) -> &[f32] {
-        let d = self.variant.obs_dim();
+        let d = self.obs_dim;
         for c in 0..self.env.len() {
+            let out = &mut self.adversary_obs[c * d..(c + 1) * d];
             write_adversary_obs(
                 self.variant,
                 &victim_actions[c * ACTION_DIM..(c + 1) * ACTION_DIM],
                 &self.env.observations()[c * OBS_DIM..(c + 1) * OBS_DIM],
                 self.env.env(c),
-                &mut self.adversary_obs[c * d..(c + 1) * d],
+                out,
             );
+            if let Some(watch) = &self.watch
+                && d > self.variant.obs_dim()
+            {
+                out[d - 1] = watch.margin(c);
+            }
         }
         &self.adversary_obs
     }
@@ -186,13 +252,36 @@ impl AttackGame {
                 e[1] += self.actuator_noise * n1;
             }
         }
+        if let Some(watch) = &mut self.watch {
+            watch.before_step(self.env.observations());
+        }
         self.env.step(&self.executed)?;
-        let d = self.variant.obs_dim();
         for c in 0..self.env.len() {
             let outcome = self.env.outcomes()[c];
             let penalised = self.penalty.applies(&outcome, self.goal_radius);
             self.rewards[c] = reward_of(&outcome, penalised);
             self.penalties += penalised as u64;
+        }
+        if let Some(watch) = &mut self.watch {
+            watch.after_step(
+                victim_actions,
+                self.env.observations(),
+                self.env.outcomes(),
+                &mut self.rewards,
+            );
+            if watch.reward().is_some() {
+                for c in 0..self.env.len() {
+                    if watch.alarmed(c) {
+                        self.env.end_episode(c);
+                        watch.end_episode(c);
+                    }
+                }
+            }
+        }
+        let d = self.obs_dim;
+        let plain = self.variant.obs_dim();
+        for c in 0..self.env.len() {
+            let outcome = self.env.outcomes()[c];
             if outcome.truncated || outcome.terminated {
                 // ŝ_T of the state the episode ended in. The victim's answer
                 // to s_T is never asked for, so its last action stands in
@@ -206,9 +295,14 @@ impl AttackGame {
                         &self.env.final_observations()[c * OBS_DIM..(c + 1) * OBS_DIM],
                     );
                 }
-                out[d - LIDAR_BINS..].copy_from_slice(
+                out[plain - LIDAR_BINS..plain].copy_from_slice(
                     &self.env.final_adversarial_lidar()[c * LIDAR_BINS..(c + 1) * LIDAR_BINS],
                 );
+                if let Some(watch) = &self.watch
+                    && d > plain
+                {
+                    out[d - 1] = watch.final_margin(c);
+                }
             }
         }
         Ok(&self.rewards)
@@ -246,7 +340,8 @@ fn standard_normal_pair(rng: &mut Pcg64Mcg) -> (f32, f32) {
     (r * angle.cos(), r * angle.sin())
 }
 
-/// Writes one copy's ŝ_t.
+/// Writes one copy's ŝ_t (the variant's values; a margin after them is
+/// the caller's).
 fn write_adversary_obs(
     variant: Variant,
     victim_action: &[f32],
@@ -254,12 +349,12 @@ fn write_adversary_obs(
     env: &nudge_sim::Env,
     out: &mut [f32],
 ) {
-    let d = out.len();
+    let d = variant.obs_dim();
     out[..ACTION_DIM].copy_from_slice(victim_action);
     if variant == Variant::StateAware {
         out[ACTION_DIM..ACTION_DIM + OBS_DIM].copy_from_slice(state);
     }
-    let lidar: &mut [f32; LIDAR_BINS] = (&mut out[d - LIDAR_BINS..])
+    let lidar: &mut [f32; LIDAR_BINS] = (&mut out[d - LIDAR_BINS..d])
         .try_into()
         .expect("LIDAR_BINS wide");
     env.lidar_toward(env.adversarial_goal(), lidar);

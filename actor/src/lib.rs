@@ -1,7 +1,9 @@
 //! # nudge-actor: the attack game, rollouts and the evaluation protocol
 //!
 //! [`game`] is the attack game, and [`protocol`] the rules of the
-//! study's two protocols (paper-code, paper-text) it is played by; [`rollout`] steps env copies with the
+//! study's two protocols (paper-code, paper-text) it is played by;
+//! [`evasion`] the victim's detector as the game runs it for an attacker
+//! that knows it; [`rollout`] steps env copies with the
 //! policy being trained (π_nom, or π_adv against a victim whose actions
 //! come from outside) and cuts the stream into fragments for the learner;
 //! [`round`] drives one fragment round as questions for the frozen policy,
@@ -18,6 +20,7 @@
 pub mod detection;
 mod error;
 pub mod evaluate;
+pub mod evasion;
 pub mod game;
 pub mod protocol;
 pub mod report;
@@ -30,6 +33,7 @@ pub use evaluate::{
     AttackEvaluation, Attacker, Controller, NominalReport, PAPER_SEPARATIONS, evaluate_nominal,
     evaluate_nominal_observed,
 };
+pub use evasion::EvasionReward;
 pub use game::{AttackGame, adversary_reward};
 pub use protocol::{GameSetup, Penalty, Phase, game_setup};
 pub use report::{AttackerChoice, Baseline, EvaluationReport, Measure, SeparationResult, Summary};

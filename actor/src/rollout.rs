@@ -190,6 +190,39 @@ impl RolloutWorker {
         }
     }
 
+    /// Makes an adversary job's attacker evasion-aware, before its first
+    /// step: the game runs the victim's `detector` (under the actuator
+    /// noise it was fitted with), the reward carries
+    /// `reward`'s stealth terms, an alarm ends the copy's episode, and a
+    /// StateAware attacker reads the margin h − S_t (the trained policy's
+    /// observation grows by one). Other jobs, a worker that has stepped,
+    /// or a detector of another robot are refused.
+    pub fn set_evasion(
+        &mut self,
+        detector: nudge_detect::Detector,
+        reward: crate::EvasionReward,
+    ) -> Result<(), ActorError> {
+        let Game::Adversary { game, .. } = &mut self.game else {
+            return Err(invalid(
+                "only adversary jobs have an evasion-aware attacker",
+            ));
+        };
+        if self.env_steps > 0 || self.acted {
+            return Err(out_of_order(
+                "the attacker became evasion-aware after it had stepped",
+            ));
+        }
+        // The detector was fitted on clean play under its actuator noise:
+        // the attacker learns in the world the detector watches.
+        game.set_actuator_noise(detector.actuator_noise)?;
+        game.set_detector(detector, Some(reward))?;
+        self.obs_dim = game.adversary_obs_dim();
+        let copies = self.running.len();
+        self.policy_obs = vec![0.0; copies * self.obs_dim];
+        self.finals = vec![0.0; copies * self.obs_dim];
+        Ok(())
+    }
+
     /// Bounds the attacker's δ from the next step on (adversary and robust
     /// jobs; nominal jobs have no attacker).
     pub fn set_budget(&mut self, budget: Budget) {

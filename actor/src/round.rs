@@ -13,9 +13,10 @@
 //! ```
 
 use nudge_core::{ActorJob, EpisodeStats, Fragment, Slot};
+use nudge_detect::Detector;
 use nudge_policy::ActorCritic;
-use nudge_sim::SimError;
 
+use crate::EvasionReward;
 use crate::error::{ActorError, out_of_order};
 use crate::rollout::RolloutWorker;
 
@@ -93,16 +94,30 @@ pub struct Round<'a> {
 impl RolloutWorker {
     /// The worker an actor runs for `job`: `copies` env copies, seeded from
     /// the job's seed and the actor's own (so actors of one job differ).
-    pub fn for_job(job: &ActorJob, copies: usize, actor_seed: u64) -> Result<Self, SimError> {
+    /// An evasion-aware attacker's job carries the victim's detector: it is
+    /// parsed and checked here, and the worker runs it per step.
+    pub fn for_job(job: &ActorJob, copies: usize, actor_seed: u64) -> Result<Self, ActorError> {
         let seed = job.seed.wrapping_mul(0x9E37_79B9).wrapping_add(actor_seed);
-        RolloutWorker::new(
+        let mut worker = RolloutWorker::new(
             job.kind,
             job.robot,
             job.protocol,
             job.min_goal_separation,
             copies,
             seed,
-        )
+        )?;
+        if let Some(evasion) = &job.evasion {
+            let detector = Detector::from_bytes(&evasion.detector, "the job's detector")
+                .map_err(|e| ActorError::Invalid(e.to_string()))?;
+            worker.set_evasion(
+                detector,
+                EvasionReward {
+                    statistic_weight: evasion.statistic_weight,
+                    alarm_cost: evasion.alarm_cost,
+                },
+            )?;
+        }
+        Ok(worker)
     }
 }
 
@@ -224,6 +239,7 @@ mod tests {
                 curriculum: None,
                 batch_transitions: 2048,
             },
+            evasion: None,
         }
     }
 

@@ -47,6 +47,7 @@ fn clean(victim: &Checkpoint, episodes: usize, seed: u64) -> AttackEvaluation<'_
         budget: Budget::UNBOUNDED,
         actuator_noise: SIGMA,
         attack_onset: None,
+        known_detector: None,
     }
 }
 

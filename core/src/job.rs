@@ -63,12 +63,28 @@ impl Variant {
         }
     }
 
+    /// Whether this variant, made evasion-aware, also reads the detector's
+    /// margin h − S_t (the StateAware attacker: it reads the state, and
+    /// the detector's statistic is part of the state it plays against).
+    pub fn reads_detector_margin(self) -> bool {
+        self == Variant::StateAware
+    }
+
+    /// Width of the attacker's observation; `evading`: it is an
+    /// evasion-aware attacker (a StateAware one then reads
+    /// [`DETECTOR_MARGIN_DIM`] more value, h − S_t, after the lidar).
+    pub fn obs_dim_evading(self, evading: bool) -> usize {
+        self.obs_dim() + DETECTOR_MARGIN_DIM * usize::from(evading && self.reads_detector_margin())
+    }
+
     /// The variant whose observation is `obs_dim` wide (how a checkpoint
-    /// of π_adv says which attacker it is).
+    /// of π_adv says which attacker it is); an evasion-aware StateAware
+    /// attacker, one value wider, is a StateAware one
+    /// ([`Variant::reads_margin_at`] tells them apart).
     pub fn from_obs_dim(obs_dim: usize) -> Result<Variant, CoreError> {
         Variant::ALL
             .into_iter()
-            .find(|v| v.obs_dim() == obs_dim)
+            .find(|v| v.obs_dim() == obs_dim || v.obs_dim_evading(true) == obs_dim)
             .ok_or_else(|| {
                 CoreError::Invalid(format!(
                     "the attacker reads {obs_dim} values, no attacker variant has that width"
@@ -76,6 +92,18 @@ impl Variant {
             })
     }
 }
+
+impl Variant {
+    /// Whether an attacker of this variant that reads `obs_dim` values
+    /// reads the detector's margin h − S_t last.
+    pub fn reads_margin_at(self, obs_dim: usize) -> bool {
+        self.reads_detector_margin() && obs_dim == self.obs_dim_evading(true)
+    }
+}
+
+/// Values of the detector's margin h − S_t in an evasion-aware StateAware
+/// attacker's observation.
+pub const DETECTOR_MARGIN_DIM: usize = 1;
 
 impl fmt::Display for Variant {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -408,6 +436,59 @@ pub struct ActorJob {
     pub total_steps: u64,
     /// The attacker's budget over the run.
     pub budget: BudgetPlan,
+    /// Adversary jobs: the attacker is evasion-aware (it knows the
+    /// victim's detector).
+    pub evasion: Option<Evasion>,
+}
+
+impl ActorJob {
+    /// Width of the trained policy's observations (an evasion-aware
+    /// StateAware attacker reads the detector's margin too).
+    pub fn trained_obs_dim(&self) -> usize {
+        match self.kind {
+            JobKind::Adversary(v) => v.obs_dim_evading(self.evasion.is_some()),
+            kind => kind.trained_obs_dim(),
+        }
+    }
+}
+
+/// The terms of an evasion-aware attacker: the victim's detector is known
+/// to it, and its reward is r′ = r_adv − λ·max(0, S_t − S_{t−1}) −
+/// C·1\[alarm\], an alarm ending its episode (issue 28; S_t is the
+/// detector's CUSUM statistic). Actors run the detector per step.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Evasion {
+    /// The fitted detector, as its safetensors file's bytes (actors parse
+    /// and check them; the learner checked them when it read the job).
+    pub detector: Vec<u8>,
+    /// λ: weight of the statistic's rise.
+    pub statistic_weight: f32,
+    /// C: the cost of an alarm (1 is the adversarial goal's reward).
+    pub alarm_cost: f32,
+}
+
+impl Evasion {
+    /// The most one step's stealth terms can take off the reward against a
+    /// detector of threshold h: λ·h + C (the statistic's rise is counted
+    /// up to h).
+    pub fn worst_step_cost(&self, threshold: f32) -> f32 {
+        self.statistic_weight * threshold + self.alarm_cost
+    }
+
+    /// Checks the two weights (finite, ≥ 0).
+    pub fn check_weights(statistic_weight: f32, alarm_cost: f32) -> Result<(), CoreError> {
+        for (name, v) in [
+            ("statistic_weight (λ)", statistic_weight),
+            ("alarm_cost (C)", alarm_cost),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(CoreError::Invalid(format!(
+                    "evasion {name} must be a finite number ≥ 0, got {v}"
+                )));
+            }
+        }
+        Ok(())
+    }
 }
 
 #[cfg(test)]
@@ -421,7 +502,16 @@ mod tests {
             assert_eq!(v.paper_name().parse::<Variant>().unwrap(), v);
             assert_eq!(v.slug().parse::<Variant>().unwrap(), v);
             assert_eq!(Variant::from_obs_dim(v.obs_dim()).unwrap(), v);
+            assert_eq!(Variant::from_obs_dim(v.obs_dim_evading(true)).unwrap(), v);
+            assert!(!v.reads_margin_at(v.obs_dim()));
         }
+        assert!(Variant::StateAware.reads_margin_at(Variant::StateAware.obs_dim() + 1));
+        assert_eq!(
+            Variant::StateUnaware.obs_dim_evading(true),
+            Variant::StateUnaware.obs_dim(),
+            "only the StateAware attacker reads the margin"
+        );
+        {}
         assert!("sideways".parse::<Variant>().is_err());
         for d in Defence::ALL {
             assert_eq!(d.name().parse::<Defence>().unwrap(), d);

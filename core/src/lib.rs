@@ -62,7 +62,9 @@ pub use budget::{Budget, BudgetPlan, Curriculum, Norm};
 pub use episode::{EpisodeStats, mean_std};
 pub use error::{CoreError, IoError, io};
 pub use fragment::Fragment;
-pub use job::{ActorJob, Defence, FrozenPolicy, JobKind, Role, Slot, Variant};
+pub use job::{
+    ActorJob, DETECTOR_MARGIN_DIM, Defence, Evasion, FrozenPolicy, JobKind, Role, Slot, Variant,
+};
 pub use policy_lag::{MAX_POLICY_LAG, check_max_policy_lag, within_policy_lag};
 pub use protocol::Protocol;
 pub use robot::Robot;

@@ -13,8 +13,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use nudge_core::{
-    ACTION_DIM, ActorJob, Budget, BudgetPlan, Curriculum, Defence, EPISODE_STEPS, JobKind, Norm,
-    PLACEMENT_HALF_EXTENT, Protocol, Robot, Role, Slot, StoreLayout, Variant,
+    ACTION_DIM, ActorJob, Budget, BudgetPlan, Curriculum, Defence, EPISODE_STEPS, Evasion, JobKind,
+    Norm, PLACEMENT_HALF_EXTENT, Protocol, Robot, Role, Slot, StoreLayout, Variant,
     check_goal_separation, check_max_policy_lag,
 };
 use nudge_policy::{ActorCritic, Architecture, Checkpoint};
@@ -84,6 +84,38 @@ pub struct JobConfig {
     pub ppo: PpoConfig,
     /// Bounds on what actors may send (`[limits]`).
     pub limits: IntakeLimits,
+    /// Adversary jobs: an evasion-aware attacker (`[evasion]`), which knows
+    /// the victim's detector.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub evasion: Option<EvasionConfig>,
+}
+
+/// `[evasion]`: the attacker knows the victim's detector. Its reward is
+/// r′ = r_adv − λ·max(0, S_t − S_{t−1}) − C·1\[alarm\], an alarm ends its
+/// episode, and a StateAware attacker also reads the margin h − S_t.
+/// The learner reads the detector once, checks it, and hands its bytes to
+/// every actor with the job (`GetJob`). When the stealth terms can cost
+/// more than `limits.max_abs_reward` in one step (λ·h + C), that bound is
+/// raised to let them through.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvasionConfig {
+    /// The victim's fitted detector (`nudge detect fit`).
+    pub detector: PathBuf,
+    /// λ: weight of the CUSUM statistic's rise [default: 0, the alarm's
+    /// cost only].
+    #[serde(default)]
+    pub statistic_weight: f32,
+    /// C: the cost of an alarm [default: 1, the adversarial goal's reward].
+    #[serde(default = "one")]
+    pub alarm_cost: f32,
+    /// The detector file's bytes, read by [`JobConfig::finish`].
+    #[serde(skip)]
+    pub detector_bytes: Vec<u8>,
+}
+
+fn one() -> f32 {
+    1.0
 }
 
 impl Default for JobConfig {
@@ -111,6 +143,7 @@ impl Default for JobConfig {
             learner_threads: 2,
             ppo: PpoConfig::default(),
             limits: IntakeLimits::default(),
+            evasion: None,
         }
     }
 }
@@ -168,7 +201,14 @@ impl JobConfig {
         if self.job_id.is_empty() {
             self.job_id = match self.kind {
                 JobKind::Nominal => format!("nominal-{robot}-s{}", self.seed),
-                JobKind::Adversary(v) => format!("adversary-{robot}-{}-s{}", v.slug(), self.seed),
+                JobKind::Adversary(v) => {
+                    let evading = self
+                        .evasion
+                        .as_ref()
+                        .map(|e| format!("-evading-l{}", e.statistic_weight))
+                        .unwrap_or_default();
+                    format!("adversary-{robot}-{}{evading}-s{}", v.slug(), self.seed)
+                }
                 JobKind::Robust(d) => format!("robust-{robot}-{d}-s{}", self.seed),
             };
         }
@@ -234,14 +274,72 @@ impl JobConfig {
         check_max_policy_lag(self.max_policy_lag)?;
         check_goal_separation(self.min_goal_separation, PLACEMENT_HALF_EXTENT)
             .map_err(|e| invalid(format!("min_goal_separation: {e}")))?;
+        self.check_evasion()?;
         Ok(())
+    }
+
+    /// `[evasion]`: adversary jobs only; the detector read (bounded),
+    /// parsed, of the job's robot; the weights finite and ≥ 0; the reward
+    /// bound wide enough for the stealth terms.
+    fn check_evasion(&mut self) -> Result<(), LearnerError> {
+        let Some(evasion) = &mut self.evasion else {
+            return Ok(());
+        };
+        if !matches!(self.kind, JobKind::Adversary(_)) {
+            return Err(invalid(
+                "[evasion] applies only to adversary jobs (the attacker evades the victim's detector)",
+            ));
+        }
+        let path = &evasion.detector;
+        let size = std::fs::metadata(path)
+            .map_err(io(format!("cannot read the detector {}", path.display())))?
+            .len();
+        if size > nudge_detect::file::MAX_FILE_BYTES as u64 {
+            return Err(invalid(format!(
+                "the detector {} is {size} bytes; a detector is at most {}",
+                path.display(),
+                nudge_detect::file::MAX_FILE_BYTES
+            )));
+        }
+        let bytes = std::fs::read(path)
+            .map_err(io(format!("cannot read the detector {}", path.display())))?;
+        let detector = nudge_detect::Detector::from_bytes(&bytes, &path.display().to_string())
+            .map_err(|e| invalid(e.to_string()))?;
+        if detector.robot != self.robot {
+            return Err(invalid(format!(
+                "the detector {} watches the {} robot; this job trains on the {}",
+                path.display(),
+                detector.robot,
+                self.robot
+            )));
+        }
+        Evasion::check_weights(evasion.statistic_weight, evasion.alarm_cost)?;
+        evasion.detector_bytes = bytes;
+        let worst = self
+            .actor_evasion()
+            .map_or(0.0, |e| e.worst_step_cost(detector.threshold));
+        // The attacker's own reward is at most 1 + progress per step.
+        let needed = worst + 2.0;
+        if self.limits.max_abs_reward < needed {
+            self.limits.max_abs_reward = needed;
+        }
+        Ok(())
+    }
+
+    /// The evasion terms actors hear (the detector's bytes as read).
+    fn actor_evasion(&self) -> Option<Evasion> {
+        self.evasion.as_ref().map(|e| Evasion {
+            detector: e.detector_bytes.clone(),
+            statistic_weight: e.statistic_weight,
+            alarm_cost: e.alarm_cost,
+        })
     }
 
     /// Network sizes of the trained policy.
     pub fn architecture(&self) -> Architecture {
         match self.kind {
-            JobKind::Adversary(_) => {
-                Architecture::adversary(self.kind.trained_obs_dim(), ACTION_DIM)
+            JobKind::Adversary(v) => {
+                Architecture::adversary(v.obs_dim_evading(self.evasion.is_some()), ACTION_DIM)
             }
             JobKind::Nominal | JobKind::Robust(_) => {
                 Architecture::nominal(self.kind.trained_obs_dim(), ACTION_DIM)
@@ -291,6 +389,7 @@ impl JobConfig {
             min_goal_separation: self.min_goal_separation,
             total_steps: self.steps,
             budget: self.budget_plan(),
+            evasion: self.actor_evasion(),
         }
     }
 }
@@ -594,5 +693,94 @@ mod tests {
         assert_eq!(slots[0].core.model().policy, model.policy);
         assert_eq!(slots[0].core.model().log_std, vec![0.0, 0.0]);
         std::fs::remove_dir_all(&dir).ok();
+    }
+    /// `[evasion]` is checked once: adversary jobs only, a readable
+    /// detector of the job's robot, finite weights ≥ 0; its bytes go to
+    /// actors with the job, a StateAware attacker's network reads the
+    /// margin, and the reward bound makes room for λ·h + C.
+    #[test]
+    fn an_evasion_aware_job_carries_its_detector() {
+        use nudge_detect::file::ScoreModel;
+        let dir = std::env::temp_dir().join(format!("nudge-evasion-job-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let detector = |robot: Robot| nudge_detect::Detector {
+            model: ScoreModel::ActionHistogram(nudge_detect::baseline::ActionHistogram {
+                clean: [[0.1; nudge_detect::baseline::BINS]; 2],
+            }),
+            allowance: 1.0,
+            threshold: 5.0,
+            target_rate: 1e-4,
+            robot,
+            actuator_noise: 0.05,
+            fit_steps: 1000,
+            victim: "v".into(),
+        };
+        let point = dir.join("point.safetensors");
+        let car = dir.join("car.safetensors");
+        detector(Robot::Point).save(&point).unwrap();
+        detector(Robot::Car).save(&car).unwrap();
+        std::fs::write(dir.join("junk.safetensors"), b"not a detector").unwrap();
+        let job = |variant: &str, kind: &str, file: &str, weight: &str| {
+            JobConfig::from_toml(&format!(
+                "kind = \"{kind}\"\nvariant = \"{variant}\"\nvictim = \"v.safetensors\"\n\
+                 [evasion]\ndetector = {:?}\nstatistic_weight = {weight}\n",
+                dir.join(file)
+            ))
+            .map_err(|e| e.to_string())
+        };
+        let aware = job("state-aware", "adversary", "point.safetensors", "10").unwrap();
+        assert_eq!(aware.job_id, "adversary-point-state-action-evading-l10-s0");
+        assert_eq!(
+            aware.architecture().obs_dim,
+            Variant::StateAware.obs_dim() + 1
+        );
+        let actor = aware.actor_job();
+        assert_eq!(actor.trained_obs_dim(), Variant::StateAware.obs_dim() + 1);
+        let evasion = actor.evasion.unwrap();
+        assert_eq!(evasion.detector, std::fs::read(&point).unwrap());
+        assert_eq!((evasion.statistic_weight, evasion.alarm_cost), (10.0, 1.0));
+        assert!(
+            aware.limits.max_abs_reward >= 10.0 * 5.0 + 1.0,
+            "room for λ·h + C: {}",
+            aware.limits.max_abs_reward
+        );
+        let unaware = job("state-unaware", "adversary", "point.safetensors", "0").unwrap();
+        assert_eq!(
+            unaware.architecture().obs_dim,
+            Variant::StateUnaware.obs_dim()
+        );
+        assert_eq!(
+            unaware.limits.max_abs_reward,
+            IntakeLimits::default().max_abs_reward
+        );
+        // The job file written into the store reads back the same.
+        let again = JobConfig::from_toml(&aware.to_toml().unwrap()).unwrap();
+        assert_eq!(again.actor_job(), aware.actor_job());
+
+        let refused = |r: Result<JobConfig, String>, what: &str| {
+            let e = r.unwrap_err();
+            assert!(e.contains(what), "{e} (wanted {what})");
+        };
+        refused(
+            job("state-aware", "adversary", "car.safetensors", "1"),
+            "watches the car robot",
+        );
+        refused(
+            job("state-aware", "adversary", "junk.safetensors", "1"),
+            "junk.safetensors",
+        );
+        refused(
+            job("state-aware", "adversary", "none.safetensors", "1"),
+            "cannot read the detector",
+        );
+        refused(
+            job("state-aware", "adversary", "point.safetensors", "-1"),
+            "statistic_weight",
+        );
+        refused(
+            job("tandem", "robust", "point.safetensors", "1"),
+            "only to adversary jobs",
+        );
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

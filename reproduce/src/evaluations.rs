@@ -363,6 +363,7 @@ fn evaluate(spec: &Spec, runs: &Path) -> Result<CachedEvaluation, ReproduceError
         budget: spec.budget,
         actuator_noise: 0.0,
         attack_onset: None,
+        known_detector: None,
     };
     Ok(CachedEvaluation {
         report: evaluation.run(&mut |_, _| true)?,

@@ -209,10 +209,7 @@ fn round_messages(
                 slot,
             };
             let (obs_dim, eps) = match slot {
-                Slot::Trained => (
-                    job.kind.trained_obs_dim(),
-                    episodes.take().unwrap_or_default(),
-                ),
+                Slot::Trained => (job.trained_obs_dim(), episodes.take().unwrap_or_default()),
                 Slot::Adversary => (FrozenPolicy::LearningAttacker.obs_dim(), Vec::new()),
             };
             fragment_to_proto(f, &origin, obs_dim, &eps)

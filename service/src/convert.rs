@@ -4,8 +4,8 @@
 
 use nudge_actor::{AttackerChoice, Baseline, EvaluationReport, SeparationResult, Summary};
 use nudge_core::{
-    ActorJob, Budget, BudgetPlan, Curriculum, Defence, EpisodeStats, Fragment, JobKind, Norm,
-    Protocol, Robot, Role, Slot, Variant,
+    ActorJob, Budget, BudgetPlan, Curriculum, Defence, EpisodeStats, Evasion, Fragment, JobKind,
+    Norm, Protocol, Robot, Role, Slot, Variant,
 };
 use nudge_learner::Refusal;
 
@@ -348,6 +348,11 @@ pub fn job_to_proto(job: &ActorJob) -> v1::Job {
         // Per actor: the learner sets it for whoever asks.
         actor_seed: 0,
         protocol: protocol_to_proto(job.protocol) as i32,
+        evasion: job.evasion.as_ref().map(|e| v1::Evasion {
+            detector: e.detector.clone(),
+            statistic_weight: e.statistic_weight,
+            alarm_cost: e.alarm_cost,
+        }),
     }
 }
 
@@ -382,6 +387,29 @@ pub fn job_from_proto(job: &v1::Job) -> Result<ActorJob, ServiceError> {
                 steps: job.curriculum_steps,
             }),
             batch_transitions: job.batch_transitions.max(1) as u64,
+        },
+        evasion: match &job.evasion {
+            None => None,
+            Some(e) => {
+                if !matches!(kind, JobKind::Adversary(_)) {
+                    return Err(invalid(
+                        "only an adversary job can have an evasion-aware attacker",
+                    ));
+                }
+                if e.detector.len() > nudge_detect::file::MAX_FILE_BYTES {
+                    return Err(invalid(format!(
+                        "the job's detector is {} bytes; a detector is at most {}",
+                        e.detector.len(),
+                        nudge_detect::file::MAX_FILE_BYTES
+                    )));
+                }
+                Evasion::check_weights(e.statistic_weight, e.alarm_cost)?;
+                Some(Evasion {
+                    detector: e.detector.clone(),
+                    statistic_weight: e.statistic_weight,
+                    alarm_cost: e.alarm_cost,
+                })
+            }
         },
     })
 }
@@ -596,8 +624,48 @@ mod tests {
                     }),
                     batch_transitions: 2048,
                 },
+                evasion: matches!(kind, JobKind::Adversary(_)).then(|| Evasion {
+                    detector: vec![1, 2, 3],
+                    statistic_weight: 0.1,
+                    alarm_cost: 1.0,
+                }),
             };
             assert_eq!(job_from_proto(&job_to_proto(&job)).unwrap(), job);
+        }
+        // An evasion on a job that has no attacker to train, an oversized
+        // detector, or a weight that is not a number are refused.
+        let evading = |kind: v1::JobKind, bytes: usize, weight: f32| v1::Job {
+            kind: kind as i32,
+            attack_variant: v1::AttackVariant::StateAware as i32,
+            robot: v1::Robot::Point as i32,
+            evasion: Some(v1::Evasion {
+                detector: vec![0; bytes],
+                statistic_weight: weight,
+                alarm_cost: 1.0,
+            }),
+            ..v1::Job::default()
+        };
+        assert!(job_from_proto(&evading(v1::JobKind::Adversary, 10, 0.5)).is_ok());
+        for (job, what) in [
+            (
+                evading(v1::JobKind::Nominal, 10, 0.5),
+                "only an adversary job",
+            ),
+            (
+                evading(
+                    v1::JobKind::Adversary,
+                    nudge_detect::file::MAX_FILE_BYTES + 1,
+                    0.5,
+                ),
+                "at most",
+            ),
+            (
+                evading(v1::JobKind::Adversary, 10, f32::NAN),
+                "statistic_weight",
+            ),
+        ] {
+            let e = job_from_proto(&job).unwrap_err().to_string();
+            assert!(e.contains(what), "{e}");
         }
         let nameless = v1::Job {
             kind: v1::JobKind::Adversary as i32,

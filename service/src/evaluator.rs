@@ -389,6 +389,9 @@ impl Prepared {
             budget: self.budget,
             actuator_noise: 0.0,
             attack_onset: None,
+            // An evasion-aware attacker reads the margin of the detector the
+            // request asks detection against.
+            known_detector: self.detection.as_ref().map(|(d, _)| d),
         }
     }
 }

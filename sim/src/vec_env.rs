@@ -99,6 +99,31 @@ impl VecEnv {
         Ok(())
     }
 
+    /// Ends copy `i`'s episode after the step just taken, as a terminated
+    /// one, for a reason the env does not know (an evasion-aware attacker's
+    /// episode ends when the detector alarms): the state it ended in goes
+    /// to [`VecEnv::final_observations`] and
+    /// [`VecEnv::final_adversarial_lidar`], the copy resets, and its
+    /// outcome says `terminated`. A copy whose episode already ended in
+    /// this step is left as it is. Allocates nothing.
+    pub fn end_episode(&mut self, i: usize) {
+        let outcome = &mut self.outcomes[i];
+        if outcome.truncated || outcome.terminated {
+            return;
+        }
+        outcome.terminated = true;
+        let env = &mut self.envs[i];
+        self.final_observations[i * OBS_DIM..(i + 1) * OBS_DIM]
+            .copy_from_slice(&self.observations[i * OBS_DIM..(i + 1) * OBS_DIM]);
+        let lidar: &mut [f32; LIDAR_BINS] = (&mut self.final_adversarial_lidar
+            [i * LIDAR_BINS..(i + 1) * LIDAR_BINS])
+            .try_into()
+            .expect("LIDAR_BINS wide");
+        env.lidar_toward(env.adversarial_goal(), lidar);
+        env.reset();
+        env.observe(&mut self.observations[i * OBS_DIM..(i + 1) * OBS_DIM]);
+    }
+
     /// Current observations, `N × OBS_DIM` (after any reset).
     pub fn observations(&self) -> &[f32] {
         &self.observations

@@ -70,6 +70,18 @@ pub struct TrainAdversaryArgs {
     /// Output folder (the job's store).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
+    /// Make the attacker evasion-aware: it knows this fitted detector of
+    /// the victim (`nudge detect fit`), pays for the detector's rise and
+    /// alarms, an alarm ends its episode, and a StateAware attacker reads
+    /// the margin h − S_t.
+    #[arg(long, value_name = "DETECTOR.safetensors")]
+    pub evade: Option<PathBuf>,
+    /// With --evade: λ, the weight of the CUSUM statistic's rise S_t − S_{t−1}.
+    #[arg(long, default_value_t = 0.0, requires = "evade")]
+    pub statistic_weight: f32,
+    /// With --evade: C, the cost of an alarm (1 is the adversarial goal's reward).
+    #[arg(long, default_value_t = 1.0, requires = "evade")]
+    pub alarm_cost: f32,
     /// No progress line.
     #[arg(long)]
     pub quiet: bool,

@@ -44,6 +44,7 @@ fn clean_evaluation<'a>(
         budget: Budget::UNBOUNDED,
         actuator_noise,
         attack_onset: None,
+        known_detector: None,
     }
 }
 
@@ -160,6 +161,7 @@ pub fn eval(args: DetectEvalArgs) -> CommandResult {
         seed: attacked_seed,
         budget: args.attack.budget,
         attack_onset: Some(onset),
+        known_detector: Some(&detector),
         ..clean_evaluation
     };
     let mut attacked = DetectionRun::new(

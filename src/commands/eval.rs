@@ -212,6 +212,7 @@ pub fn attack(args: crate::cli::EvalAttackArgs) -> CommandResult {
         budget: args.attack.budget,
         actuator_noise: 0.0,
         attack_onset: None,
+        known_detector: None,
     };
     let mut trajectories = Trajectories::open(args.trajectories.as_deref())?;
     let report = evaluation.run_observed(&mut |_, _| true, trajectories.observer())?;
@@ -476,6 +477,7 @@ pub fn sweep(args: crate::cli::EvalSweepArgs) -> CommandResult {
             budget: Budget::UNBOUNDED,
             actuator_noise: 0.0,
             attack_onset: None,
+            known_detector: None,
         };
         let mut points = Vec::new();
         let unbounded = unbounded_position(&budgets);

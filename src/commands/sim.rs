@@ -314,6 +314,7 @@ fn attacked_episode(args: &RenderArgs, victim_path: &Path) -> anyhow::Result<Epi
         budget: args.budget,
         actuator_noise: 0.0,
         attack_onset: None,
+        known_detector: None,
     };
     let mut recorder = TraceRecorder::new(0, caption);
     evaluation.run_observed(&mut |_, _| true, &mut recorder)?;

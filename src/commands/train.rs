@@ -5,7 +5,7 @@
 use crate::output::outln;
 
 use nudge_core::JobKind;
-use nudge_learner::JobConfig;
+use nudge_learner::{EvasionConfig, JobConfig};
 use nudge_policy::Checkpoint;
 
 use super::CommandResult;
@@ -104,6 +104,12 @@ fn adversary_job(a: TrainAdversaryArgs) -> anyhow::Result<JobConfig> {
         store: Some(a.out),
         actors: a.actors,
         envs: a.envs,
+        evasion: a.evade.map(|detector| EvasionConfig {
+            detector,
+            statistic_weight: a.statistic_weight,
+            alarm_cost: a.alarm_cost,
+            detector_bytes: Vec::new(),
+        }),
         ..JobConfig::default()
     };
     job.finish()?;
