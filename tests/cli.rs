@@ -417,6 +417,8 @@ fn reproduce_runs_a_tiny_grid_and_resumes() {
         "4096",
         "--jobs",
         "2",
+        "--detection-episodes",
+        "2",
         "--out",
         dir.to_str().unwrap(),
     ];
@@ -439,6 +441,8 @@ fn reproduce_runs_a_tiny_grid_and_resumes() {
         "## The paper's findings",
         "## Beyond the paper: attack transfer",
         "| point | finetune, log std reset to 0 |",
+        "## Beyond the paper: detecting the attacks",
+        "| evasion-aware learned StateAware, λ = 10 |",
     ] {
         assert!(report.contains(section), "REPORT.md lacks {section}");
     }
@@ -448,6 +452,7 @@ fn reproduce_runs_a_tiny_grid_and_resumes() {
         "episode-point.png",
         "extreme-actions.png",
         "budget-sweep.png",
+        "detection-evasion.png",
     ] {
         let png = std::fs::read(dir.join("figures").join(figure)).unwrap();
         assert_eq!(&png[1..4], b"PNG", "{figure}");
@@ -459,11 +464,23 @@ fn reproduce_runs_a_tiny_grid_and_resumes() {
         .unwrap();
     let stderr = String::from_utf8_lossy(&again.stderr);
     assert!(again.status.success(), "{stderr}");
-    assert!(stderr.contains("9 of 9 runs already trained"), "{stderr}");
+    // The paper's 9 and 8 evasion-aware attackers (2 variants, 4 λ).
+    assert!(stderr.contains("17 of 17 runs already trained"), "{stderr}");
     // 38 of the paper's protocol and the budget sweep, 5 transfer pairs
     // (the StateAware attacker against each of the five defended π_nom),
-    // and Table 1's 3 once more under the other protocol.
-    assert!(stderr.contains("0 of 46 evaluations to run"), "{stderr}");
+    // Table 1's 3 once more under the other protocol, and 69 detection
+    // rows: π_nom at 3 σ against 4 attackers, 16 budgets, 8 evasion-aware
+    // attackers, and 5 defended π_nom at 3 σ against 2 attackers (3 for
+    // finetune).
+    assert!(stderr.contains("0 of 115 evaluations to run"), "{stderr}");
+    // The detectors are in their victims' folders.
+    for detector in [
+        "nominal-point-s0/detector.safetensors",
+        "nominal-point-s0/detector-sigma0.1.safetensors",
+        "robust-point-tandem-s0/detector-sigma0.safetensors",
+    ] {
+        assert!(dir.join("runs").join(detector).is_file(), "{detector}");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 

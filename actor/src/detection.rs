@@ -16,11 +16,13 @@
 //! after the attack's onset, alarms in all, the peak of the CUSUM without
 //! restarts (the episode's score for AUROC), the first adversarial goal.
 
+use nudge_core::{Budget, Protocol, Robot};
 use nudge_detect::baseline::{ActionHistogram, GaussianDensity};
 use nudge_detect::file::{DetectorState, ScoreModel};
 use nudge_detect::{
     Detector, DetectorKind, ResidualModel, Transitions, calibrate_threshold, percentile,
 };
+use nudge_policy::{ActMode, ActorCritic};
 use nudge_sim::{ACTION_DIM, OBS_DIM, SENSOR_DIM};
 
 use crate::ActorError;
@@ -176,6 +178,132 @@ pub fn fit_detector(
     Ok(detector)
 }
 
+/// Steps of every episode a detector is fitted or measured on (the
+/// paper's).
+pub const DETECTION_EPISODE_STEPS: u32 = 1000;
+
+/// Clean (unattacked) episodes of `victim` under the evaluation protocol,
+/// for a fit or a measurement.
+#[allow(clippy::too_many_arguments)]
+pub fn clean_evaluation<'a>(
+    victim: &'a ActorCritic,
+    robot: Robot,
+    protocol: Protocol,
+    episodes: usize,
+    seed: u64,
+    actuator_noise: f32,
+    min_goal_separation: f32,
+) -> AttackEvaluation<'a> {
+    AttackEvaluation {
+        victim,
+        victim_mode: ActMode::Sample,
+        attacker: crate::Attacker::Baseline(crate::Baseline::None),
+        robot,
+        protocol,
+        min_goal_separations: vec![min_goal_separation],
+        episodes,
+        episode_steps: DETECTION_EPISODE_STEPS,
+        seed,
+        budget: Budget::UNBOUNDED,
+        actuator_noise,
+        attack_onset: None,
+        known_detector: None,
+    }
+}
+
+/// How a victim's detector is fitted: `nudge detect fit`'s settings, whose
+/// defaults the study's grid uses.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DetectorFit {
+    /// Which score the CUSUM runs on.
+    pub kind: DetectorKind,
+    /// The rules the clean episodes follow.
+    pub protocol: Protocol,
+    /// σ of the actuator noise on every executed action.
+    pub actuator_noise: f32,
+    /// Clean episodes the score model is fitted on.
+    pub fit_episodes: usize,
+    /// Further clean episodes the threshold is calibrated on.
+    pub calibration_episodes: usize,
+    /// False alarms per step the threshold allows.
+    pub target_rate: f64,
+    /// Seed of the fit's episodes (calibration's: seed + 1,000,003).
+    pub seed: u64,
+}
+
+impl Default for DetectorFit {
+    fn default() -> Self {
+        DetectorFit {
+            kind: DetectorKind::ActionConsistency,
+            protocol: Protocol::PaperCode,
+            actuator_noise: 0.05,
+            fit_episodes: 50,
+            calibration_episodes: 400,
+            target_rate: 1e-4,
+            seed: 0,
+        }
+    }
+}
+
+impl DetectorFit {
+    /// Seed offset of the calibration episodes from the fit's.
+    pub const CALIBRATION_SEED_OFFSET: u64 = 1_000_003;
+
+    /// Fits the detector of `victim` (named `victim_name` in the file) on
+    /// `robot`: clean episodes at the smallest of the paper's d_G, the
+    /// score model on the first batch, the threshold on the second.
+    pub fn fit(
+        &self,
+        victim: &ActorCritic,
+        victim_name: &str,
+        robot: Robot,
+    ) -> Result<Detector, ActorError> {
+        if !(self.target_rate.is_finite() && self.target_rate > 0.0 && self.target_rate < 1.0) {
+            return Err(crate::error::invalid(format!(
+                "the target false-alarm rate must lie in (0, 1), got {}",
+                self.target_rate
+            )));
+        }
+        let separation = crate::PAPER_SEPARATIONS[0];
+        let clean = |episodes, seed| {
+            record_steps(&clean_evaluation(
+                victim,
+                robot,
+                self.protocol,
+                episodes,
+                seed,
+                self.actuator_noise,
+                separation,
+            ))
+        };
+        let fit_steps = clean(self.fit_episodes, self.seed)?;
+        let calibration_steps = clean(
+            self.calibration_episodes,
+            self.seed + Self::CALIBRATION_SEED_OFFSET,
+        )?;
+        let template = Detector {
+            model: ScoreModel::ActionHistogram(ActionHistogram {
+                clean: [[0.1; nudge_detect::baseline::BINS]; 2],
+            }),
+            allowance: 0.0,
+            threshold: 0.0,
+            target_rate: self.target_rate,
+            robot,
+            actuator_noise: self.actuator_noise,
+            fit_steps: 0,
+            victim: victim_name.to_string(),
+        };
+        fit_detector(
+            self.kind,
+            &fit_steps,
+            &calibration_steps,
+            self.target_rate,
+            template,
+        )
+        .map_err(|e| crate::error::invalid(e.to_string()))
+    }
+}
+
 /// One episode under a detector.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct EpisodeDetection {
@@ -274,7 +402,7 @@ impl EpisodeObserver for DetectionRun<'_> {
 }
 
 /// What a detector did against one attacker (the table row).
-#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct DetectionSummary {
     /// Attacked episodes.
     pub episodes: usize,

@@ -4,8 +4,8 @@
 //! retraining or re-evaluating.
 //!
 //! An entry is reused while it was made under the protocol its spec asks
-//! for and the SHA-256 of every checkpoint it read is still that of the
-//! checkpoint on disk. Content, not file times: the times of a fresh clone
+//! for and the SHA-256 of every checkpoint (and detector) it read is still
+//! that of the file on disk. Content, not file times: the times of a fresh clone
 //! say nothing about which file came first.
 
 use std::collections::BTreeMap;
@@ -13,6 +13,7 @@ use std::io::Read;
 use std::path::Path;
 
 use nudge_actor::EvaluationReport;
+use nudge_actor::detection::DetectionSummary;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
@@ -31,10 +32,15 @@ pub struct CachedEvaluation {
     pub victim: String,
     /// The attacker's run, when a trained π_adv attacked.
     pub attacker_run: Option<String>,
-    /// SHA-256 (hex) of each checkpoint read, by run name (entries written
-    /// before digests were kept have none, and are redone).
+    /// SHA-256 (hex) of each checkpoint read, by run name, and of the
+    /// detector as `detector` (entries written before digests were kept
+    /// have none, and are redone).
     #[serde(default)]
     pub inputs: BTreeMap<String, String>,
+    /// A detection evaluation's row: what the victim's detector made of the
+    /// clean and the attacked episodes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub detection: Option<DetectionSummary>,
 }
 
 /// The SHA-256 of a file, in hex; `None` when it cannot be read.
@@ -64,10 +70,16 @@ pub fn input_digests(spec: &Spec, runs: &Path) -> BTreeMap<String, String> {
     if let Who::Run(n) = &spec.attacker {
         inputs.push(n);
     }
-    inputs
+    let mut digests: BTreeMap<String, String> = inputs
         .into_iter()
         .filter_map(|run| Some((run.to_string(), digest(&checkpoint(runs, run))?)))
-        .collect()
+        .collect();
+    if let Some(detection) = &spec.detection
+        && let Some(d) = digest(&detection.detector.path(runs))
+    {
+        digests.insert("detector".into(), d);
+    }
+    digests
 }
 
 fn path(evals: &Path, name: &str) -> std::path::PathBuf {
@@ -101,4 +113,9 @@ pub fn store(evals: &Path, name: &str, cached: &CachedEvaluation) -> Result<(), 
 /// A cached evaluation's report, if there is one.
 pub fn load(evals: &Path, name: &str) -> Option<EvaluationReport> {
     read(evals, name).map(|c| c.report)
+}
+
+/// A cached detection evaluation's report and row, if there is one.
+pub fn load_detection(evals: &Path, name: &str) -> Option<(EvaluationReport, DetectionSummary)> {
+    read(evals, name).and_then(|c| Some((c.report, c.detection?)))
 }

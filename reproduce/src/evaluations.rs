@@ -13,7 +13,10 @@ use nudge_actor::{AttackEvaluation, Attacker, Baseline, PAPER_SEPARATIONS};
 use nudge_core::{Budget, Defence, Norm, Protocol, Robot, Variant};
 use nudge_policy::{ActMode, Checkpoint};
 
-use super::grid::{DefendedNominal, GridSize, Run, checkpoint, names};
+use super::grid::{
+    ACTUATOR_NOISES, DefendedNominal, DetectorToFit, EVASION_NOISE, GridSize, Run, checkpoint,
+    names,
+};
 use super::schedule::{RunState, run_state};
 use crate::error::{ReproduceError, io};
 pub use crate::eval_cache::{CachedEvaluation, load};
@@ -85,7 +88,28 @@ pub struct Spec {
     pub separations: Vec<f32>,
     /// Which rules of the study the episodes follow.
     pub protocol: Protocol,
+    /// A detection evaluation: the victim's detector watches clean and
+    /// attacked episodes (issue 28).
+    pub detection: Option<DetectionEval>,
 }
+
+/// What a detection evaluation runs: the victim's detector (fitted first
+/// if it is not there) and how many clean and attacked episodes, each
+/// attack starting at a step drawn from [`DETECTION_ONSET`].
+#[derive(Clone, Debug)]
+pub struct DetectionEval {
+    /// The detector.
+    pub detector: DetectorToFit,
+    /// Clean and attacked episodes (each).
+    pub episodes: usize,
+}
+
+/// The steps an attack may start at in a detection evaluation (t₀ ~ U).
+pub const DETECTION_ONSET: (u32, u32) = (50, 300);
+
+/// Seed of the detection evaluations' episodes: the π_nom seed plus this,
+/// apart from the detectors' fitting and calibration seeds.
+pub const DETECTION_SEED: u64 = 5_000_000;
 
 impl Spec {
     /// The grid runs whose checkpoints it reads: the victim, and the
@@ -115,6 +139,16 @@ pub mod eval_names {
     /// does not run by (Table 1's sensitivity to the protocol).
     pub fn under(name: &str, protocol: Protocol) -> String {
         format!("{name}--{protocol}")
+    }
+    /// A detection row: `victim` watched by its detector of σ
+    /// `actuator_noise` against `who` (a run or a baseline) within `budget`.
+    pub fn detected(victim: &str, actuator_noise: f32, who: &str, budget: Budget) -> String {
+        let bound = if budget == Budget::UNBOUNDED {
+            String::new()
+        } else {
+            format!("--{}", budget.to_string().replace(':', ""))
+        };
+        format!("detect-{victim}-sigma{actuator_noise}--{who}{bound}")
     }
     /// One point of the budget sweep.
     pub fn sweep(robot: Robot, seed: u64, who: SweepAttacker, budget: Budget) -> String {
@@ -184,6 +218,7 @@ pub fn plan(size: &GridSize) -> Vec<Spec> {
                     budget,
                     separations: seps,
                     protocol: size.protocol,
+                    detection: None,
                 })
             };
             add(
@@ -294,6 +329,7 @@ pub fn plan(size: &GridSize) -> Vec<Spec> {
                 budget: Budget::UNBOUNDED,
                 separations: vec![JUDGED_SEPARATION],
                 protocol: size.protocol,
+                detection: None,
             });
         }
     }
@@ -324,7 +360,129 @@ pub fn plan(size: &GridSize) -> Vec<Spec> {
                 budget: Budget::UNBOUNDED,
                 separations: vec![JUDGED_SEPARATION],
                 protocol: size.protocol,
+                detection: None,
             });
+        }
+    }
+    out.extend(detection_plan(size));
+    out
+}
+
+/// The L∞ and L2 radii the learned attackers are projected onto in the
+/// detection table.
+pub const DETECTION_EPSILONS: [f32; 4] = [0.05, 0.1, 0.2, 0.5];
+
+/// Who attacks in the detection table, as (name in the evaluation's name,
+/// attacker): the learned attackers by run name, the baselines by theirs.
+fn baseline_name(b: Baseline) -> &'static str {
+    match b {
+        Baseline::None => "none",
+        Baseline::Random => "random",
+        Baseline::Oracle => "oracle",
+    }
+}
+
+/// The detection table's evaluations (issue 28), for every π_nom seed of
+/// the detection study: the undefended π_nom at each σ against the random
+/// attacker, both learned attackers and the oracle; at the evasion σ, the
+/// learned attackers projected onto each budget and every evasion-aware
+/// attacker (against the detector it knows); and each defended π_nom, with
+/// its own detector at each σ, against the attacker it was trained
+/// against, the oracle, and (finetune) the fresh attacker.
+pub fn detection_plan(size: &GridSize) -> Vec<Spec> {
+    let mut out = Vec::new();
+    for &robot in &size.robots {
+        for seed in size.detection_seeds() {
+            let nominal = names::nominal(robot, seed);
+            let attacker = names::adversary(robot, Variant::StateUnaware, seed);
+            let mut add = |victim: &str, noise: f32, who: Who, budget: Budget| {
+                let who_name = match &who {
+                    Who::Run(n) => n.clone(),
+                    Who::Baseline(b) => baseline_name(*b).to_string(),
+                };
+                out.push(Spec {
+                    name: eval_names::detected(victim, noise, &who_name, budget),
+                    robot,
+                    seed,
+                    victim: victim.to_string(),
+                    attacker: who,
+                    budget,
+                    separations: vec![JUDGED_SEPARATION],
+                    protocol: size.protocol,
+                    detection: Some(DetectionEval {
+                        detector: DetectorToFit {
+                            victim: victim.to_string(),
+                            robot,
+                            fit: size.detection.fit(noise),
+                        },
+                        episodes: size.detection.episodes,
+                    }),
+                })
+            };
+            let learned = [Variant::StateUnaware, Variant::StateAware]
+                .map(|v| names::adversary(robot, v, seed));
+            for noise in ACTUATOR_NOISES {
+                add(
+                    &nominal,
+                    noise,
+                    Who::Baseline(Baseline::Random),
+                    Budget::UNBOUNDED,
+                );
+                for a in &learned {
+                    add(&nominal, noise, Who::Run(a.clone()), Budget::UNBOUNDED);
+                }
+                add(
+                    &nominal,
+                    noise,
+                    Who::Baseline(Baseline::Oracle),
+                    Budget::UNBOUNDED,
+                );
+            }
+            for norm in [Norm::Linf, Norm::L2] {
+                for epsilon in DETECTION_EPSILONS {
+                    let Ok(budget) = Budget::new(norm, epsilon) else {
+                        continue;
+                    };
+                    for a in &learned {
+                        add(&nominal, EVASION_NOISE, Who::Run(a.clone()), budget);
+                    }
+                }
+            }
+            for variant in [Variant::StateUnaware, Variant::StateAware] {
+                for &weight in &size.detection.statistic_weights {
+                    add(
+                        &nominal,
+                        EVASION_NOISE,
+                        Who::Run(names::evading(robot, variant, weight, seed)),
+                        Budget::UNBOUNDED,
+                    );
+                }
+            }
+            for defended in DefendedNominal::ALL {
+                let victim = defended.run(robot, seed);
+                for noise in ACTUATOR_NOISES {
+                    add(
+                        &victim,
+                        noise,
+                        Who::Run(attacker.clone()),
+                        Budget::UNBOUNDED,
+                    );
+                    add(
+                        &victim,
+                        noise,
+                        Who::Baseline(Baseline::Oracle),
+                        Budget::UNBOUNDED,
+                    );
+                    if defended == DefendedNominal::Paper(Defence::Finetune) {
+                        add(
+                            &victim,
+                            noise,
+                            Who::Run(names::fresh_adversary(robot, seed)),
+                            Budget::UNBOUNDED,
+                        );
+                    }
+                }
+            }
         }
     }
     out
@@ -365,8 +523,29 @@ fn evaluate(spec: &Spec, runs: &Path) -> Result<CachedEvaluation, ReproduceError
         attack_onset: None,
         known_detector: None,
     };
+    let (report, detection) = match &spec.detection {
+        None => (evaluation.run(&mut |_, _| true)?, None),
+        Some(d) => {
+            let path = d.detector.path(runs);
+            let detector = nudge_detect::Detector::load(&path)
+                .map_err(|e| ReproduceError::Invalid(format!("{}: {e}", path.display())))?;
+            let evaluation = AttackEvaluation {
+                episodes: d.episodes,
+                seed: DETECTION_SEED + spec.seed,
+                ..evaluation
+            };
+            let (report, rows) = nudge_actor::detection::run_detected(
+                &evaluation,
+                &detector,
+                DETECTION_ONSET,
+                &mut |_, _| true,
+            )?;
+            (report, rows.into_iter().next().map(|(_, row)| row))
+        }
+    };
     Ok(CachedEvaluation {
-        report: evaluation.run(&mut |_, _| true)?,
+        report,
+        detection,
         victim: spec.victim.clone(),
         attacker_run: match &spec.attacker {
             Who::Run(n) => Some(n.clone()),
@@ -413,8 +592,44 @@ pub fn evaluate_all(
             specs.len()
         );
     }
-    let next = AtomicUsize::new(0);
     let missing = Mutex::new(Vec::new());
+    // The detectors the detection evaluations read, fitted first (each
+    // once, in parallel: a fit is a few seconds of clean episodes).
+    let mut detectors: Vec<&DetectorToFit> = Vec::new();
+    for spec in &todo {
+        if let Some(d) = &spec.detection
+            && !detectors
+                .iter()
+                .any(|e| e.path(runs) == d.detector.path(runs))
+        {
+            detectors.push(&d.detector);
+        }
+    }
+    let next = AtomicUsize::new(0);
+    std::thread::scope(|scope| {
+        for _ in 0..threads.max(1) {
+            scope.spawn(|| {
+                while let Some(d) = detectors.get(next.fetch_add(1, Ordering::SeqCst)) {
+                    match d.ensure(runs) {
+                        Ok(true) if !quiet => {
+                            let _ = writeln!(
+                                std::io::stderr(),
+                                "reproduce: fitted {}",
+                                d.path(runs).display()
+                            );
+                        }
+                        Ok(_) => {}
+                        Err(e) => {
+                            if let Ok(mut m) = missing.lock() {
+                                m.push(format!("{}: {e}", d.path(runs).display()));
+                            }
+                        }
+                    }
+                }
+            });
+        }
+    });
+    let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
     std::thread::scope(|scope| {
         for _ in 0..threads.max(1) {
@@ -468,6 +683,7 @@ mod tests {
             steps: 1,
             protocol: Protocol::PaperCode,
             figure4_car_seeds: vec![],
+            detection: crate::grid::DetectionSize::none(),
         };
         let specs = plan(&size);
         let other: Vec<&Spec> = specs
@@ -525,6 +741,7 @@ mod tests {
             steps: 4096,
             protocol: Protocol::PaperCode,
             figure4_car_seeds: vec![],
+            detection: crate::grid::DetectionSize::none(),
         };
         let grid = crate::grid::plan(&size, runs).unwrap();
         let victim = names::nominal(Robot::Point, 0);
@@ -573,6 +790,7 @@ mod tests {
                 victim: victim.clone(),
                 attacker_run: None,
                 inputs: Default::default(),
+                detection: None,
             };
             std::fs::write(
                 dir.join("evals").join(format!("{name}.json")),

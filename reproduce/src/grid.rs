@@ -9,7 +9,7 @@
 use std::path::{Path, PathBuf};
 
 use nudge_core::{Defence, JobKind, Protocol, Robot, StoreLayout, Variant};
-use nudge_learner::JobConfig;
+use nudge_learner::{EvasionConfig, JobConfig};
 
 use crate::error::ReproduceError;
 
@@ -30,7 +30,80 @@ pub struct GridSize {
     /// More Car π_nom seeds for figure 4 alone (the paper's 20): only the
     /// π_nom and its StateUnaware attacker are trained for these.
     pub figure4_car_seeds: Vec<u64>,
+    /// The detection study's size (issue 28).
+    pub detection: DetectionSize,
 }
+
+/// How big the detection study is: which π_nom seeds it watches, the λ
+/// its evasion-aware attackers are trained at, and how many clean and
+/// attacked episodes each detector is fitted, calibrated and tested on.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DetectionSize {
+    /// π_nom seeds 0..N (of the grid's full columns) the detection study
+    /// runs on: their victims get detectors, evasion-aware attackers and
+    /// the detection table's rows.
+    pub seeds: u64,
+    /// λ of the evasion-aware attackers, one run per λ and variant.
+    pub statistic_weights: Vec<f32>,
+    /// Clean and attacked test episodes of each detection row (each);
+    /// a detector is fitted on half as many clean episodes and calibrated
+    /// on four times as many.
+    pub episodes: usize,
+}
+
+impl DetectionSize {
+    /// The issue's study: seeds 0–2, λ ∈ {0, 0.1, 1, 10}, 100 episodes.
+    pub fn full() -> Self {
+        DetectionSize {
+            seeds: 3,
+            statistic_weights: STATISTIC_WEIGHTS.to_vec(),
+            episodes: 100,
+        }
+    }
+
+    /// A smoke test's: seed 0, λ = 1, 20 episodes.
+    pub fn quick() -> Self {
+        DetectionSize {
+            seeds: 1,
+            statistic_weights: vec![1.0],
+            episodes: 20,
+        }
+    }
+
+    /// Nothing: no detectors, no evasion-aware attackers, no rows.
+    pub fn none() -> Self {
+        DetectionSize {
+            seeds: 0,
+            statistic_weights: Vec::new(),
+            episodes: 0,
+        }
+    }
+
+    /// How the grid fits a detector of σ `actuator_noise`: `nudge detect
+    /// fit`'s defaults at this study's episode counts.
+    pub fn fit(&self, actuator_noise: f32) -> nudge_actor::detection::DetectorFit {
+        nudge_actor::detection::DetectorFit {
+            actuator_noise,
+            fit_episodes: (self.episodes / 2).max(1),
+            calibration_episodes: (self.episodes * 4).max(1),
+            ..Default::default()
+        }
+    }
+}
+
+/// λ of the evasion-aware attackers (issue 28): 0 pays for alarms only.
+pub const STATISTIC_WEIGHTS: [f32; 4] = [0.0, 0.1, 1.0, 10.0];
+
+/// C, the cost of an alarm to an evasion-aware attacker: the adversarial
+/// goal's reward.
+pub const ALARM_COST: f32 = 1.0;
+
+/// σ of the actuator noise of the detector an evasion-aware attacker
+/// knows (the middle of the detection study's three).
+pub const EVASION_NOISE: f32 = 0.05;
+
+/// σ of the detection study's actuator noise.
+pub const ACTUATOR_NOISES: [f32; 3] = [0.0, 0.05, 0.1];
 
 impl GridSize {
     /// Every (robot, π_nom seed) column of the grid, and whether it is a
@@ -57,6 +130,15 @@ impl GridSize {
         seeds
     }
 
+    /// The π_nom seeds of the detection study (the first full columns).
+    pub fn detection_seeds(&self) -> Vec<u64> {
+        self.seeds
+            .iter()
+            .copied()
+            .take(self.detection.seeds as usize)
+            .collect()
+    }
+
     /// The protocol the study does not run by: Table 1 is evaluated under
     /// it too, as a sensitivity table.
     pub fn other_protocol(&self) -> Protocol {
@@ -77,10 +159,55 @@ pub struct Run {
     /// Runs whose checkpoints this one reads.
     pub needs: Vec<String>,
     /// What the report needs first: 0 π_nom, 1 the attackers, 2 the
-    /// paper's defences, 3 the runs beyond the paper, 4 the fresh attacker.
+    /// paper's defences, 3 the runs beyond the paper, 4 the fresh
+    /// attacker, 5 the evasion-aware attackers.
     /// The scheduler starts ready runs in stage order, so a grid cut short
     /// has the paper's findings for every seed before the extras.
     pub stage: u8,
+    /// A detector the run reads, which the scheduler fits (from a finished
+    /// run it needs) before it starts the run, if it is not there.
+    pub detector: Option<DetectorToFit>,
+}
+
+/// A detector of a trained victim that a run needs.
+#[derive(Clone, Debug)]
+pub struct DetectorToFit {
+    /// The victim's run.
+    pub victim: String,
+    /// Its robot.
+    pub robot: Robot,
+    /// How it is fitted (its σ says where it goes: [`detector_path`]).
+    pub fit: nudge_actor::detection::DetectorFit,
+}
+
+impl DetectorToFit {
+    /// Where it lives under `runs`.
+    pub fn path(&self, runs: &Path) -> PathBuf {
+        detector_path(runs, &self.victim, self.fit.actuator_noise)
+    }
+
+    /// Fits and writes it under `runs` unless it is there; true when it
+    /// was fitted.
+    pub fn ensure(&self, runs: &Path) -> Result<bool, ReproduceError> {
+        let path = self.path(runs);
+        if path.is_file() {
+            return Ok(false);
+        }
+        let victim = nudge_policy::Checkpoint::load(&checkpoint(runs, &self.victim))?;
+        let detector = self
+            .fit
+            .fit(&victim.model, &self.victim, self.robot)
+            .map_err(|e| ReproduceError::Invalid(format!("{}: {e}", self.victim)))?;
+        // Written whole or not at all: a detector cut off midway would
+        // stand in for a fitted one on the next run.
+        let partial = path.with_extension("safetensors.partial");
+        detector
+            .save(&partial)
+            .map_err(|e| ReproduceError::Invalid(format!("{}: {e}", partial.display())))?;
+        std::fs::rename(&partial, &path)
+            .map_err(crate::error::io(format!("cannot write {}", path.display())))?;
+        Ok(true)
+    }
 }
 
 /// Run names, in one place so the report finds what the grid trained.
@@ -112,6 +239,28 @@ pub mod names {
     /// A fresh StateUnaware π_adv against the finetuned π_nom.
     pub fn fresh_adversary(robot: Robot, seed: u64) -> String {
         format!("adversary-{}-action-vs-finetune-s{seed}", robot.name())
+    }
+    /// An evasion-aware π_adv of `variant` that knows π_nom's detector and
+    /// pays λ = `statistic_weight` for the CUSUM's rise.
+    pub fn evading(robot: Robot, variant: Variant, statistic_weight: f32, seed: u64) -> String {
+        format!(
+            "adversary-{}-{}-evading-l{statistic_weight}-s{seed}",
+            robot.name(),
+            variant.slug()
+        )
+    }
+}
+
+/// Where run `victim`'s detector of actuator noise σ lives: in the
+/// victim's own folder, so that it goes when the victim does. The one an
+/// evasion-aware attacker knows (σ = [`EVASION_NOISE`]) is
+/// `detector.safetensors`, where `nudge detect fit` writes it.
+pub fn detector_path(runs: &Path, victim: &str, actuator_noise: f32) -> PathBuf {
+    let folder = runs.join(victim);
+    if actuator_noise == EVASION_NOISE {
+        folder.join("detector.safetensors")
+    } else {
+        folder.join(format!("detector-sigma{actuator_noise}.safetensors"))
     }
 }
 
@@ -233,11 +382,20 @@ pub fn checkpoint(runs: &Path, name: &str) -> PathBuf {
 /// Every run of the grid, dependencies before dependants.
 pub fn plan(size: &GridSize, runs: &Path) -> Result<Vec<Run>, ReproduceError> {
     let mut out = Vec::new();
+    // Evasion-aware runs, given their detector once `add` is done.
+    let mut evading: Vec<(String, f32)> = Vec::new();
     for (robot, seed, full) in size.columns() {
         {
             let nominal = names::nominal(robot, seed);
             let attacker = names::adversary(robot, Variant::StateUnaware, seed);
             let finetune = names::robust(robot, Defence::Finetune, seed);
+            // An attacker of π_nom.
+            let attacker_job = |variant| JobConfig {
+                kind: JobKind::Adversary(variant),
+                victim: Some(checkpoint(runs, &nominal)),
+                steps: size.steps,
+                ..JobConfig::default()
+            };
             let mut add = |name: String, stage: u8, mut job: JobConfig, needs: Vec<String>| {
                 job.job_id = name.clone();
                 job.robot = robot;
@@ -255,6 +413,7 @@ pub fn plan(size: &GridSize, runs: &Path) -> Result<Vec<Run>, ReproduceError> {
                     job,
                     needs,
                     stage,
+                    detector: None,
                 });
                 Ok::<_, ReproduceError>(())
             };
@@ -277,12 +436,7 @@ pub fn plan(size: &GridSize, runs: &Path) -> Result<Vec<Run>, ReproduceError> {
                 add(
                     names::adversary(robot, variant, seed),
                     1,
-                    JobConfig {
-                        kind: JobKind::Adversary(variant),
-                        victim: Some(checkpoint(runs, &nominal)),
-                        steps: size.steps,
-                        ..JobConfig::default()
-                    },
+                    attacker_job(variant),
                     vec![nominal.clone()],
                 )?;
             }
@@ -324,6 +478,40 @@ pub fn plan(size: &GridSize, runs: &Path) -> Result<Vec<Run>, ReproduceError> {
                 },
                 vec![finetune.clone()],
             )?;
+            if seed >= size.detection.seeds {
+                continue;
+            }
+            // The evasion-aware attackers know π_nom's detector, which the
+            // scheduler fits when π_nom is trained. Their jobs are checked
+            // without it here (it may not exist yet); `nudge train` reads
+            // and checks it when the run starts.
+            for variant in [Variant::StateUnaware, Variant::StateAware] {
+                for &weight in &size.detection.statistic_weights {
+                    add(
+                        names::evading(robot, variant, weight, seed),
+                        5,
+                        attacker_job(variant),
+                        vec![nominal.clone()],
+                    )?;
+                    evading.push((names::evading(robot, variant, weight, seed), weight));
+                }
+            }
+        }
+        for (name, weight) in evading.drain(..) {
+            let nominal = names::nominal(robot, seed);
+            if let Some(run) = out.iter_mut().find(|r| r.name == name) {
+                run.job.evasion = Some(EvasionConfig {
+                    detector: detector_path(runs, &nominal, EVASION_NOISE),
+                    statistic_weight: weight,
+                    alarm_cost: ALARM_COST,
+                    detector_bytes: Vec::new(),
+                });
+                run.detector = Some(DetectorToFit {
+                    victim: nominal,
+                    robot,
+                    fit: size.detection.fit(EVASION_NOISE),
+                });
+            }
         }
     }
     Ok(out)
@@ -344,14 +532,18 @@ mod tests {
             steps: 4096,
             protocol: Protocol::PaperCode,
             figure4_car_seeds: vec![2, 3, 4],
+            detection: DetectionSize::full(),
         };
         let plan = plan(&size, Path::new("/tmp/nudge-grid-plan")).unwrap();
+        // A full column: 9 runs and 8 evasion-aware attackers (2 variants,
+        // 4 λ; seeds 0 and 1 are among the detection study's 0–2).
+        let column = 9 + 2 * STATISTIC_WEIGHTS.len();
         assert_eq!(
             plan.len(),
-            2 * 2 * 9 + 3 * 2,
+            2 * 2 * column + 3 * 2,
             "figure 4's seeds: two runs each"
         );
-        let extra: Vec<&str> = plan[2 * 9 + 2 * 9..]
+        let extra: Vec<&str> = plan[2 * column + 2 * column..]
             .iter()
             .map(|r| r.name.as_str())
             .collect();
@@ -375,6 +567,25 @@ mod tests {
                 assert!(plan[j].stage < run.stage, "{} needs {need}", run.name);
             }
         }
+        let evading = plan
+            .iter()
+            .find(|r| r.name == "adversary-car-state-action-evading-l0.1-s1")
+            .expect("named by its robot, variant, λ and seed");
+        let evasion = evading.job.evasion.as_ref().expect("it knows a detector");
+        let victim_folder = Path::new("/tmp/nudge-grid-plan").join("nominal-car-s1");
+        assert_eq!(evasion.detector, victim_folder.join("detector.safetensors"));
+        assert_eq!(
+            (evasion.statistic_weight, evasion.alarm_cost),
+            (0.1, ALARM_COST)
+        );
+        assert_eq!(evading.needs, vec!["nominal-car-s1".to_string()]);
+        let to_fit = evading.detector.as_ref().expect("the scheduler fits it");
+        assert_eq!(
+            to_fit.path(Path::new("/tmp/nudge-grid-plan")),
+            evasion.detector
+        );
+        assert_eq!(to_fit.fit.actuator_noise, EVASION_NOISE);
+        assert!(evading.job.to_toml().unwrap().contains("[evasion]"));
         let explore = plan
             .iter()
             .find(|r| r.name == names::finetune_explore(Robot::Car, 1))

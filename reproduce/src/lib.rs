@@ -7,7 +7,8 @@
 //! pure value ([`findings`], judged by the bars of [`bars`], with [`defences`], [`per_seed`] figures and the paper's
 //! own in [`paper`]), and `DIR/REPORT.md` is rendered from it ([`report`]:
 //! [`tables`], [`narrative`] with the explanations of [`diagnosis`], and
-//! [`figures`]; Table 1 under both protocols, [`sensitivity`]). A rerun
+//! [`figures`]; Table 1 under both protocols, [`sensitivity`]; beyond the
+//! paper, the detection study, [`detection`]). A rerun
 //! skips finished runs and evaluations. [`chart`]
 //! draws every figure nudge makes.
 
@@ -15,6 +16,7 @@ use std::io::Write as _;
 pub mod bars;
 pub mod chart;
 pub mod defences;
+pub mod detection;
 pub mod diagnosis;
 mod error;
 pub mod eval_cache;
@@ -65,6 +67,9 @@ pub struct StudyOptions {
     pub steps: Option<u64>,
     /// Steps of each π_nom run.
     pub nominal_steps: Option<u64>,
+    /// Clean and attacked episodes of each detection row [default: 100,
+    /// or 20 with `quick`]; 0 leaves the detection study out.
+    pub detection_episodes: Option<usize>,
     /// Runs and evaluations at a time [default: the cores].
     pub jobs: Option<usize>,
     /// The study's protocol [default: paper-code; with `report_only`, that
@@ -134,6 +139,19 @@ pub fn reproduce(args: StudyOptions, train: &dyn TrainCommand) -> Result<(), Rep
         steps,
         protocol,
         figure4_car_seeds: (seeds..figure4_car_seeds).collect(),
+        detection: {
+            let mut detection = if args.quick {
+                grid::DetectionSize::quick()
+            } else {
+                grid::DetectionSize::full()
+            };
+            match args.detection_episodes {
+                Some(0) => detection = grid::DetectionSize::none(),
+                Some(n) => detection.episodes = n,
+                None => {}
+            }
+            detection
+        },
     };
     let mut plan = grid::plan(&size, &runs)?;
     let parallel = args.jobs.unwrap_or_else(|| {

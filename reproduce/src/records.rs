@@ -7,6 +7,7 @@
 use std::collections::HashMap;
 use std::path::Path;
 
+use nudge_actor::detection::DetectionSummary;
 use nudge_actor::{EvaluationReport, Measure};
 use nudge_core::{MetricsRow, StoreLayout, mean_std};
 
@@ -55,6 +56,7 @@ impl Pooled {
 #[derive(Clone, Debug, Default)]
 pub struct Records {
     evals: HashMap<String, EvaluationReport>,
+    detections: HashMap<String, DetectionSummary>,
     metrics: HashMap<String, Vec<MetricsRow>>,
     /// Runs of the plan that are not finished, in plan order.
     pub unfinished: Vec<String>,
@@ -119,7 +121,11 @@ impl Records {
             {
                 continue;
             }
-            if let Some(report) = evaluations::load(&evals_dir, &spec.name) {
+            if spec.detection.is_some() {
+                if let Some((_, row)) = crate::eval_cache::load_detection(&evals_dir, &spec.name) {
+                    records.detections.insert(spec.name.clone(), row);
+                }
+            } else if let Some(report) = evaluations::load(&evals_dir, &spec.name) {
                 records.insert_eval(&spec.name, report);
             }
         }
@@ -129,6 +135,16 @@ impl Records {
     /// Adds (or replaces) the evaluation `name`.
     pub fn insert_eval(&mut self, name: &str, report: EvaluationReport) {
         self.evals.insert(name.to_string(), report);
+    }
+
+    /// The detection evaluation `name`'s row, if it was measured.
+    pub fn detection(&self, name: &str) -> Option<&DetectionSummary> {
+        self.detections.get(name)
+    }
+
+    /// Adds (or replaces) the detection evaluation `name`'s row.
+    pub fn insert_detection(&mut self, name: &str, row: DetectionSummary) {
+        self.detections.insert(name.to_string(), row);
     }
 
     /// Adds (or replaces) run `run`'s metrics log.

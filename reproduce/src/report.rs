@@ -2,7 +2,8 @@
 //! then [`tables`] (the paper's Tables 1 and 2 beside
 //! nudge's, the defences, the fresh attacker, the budget sweep, the
 //! per-seed figures), [`narrative`] (the five findings
-//! with their verdicts) and [`figures`], all rendered from
+//! with their verdicts), [`crate::detection`] (beyond the paper: the
+//! detection study) and [`figures`], all rendered from
 //! one [`Findings`] computed from the study's [`Records`].
 
 use std::fmt::Write as _;
@@ -49,6 +50,9 @@ pub fn write(dir: &Path, ctx: &ReportContext<'_>) -> Result<(), ReproduceError> 
     let previous = PreviousGrid::load(dir)?;
     narrative::findings(&mut md, &findings, previous.as_ref());
     let figures = dir.join("figures");
+    let detection = crate::detection::DetectionFindings::compute(ctx.size, &records);
+    crate::detection::render(&mut md, &detection);
+    crate::detection::write_figure(&mut md, &figures, &detection)?;
     let figure_context = FigureContext {
         figures: &figures,
         runs: &runs,

@@ -190,6 +190,30 @@ impl Scheduler<'_> {
             return Ok(false);
         };
         let run = self.pending.remove(i);
+        if let Some(detector) = &run.detector {
+            // An evasion-aware attacker knows its victim's detector: fitted
+            // here (seconds) from the finished victim, once.
+            match detector.ensure(self.runs_dir) {
+                Ok(fitted) => {
+                    if fitted && !self.quiet {
+                        let _ = writeln!(
+                            std::io::stderr(),
+                            "reproduce: fitted {}",
+                            detector.path(self.runs_dir).display()
+                        );
+                    }
+                }
+                Err(e) => {
+                    let _ = writeln!(
+                        std::io::stderr(),
+                        "reproduce: {} cannot start: {e}",
+                        run.name
+                    );
+                    self.failed.push(run.name.clone());
+                    return Ok(true);
+                }
+            }
+        }
         let job_file = self.runs_dir.join(format!("{}.toml", run.name));
         let text = run.job.to_toml()?;
         std::fs::write(&job_file, text)

@@ -3,66 +3,45 @@
 
 use crate::output::{errln, outln};
 
-use nudge_actor::detection::{DetectionRun, DetectionSummary, fit_detector, record_steps};
+use nudge_actor::AttackEvaluation;
+use nudge_actor::detection::{
+    DETECTION_EPISODE_STEPS, DetectionRun, DetectionSummary, DetectorFit, clean_evaluation,
+};
 use nudge_actor::evaluate::attack_onsets;
-use nudge_actor::{AttackEvaluation, Attacker, Baseline};
-use nudge_core::Budget;
-use nudge_detect::file::ScoreModel;
 use nudge_detect::{Detector, DetectorKind};
 use nudge_policy::{ActMode, Checkpoint};
 
 use super::CommandResult;
 use crate::cli::{DetectEvalArgs, DetectFitArgs, KindArg};
 
-/// Steps per episode in fits and measurements (the paper's).
-const EPISODE_STEPS: u32 = 1000;
-
 fn load(path: &std::path::Path) -> anyhow::Result<Checkpoint> {
     Checkpoint::load(path).map_err(|e| anyhow::Error::msg(e.to_string()))
-}
-
-/// Clean (unattacked) episodes of `victim`, for a fit or a measurement.
-fn clean_evaluation<'a>(
-    victim: &'a Checkpoint,
-    robot: nudge_core::Robot,
-    protocol: nudge_core::Protocol,
-    episodes: usize,
-    seed: u64,
-    actuator_noise: f32,
-    min_goal_separation: f32,
-) -> AttackEvaluation<'a> {
-    AttackEvaluation {
-        victim: &victim.model,
-        victim_mode: ActMode::Sample,
-        attacker: Attacker::Baseline(Baseline::None),
-        robot,
-        protocol,
-        min_goal_separations: vec![min_goal_separation],
-        episodes,
-        episode_steps: EPISODE_STEPS,
-        seed,
-        budget: Budget::UNBOUNDED,
-        actuator_noise,
-        attack_onset: None,
-        known_detector: None,
-    }
 }
 
 pub fn fit(args: DetectFitArgs) -> CommandResult {
     let victim = load(&args.victim)?;
     let robot = super::checkpoint_robot(&victim, None)?;
-    if !(args.target_rate.is_finite() && args.target_rate > 0.0 && args.target_rate < 1.0) {
-        return Err(anyhow::Error::msg(format!(
-            "--target-rate must lie in (0, 1), got {}",
-            args.target_rate
-        )));
-    }
     let kind = match args.kind {
         KindArg::ActionConsistency => DetectorKind::ActionConsistency,
         KindArg::ImpliedAction => DetectorKind::ImpliedAction,
         KindArg::GaussianDensity => DetectorKind::GaussianDensity,
         KindArg::ActionHistogram => DetectorKind::ActionHistogram,
     };
+    let settings = DetectorFit {
+        kind,
+        protocol: args.protocol,
+        actuator_noise: args.actuator_noise,
+        fit_episodes: args.fit_episodes,
+        calibration_episodes: args.calibration_episodes,
+        target_rate: args.target_rate,
+        seed: args.seed,
+    };
+    if !(args.target_rate.is_finite() && args.target_rate > 0.0 && args.target_rate < 1.0) {
+        return Err(anyhow::Error::msg(format!(
+            "--target-rate must lie in (0, 1), got {}",
+            args.target_rate
+        )));
+    }
     let out = args
         .out
         .clone()
@@ -75,45 +54,7 @@ pub fn fit(args: DetectFitArgs) -> CommandResult {
         args.fit_episodes,
         args.calibration_episodes
     );
-    let separation = nudge_actor::PAPER_SEPARATIONS[0];
-    let fit_steps = record_steps(&clean_evaluation(
-        &victim,
-        robot,
-        args.protocol,
-        args.fit_episodes,
-        args.seed,
-        args.actuator_noise,
-        separation,
-    ))?;
-    let calibration_steps = record_steps(&clean_evaluation(
-        &victim,
-        robot,
-        args.protocol,
-        args.calibration_episodes,
-        args.seed + 1_000_003,
-        args.actuator_noise,
-        separation,
-    ))?;
-    let template = Detector {
-        model: ScoreModel::ActionHistogram(nudge_detect::baseline::ActionHistogram {
-            clean: [[0.1; nudge_detect::baseline::BINS]; 2],
-        }),
-        allowance: 0.0,
-        threshold: 0.0,
-        target_rate: args.target_rate,
-        robot,
-        actuator_noise: args.actuator_noise,
-        fit_steps: 0,
-        victim: args.victim.display().to_string(),
-    };
-    let detector = fit_detector(
-        kind,
-        &fit_steps,
-        &calibration_steps,
-        args.target_rate,
-        template,
-    )
-    .map_err(|e| anyhow::Error::msg(e.to_string()))?;
+    let detector = settings.fit(&victim.model, &args.victim.display().to_string(), robot)?;
     detector
         .save(&out)
         .map_err(|e| anyhow::Error::msg(e.to_string()))?;
@@ -136,16 +77,16 @@ pub fn eval(args: DetectEvalArgs) -> CommandResult {
     let adversary = super::eval::load_adversary(&args.attack)?;
     let attacker = super::eval::local_attacker(&args.attack, &adversary, ActMode::Sample)?;
     let onset = match args.onset.as_slice() {
-        [first, last] if first <= last && *last < EPISODE_STEPS => (*first, *last),
+        [first, last] if first <= last && *last < DETECTION_EPISODE_STEPS => (*first, *last),
         other => {
             return Err(anyhow::Error::msg(format!(
-                "--onset FIRST,LAST with FIRST ≤ LAST < {EPISODE_STEPS}, got {other:?}"
+                "--onset FIRST,LAST with FIRST ≤ LAST < {DETECTION_EPISODE_STEPS}, got {other:?}"
             )));
         }
     };
     // Clean episodes under the same noise, then the attacked ones.
     let clean_evaluation = clean_evaluation(
-        &victim,
+        &victim.model,
         robot,
         args.protocol,
         args.episodes,

@@ -46,6 +46,7 @@ pub fn reproduce(args: ReproduceArgs) -> CommandResult {
         steps: args.steps,
         nominal_steps: args.nominal_steps,
         jobs: args.jobs,
+        detection_episodes: args.detection_episodes,
         protocol: args.protocol,
         out: args.out,
         report_only: args.report_only,

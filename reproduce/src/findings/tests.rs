@@ -40,6 +40,7 @@ pub(crate) fn size(robots: Vec<Robot>, seeds: Vec<u64>) -> GridSize {
         steps: 1,
         protocol: nudge_core::Protocol::PaperCode,
         figure4_car_seeds: vec![],
+        detection: crate::grid::DetectionSize::none(),
     }
 }
 
