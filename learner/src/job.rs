@@ -109,6 +109,13 @@ pub struct EvasionConfig {
     /// C: the cost of an alarm [default: 1, the adversarial goal's reward].
     #[serde(default = "one")]
     pub alarm_cost: f32,
+    /// The attacker's log std at the start [default:
+    /// [`QUIET_START_LOG_STD`]]: it starts quiet and learns how loud it
+    /// can be. A fresh policy's 0 (δ ~ N(0, 1)) sets off the detector in
+    /// every episode, so every episode pays the most a step can cost and
+    /// the reward says nothing about how to be quieter.
+    #[serde(default = "quiet_start")]
+    pub initial_log_std: f32,
     /// The detector file's bytes, read by [`JobConfig::finish`].
     #[serde(skip)]
     pub detector_bytes: Vec<u8>,
@@ -116,6 +123,18 @@ pub struct EvasionConfig {
 
 fn one() -> f32 {
     1.0
+}
+
+/// An evasion-aware attacker's log std at the start: std ≈ 0.05, the
+/// actuator noise the detection study's detectors are fitted under. Five
+/// million steps of a Point StateUnaware attacker started at 0 with λ = 1
+/// never left the most costly return (−λh − C in every episode: each one
+/// ended in an alarm), while its log std fell to −3 and its mean δ grew to
+/// ±5: with nothing to tell quiet from loud, PPO drifts.
+pub const QUIET_START_LOG_STD: f32 = -3.0;
+
+fn quiet_start() -> f32 {
+    QUIET_START_LOG_STD
 }
 
 impl Default for JobConfig {
@@ -314,6 +333,12 @@ impl JobConfig {
             )));
         }
         Evasion::check_weights(evasion.statistic_weight, evasion.alarm_cost)?;
+        if !(-5.0..=2.0).contains(&evasion.initial_log_std) {
+            return Err(invalid(format!(
+                "[evasion] initial_log_std {} is outside [-5, 2]",
+                evasion.initial_log_std
+            )));
+        }
         evasion.detector_bytes = bytes;
         let worst = self
             .actor_evasion()
@@ -440,8 +465,13 @@ fn slot_setup(job: &JobConfig, slot: Slot) -> Result<LearnerSetup, LearnerError>
             job.max_policy_lag,
             job.store(),
             job.architecture(),
-            match job.kind {
-                JobKind::Robust(Defence::Finetune) => Some(finetune_start(job)?),
+            match (&job.kind, &job.evasion) {
+                (JobKind::Robust(Defence::Finetune), _) => Some(finetune_start(job)?),
+                (JobKind::Adversary(_), Some(evasion)) => {
+                    let mut model = ActorCritic::new(&job.architecture(), job.seed);
+                    model.log_std.fill(evasion.initial_log_std);
+                    Some(model)
+                }
                 _ => None,
             },
         ),
@@ -756,6 +786,20 @@ mod tests {
         // The job file written into the store reads back the same.
         let again = JobConfig::from_toml(&aware.to_toml().unwrap()).unwrap();
         assert_eq!(again.actor_job(), aware.actor_job());
+        // It starts quiet: the fresh attacker's log std is the quiet start's,
+        // a plain attacker's the fresh policy's 0.
+        let start = |j: &JobConfig| {
+            slot_setup(j, Slot::Trained)
+                .unwrap()
+                .initial
+                .map(|m| m.log_std)
+        };
+        assert_eq!(start(&aware), Some(vec![QUIET_START_LOG_STD; 2]));
+        let plain = JobConfig::from_toml(
+            "kind = \"adversary\"\nvariant = \"state-aware\"\nvictim = \"v.safetensors\"\n",
+        )
+        .unwrap();
+        assert_eq!(start(&plain), None);
 
         let refused = |r: Result<JobConfig, String>, what: &str| {
             let e = r.unwrap_err();
@@ -780,6 +824,15 @@ mod tests {
         refused(
             job("tandem", "robust", "point.safetensors", "1"),
             "only to adversary jobs",
+        );
+        refused(
+            JobConfig::from_toml(&format!(
+                "kind = \"adversary\"\nvariant = \"state-aware\"\nvictim = \"v.safetensors\"\n\
+                 [evasion]\ndetector = {:?}\ninitial_log_std = -9\n",
+                point
+            ))
+            .map_err(|e| e.to_string()),
+            "initial_log_std",
         );
         let _ = std::fs::remove_dir_all(&dir);
     }

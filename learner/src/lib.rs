@@ -24,6 +24,6 @@ pub use config::PpoConfig;
 pub use error::LearnerError;
 pub use gae::gae;
 pub use intake::{FragmentCheck, IntakeLimits, IntakeRules, Refusal};
-pub use job::{EvasionConfig, JobConfig, JobSlot, open_job};
+pub use job::{EvasionConfig, JobConfig, JobSlot, QUIET_START_LOG_STD, open_job};
 pub use ppo::{Ppo, PpoSnapshot, UpdateStats};
 pub use role::{Accepted, LearnerCore, LearnerSetup, LearnerStatus, Published, trained_env_steps};

@@ -504,6 +504,7 @@ pub fn plan(size: &GridSize, runs: &Path) -> Result<Vec<Run>, ReproduceError> {
                     detector: detector_path(runs, &nominal, EVASION_NOISE),
                     statistic_weight: weight,
                     alarm_cost: ALARM_COST,
+                    initial_log_std: nudge_learner::QUIET_START_LOG_STD,
                     detector_bytes: Vec::new(),
                 });
                 run.detector = Some(DetectorToFit {

@@ -82,6 +82,10 @@ pub struct TrainAdversaryArgs {
     /// With --evade: C, the cost of an alarm (1 is the adversarial goal's reward).
     #[arg(long, default_value_t = 1.0, requires = "evade")]
     pub alarm_cost: f32,
+    /// With --evade: the attacker's log std at the start (−3: std 0.05, it
+    /// starts quiet and learns how loud it can be).
+    #[arg(long, default_value_t = nudge_learner::QUIET_START_LOG_STD, requires = "evade", allow_hyphen_values = true)]
+    pub initial_log_std: f32,
     /// No progress line.
     #[arg(long)]
     pub quiet: bool,

@@ -108,6 +108,7 @@ fn adversary_job(a: TrainAdversaryArgs) -> anyhow::Result<JobConfig> {
             detector,
             statistic_weight: a.statistic_weight,
             alarm_cost: a.alarm_cost,
+            initial_log_std: a.initial_log_std,
             detector_bytes: Vec::new(),
         }),
         ..JobConfig::default()
