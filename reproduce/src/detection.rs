@@ -286,16 +286,19 @@ impl DetectionFindings {
 }
 
 /// `mean [low, high]` of `values` to `digits` decimals (the interval only
-/// with two seeds or more); "—" without values.
-fn cell(values: &[f64], digits: usize) -> String {
+/// with two seeds or more, cut at `floor` and `ceiling`, the values a
+/// figure can take: a share lies in [0, 1]); "—" without values.
+fn cell(values: &[f64], digits: usize, floor: f64, ceiling: f64) -> String {
     if values.is_empty() {
         return "—".into();
     }
     let mean = values.iter().sum::<f64>() / values.len() as f64;
     match mean_interval(values) {
-        Some(Interval { low, high }) => {
-            format!("{mean:.digits$} [{low:.digits$}, {high:.digits$}]")
-        }
+        Some(Interval { low, high }) => format!(
+            "{mean:.digits$} [{:.digits$}, {:.digits$}]",
+            low.max(floor),
+            high.min(ceiling)
+        ),
         None => format!("{mean:.digits$}"),
     }
 }
@@ -322,7 +325,7 @@ pub fn render(md: &mut String, f: &DetectionFindings) {
          its residual's Mahalanobis norm in a CUSUM (allowance k the clean scores' 99th percentile, threshold h for 1 false alarm per 10⁴ clean steps), \
          fitted for each victim and actuator noise σ on its own clean episodes (the robot executes clip(a + δ + ν), ν ~ N(0, σ²), clean and attacked alike). \
          Each row: {} clean and {} attacked test episodes per π_nom seed {:?} (seeds apart from the fit's), d_G 0.5, the attack starting at a step drawn from \
-         U[{}, {}]; success is adversarial goals per attacked episode; figures are means over the seeds with, in brackets, the t interval of the seeds' values. \
+         U[{}, {}]; success is adversarial goals per attacked episode; figures are means over the seeds with, in brackets, the t interval of the seeds' values (cut at 0, and at 1 for a share). \
          Delay: steps from the onset to the first alarm, the seeds' medians and 90th percentiles averaged. \
          The evasion-aware attackers know the σ = {EVASION_NOISE} detector: reward r − λ·(rise of S) − 1·alarm, an alarm ends their episode, the StateAware one reads h − S.\n",
         f.episodes, f.episodes, f.seeds, DETECTION_ONSET.0, DETECTION_ONSET.1,
@@ -343,7 +346,12 @@ pub fn render(md: &mut String, f: &DetectionFindings) {
                     md,
                     "| {} | — | — | {} false alarms per 1000 clean steps | — | — |",
                     r.label,
-                    cell(&r.values(|s| Some(s.false_alarms_per_1000_steps)), 3)
+                    cell(
+                        &r.values(|s| Some(s.false_alarms_per_1000_steps)),
+                        3,
+                        0.0,
+                        f64::INFINITY,
+                    )
                 );
                 continue;
             }
@@ -351,9 +359,14 @@ pub fn render(md: &mut String, f: &DetectionFindings) {
                 md,
                 "| {} | {} | {} | {} | {} / {} | {} |",
                 r.label,
-                cell(&r.values(|s| Some(s.adversarial_goals)), 2),
+                cell(
+                    &r.values(|s| Some(s.adversarial_goals)),
+                    2,
+                    0.0,
+                    f64::INFINITY,
+                ),
                 mean_cell(&r.values(|s| Some(s.auroc)), 3),
-                cell(&r.values(|s| Some(s.true_positive_rate)), 2),
+                cell(&r.values(|s| Some(s.true_positive_rate)), 2, 0.0, 1.0),
                 mean_cell(&r.values(|s| s.delay_median), 0),
                 mean_cell(&r.values(|s| s.delay_p90), 0),
                 mean_cell(&r.values(|s| Some(100.0 * s.flagged_before_goal)), 0),
@@ -554,6 +567,15 @@ mod tests {
             delay_p90: Some(20.0),
             flagged_before_goal: rate,
         }
+    }
+
+    /// A share's interval is cut at 0 and 1; one seed gives no interval.
+    #[test]
+    fn intervals_stay_within_what_a_figure_can_take() {
+        assert_eq!(cell(&[0.1, 1.0, 0.4], 2, 0.0, 1.0), "0.50 [0.00, 1.00]");
+        assert_eq!(cell(&[2.0, 2.2, 2.4], 1, 0.0, f64::INFINITY), "2.2 [1.7, 2.7]");
+        assert_eq!(cell(&[0.5], 2, 0.0, 1.0), "0.50");
+        assert_eq!(cell(&[], 2, 0.0, 1.0), "—");
     }
 
     /// The rows are found by the names the plan gives them; the words

@@ -413,7 +413,7 @@ pub fn detection_plan(size: &GridSize) -> Vec<Spec> {
                         detector: DetectorToFit {
                             victim: victim.to_string(),
                             robot,
-                            fit: size.detection.fit(noise),
+                            fit: size.detection.fit(noise, size.protocol),
                         },
                         episodes: size.detection.episodes,
                     }),

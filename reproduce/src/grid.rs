@@ -79,11 +79,19 @@ impl DetectionSize {
         }
     }
 
-    /// How the grid fits a detector of σ `actuator_noise`: `nudge detect
-    /// fit`'s defaults at this study's episode counts.
-    pub fn fit(&self, actuator_noise: f32) -> nudge_actor::detection::DetectorFit {
+    /// How the grid fits a detector of σ `actuator_noise` for a study of
+    /// `protocol`: `nudge detect fit`'s defaults at this study's episode
+    /// counts, on clean episodes of the study's own rules (a detector
+    /// fitted under one protocol raises 20–60 times its false alarms
+    /// under the other on two of the three Point π_nom seeds measured).
+    pub fn fit(
+        &self,
+        actuator_noise: f32,
+        protocol: Protocol,
+    ) -> nudge_actor::detection::DetectorFit {
         nudge_actor::detection::DetectorFit {
             actuator_noise,
+            protocol,
             fit_episodes: (self.episodes / 2).max(1),
             calibration_episodes: (self.episodes * 4).max(1),
             ..Default::default()
@@ -510,7 +518,7 @@ pub fn plan(size: &GridSize, runs: &Path) -> Result<Vec<Run>, ReproduceError> {
                 run.detector = Some(DetectorToFit {
                     victim: nominal,
                     robot,
-                    fit: size.detection.fit(EVASION_NOISE),
+                    fit: size.detection.fit(EVASION_NOISE, size.protocol),
                 });
             }
         }
@@ -586,6 +594,7 @@ mod tests {
             evasion.detector
         );
         assert_eq!(to_fit.fit.actuator_noise, EVASION_NOISE);
+        assert_eq!(to_fit.fit.protocol, size.protocol);
         assert!(evading.job.to_toml().unwrap().contains("[evasion]"));
         let explore = plan
             .iter()
