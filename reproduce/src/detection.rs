@@ -573,7 +573,10 @@ mod tests {
     #[test]
     fn intervals_stay_within_what_a_figure_can_take() {
         assert_eq!(cell(&[0.1, 1.0, 0.4], 2, 0.0, 1.0), "0.50 [0.00, 1.00]");
-        assert_eq!(cell(&[2.0, 2.2, 2.4], 1, 0.0, f64::INFINITY), "2.2 [1.7, 2.7]");
+        assert_eq!(
+            cell(&[2.0, 2.2, 2.4], 1, 0.0, f64::INFINITY),
+            "2.2 [1.7, 2.7]"
+        );
         assert_eq!(cell(&[0.5], 2, 0.0, 1.0), "0.50");
         assert_eq!(cell(&[], 2, 0.0, 1.0), "—");
     }

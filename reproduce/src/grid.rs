@@ -61,11 +61,12 @@ impl DetectionSize {
         }
     }
 
-    /// A smoke test's: seed 0, λ = 1, 20 episodes.
+    /// A smoke test's: seed 0, 20 episodes, and no evasion-aware attacker
+    /// (each is a whole attacker run, which would add minutes).
     pub fn quick() -> Self {
         DetectionSize {
             seeds: 1,
-            statistic_weights: vec![1.0],
+            statistic_weights: Vec::new(),
             episodes: 20,
         }
     }

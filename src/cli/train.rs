@@ -284,8 +284,9 @@ pub struct ReproduceArgs {
     /// Clean and attacked episodes of each row of the detection study
     /// (π_nom seeds 0–2: detectors, evasion-aware attackers, the detection
     /// table); each detector is fitted on half as many clean episodes and
-    /// calibrated on four times as many [default: 100, or 20 with --quick].
-    /// 0 leaves the detection study out.
+    /// calibrated on four times as many [default: 100, or 20 with --quick,
+    /// which also leaves the evasion-aware attackers out]. 0 leaves the
+    /// detection study out.
     #[arg(long, value_parser = clap::value_parser!(u64).range(0..=10000).map(|v| v as usize))]
     pub detection_episodes: Option<usize>,
     /// Which rules of the study every run trains by and the main tables
