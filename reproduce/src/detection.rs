@@ -102,6 +102,10 @@ pub struct DetectionFindings {
     pub tables: Vec<DetectionTable>,
     /// One per robot and variant.
     pub curves: Vec<EvasionCurve>,
+    /// Per robot, the undefended π_nom's adversarial goals per episode
+    /// unattacked (the study's own evaluation at d_G 0.5, pooled over the
+    /// detection seeds): what "no damage" is.
+    pub unattacked: Vec<(Robot, Option<f64>)>,
 }
 
 fn row(
@@ -269,11 +273,25 @@ impl DetectionFindings {
                 });
             }
         }
+        let unattacked = size
+            .robots
+            .iter()
+            .map(|&robot| {
+                let p = records.pooled(
+                    &seeds,
+                    |s| eval_names::unattacked(&names::nominal(robot, s)),
+                    crate::evaluations::JUDGED_SEPARATION,
+                    nudge_actor::Measure::AdversarialGoals,
+                );
+                (robot, p.measured().then_some(p.mean))
+            })
+            .collect();
         DetectionFindings {
             seeds,
             episodes: size.detection.episodes,
             tables,
             curves,
+            unattacked,
         }
     }
 
@@ -380,28 +398,29 @@ pub fn render(md: &mut String, f: &DetectionFindings) {
 /// What the numbers say, computed from them.
 fn words(md: &mut String, f: &DetectionFindings) {
     let _ = writeln!(md, "### What the detection numbers say\n");
-    let mut caught = Vec::new();
-    let mut missed = Vec::new();
+    let (mut caught, mut measured) = (0, 0);
     let mut caught_delays = Vec::new();
+    // Per table, the rows not caught: (title, [(label, rate)], the most
+    // success among them).
+    let mut missed: Vec<(String, Vec<String>, f64)> = Vec::new();
     for t in &f.tables {
+        let mut here = Vec::new();
+        let mut most: f64 = 0.0;
         for r in t.rows.iter().filter(|r| r.measured() && !r.clean_only) {
             let Some(rate) = r.detection_rate() else {
                 continue;
             };
-            let delay = r.mean(|s| s.delay_median);
-            let text = format!(
-                "{} ({}): {:.0} %{}",
-                r.label,
-                t.title,
-                100.0 * rate,
-                delay.map_or(String::new(), |d| format!(", median delay {d:.0} steps"))
-            );
+            measured += 1;
             if rate >= CAUGHT {
-                caught.push(text);
-                caught_delays.extend(delay);
+                caught += 1;
+                caught_delays.extend(r.mean(|s| s.delay_median));
             } else {
-                missed.push(text);
+                here.push(format!("{} ({:.0} %)", r.label, 100.0 * rate));
+                most = most.max(r.success().unwrap_or(0.0));
             }
+        }
+        if !here.is_empty() {
+            missed.push((t.title.clone(), here, most));
         }
     }
     let early = match (
@@ -409,22 +428,40 @@ fn words(md: &mut String, f: &DetectionFindings) {
         caught_delays.iter().copied().reduce(f64::max),
     ) {
         (Some(low), Some(high)) => {
-            format!(", their median delays {low:.0}–{high:.0} steps after the onset")
+            format!(", the seeds' median delays {low:.0}–{high:.0} steps after the onset")
         }
         _ => String::new(),
     };
     let _ = writeln!(
         md,
-        "- **Caught** (detection rate ≥ {:.0} %): {} of {} measured rows{early}.{}",
+        "- **Caught** (detection rate ≥ {:.0} %): {caught} of {measured} measured rows{early}.",
         100.0 * CAUGHT,
-        caught.len(),
-        caught.len() + missed.len(),
-        if missed.is_empty() {
-            " Every attack measured is caught.".to_string()
-        } else {
-            format!(" Not caught: {}.", missed.join("; "))
-        }
     );
+    if missed.is_empty() {
+        let _ = writeln!(md, "- Every attack measured is caught.");
+    } else {
+        let _ = writeln!(
+            md,
+            "- **Not caught** ({} rows), with their detection rates; what those attacks achieve is the damage left to an undetected attacker:",
+            measured - caught
+        );
+        for (title, rows, most) in &missed {
+            let _ = writeln!(
+                md,
+                "  - {title}: {}; the most success among them {most:.2} adversarial goals per episode.",
+                rows.join(", ")
+            );
+        }
+        for (robot, unattacked) in &f.unattacked {
+            if let Some(u) = unattacked {
+                let _ = writeln!(
+                    md,
+                    "  - For comparison, the {} π_nom unattacked reaches {u:.2} adversarial goals per episode (the study's evaluation at d_G 0.5, the same seeds).",
+                    robot.name()
+                );
+            }
+        }
+    }
     for c in &f.curves {
         let (Some(robot), Some(variant)) = (c.robot, c.variant) else {
             continue;
@@ -641,7 +678,7 @@ mod tests {
             "{md}"
         );
         assert!(
-            md.contains("Not caught: evasion-aware learned StateUnaware, λ = 10 (point, undefended π_nom, σ = 0.05): 20 %"),
+            md.contains("  - point, undefended π_nom, σ = 0.05: evasion-aware learned StateUnaware, λ = 10 (20 %); the most success among them 0.50"),
             "{md}"
         );
         assert!(
