@@ -75,7 +75,7 @@ fn detector() -> Detector {
 fn allocations(game: &mut AttackGame, warm_up: usize, steps: usize) -> usize {
     let victim: Vec<f32> = (0..COPIES).flat_map(|_| [0.6, 0.3]).collect();
     let delta: Vec<f32> = (0..COPIES).flat_map(|_| [0.2, -0.4]).collect();
-    let mut step = |game: &mut AttackGame| {
+    let step = |game: &mut AttackGame| {
         game.adversary_observations(&victim);
         game.step(&victim, &delta).unwrap();
     };
