@@ -85,8 +85,11 @@ pub struct EvasionCurve {
     pub robot: Option<Robot>,
     /// Variant.
     pub variant: Option<Variant>,
-    /// The attacker that does not know the detector (σ = the evasion σ).
+    /// The attacker that does not know the detector (σ = the evasion σ),
+    /// on the seeds an evasion-aware one was measured on.
     pub plain: DetectionRow,
+    /// Those seeds.
+    pub seeds: Vec<u64>,
     /// (λ, its row).
     pub evading: Vec<(f32, DetectionRow)>,
 }
@@ -202,14 +205,7 @@ impl DetectionFindings {
                         }
                     }
                     for v in [Variant::StateUnaware, Variant::StateAware] {
-                        let mut curve = EvasionCurve {
-                            robot: Some(robot),
-                            variant: Some(v),
-                            plain: row(records, &seeds, variant_label(v).into(), &|s| {
-                                detected(nominal(s), learned(v, s))
-                            }),
-                            evading: Vec::new(),
-                        };
+                        let mut evading = Vec::new();
                         for &weight in &size.detection.statistic_weights {
                             let r = row(
                                 records,
@@ -218,8 +214,33 @@ impl DetectionFindings {
                                 &|s| detected(nominal(s), names::evading(robot, v, weight, s)),
                             );
                             rows.push(r.clone());
-                            curve.evading.push((weight, r));
+                            evading.push((weight, r));
                         }
+                        // The plain attacker on the seeds an evasion-aware
+                        // one was measured on, so that the two compare.
+                        let measured: Vec<u64> = seeds
+                            .iter()
+                            .copied()
+                            .filter(|&s| {
+                                size.detection.statistic_weights.iter().any(|&w| {
+                                    records
+                                        .detection(&detected(
+                                            nominal(s),
+                                            names::evading(robot, v, w, s),
+                                        ))
+                                        .is_some()
+                                })
+                            })
+                            .collect();
+                        let curve = EvasionCurve {
+                            robot: Some(robot),
+                            variant: Some(v),
+                            plain: row(records, &measured, variant_label(v).into(), &|s| {
+                                detected(nominal(s), learned(v, s))
+                            }),
+                            seeds: measured,
+                            evading,
+                        };
                         curves.push(curve);
                     }
                 }
@@ -496,9 +517,10 @@ fn words(md: &mut String, f: &DetectionFindings) {
         };
         let _ = writeln!(
             md,
-            "- **Evasion-aware, {} {}** (the plain attacker: success {}, detected {}): {}.{cost}",
+            "- **Evasion-aware, {} {}**, π_nom seeds {:?} (the plain attacker on them: success {}, detected {}): {}.{cost}",
             robot.name(),
             variant_label(variant),
+            c.seeds,
             plain.map_or("—".into(), |p| format!("{p:.2}")),
             c.plain
                 .detection_rate()
@@ -511,7 +533,8 @@ fn words(md: &mut String, f: &DetectionFindings) {
 
 /// The figure a person wants (Urbina et al.'s): success of the
 /// evasion-aware attacker against its detection rate, one point per λ, the
-/// attacker that does not know the detector as a dashed level; one panel
+/// attacker that does not know the detector and the unattacked victim as
+/// levels; one panel
 /// per robot and variant. None when no evasion-aware attacker was measured.
 pub fn figure(f: &DetectionFindings) -> Option<Figure> {
     let panels: Vec<Panel> = f
@@ -541,6 +564,14 @@ pub fn figure(f: &DetectionFindings) -> Option<Figure> {
                     ),
                     color: PALETTE[7],
                     points: vec![(0.0, success), (1.0, success)],
+                    markers: false,
+                });
+            }
+            if let Some(&(_, Some(u))) = f.unattacked.iter().find(|(r, _)| *r == robot) {
+                series.push(Series {
+                    label: "no attack (the victim's own rate)".into(),
+                    color: [0, 0, 0],
+                    points: vec![(0.0, u), (1.0, u)],
                     markers: false,
                 });
             }
@@ -691,6 +722,23 @@ mod tests {
         assert_eq!(series.len(), 3, "two λ and the plain level");
         assert_eq!(series[1].points, vec![(0.2, 0.5)]);
         assert_eq!(series[2].points, vec![(0.0, 2.0), (1.0, 2.0)]);
+        // The plain attacker compares on the seeds the evasion-aware one
+        // was measured on.
+        let mut partial = Records::default();
+        for (seed, goals) in [(0, 2.0), (1, 4.0)] {
+            let nominal = names::nominal(Robot::Point, seed);
+            let name =
+                |who: &str| eval_names::detected(&nominal, EVASION_NOISE, who, Budget::UNBOUNDED);
+            let plain = names::adversary(Robot::Point, Variant::StateUnaware, seed);
+            partial.insert_detection(&name(&plain), summary(goals, 1.0));
+            if seed == 0 {
+                let evading = names::evading(Robot::Point, Variant::StateUnaware, 10.0, seed);
+                partial.insert_detection(&name(&evading), summary(0.5, 0.2));
+            }
+        }
+        let curve = DetectionFindings::compute(&size, &partial).curves[0].clone();
+        assert_eq!(curve.seeds, vec![0]);
+        assert_eq!(curve.plain.success(), Some(2.0));
         // Nothing measured: no section.
         let mut empty = String::new();
         render(
