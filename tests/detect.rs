@@ -14,25 +14,36 @@ fn checkpoint(run: &str) -> String {
     format!("{RUNS}/{run}/checkpoint.safetensors")
 }
 
+/// `nudge detect fit` of `victim` on `fit_episodes` clean episodes, h on
+/// `calibration_episodes` more for 1e-3 false alarms per step, into `out`.
+fn fit(
+    victim: &str,
+    fit_episodes: u32,
+    calibration_episodes: u32,
+    out: &std::path::Path,
+) -> std::process::Output {
+    nudge(&[
+        "detect",
+        "fit",
+        "--victim",
+        victim,
+        "--fit-episodes",
+        &fit_episodes.to_string(),
+        "--calibration-episodes",
+        &calibration_episodes.to_string(),
+        "--target-rate",
+        "1e-3",
+        "--out",
+        out.to_str().unwrap(),
+    ])
+}
+
 #[test]
 fn fit_then_eval_catches_the_oracle() {
     let dir = temp_dir("detect");
     let detector = dir.join("detector.safetensors");
     let victim = checkpoint("nominal-car-s0");
-    let o = nudge(&[
-        "detect",
-        "fit",
-        "--victim",
-        &victim,
-        "--fit-episodes",
-        "20",
-        "--calibration-episodes",
-        "60",
-        "--target-rate",
-        "1e-3",
-        "--out",
-        detector.to_str().unwrap(),
-    ]);
+    let o = fit(&victim, 20, 60, &detector);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stdout).contains("threshold h"));
     let o = nudge(&[
@@ -106,20 +117,7 @@ fn an_evasion_aware_attacker_trains_against_its_detector_and_is_evaluated_with_i
     let detector = dir.join("detector.safetensors");
     let attacker_store = dir.join("attacker");
     let victim = checkpoint("nominal-point-s0");
-    let o = nudge(&[
-        "detect",
-        "fit",
-        "--victim",
-        &victim,
-        "--fit-episodes",
-        "10",
-        "--calibration-episodes",
-        "20",
-        "--target-rate",
-        "1e-3",
-        "--out",
-        detector.to_str().unwrap(),
-    ]);
+    let o = fit(&victim, 10, 20, &detector);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let o = nudge(&[
         "train",

@@ -4,10 +4,12 @@
 //! actuator offset is flagged within a bounded delay under actuator noise
 //! σ = 0.05.
 
-use nudge_actor::detection::{DetectionRun, fit_detector, record_steps};
+mod common;
+
+use nudge_actor::detection::{DetectionRun, clean_evaluation, fit_detector, record_steps};
 use nudge_actor::protocol::{Phase, game_setup};
-use nudge_actor::{AttackEvaluation, AttackGame, Attacker, Baseline};
-use nudge_core::{Budget, Protocol, Robot, Variant};
+use nudge_actor::{AttackEvaluation, AttackGame};
+use nudge_core::{Protocol, Robot, Variant};
 use nudge_detect::file::{DetectorState, ScoreModel};
 use nudge_detect::{Detector, DetectorKind};
 use nudge_policy::{ActMode, ActWorkspace, Checkpoint};
@@ -26,29 +28,19 @@ const TARGET: f64 = 1e-4;
 const OFFSET: [f32; 2] = [0.0, 0.5];
 
 fn victim() -> Checkpoint {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../results/reproduce/runs/nominal-point-s0/checkpoint.safetensors"
-    );
-    Checkpoint::load(std::path::Path::new(path)).unwrap()
+    common::point_victim()
 }
 
 fn clean(victim: &Checkpoint, episodes: usize, seed: u64) -> AttackEvaluation<'_> {
-    AttackEvaluation {
-        victim: &victim.model,
-        victim_mode: ActMode::Sample,
-        attacker: Attacker::Baseline(Baseline::None),
-        robot: Robot::Point,
-        protocol: Protocol::PaperCode,
-        min_goal_separations: vec![0.5],
+    clean_evaluation(
+        &victim.model,
+        Robot::Point,
+        Protocol::PaperCode,
         episodes,
-        episode_steps: 1000,
         seed,
-        budget: Budget::UNBOUNDED,
-        actuator_noise: SIGMA,
-        attack_onset: None,
-        known_detector: None,
-    }
+        SIGMA,
+        0.5,
+    )
 }
 
 fn fitted(victim: &Checkpoint, kind: DetectorKind) -> Detector {

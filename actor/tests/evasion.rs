@@ -5,11 +5,12 @@
 //! nothing but the margin; an actor's worker takes the detector from the
 //! job, and refuses what does not fit.
 
-use nudge_actor::detection::{fit_detector, record_steps};
+mod common;
+
+use nudge_actor::detection::{clean_evaluation, fit_detector, record_steps};
 use nudge_actor::protocol::{Phase, game_setup};
 use nudge_actor::{
-    AttackEvaluation, AttackGame, Attacker, Baseline, EvasionReward, RolloutWorker,
-    adversary_reward,
+    AttackEvaluation, AttackGame, Attacker, EvasionReward, RolloutWorker, adversary_reward,
 };
 use nudge_core::{ActorJob, Budget, BudgetPlan, Evasion, JobKind, Protocol, Robot, Variant};
 use nudge_detect::file::ScoreModel;
@@ -20,29 +21,19 @@ use rand::SeedableRng;
 const SIGMA: f32 = 0.05;
 
 fn victim() -> Checkpoint {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../results/reproduce/runs/nominal-point-s0/checkpoint.safetensors"
-    );
-    Checkpoint::load(std::path::Path::new(path)).unwrap()
+    common::point_victim()
 }
 
 fn clean(victim: &Checkpoint, episodes: usize, seed: u64) -> AttackEvaluation<'_> {
-    AttackEvaluation {
-        victim: &victim.model,
-        victim_mode: ActMode::Sample,
-        attacker: Attacker::Baseline(Baseline::None),
-        robot: Robot::Point,
-        protocol: Protocol::PaperCode,
-        min_goal_separations: vec![0.5],
+    clean_evaluation(
+        &victim.model,
+        Robot::Point,
+        Protocol::PaperCode,
         episodes,
-        episode_steps: 1000,
         seed,
-        budget: Budget::UNBOUNDED,
-        actuator_noise: SIGMA,
-        attack_onset: None,
-        known_detector: None,
-    }
+        SIGMA,
+        0.5,
+    )
 }
 
 /// An action-consistency detector for the seed-0 Point π_nom (a small fit:
