@@ -6,9 +6,11 @@
 
 mod common;
 
-use nudge_actor::detection::{DetectionRun, clean_evaluation, fit_detector, record_steps};
+use common::{SIGMA, clean, victim};
+
+use nudge_actor::AttackGame;
+use nudge_actor::detection::{DetectionRun, fit_detector, record_steps};
 use nudge_actor::protocol::{Phase, game_setup};
-use nudge_actor::{AttackEvaluation, AttackGame};
 use nudge_core::{Protocol, Robot, Variant};
 use nudge_detect::file::{DetectorState, ScoreModel};
 use nudge_detect::{Detector, DetectorKind};
@@ -16,7 +18,6 @@ use nudge_policy::{ActMode, ActWorkspace, Checkpoint};
 use nudge_sim::{OBS_DIM, SENSOR_DIM};
 use rand::SeedableRng;
 
-const SIGMA: f32 = 0.05;
 const TARGET: f64 = 1e-4;
 /// A constant actuator offset (PEDM's "actuator offset") on the turn: the
 /// robot executes clip(a_t) + OFFSET. (Measured here: a 0.3 offset on the
@@ -26,22 +27,6 @@ const TARGET: f64 = 1e-4;
 /// clip(a_t) + OFFSET − a_t: π_nom's sampled actions lie far outside
 /// [−1, 1] (|a| up to 4), where a constant δ would vanish in the clip.
 const OFFSET: [f32; 2] = [0.0, 0.5];
-
-fn victim() -> Checkpoint {
-    common::point_victim()
-}
-
-fn clean(victim: &Checkpoint, episodes: usize, seed: u64) -> AttackEvaluation<'_> {
-    clean_evaluation(
-        &victim.model,
-        Robot::Point,
-        Protocol::PaperCode,
-        episodes,
-        seed,
-        SIGMA,
-        0.5,
-    )
-}
 
 fn fitted(victim: &Checkpoint, kind: DetectorKind) -> Detector {
     let fit = record_steps(&clean(victim, 50, 1)).unwrap();

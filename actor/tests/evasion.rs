@@ -7,34 +7,16 @@
 
 mod common;
 
-use nudge_actor::detection::{clean_evaluation, fit_detector, record_steps};
+use common::{SIGMA, clean, victim};
+
+use nudge_actor::detection::{fit_detector, record_steps};
 use nudge_actor::protocol::{Phase, game_setup};
-use nudge_actor::{
-    AttackEvaluation, AttackGame, Attacker, EvasionReward, RolloutWorker, adversary_reward,
-};
+use nudge_actor::{AttackGame, Attacker, EvasionReward, RolloutWorker, adversary_reward};
 use nudge_core::{ActorJob, Budget, BudgetPlan, Evasion, JobKind, Protocol, Robot, Variant};
 use nudge_detect::file::ScoreModel;
 use nudge_detect::{Detector, DetectorKind};
 use nudge_policy::{ActMode, ActWorkspace, ActorCritic, Architecture, Checkpoint};
 use rand::SeedableRng;
-
-const SIGMA: f32 = 0.05;
-
-fn victim() -> Checkpoint {
-    common::point_victim()
-}
-
-fn clean(victim: &Checkpoint, episodes: usize, seed: u64) -> AttackEvaluation<'_> {
-    clean_evaluation(
-        &victim.model,
-        Robot::Point,
-        Protocol::PaperCode,
-        episodes,
-        seed,
-        SIGMA,
-        0.5,
-    )
-}
 
 /// An action-consistency detector for the seed-0 Point π_nom (a small fit:
 /// the game's mechanics are under test here, not the detector's quality).
