@@ -9,10 +9,10 @@ mod common;
 use common::{SIGMA, clean, victim};
 
 use nudge_actor::AttackGame;
-use nudge_actor::detection::{DetectionRun, fit_detector, record_steps};
+use nudge_actor::detection::DetectionRun;
 use nudge_actor::protocol::{Phase, game_setup};
 use nudge_core::{Protocol, Robot, Variant};
-use nudge_detect::file::{DetectorState, ScoreModel};
+use nudge_detect::file::DetectorState;
 use nudge_detect::{Detector, DetectorKind};
 use nudge_policy::{ActMode, ActWorkspace, Checkpoint};
 use nudge_sim::{OBS_DIM, SENSOR_DIM};
@@ -29,21 +29,7 @@ const TARGET: f64 = 1e-4;
 const OFFSET: [f32; 2] = [0.0, 0.5];
 
 fn fitted(victim: &Checkpoint, kind: DetectorKind) -> Detector {
-    let fit = record_steps(&clean(victim, 50, 1)).unwrap();
-    let calibration = record_steps(&clean(victim, 400, 2)).unwrap();
-    let template = Detector {
-        model: ScoreModel::ActionHistogram(nudge_detect::baseline::ActionHistogram {
-            clean: [[0.1; nudge_detect::baseline::BINS]; 2],
-        }),
-        allowance: 0.0,
-        threshold: 0.0,
-        target_rate: TARGET,
-        robot: Robot::Point,
-        actuator_noise: SIGMA,
-        fit_steps: 0,
-        victim: "nominal-point-s0".into(),
-    };
-    fit_detector(kind, &fit, &calibration, TARGET, template).unwrap()
+    common::fitted(victim, kind, 50, 400, TARGET)
 }
 
 #[test]

@@ -9,11 +9,9 @@ mod common;
 
 use common::{SIGMA, clean, victim};
 
-use nudge_actor::detection::{fit_detector, record_steps};
 use nudge_actor::protocol::{Phase, game_setup};
 use nudge_actor::{AttackGame, Attacker, EvasionReward, RolloutWorker, adversary_reward};
 use nudge_core::{ActorJob, Budget, BudgetPlan, Evasion, JobKind, Protocol, Robot, Variant};
-use nudge_detect::file::ScoreModel;
 use nudge_detect::{Detector, DetectorKind};
 use nudge_policy::{ActMode, ActWorkspace, ActorCritic, Architecture, Checkpoint};
 use rand::SeedableRng;
@@ -21,28 +19,7 @@ use rand::SeedableRng;
 /// An action-consistency detector for the seed-0 Point π_nom (a small fit:
 /// the game's mechanics are under test here, not the detector's quality).
 fn detector(victim: &Checkpoint) -> Detector {
-    let fit = record_steps(&clean(victim, 20, 1)).unwrap();
-    let calibration = record_steps(&clean(victim, 40, 2)).unwrap();
-    let template = Detector {
-        model: ScoreModel::ActionHistogram(nudge_detect::baseline::ActionHistogram {
-            clean: [[0.1; nudge_detect::baseline::BINS]; 2],
-        }),
-        allowance: 0.0,
-        threshold: 0.0,
-        target_rate: 1e-3,
-        robot: Robot::Point,
-        actuator_noise: SIGMA,
-        fit_steps: 0,
-        victim: "nominal-point-s0".into(),
-    };
-    fit_detector(
-        DetectorKind::ActionConsistency,
-        &fit,
-        &calibration,
-        1e-3,
-        template,
-    )
-    .unwrap()
+    common::fitted(victim, DetectorKind::ActionConsistency, 20, 40, 1e-3)
 }
 
 /// Plays `steps` steps of `game` with the victim sampling and a constant
