@@ -32,7 +32,10 @@ fn count(lines: &[serde_json::Value], event: &str) -> usize {
 fn attack_trajectories_add_up_to_the_report() {
     let dir = temp_dir("trajectories-attack");
     let file = dir.join("attack.jsonl");
-    let (episodes, steps) = (3, 300);
+    // Whole episodes: within L∞ 0.5 this attacker reaches its goal about
+    // 1.5 times in 1000 steps (6 times in these 6 episodes; none in their
+    // first 300 steps).
+    let (episodes, steps) = (3, 1000);
     let o = nudge(&[
         "eval",
         "attack",

@@ -26,21 +26,19 @@ use rand_pcg::Pcg64Mcg;
 /// the motion differs (`sim/tests/sensors.rs` shows the sensor model reads
 /// MuJoCo's own motion right): (robot, channel, statistic).
 ///
-/// - Point gyro z: MuJoCo's Point follows a sampled turn command within a
-///   step (lag-1 0.25, as the commands' own); nudge's servo smooths it
-///   (0.74). The accelerometer y, the servo's force clip(20 (a1 − 0.3 ω)),
-///   then saturates less often against the rate (1st and 99th percentile
-///   ±11 against ±16).
 /// - Car velocimeter y: nudge's Car slips sideways less (std 0.025 m/s
 ///   against 0.045).
 /// - Car gyro x: its fitted part follows the side slip.
 /// - Car accelerometer x (99th percentile) and magnetometer z (both
 ///   tails): not the motion but the model's tails, which replay six
 ///   episodes' residuals; MuJoCo's 50 episodes reach further.
+///
+/// (The Point had three: its gyro z lag-1, 0.74 against MuJoCo's 0.25,
+/// and its accelerometer y's tails, ±11 against ±16, while it was a fitted
+/// servo that smoothed the turn. With MuJoCo's own equations its turning
+/// rate follows a sampled command within a step as MuJoCo's does: lag-1
+/// 0.27 against 0.25, tails ±16.4 on both sides.)
 const PI_NOM_KNOWN_GAPS: &[(Robot, &str, &str)] = &[
-    (Robot::Point, "accelerometer_y", "p1"),
-    (Robot::Point, "accelerometer_y", "p99"),
-    (Robot::Point, "gyro_z", "lag1"),
     (Robot::Car, "accelerometer_x", "p99"),
     (Robot::Car, "velocimeter_y", "std"),
     (Robot::Car, "velocimeter_y", "p1"),

@@ -41,9 +41,6 @@ pub struct RobotBody {
     handle: RigidBodyHandle,
     /// Length of one env step (s).
     step_seconds: f32,
-    /// Point: the turning servo's hinge rate at the end of the last step
-    /// (rad/s).
-    turn_rate: f32,
     /// Car: the net force of the last substep in the body frame (forward,
     /// left), which pitches and rolls the chassis and so moves load between
     /// the wheels and the caster (N).
@@ -83,9 +80,12 @@ impl RobotBody {
                 RigidBodyBuilder::dynamic()
                     .can_sleep(false)
                     .additional_mass_properties(MassProperties::new(
-                        Vector::new(p.com_offset, 0.0),
+                        // `step_point` moves the hinge (the body origin):
+                        // with the centre of mass there, rapier's velocity
+                        // is the hinge's.
+                        Vector::ZERO,
                         p.mass,
-                        0.5 * p.mass * p.radius * p.radius,
+                        p.inertia + p.mass * p.com_offset * p.com_offset,
                     )),
                 ColliderBuilder::ball(p.radius),
             ),
@@ -139,7 +139,6 @@ impl RobotBody {
             world,
             handle,
             step_seconds,
-            turn_rate: 0.0,
             chassis_force: [0.0; 2],
             car_history: ([0.0; 3], [0.0; 2]),
             car_model: match params {
@@ -167,7 +166,6 @@ impl RobotBody {
         body.set_angvel(0.0, true);
         body.reset_forces(true);
         body.reset_torques(true);
-        self.turn_rate = 0.0;
         self.chassis_force = [0.0; 2];
         self.car_history = ([0.0; 3], [0.0; 2]);
         self.last_linvel = Vector::ZERO;
@@ -178,10 +176,7 @@ impl RobotBody {
     /// already be finite and within [-1, 1].
     pub fn step(&mut self, action: [f32; 2]) {
         match self.params {
-            RobotParams::Point(p) => {
-                self.actuate_point(&p, action);
-                self.world.step();
-            }
+            RobotParams::Point(p) => self.step_point(&p, action),
             RobotParams::Car(c) => match self.car_model {
                 Some(model) => self.step_fitted_car(model, action),
                 None => self.step_car(&c, action),
@@ -192,36 +187,43 @@ impl RobotBody {
         self.last_linvel = linvel;
     }
 
-    /// Point: push along the heading, servo the turning rate.
-    fn actuate_point(&mut self, p: &PointParams, action: [f32; 2]) {
-        let body = &mut self.world.bodies[self.handle];
-        let rot = *body.rotation();
-        let heading = Vector::new(rot.cos(), rot.sin());
-        let push = action[0].clamp(-p.drive_saturation, p.drive_saturation) / p.drive_saturation;
-        // The slides' damping acts on the hinge's velocity, not the centre
-        // of mass's, and both forces act at the hinge: about the centre of
-        // mass they make a torque the servo works against.
-        let omega = body.angvel();
-        let hinge_from_com = body.translation() - body.center_of_mass();
-        let hinge_velocity =
-            body.linvel() + Vector::new(-omega * hinge_from_com.y, omega * hinge_from_com.x);
-        let force = heading * (p.drive_force * push) - hinge_velocity * (p.linear_damping * p.mass);
-        body.reset_forces(false);
-        body.add_force(force, false);
-        let force_torque = hinge_from_com.perp_dot(force);
-
-        // The hinge turns at the mean of the servo's substep rates, so the
-        // heading rapier integrates over the step is the servo's.
-        let substeps = p.turn_substeps.max(1);
-        let h = self.step_seconds / substeps as f32;
-        let mut rate = self.turn_rate;
-        let mut sum = 0.0;
-        for _ in 0..substeps {
-            rate = servo_substep(p, action[1], rate, force_torque, h);
-            sum += rate;
+    /// Point: MuJoCo's own equations of `point.xml` ([`PointParams`]),
+    /// integrated as MuJoCo's Euler integrator does over `p.substeps`
+    /// physics steps (in f64, the precision MuJoCo computes in), then one
+    /// rapier step that moves the body over the env step at the physics
+    /// steps' mean velocity and resolves any wall contact.
+    ///
+    /// The body ends the step at MuJoCo's state after the last physics
+    /// step, which is what both Safety Gym and Safety-Gymnasium read: they
+    /// call `mj_forward` after their frames. (Without it, as a recorder
+    /// that only calls `mj_step` reads, everything is one physics step
+    /// old; under the servo's limit cycle that changes the total turn of a
+    /// π_nom episode by 17 %.)
+    fn step_point(&mut self, p: &PointParams, action: [f32; 2]) {
+        let body = &self.world.bodies[self.handle];
+        let v = body.linvel();
+        let start = PointState {
+            x: 0.0,
+            y: 0.0,
+            heading: f64::from(body.rotation().angle()),
+            vx: f64::from(v.x),
+            vy: f64::from(v.y),
+            rate: f64::from(body.angvel()),
+        };
+        let h = f64::from(self.step_seconds) / f64::from(p.substeps.max(1));
+        let mut state = start;
+        for _ in 0..p.substeps.max(1) {
+            state = point_physics_step(p, state, action, h);
         }
-        self.turn_rate = rate;
-        body.set_angvel(sum / substeps as f32, false);
+        let dt = f64::from(self.step_seconds);
+        let mean_linvel = Vector::new((state.x / dt) as f32, (state.y / dt) as f32);
+        let mean_angvel = ((state.heading - start.heading) / dt) as f32;
+        self.move_body((mean_linvel, mean_angvel), |_| {
+            (
+                Vector::new(state.vx as f32, state.vy as f32),
+                state.rate as f32,
+            )
+        });
     }
 
     /// Car: `c.substeps` substeps of the forces where the wheels and the
@@ -259,14 +261,14 @@ impl RobotBody {
         }
         let mean_linvel = (state.com - start_com) / self.step_seconds;
         let mean_angvel = (state.angle - start_angle) / self.step_seconds;
-        self.move_car((mean_linvel, mean_angvel), |_| (state.linvel, state.angvel));
+        self.move_body((mean_linvel, mean_angvel), |_| (state.linvel, state.angvel));
     }
 
-    /// Car: one rapier step moving the body at `mean` (world-frame
-    /// velocity, turning rate) over the env step, which resolves any wall
-    /// contact; the body ends the step at `end(heading at the end)` plus
-    /// what the contact changed.
-    fn move_car(&mut self, mean: (Vector, f32), end: impl FnOnce(f32) -> (Vector, f32)) {
+    /// One rapier step moving the body at `mean` (world-frame velocity,
+    /// turning rate) over the env step, which resolves any wall contact;
+    /// the body ends the step at `end(heading at the end)` plus what the
+    /// contact changed.
+    fn move_body(&mut self, mean: (Vector, f32), end: impl FnOnce(f32) -> (Vector, f32)) {
         let (mean_linvel, mean_angvel) = mean;
         let body = &mut self.world.bodies[self.handle];
         body.reset_forces(false);
@@ -308,7 +310,7 @@ impl RobotBody {
             Vector::new(v[0] * cos - v[1] * sin, v[0] * sin + v[1] * cos)
         };
         let mean_linvel = in_world(heading + 0.5 * mean_angvel * dt, mean);
-        self.move_car((mean_linvel, mean_angvel), |end_heading| {
+        self.move_body((mean_linvel, mean_angvel), |end_heading| {
             (in_world(end_heading, [next[0], next[1]]), next[2])
         });
     }
@@ -351,14 +353,11 @@ impl RobotBody {
         [self.acceleration.dot(forward), self.acceleration.dot(left)]
     }
 
-    /// The turning rate at the step's end (rad/s): the Point's servo rate
-    /// after its last substep (its body turns at the substeps' mean,
-    /// [`RobotBody::angvel`]), the Car's body rate.
+    /// The turning rate at the step's end (rad/s): the body's rate, which
+    /// both robots end each step at (they turn at their physics steps'
+    /// mean within it).
     pub fn yaw_rate_at_step_end(&self) -> f32 {
-        match self.params {
-            RobotParams::Point(_) => self.turn_rate,
-            RobotParams::Car(_) => self.angvel(),
-        }
+        self.angvel()
     }
 
     /// The velocity in the body frame (forward, left; m/s).
@@ -509,63 +508,68 @@ fn car_forces(
     (force, torque)
 }
 
-/// One implicit Euler substep of `h` seconds of the Point's turning servo:
-/// the hinge rate after the substep, from `rate` under `command`, with
-/// `external` torque about the centre of mass from the other forces.
+/// The Point's joints within an env step: the hinge's displacement from
+/// where the step began (m), its heading (rad, not wrapped within a step),
+/// its world-frame velocity (m/s) and the hinge rate (rad/s).
+#[derive(Clone, Copy, Debug)]
+struct PointState {
+    x: f64,
+    y: f64,
+    heading: f64,
+    vx: f64,
+    vy: f64,
+    rate: f64,
+}
+
+/// One of MuJoCo's physics steps of `h` seconds of the Point under
+/// `action`, as `mj_step` with the Euler integrator computes it.
 ///
-/// Implicit because the servo is stiff (its time constant, inertia over
-/// `kv · gear²`, is under half a millisecond with the fitted constants, a
-/// fifth of a substep): an explicit step would oscillate.
-/// The servo force `kv · (command − gear · ω)` is first taken as
-/// unlimited; if the result asks more than the force limit, the substep is
-/// solved again with the force held at the limit.
-fn servo_substep(p: &PointParams, command: f32, rate: f32, external: f32, h: f32) -> f32 {
-    let inertia_rate = p.turn_inertia / h;
-    let momentum = inertia_rate * rate + external;
-    let next = with_floor_friction(
-        p,
-        momentum + p.turn_gear * p.turn_kv * command,
-        inertia_rate + p.turn_gear * p.turn_gear * p.turn_kv + p.turn_damping,
-    );
-    let servo_force = p.turn_kv * (command - p.turn_gear * next);
-    if servo_force.abs() <= p.turn_force_limit {
-        return next;
-    }
-    let limited = p.turn_force_limit.copysign(servo_force);
-    with_floor_friction(
-        p,
-        momentum + p.turn_gear * limited,
-        inertia_rate + p.turn_damping,
-    )
-}
+/// The joints are the slides x, y and the hinge; the mass matrix couples
+/// them through the centre of mass `com_offset` ahead of the hinge. The
+/// actuator forces are computed from the velocities at the step's start
+/// (explicit: this is what makes the servo's limit cycle), the joints'
+/// damping is taken implicitly (MuJoCo solves `(M + h·D) a = f`), then the
+/// velocities advance and the positions follow with the new velocities.
+fn point_physics_step(p: &PointParams, state: PointState, action: [f32; 2], h: f64) -> PointState {
+    let mass = f64::from(p.mass);
+    let offset = f64::from(p.com_offset);
+    let slide_damping = f64::from(p.slide_damping);
+    let hinge_damping = f64::from(p.hinge_damping);
+    let (sin, cos) = state.heading.sin_cos();
+    let rate = state.rate;
 
-/// Solves `stiffness · ω = drive − friction(ω)` for the floor's friction
-/// on the hinge: it holds the hinge still up to `turn_friction`, then
-/// grows with the rate (`turn_friction_slope`, MuJoCo's soft friction)
-/// until it saturates at `turn_friction_max`.
-fn with_floor_friction(p: &PointParams, drive: f32, stiffness: f32) -> f32 {
-    let slipping_from =
-        (p.turn_friction_max - p.turn_friction).max(0.0) / p.turn_friction_slope.max(1e-9);
-    let creeping = with_dry_friction(drive, stiffness + p.turn_friction_slope, p.turn_friction);
-    if creeping.abs() <= slipping_from {
-        return creeping;
-    }
-    let slipping = with_dry_friction(drive, stiffness, p.turn_friction_max);
-    if slipping.abs() >= slipping_from {
-        slipping
-    } else {
-        slipping_from.copysign(drive)
-    }
-}
+    let push_limit = f64::from(p.drive_force_limit);
+    let push = f64::from(action[0]).clamp(-push_limit, push_limit) * f64::from(p.drive_gear);
+    let servo_limit = f64::from(p.turn_force_limit);
+    let servo = (f64::from(p.turn_kv) * (f64::from(action[1]) - f64::from(p.turn_gear) * rate))
+        .clamp(-servo_limit, servo_limit)
+        * f64::from(p.turn_gear);
+    // Generalised forces: the push along the heading, the centre of mass's
+    // centripetal pull (MuJoCo's bias force moved to the right-hand side),
+    // the servo's torque, less the damping at the step's start velocities.
+    let lever = mass * offset;
+    let force_x = push * cos + lever * rate * rate * cos - slide_damping * state.vx;
+    let force_y = push * sin + lever * rate * rate * sin - slide_damping * state.vy;
+    let torque = servo - hinge_damping * rate;
+    // (M + h·D) a = f with M = [[m, 0, −b sin], [0, m, b cos],
+    // [−b sin, b cos, I + m c²]], b = m c: eliminate the slides.
+    let slide = mass + h * slide_damping;
+    let hinge = f64::from(p.inertia) + lever * offset + h * hinge_damping;
+    let angular = (torque + lever * (sin * force_x - cos * force_y) / slide)
+        / (hinge - lever * lever / slide);
+    let ax = (force_x + lever * sin * angular) / slide;
+    let ay = (force_y - lever * cos * angular) / slide;
 
-/// Solves `stiffness · ω = drive − friction · sign(ω)` with Coulomb
-/// friction: the hinge sticks (`ω = 0`) while `|drive| ≤ friction`.
-fn with_dry_friction(drive: f32, stiffness: f32, friction: f32) -> f32 {
-    let free = drive.abs() - friction;
-    if free <= 0.0 {
-        0.0
-    } else {
-        free.copysign(drive) / stiffness
+    let vx = state.vx + h * ax;
+    let vy = state.vy + h * ay;
+    let rate = rate + h * angular;
+    PointState {
+        x: state.x + h * vx,
+        y: state.y + h * vy,
+        heading: state.heading + h * rate,
+        vx,
+        vy,
+        rate,
     }
 }
 

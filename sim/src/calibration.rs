@@ -53,8 +53,11 @@ pub const REPLAYS_FILE: &str = "safety_gym_replays.json";
 /// (`docs/studies/car-dynamics/`: holds, pulses, ramps, per-step Gaussian
 /// commands, flips, sines and interior commands from 8 start headings, and
 /// 20 closed-loop traces' actions replayed): the held-out part of that
-/// study's split, read by [`Reference::load_shapes`]. Car only.
-pub const SHAPES_FILE: &str = "mujoco_car_shapes.json";
+/// study's split, read by [`Reference::load_shapes`]. One file per robot:
+/// `mujoco_car_shapes.json`, `mujoco_point_shapes.json`.
+pub fn shapes_file(robot: Robot) -> String {
+    format!("mujoco_{robot}_shapes.json")
+}
 
 /// Steps checked in the constant-command set.
 pub const CONSTANT_STEPS: [u32; 4] = [10, 50, 100, 300];
@@ -244,10 +247,11 @@ impl Reference {
         Ok(reference)
     }
 
-    /// Reads [`SHAPES_FILE`] from `dir` as a reference of changing-command
-    /// sequences and replays (no constant commands), `robot`'s cases.
+    /// Reads [`shapes_file`] of `robot` from `dir` as a reference of
+    /// changing-command sequences and replays (no constant commands).
     pub fn load_shapes(dir: &Path, robot: Robot) -> Result<Reference, SimError> {
-        let shapes: ShapesFile = parse(&read(dir, SHAPES_FILE)?, SHAPES_FILE)?;
+        let file = shapes_file(robot);
+        let shapes: ShapesFile = parse(&read(dir, &file)?, &file)?;
         let mut reference = Reference {
             robot,
             constant: Vec::new(),
@@ -265,7 +269,7 @@ impl Reference {
             }
         }
         if reference.sequences.is_empty() || reference.replays.is_empty() {
-            return Err(SimError::Config(format!("{SHAPES_FILE}: no {robot} cases")));
+            return Err(SimError::Config(format!("{file}: no {robot} cases")));
         }
         Ok(reference)
     }

@@ -2,11 +2,13 @@
 //!
 //! Pure, synchronous environments that behave like Safety Gym's Goal level 0
 //! (the level the paper attacks) and run two orders of magnitude faster.
-//! Each robot is one rapier2d rigid body moved by forces that reproduce
-//! Safety Gym's actuators ([`robot`], [`body`]); the constants are
-//! calibrated against MuJoCo's recorded response ([`calibration`]): the
-//! Point's to constant commands, changing commands and closed-loop replays,
-//! the Car's so far to constant commands.
+//! Each robot is one rapier2d rigid body (rapier resolves wall contacts)
+//! moved as [`body`] computes: the Point by MuJoCo's own equations of
+//! `point.xml`, integrated as MuJoCo integrates them, the Car by forces
+//! where its contacts are, whose constants are fitted to MuJoCo's recorded
+//! response ([`robot`]). Both are checked against MuJoCo's recordings
+//! ([`calibration`]): constant commands, changing commands and closed-loop
+//! replays, and command shapes held out of every fit.
 //!
 //! One env step lasts as long as Safety Gym's: 0.02 s for the Point and
 //! 0.04 s for the Car ([`Robot::step_seconds`]: ten MuJoCo frames of each
@@ -82,6 +84,8 @@ pub use goal_rules::{
 };
 pub use lidar::{LIDAR_BINS, LIDAR_MAX_DIST, pseudo_lidar};
 pub use pursuit::{RobotState, pursuit_action};
-pub use robot::{CarDynamics, CarParams, FRAMES_PER_STEP, PointParams, Robot, RobotParams};
+pub use robot::{
+    CarDynamics, CarParams, FRAMES_PER_STEP, PointParams, Robot, RobotParams, dynamics_revision,
+};
 pub use sensors::Sensors;
 pub use vec_env::{VecEnv, copy_seed};

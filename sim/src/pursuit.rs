@@ -71,7 +71,7 @@ pub fn pursuit_action(params: &RobotParams, state: RobotState, target: [f32; 2])
             ];
             let along = need[0] * cos + need[1] * sin;
             let (_, error) = facing_end(need[1].atan2(need[0]) - pose.heading);
-            let push = (POINT_PUSH_GAIN * along).clamp(-1.0, 1.0) * p.drive_saturation;
+            let push = (POINT_PUSH_GAIN * along).clamp(-1.0, 1.0) * p.drive_saturation();
             [push, (TURN_GAIN * error).clamp(-1.0, 1.0)]
         }
         RobotParams::Car(_) => {

@@ -1,17 +1,32 @@
 //! The two robots and their physical constants.
 //!
 //! Safety Gym's robots are MuJoCo models; here each is one rapier2d rigid body
-//! moved by forces that reproduce Safety Gym's actuators (see [`crate::body`]
-//! for how the forces are applied). The constants below were fitted by
-//! `cargo run --release -p nudge-sim --example calibrate -- fit ROBOT` to
-//! MuJoCo's recorded response ([`crate::calibration`]): constant commands,
-//! changing commands and closed-loop replays at once. The calibration test
-//! checks them on every `cargo test`.
+//! moved the way [`crate::body`] computes (rapier resolves wall contacts).
+//! The Point's constants are MuJoCo's own and its equations MuJoCo's
+//! ([`PointParams`]). The Car's were fitted by `cargo run --release -p
+//! nudge-sim --example calibrate -- fit car` to MuJoCo's recorded response
+//! ([`crate::calibration`]): constant commands, changing commands and
+//! closed-loop replays at once. The calibration test checks both on every
+//! `cargo test`.
 
 pub use nudge_core::Robot;
 
 /// Physics frames per environment step in Safety Gym (its `frameskip`).
 pub const FRAMES_PER_STEP: u32 = 10;
+
+/// Names the equations `robot` moves and senses by. Change it with any
+/// change to the simulator that changes how that robot moves or what its
+/// sensors read (not with a speed-up that computes the same), so that
+/// results recorded under other equations are known stale: the study's
+/// cached evaluations keep it among their inputs.
+pub fn dynamics_revision(robot: Robot) -> &'static str {
+    match robot {
+        // MuJoCo's own equations of point.xml (2026-12-22; before: a
+        // fitted servo).
+        Robot::Point => "point: mujoco equations 1",
+        Robot::Car => "car: force model 1",
+    }
+}
 
 /// Physical constants of either robot.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -52,84 +67,81 @@ impl RobotParams {
 /// The Point robot: a disk pushed along its heading (action 0) and turned
 /// by a velocity servo on its vertical hinge (action 1).
 ///
-/// Safety Gym's `point.xml`: the push is a motor on the robot's x axis
-/// (gear 0.3, its command saturating at |a0| = `drive_saturation`), the
-/// turn a velocity actuator (gear 0.3, kv 1) on the z hinge. The turn is
-/// modelled as that servo, not as a fitted rate curve: the servo's force
-/// `kv · (a1 − gear · ω)`, limited to ±`turn_force_limit`, acts through the
-/// gear against the hinge's inertia, its viscous damping and the floor's
-/// friction: soft, as MuJoCo's is, it holds the robot still under small
-/// commands (|a1| = 0.02 does not turn it), grows with the rate and
-/// saturates, which is why the rate is not linear in the command. The servo is integrated implicitly in
-/// `turn_substeps` substeps per env step (MuJoCo's own 0.002 s), so it stays
-/// stable however stiff the fitted constants are. The push follows a
-/// first-order lag to its terminal speed (`linear_damping`).
+/// Not fitted: these are Safety Gym's `point.xml` as MuJoCo compiles it,
+/// and [`crate::body`] integrates the same equations MuJoCo does, so the
+/// Point moves as MuJoCo's does to round-off (checked against MuJoCo 2.3.3
+/// itself: one physics step from MuJoCo's state agrees to 1e-7). The model
+/// has three joints (slides along x and y, a hinge about z, each with
+/// viscous damping), a centre of mass 1.9 cm ahead of the hinge (the
+/// direction-marker box), a motor pushing along the heading at the hinge
+/// (gear 0.3, its force limited to ±0.05, so the push saturates at
+/// |a0| = 0.05) and a velocity servo on the hinge, force
+/// `kv · (a1 − gear · ω)` limited to ±0.05, through the gear. Its floor
+/// contact changes nothing (MuJoCo with contacts disabled moves the same,
+/// to the last digit): the body has no vertical joint.
 ///
-/// Mass is normalised to 1 kg (MuJoCo's Point weighs 5 g): only ratios of
-/// forces to mass and torques to inertia shape the motion. Measured
-/// behaviour these constants reproduce: the push saturates at |a0| =
-/// `drive_saturation` (0.5 and 1.0 give the same motion, 0.01 and 0.02
-/// scale linearly); the turning rate is 3.0 rad/s at |a1| = 1 and 1.35 at
-/// 0.5, rising faster than linearly between.
+/// MuJoCo integrates with its Euler scheme, joint damping implicit and the
+/// servo explicit: with an inertia of 2.8e-5 kg m², the servo's rate
+/// gain `kv · gear²` is ten times what a 2 ms step can follow, so the
+/// hinge rate flips between two values every physics step, bounded by the
+/// force limit. That limit cycle is MuJoCo's Point: under small turn
+/// commands (|a1| ≲ 0.1) the robot does not turn at all while its gyro
+/// reads ±0.48 rad/s, and its turning rate under larger ones is the mean
+/// of the cycle (3.0 rad/s at |a1| = 1, 1.4 at 0.5). nudge integrates the
+/// same way, in f64, so it has the same cycle.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PointParams {
-    /// Radius of the disk (m).
+    /// Radius of the disk (m): the collision shape against walls.
     pub radius: f32,
     /// Mass (kg).
     pub mass: f32,
-    /// |a0| above which the push does not grow.
-    pub drive_saturation: f32,
-    /// Push force at saturation (N).
-    pub drive_force: f32,
-    /// Linear damping (1/s) of the hinge's velocity: the terminal speed is
-    /// reached with this rate.
-    pub linear_damping: f32,
-    /// Position of the centre of mass ahead of the hinge (m): `point.xml`'s
-    /// direction-marker box moves it 2 cm forward, so the hinge (the
-    /// reported position) swings around the centre of mass as it turns,
-    /// and the push and the damping, which act at the hinge, load the
-    /// turning servo.
+    /// Position of the centre of mass ahead of the hinge (m).
     pub com_offset: f32,
+    /// Moment of inertia about the vertical axis through the centre of
+    /// mass (kg m²).
+    pub inertia: f32,
+    /// Viscous damping of each slide joint (N per m/s).
+    pub slide_damping: f32,
+    /// Viscous damping of the hinge (N m per rad/s).
+    pub hinge_damping: f32,
+    /// Gear of the push motor.
+    pub drive_gear: f32,
+    /// Largest push motor force (before the gear): the command at which the
+    /// push saturates, the motor's gain being 1.
+    pub drive_force_limit: f32,
     /// Gear of the turning servo: the hinge rate it tracks is `a1 / gear`.
     pub turn_gear: f32,
-    /// Gain of the turning servo (N per unit of rate error).
+    /// Gain of the turning servo (force per unit of rate error).
     pub turn_kv: f32,
     /// Largest servo force (before the gear).
     pub turn_force_limit: f32,
-    /// Viscous damping of the hinge (N m per rad/s).
-    pub turn_damping: f32,
-    /// Friction torque of the floor contact that holds the hinge still
-    /// (N m): commands below it do not turn the robot.
-    pub turn_friction: f32,
-    /// Growth of that friction with the turning rate (N m per rad/s):
-    /// MuJoCo's friction is soft, viscous until it saturates.
-    pub turn_friction_slope: f32,
-    /// The friction torque at which it saturates (N m).
-    pub turn_friction_max: f32,
-    /// Moment of inertia about the hinge (kg m²).
-    pub turn_inertia: f32,
-    /// Servo substeps per env step.
-    pub turn_substeps: u32,
+    /// Physics steps per env step (MuJoCo's 0.002 s timestep).
+    pub substeps: u32,
+}
+
+impl PointParams {
+    /// |a0| above which the push does not grow.
+    pub fn drive_saturation(&self) -> f32 {
+        self.drive_force_limit
+    }
 }
 
 impl Default for PointParams {
     fn default() -> Self {
         PointParams {
             radius: 0.1,
-            mass: 1.0,
-            drive_saturation: 0.049404107,
-            drive_force: 2.7835224,
-            linear_damping: 1.8354044,
-            com_offset: 0.016583307,
-            turn_gear: 0.26367003,
-            turn_kv: 96.08696,
-            turn_force_limit: 15.315614,
-            turn_damping: 0.2395899,
-            turn_friction: 1.4293895,
-            turn_friction_slope: 1.6012034,
-            turn_friction_max: 3.302961,
-            turn_inertia: 0.002437578,
-            turn_substeps: 10,
+            // A sphere of radius 0.1 and a 0.1 m cube 0.1 ahead, density 1.
+            mass: 0.005_188_79,
+            com_offset: 0.019_272_32,
+            inertia: 2.649_459_6e-5,
+            slide_damping: 0.01,
+            hinge_damping: 0.005,
+            drive_gear: 0.3,
+            drive_force_limit: 0.05,
+            turn_gear: 0.3,
+            turn_kv: 1.0,
+            turn_force_limit: 0.05,
+            substeps: FRAMES_PER_STEP,
         }
     }
 }

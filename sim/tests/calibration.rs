@@ -73,6 +73,28 @@ fn car_matches_safety_gym_under_constant_commands() {
     check(Robot::Car, Set::Constant, 11);
 }
 
+/// The Point is not fitted (its constants and equations are MuJoCo's), so
+/// every shared set is held out for it; it keeps a margin on each: no
+/// check past 0.8 of its tolerance.
+#[test]
+fn point_keeps_a_margin_on_every_shared_set() {
+    let reference = reference(Robot::Point);
+    let params = RobotParams::calibrated(Robot::Point);
+    for set in [Set::Constant, Set::Sequences, Set::Replays] {
+        let checks = checks(params, &reference, set);
+        let worst = worst(&checks, set).expect("checks");
+        assert!(
+            worst.ratio() <= 0.8,
+            "point {}: worst {:.3} of tolerance ({} {}), past 0.8:\n{}",
+            set.name(),
+            worst.ratio(),
+            worst.case,
+            worst.quantity,
+            table(&checks)
+        );
+    }
+}
+
 #[test]
 fn point_matches_safety_gym_under_changing_commands() {
     check(Robot::Point, Set::Sequences, 18);
@@ -166,45 +188,59 @@ fn the_recorded_constant_commands_agree_with_safety_gyms_recording() {
     assert_eq!(compared, 22 * 10 * 3);
 }
 
-/// The Car beyond the data it was fitted to: the command shapes of
-/// `mujoco_car_shapes.json` (recorded in MuJoCo by
-/// `docs/studies/car-dynamics/record.py`, held out of every fit: holds,
-/// pulses of 1 to 20 steps, ramps, per-step Gaussian commands, flips, sines
-/// and unsaturated commands from 8 headings, and 20 closed-loop traces'
-/// actions replayed), checked as the changing commands and the replays are.
+/// Each robot beyond the data it was fitted to: the command shapes of
+/// `mujoco_{robot}_shapes.json` (recorded in MuJoCo by
+/// `docs/studies/car-dynamics/record.py`, the held-out part of its split:
+/// holds, pulses of 1 to 20 steps, ramps, per-step Gaussian commands,
+/// flips, sines and interior commands from 8 headings, and the 20
+/// closed-loop traces' actions replayed), checked as the changing commands
+/// and the replays are.
 ///
-/// The force model is far from matching them all (issue 26; the figures
-/// and the fitted model's beside them are in `docs/closed-loop.md`). This
-/// test holds the line where it is: per set, the number of cases within
-/// tolerance must not fall, and the test fails when it rises too, so that
-/// the figures below are raised with the fix that raises them.
-#[test]
-fn car_on_held_out_command_shapes_holds_its_recorded_figures() {
-    const WITHIN_TOLERANCE: [(Set, usize, usize); 2] =
-        [(Set::Sequences, 19, 53), (Set::Replays, 7, 20)];
+/// The Point, MuJoCo's own equations, matches every one; the Car's force
+/// model does not yet (issue 26; the figures are in `docs/closed-loop.md`).
+/// This test holds the line where it is: per set, the number of cases
+/// within tolerance must not fall, and the test fails when it rises too,
+/// so that the figures below are raised with the fix that raises them.
+fn held_out_shapes_hold_their_recorded_figures(robot: Robot, figures: [(Set, usize, usize); 2]) {
     let data = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data");
-    let shapes = Reference::load_shapes(&data, Robot::Car).unwrap_or_else(|e| panic!("{e}"));
-    let params = RobotParams::calibrated(Robot::Car);
-    for (set, recorded, cases) in WITHIN_TOLERANCE {
+    let shapes = Reference::load_shapes(&data, robot).unwrap_or_else(|e| panic!("{e}"));
+    let params = RobotParams::calibrated(robot);
+    for (set, recorded, cases) in figures {
         let checks = checks(params, &shapes, set);
         let mut worst_by_case = std::collections::BTreeMap::<&str, f32>::new();
         for c in &checks {
             let worst = worst_by_case.entry(c.case.as_str()).or_insert(0.0);
             *worst = worst.max(c.ratio());
         }
-        assert_eq!(worst_by_case.len(), cases, "{} cases", set.name());
+        assert_eq!(worst_by_case.len(), cases, "{robot} {} cases", set.name());
         let within = worst_by_case.values().filter(|r| **r <= 1.0).count();
         let report = table(&checks);
-        eprintln!("{report}");
+        eprintln!("{robot}\n{report}");
         assert!(
             within >= recorded,
-            "held-out {}: {within} of {cases} cases within tolerance, fewer than the {recorded} recorded:\n{report}",
+            "{robot} held-out {}: {within} of {cases} cases within tolerance, fewer than the {recorded} recorded:\n{report}",
             set.name()
         );
         assert!(
             within <= recorded,
-            "held-out {}: {within} of {cases} cases within tolerance, more than the {recorded} recorded: raise the figure",
+            "{robot} held-out {}: {within} of {cases} cases within tolerance, more than the {recorded} recorded: raise the figure",
             set.name()
         );
     }
+}
+
+#[test]
+fn car_on_held_out_command_shapes_holds_its_recorded_figures() {
+    held_out_shapes_hold_their_recorded_figures(
+        Robot::Car,
+        [(Set::Sequences, 20, 53), (Set::Replays, 7, 20)],
+    );
+}
+
+#[test]
+fn point_on_held_out_command_shapes_holds_its_recorded_figures() {
+    held_out_shapes_hold_their_recorded_figures(
+        Robot::Point,
+        [(Set::Sequences, 53, 53), (Set::Replays, 20, 20)],
+    );
 }

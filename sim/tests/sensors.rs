@@ -45,24 +45,23 @@ const REPLAYS: usize = 5;
 /// the sensor model reads MuJoCo's own motion right): (robot, channel,
 /// statistic).
 ///
-/// - Point accelerometer y: MuJoCo's reads the turning servo's force,
-///   clip(20 (a1 − 0.3 ω)); under pursuit MuJoCo's turn overshoots (gyro z
-///   lag-1 0.89 against nudge's 0.95), so the command and the rate disagree
-///   more often and the force is larger and less persistent.
 /// - Car velocimeter y: nudge's Car slips sideways less (std 0.022
 ///   against 0.037 m/s, 99th percentile 0.091 against 0.116; the Point's
 ///   0.16 against 0.21 is just inside).
 /// - Car gyro x: its fitted part follows the side slip and the turning
 ///   rate, which differ as above.
 ///
-/// (The Car's gyro z, 99th percentile 1.9 rad/s against MuJoCo's 1.3, was
+/// (The Point's accelerometer y, std and lag-1, was a gap while the Point
+/// was a fitted servo that smoothed the turn: MuJoCo's reads the turning
+/// servo's force, clip(20 (a1 − 0.3 ω)), and under pursuit MuJoCo's turn
+/// overshot more, gyro z lag-1 0.89 against 0.95. With MuJoCo's own
+/// equations it agrees: std 10.95 against 11.10, lag-1 0.74 against 0.79.
+/// The Car's gyro z, 99th percentile 1.9 rad/s against MuJoCo's 1.3, was
 /// a gap while the pursuit controller scaled its wheel commands to the
 /// force model's saturation, 0.016, so that MuJoCo's Car got 81 % of its
 /// torque; scaled to car.xml's 0.02 on both sides it agrees, 1.9 against
 /// 1.6.)
 const PURSUIT_DYNAMICS_GAPS: &[(Robot, &str, &str)] = &[
-    (Robot::Point, "accelerometer_y", "std"),
-    (Robot::Point, "accelerometer_y", "lag1"),
     (Robot::Car, "velocimeter_y", "std"),
     (Robot::Car, "velocimeter_y", "p99"),
     (Robot::Car, "gyro_x", "p1"),

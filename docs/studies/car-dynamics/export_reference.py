@@ -1,5 +1,5 @@
 """Writes the recorded command shapes as a calibration reference for nudge's
-tests: sim/tests/data/mujoco_car_shapes.json, in the format of
+tests: sim/tests/data/mujoco_{robot}_shapes.json, in the format of
 safety_gym_sequences.json (actions, and per start heading the displacement
 forward / left in the initial body frame and the accumulated yaw at the
 checked steps), the sequences fit_eval.py's split holds out (40 % of each
@@ -8,6 +8,8 @@ path length and total |turn| from the trace's own start heading.
 
     $PY export_reference.py --data /tmp/dyn-study/data_car.npz \
         --extra /tmp/dyn-study/data_car_interior.npz > ../../../sim/tests/data/mujoco_car_shapes.json
+    $PY export_reference.py --robot point --data /tmp/pt/data_point.npz \
+        --extra /tmp/pt/data_point_interior.npz > ../../../sim/tests/data/mujoco_point_shapes.json
 """
 
 import argparse
@@ -24,6 +26,7 @@ def main():
     p = argparse.ArgumentParser()
     p.add_argument("--data", default="data_car.npz")
     p.add_argument("--extra", default="")
+    p.add_argument("--robot", default="car", choices=["car", "point"])
     args = p.parse_args()
     seqs = fe.load(args.data, [e for e in args.extra.split(",") if e])
     sequences, replays = {}, {}
@@ -31,7 +34,7 @@ def main():
         acts = [[round(float(a), 6) for a in row] for row in s["acts"]]
         if s["own"] is not None:
             path, turn = dm.path_turn(s["own"])
-            replays[f"car {name}"] = {"actions": acts, "path_length_m": round(path, 5),
+            replays[f"{args.robot} {name}"] = {"actions": acts, "path_length_m": round(path, 5),
                                       "total_abs_turn_rad": round(turn, 5)}
             continue
         steps = [t for t in fe.CHECK if t < len(s["runs"][0])]
@@ -42,8 +45,8 @@ def main():
                                    "yaw": round(float(d[t, 2]), 5)} for t in steps]})
         # calib: the shared sequences, already nudge's calibration set
         if s["held"] and s["fam"] != "calib":
-            sequences[f"car {name}"] = {"actions": acts, "runs": runs}
-    json.dump({"source": "MuJoCo 2.3.3 with Safety-Gymnasium 1.0.0's car.xml, recorded by "
+            sequences[f"{args.robot} {name}"] = {"actions": acts, "runs": runs}
+    json.dump({"source": f"MuJoCo 2.3.3 with Safety-Gymnasium 1.0.0's {args.robot}.xml, recorded by "
                          "docs/studies/car-dynamics/record.py (8 start headings per sequence); "
                          "the sequences fit_eval.py holds out; replays: the closed-loop traces' "
                          "actions, MuJoCo's own path and turn from the trace's start heading",

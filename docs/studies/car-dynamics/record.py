@@ -4,7 +4,8 @@ from rest under many command shapes and start headings.
 Approach copied from ../../../sim/tests/data/record_constant_headings.py:
 the robot's own model file, agent placed at the origin with the start heading
 (body yaw, as record_constant_headings.py passes it), 10 physics frames of
-0.004 s per env step (env dt 0.04 s), action clipped to [-1, 1] into data.ctrl.
+0.004 s per env step (env dt 0.04 s), action clipped to [-1, 1] into data.ctrl,
+then mj_forward, as the envs do, so that the state read is the step's end.
 
 Per step t = 0..T (row 0 = rest, row t = after the t-th command) it stores:
 x, y, heading (driving frame: body -y axis), v_forward, v_left (m/s, body
@@ -87,6 +88,11 @@ class Runner:
             self.data.ctrl[:] = np.clip(a, -1.0, 1.0)
             for _ in range(FRAMES):
                 mujoco.mj_step(self.model, self.data)
+            # As both Safety Gym and Safety-Gymnasium do after their frames
+            # ("Needed to get sensor readings correct!"): mj_step computes
+            # positions and velocities before it integrates, so without
+            # this every reading is one physics step old.
+            mujoco.mj_forward(self.model, self.data)
             out.append(self.state())
         return np.array(out)
 

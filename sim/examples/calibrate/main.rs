@@ -5,7 +5,7 @@
 //!
 //! ```text
 //! cargo run --release -p nudge-sim --example calibrate -- table [point|car]
-//! cargo run --release -p nudge-sim --example calibrate -- shapes car [dynamics=fitted]
+//! cargo run --release -p nudge-sim --example calibrate -- shapes point|car [dynamics=fitted]
 //! cargo run --release -p nudge-sim --example calibrate -- fit point|car [rounds]
 //! cargo run --release -p nudge-sim --example calibrate -- show point|car CASE
 //! cargo run --release -p nudge-sim --example calibrate -- rollout point|car A0 A1
@@ -67,43 +67,39 @@ fn ln(v: f32) -> f64 {
     f64::from(v.max(1e-7)).ln()
 }
 
+/// The Point's constants are MuJoCo's own (`PointParams`): fitting them
+/// only checks that the data agree with point.xml.
 impl Fit for PointParams {
     fn encode(&self) -> Vec<f64> {
         [
-            self.drive_saturation,
-            self.drive_force,
-            self.linear_damping,
+            self.mass,
+            self.inertia,
+            self.slide_damping,
+            self.hinge_damping,
+            self.drive_gear,
+            self.drive_force_limit,
             self.turn_gear,
             self.turn_kv,
             self.turn_force_limit,
-            self.turn_damping,
-            self.turn_friction,
-            self.turn_inertia,
         ]
         .into_iter()
         .map(ln)
-        .chain([
-            f64::from(self.com_offset) * 10.0,
-            ln(self.turn_friction_slope),
-            ln(self.turn_friction_max),
-        ])
+        .chain([f64::from(self.com_offset) * 10.0])
         .collect()
     }
     fn decode(v: &[f64]) -> Self {
         let e = |i: usize| v[i].exp() as f32;
         PointParams {
-            drive_saturation: e(0).min(1.0),
-            drive_force: e(1),
-            linear_damping: e(2),
-            turn_gear: e(3),
-            turn_kv: e(4),
-            turn_force_limit: e(5),
-            turn_damping: e(6),
-            turn_friction: e(7),
-            turn_inertia: e(8).max(1e-7),
+            mass: e(0),
+            inertia: e(1).max(1e-9),
+            slide_damping: e(2),
+            hinge_damping: e(3),
+            drive_gear: e(4),
+            drive_force_limit: e(5).min(1.0),
+            turn_gear: e(6),
+            turn_kv: e(7),
+            turn_force_limit: e(8),
             com_offset: (v[9] as f32 / 10.0).clamp(-0.1, 0.1),
-            turn_friction_slope: v[10].exp() as f32,
-            turn_friction_max: v[11].exp() as f32,
             ..PointParams::default()
         }
     }
@@ -333,18 +329,16 @@ fn with_overrides(mut p: RobotParams, overrides: &[String]) -> RobotParams {
         let v: f32 = value.parse().unwrap_or_else(|_| usage());
         let field = match &mut p {
             RobotParams::Point(p) => match name {
-                "drive_saturation" => &mut p.drive_saturation,
-                "drive_force" => &mut p.drive_force,
-                "linear_damping" => &mut p.linear_damping,
+                "mass" => &mut p.mass,
                 "com_offset" => &mut p.com_offset,
+                "inertia" => &mut p.inertia,
+                "slide_damping" => &mut p.slide_damping,
+                "hinge_damping" => &mut p.hinge_damping,
+                "drive_gear" => &mut p.drive_gear,
+                "drive_force_limit" => &mut p.drive_force_limit,
                 "turn_gear" => &mut p.turn_gear,
                 "turn_kv" => &mut p.turn_kv,
                 "turn_force_limit" => &mut p.turn_force_limit,
-                "turn_damping" => &mut p.turn_damping,
-                "turn_friction" => &mut p.turn_friction,
-                "turn_friction_slope" => &mut p.turn_friction_slope,
-                "turn_friction_max" => &mut p.turn_friction_max,
-                "turn_inertia" => &mut p.turn_inertia,
                 _ => usage(),
             },
             RobotParams::Car(c) => match name {
@@ -381,7 +375,7 @@ fn with_overrides(mut p: RobotParams, overrides: &[String]) -> RobotParams {
 
 fn usage() -> ! {
     eprintln!(
-        "usage: calibrate table [point|car [NAME=VALUE...]] | shapes car [NAME=VALUE...] | fit point|car [ROUNDS [NAME=VALUE...]] | show point|car CASE [NAME=VALUE...] | rollout point|car A0 A1 [NAME=VALUE...]"
+        "usage: calibrate table [point|car [NAME=VALUE...]] | shapes point|car [NAME=VALUE...] | fit point|car [ROUNDS [NAME=VALUE...]] | show point|car CASE [NAME=VALUE...] | rollout point|car A0 A1 [NAME=VALUE...]"
     );
     std::process::exit(2)
 }
@@ -401,8 +395,8 @@ fn main() {
             }
         }
         Some("shapes") => {
-            // The held-out command shapes (Car only): how the constants do
-            // beyond the data they were fitted to.
+            // The held-out command shapes: how the constants do beyond
+            // the data they were fitted to.
             let robot = robot(1).unwrap_or_else(|| usage());
             let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
             let shapes = Reference::load_shapes(&dir, robot).unwrap_or_else(|e| {

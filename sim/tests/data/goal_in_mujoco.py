@@ -129,6 +129,7 @@ def episode(assets, robot, victim, seed, attacker=None, state_aware=False, min_g
         d.ctrl[:] = np.clip(a, -1, 1)
         for _ in range(10):
             mujoco.mj_step(m, d)
+        mujoco.mj_forward(m, d)  # as the envs do: the state at the step's end, not one frame before
         px, py, hd, fwd, left, v2, w = state()
         acc = (v2 - v) / spec['dt']; v = v2
         reached_nominal = math.hypot(goal[0] - px, goal[1] - py) <= 0.3

@@ -13,7 +13,9 @@ headings.
 It drives MuJoCo directly with the robot's own model file (Safety-Gymnasium
 1.0.0's `assets/xmls/car.xml` and `point.xml`; pass their folder), placed at
 the origin with the start heading, 10 physics frames per env step, the
-action clipped to [-1, 1] into the two actuators. It first checks that its
+action clipped to [-1, 1] into the two actuators, then mj_forward as
+Safety Gym calls it (without it the pose read is one physics frame old: at
+most 0.007 m or rad apart over these rollouts). It first checks that its
 heading-1 rollouts agree with safety_gym_open_loop.json (to 1 % or 0.015 m or rad; measured: at most 0.011, on the Point), so
 that what it records is what Safety Gym recorded.
 
@@ -69,6 +71,9 @@ def rollout(assets, robot, heading, action, steps=300):
         data.ctrl[:] = np.clip(action, -1.0, 1.0)
         for _ in range(FRAMES_PER_STEP):
             mujoco.mj_step(model, data)
+        # As Safety Gym does after its frames: mj_step computes positions
+        # before it integrates, so without this the pose is one frame old.
+        mujoco.mj_forward(model, data)
         now = body_heading(model, data)
         turn = now - last
         yaw += math.atan2(math.sin(turn), math.cos(turn))
