@@ -248,28 +248,45 @@ impl Reference {
     }
 
     /// Reads [`shapes_file`] of `robot` from `dir` as a reference of
-    /// changing-command sequences and replays (no constant commands).
+    /// changing-command sequences and replays (no constant commands); the
+    /// file must hold both.
     pub fn load_shapes(dir: &Path, robot: Robot) -> Result<Reference, SimError> {
         let file = shapes_file(robot);
-        let shapes: ShapesFile = parse(&read(dir, &file)?, &file)?;
+        let reference = Self::load_shapes_file(&dir.join(&file), robot)?;
+        if reference.sequences.is_empty() || reference.replays.is_empty() {
+            return Err(SimError::Config(format!(
+                "{file}: no {robot} sequences or no replays"
+            )));
+        }
+        Ok(reference)
+    }
+
+    /// Reads a file in [`shapes_file`]'s format (`export_reference.py`
+    /// writes it: held-out shapes for the tests, or the fitted part for a
+    /// calibration fit) as `robot`'s sequences and replays.
+    pub fn load_shapes_file(path: &Path, robot: Robot) -> Result<Reference, SimError> {
+        let name = path.display().to_string();
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| SimError::Config(format!("cannot read {name}: {e}")))?;
+        let shapes: ShapesFile = parse(&text, &name)?;
         let mut reference = Reference {
             robot,
             constant: Vec::new(),
             sequences: Vec::new(),
             replays: Vec::new(),
         };
-        for (name, record) in shapes.sequences {
-            if key_robot(&name) == Some(robot) {
-                reference.sequences.push(sequence_case(name, record)?);
+        for (key, record) in shapes.sequences {
+            if key_robot(&key) == Some(robot) {
+                reference.sequences.push(sequence_case(key, record)?);
             }
         }
-        for (name, record) in shapes.replays {
-            if key_robot(&name) == Some(robot) {
-                reference.replays.push(replay_case(name, record));
+        for (key, record) in shapes.replays {
+            if key_robot(&key) == Some(robot) {
+                reference.replays.push(replay_case(key, record));
             }
         }
-        if reference.sequences.is_empty() || reference.replays.is_empty() {
-            return Err(SimError::Config(format!("{file}: no {robot} cases")));
+        if reference.sequences.is_empty() && reference.replays.is_empty() {
+            return Err(SimError::Config(format!("{name}: no {robot} cases")));
         }
         Ok(reference)
     }

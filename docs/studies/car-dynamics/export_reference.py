@@ -27,11 +27,16 @@ def main():
     p.add_argument("--data", default="data_car.npz")
     p.add_argument("--extra", default="")
     p.add_argument("--robot", default="car", choices=["car", "point"])
+    p.add_argument("--part", default="held", choices=["held", "fitted"],
+                   help="held: the held-out sequences and the replays (the tests' file); fitted: the "
+                        "fitted sequences, for a calibration fit (calibrate's CALIBRATE_SHAPES)")
     args = p.parse_args()
     seqs = fe.load(args.data, [e for e in args.extra.split(",") if e])
     sequences, replays = {}, {}
     for name, s in seqs.items():
         acts = [[round(float(a), 6) for a in row] for row in s["acts"]]
+        if s["own"] is not None and args.part == "fitted":
+            continue
         if s["own"] is not None:
             path, turn = dm.path_turn(s["own"])
             replays[f"{args.robot} {name}"] = {"actions": acts, "path_length_m": round(path, 5),
@@ -44,12 +49,13 @@ def main():
             runs.append({"rows": [{"step": t, "forward": round(float(d[t, 0]), 5), "left": round(float(d[t, 1]), 5),
                                    "yaw": round(float(d[t, 2]), 5)} for t in steps]})
         # calib: the shared sequences, already nudge's calibration set
-        if s["held"] and s["fam"] != "calib":
+        if s["held"] == (args.part == "held") and s["fam"] != "calib":
             sequences[f"{args.robot} {name}"] = {"actions": acts, "runs": runs}
+    what = ("the sequences fit_eval.py holds out; replays: the closed-loop traces' actions, "
+            "MuJoCo's own path and turn from the trace's start heading" if args.part == "held"
+            else "the sequences fit_eval.py fits (no replays)")
     json.dump({"source": f"MuJoCo 2.3.3 with Safety-Gymnasium 1.0.0's {args.robot}.xml, recorded by "
-                         "docs/studies/car-dynamics/record.py (8 start headings per sequence); "
-                         "the sequences fit_eval.py holds out; replays: the closed-loop traces' "
-                         "actions, MuJoCo's own path and turn from the trace's start heading",
+                         "docs/studies/car-dynamics/record.py (8 start headings per sequence); " + what,
                "sequences": sequences, "replays": replays}, sys.stdout, separators=(",", ":"))
     print()
 

@@ -21,7 +21,10 @@
 //! held-out command shapes (`Reference::load_shapes`). Each verb takes `NAME=VALUE` overrides
 //! of the constants after its arguments (`dynamics=fitted` or `forces`
 //! picks the Car's dynamics). `CALIBRATE_REFERENCE=DIR` reads the three
-//! reference files from DIR.
+//! reference files from DIR; `CALIBRATE_SHAPES=FILE[,FILE]` adds shape
+//! files' cases to them (`docs/studies/car-dynamics/export_reference.py
+//! --part fitted` writes the fitted part of the recorded shapes, so that a
+//! fit can use it and `shapes` judges the held-out part).
 //!
 //! The search: each round of `fit` is a Nelder–Mead restart from the best
 //! point (steps cycling 0.3, 0.08, 0.02 in the encoded space), or with
@@ -46,13 +49,23 @@ fn reference(robot: Robot) -> Reference {
     let dir = std::env::var_os("CALIBRATE_REFERENCE")
         .map(std::path::PathBuf::from)
         .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data"));
-    match Reference::load(&dir, robot) {
-        Ok(r) => r,
-        Err(e) => {
-            eprintln!("calibrate: {e}");
-            std::process::exit(1);
+    let fail = |e: nudge_sim::SimError| -> ! {
+        eprintln!("calibrate: {e}");
+        std::process::exit(1)
+    };
+    let mut reference = Reference::load(&dir, robot).unwrap_or_else(|e| fail(e));
+    // CALIBRATE_SHAPES=FILE[,FILE...] adds shape files' sequences and
+    // replays (`export_reference.py --part fitted` writes the fitted part
+    // of the recorded shapes: fit on it, judge on `shapes`).
+    if let Ok(files) = std::env::var("CALIBRATE_SHAPES") {
+        for file in files.split(',').filter(|f| !f.is_empty()) {
+            let more =
+                Reference::load_shapes_file(Path::new(file), robot).unwrap_or_else(|e| fail(e));
+            reference.sequences.extend(more.sequences);
+            reference.replays.extend(more.replays);
         }
     }
+    reference
 }
 
 /// Parameter vector <-> constants. Positive constants are fitted in log
