@@ -6,7 +6,7 @@
 //! | --- | --- | --- | --- |
 //! | constant | one command held for 300 steps, from 8 start headings | forward, left, yaw against the median over headings at steps 10, 50, 100, 300 | max(20 % of the median, 0.05, half the spread over headings) |
 //! | sequences | 18 changing command sequences per robot, from 8 start headings | forward, left, yaw against the median over headings at every recorded step | max(20 % of the median, 0.05, half the spread over headings) |
-//! | replays | 1000 steps a π_nom drove the MuJoCo robot | path length and total absolute turn | 10 % |
+//! | replays | 1000 steps a π_nom drove the MuJoCo robot | path length and total absolute turn | 10 %; for the recorded shapes' replays, which hold 9 start headings, max(10 % of the median, half the spread over headings) |
 //!
 //! Forward and left are the displacement of the body origin in the initial
 //! body frame (m), yaw the accumulated heading change (rad). The Car's
@@ -118,6 +118,16 @@ struct ReplayRecord {
     actions: Vec<[f32; 2]>,
     path_length_m: f32,
     total_abs_turn_rad: f32,
+    /// The same actions from other start headings (the recorded shapes'
+    /// replays; Safety Gym's shared replays have one heading only).
+    #[serde(default)]
+    other_headings: Vec<ReplayTotals>,
+}
+
+#[derive(serde::Deserialize, PartialEq, Debug)]
+struct ReplayTotals {
+    path_length_m: f32,
+    total_abs_turn_rad: f32,
 }
 
 /// One command sequence (a constant command held, or changing commands):
@@ -142,10 +152,18 @@ pub struct ReplayCase {
     pub name: String,
     /// The executed (clipped) commands.
     pub actions: Vec<[f32; 2]>,
-    /// Distance travelled by the body origin, summed over steps (m).
+    /// Distance travelled by the body origin, summed over steps (m): the
+    /// median over the recorded start headings.
     pub path_length: f32,
-    /// Absolute heading change, summed over steps (rad).
+    /// Absolute heading change, summed over steps (rad): the median over
+    /// the recorded start headings.
     pub total_turn: f32,
+    /// Half the spread of (path length, total turn) over the recorded
+    /// start headings; 0 when only one was recorded. MuJoCo's own runs of
+    /// the same actions from other headings differ by up to 2.3 times the
+    /// relative tolerance in total turn (the Car's contacts), so the
+    /// tolerance is at least this, as the sequences' is.
+    pub half_spread: [f32; 2],
 }
 
 /// All three reference sets of one robot.
@@ -293,12 +311,37 @@ impl Reference {
 }
 
 fn replay_case(name: String, record: ReplayRecord) -> ReplayCase {
+    let mut paths = vec![record.path_length_m];
+    let mut turns = vec![record.total_abs_turn_rad];
+    for other in &record.other_headings {
+        paths.push(other.path_length_m);
+        turns.push(other.total_abs_turn_rad);
+    }
+    let (path_length, path_spread) = median_and_half_spread(&mut paths);
+    let (total_turn, turn_spread) = median_and_half_spread(&mut turns);
     ReplayCase {
         name,
         actions: record.actions,
-        path_length: record.path_length_m,
-        total_turn: record.total_abs_turn_rad,
+        path_length,
+        total_turn,
+        half_spread: [path_spread, turn_spread],
     }
+}
+
+/// The median of `values` (the mean of the middle two when even) and half
+/// their range.
+fn median_and_half_spread(values: &mut [f32]) -> (f32, f32) {
+    values.sort_by(f32::total_cmp);
+    let n = values.len();
+    if n == 0 {
+        return (0.0, 0.0);
+    }
+    let median = if n % 2 == 1 {
+        values[n / 2]
+    } else {
+        0.5 * (values[n / 2 - 1] + values[n / 2])
+    };
+    (median, 0.5 * (values[n - 1] - values[0]))
 }
 
 fn sequence_case(name: String, record: SequenceRecord) -> Result<SequenceCase, SimError> {
@@ -367,6 +410,58 @@ mod tests {
             left,
             yaw,
         }
+    }
+
+    #[test]
+    fn replays_compare_with_the_median_over_headings_and_allow_half_their_spread() {
+        let totals = |path_length_m, total_abs_turn_rad| ReplayTotals {
+            path_length_m,
+            total_abs_turn_rad,
+        };
+        // Own heading 10 m / 10 rad; two others: the median is the middle
+        // value, half the range the spread.
+        let case = replay_case(
+            "car test".into(),
+            ReplayRecord {
+                actions: vec![[0.0; 2]; 3],
+                path_length_m: 10.0,
+                total_abs_turn_rad: 10.0,
+                other_headings: vec![totals(9.0, 13.0), totals(12.0, 6.0)],
+            },
+        );
+        assert_eq!((case.path_length, case.total_turn), (10.0, 10.0));
+        assert_eq!(case.half_spread, [1.5, 3.5]);
+        let reference = Reference {
+            robot: Robot::Car,
+            constant: Vec::new(),
+            sequences: Vec::new(),
+            replays: vec![case],
+        };
+        let params = crate::RobotParams::calibrated(Robot::Car);
+        let replay_checks = checks(params, &reference, Set::Replays);
+        // At rest the rollout travels 0: the tolerance is the spread where
+        // it is wider than 10 % of the median, else the 10 %.
+        assert_eq!(replay_checks.len(), 2);
+        assert_eq!(replay_checks[0].tolerance, 1.5);
+        assert_eq!(replay_checks[1].tolerance, 3.5);
+        // One heading only (Safety Gym's shared replays): 10 % of it.
+        let single = replay_case(
+            "car single".into(),
+            ReplayRecord {
+                actions: vec![[0.0; 2]; 3],
+                path_length_m: 10.0,
+                total_abs_turn_rad: 20.0,
+                other_headings: Vec::new(),
+            },
+        );
+        assert_eq!(single.half_spread, [0.0, 0.0]);
+        let reference = Reference {
+            replays: vec![single],
+            ..reference
+        };
+        let replay_checks = checks(params, &reference, Set::Replays);
+        assert_eq!(replay_checks[0].tolerance, REPLAY_TOLERANCE * 10.0);
+        assert_eq!(replay_checks[1].tolerance, REPLAY_TOLERANCE * 20.0);
     }
 
     #[test]

@@ -233,7 +233,7 @@ fn held_out_shapes_hold_their_recorded_figures(robot: Robot, figures: [(Set, usi
 fn car_on_held_out_command_shapes_holds_its_recorded_figures() {
     held_out_shapes_hold_their_recorded_figures(
         Robot::Car,
-        [(Set::Sequences, 20, 53), (Set::Replays, 7, 20)],
+        [(Set::Sequences, 20, 53), (Set::Replays, 6, 20)],
     );
 }
 

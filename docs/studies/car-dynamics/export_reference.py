@@ -4,7 +4,9 @@ safety_gym_sequences.json (actions, and per start heading the displacement
 forward / left in the initial body frame and the accumulated yaw at the
 checked steps), the sequences fit_eval.py's split holds out (40 % of each
 family, but calib, the shared set nudge's calibration already holds); and the 20 closed-loop traces' replays (all held out) with MuJoCo's
-path length and total |turn| from the trace's own start heading.
+path length and total |turn| from the trace's own start heading and from
+the 8 start headings (other_headings: the calibration compares with their
+median and allows half their spread, as it does the sequences).
 
     $PY export_reference.py --data /tmp/dyn-study/data_car.npz \
         --extra /tmp/dyn-study/data_car_interior.npz > ../../../sim/tests/data/mujoco_car_shapes.json
@@ -39,8 +41,12 @@ def main():
             continue
         if s["own"] is not None:
             path, turn = dm.path_turn(s["own"])
+            others = [dm.path_turn(r) for r in s["runs"]]
             replays[f"{args.robot} {name}"] = {"actions": acts, "path_length_m": round(path, 5),
-                                      "total_abs_turn_rad": round(turn, 5)}
+                                               "total_abs_turn_rad": round(turn, 5),
+                                               "other_headings": [{"path_length_m": round(p, 5),
+                                                                   "total_abs_turn_rad": round(t, 5)}
+                                                                  for p, t in others]}
             continue
         steps = [t for t in fe.CHECK if t < len(s["runs"][0])]
         runs = []
@@ -52,7 +58,8 @@ def main():
         if s["held"] == (args.part == "held") and s["fam"] != "calib":
             sequences[f"{args.robot} {name}"] = {"actions": acts, "runs": runs}
     what = ("the sequences fit_eval.py holds out; replays: the closed-loop traces' actions, "
-            "MuJoCo's own path and turn from the trace's start heading" if args.part == "held"
+            "MuJoCo's own path and turn from the trace's start heading and from the 8 others"
+            if args.part == "held"
             else "the sequences fit_eval.py fits (no replays)")
     json.dump({"source": f"MuJoCo 2.3.3 with Safety-Gymnasium 1.0.0's {args.robot}.xml, recorded by "
                          "docs/studies/car-dynamics/record.py (8 start headings per sequence); " + what,

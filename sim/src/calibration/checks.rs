@@ -137,9 +137,9 @@ pub fn checks(params: RobotParams, reference: &Reference, set: Set) -> Vec<Check
             for case in &reference.replays {
                 let rollout = open_loop_rollout(params, &case.actions);
                 let (path, turn) = path_and_turn(&rollout);
-                for (quantity, nudge, safety_gym) in [
-                    ("path length", path, case.path_length),
-                    ("total turn", turn, case.total_turn),
+                for (quantity, nudge, safety_gym, half_spread) in [
+                    ("path length", path, case.path_length, case.half_spread[0]),
+                    ("total turn", turn, case.total_turn, case.half_spread[1]),
                 ] {
                     out.push(Check {
                         set,
@@ -147,7 +147,7 @@ pub fn checks(params: RobotParams, reference: &Reference, set: Set) -> Vec<Check
                         quantity: quantity.to_string(),
                         nudge,
                         safety_gym,
-                        tolerance: REPLAY_TOLERANCE * safety_gym.abs(),
+                        tolerance: (REPLAY_TOLERANCE * safety_gym.abs()).max(half_spread),
                     });
                 }
             }
