@@ -220,6 +220,26 @@ fn median(values: &mut [f32]) -> f32 {
 }
 
 impl Reference {
+    /// Adds the sequences and replays of this reference's robot (keys
+    /// start with its name) from a file's records.
+    fn add_cases(
+        &mut self,
+        sequences: BTreeMap<String, SequenceRecord>,
+        replays: BTreeMap<String, ReplayRecord>,
+    ) -> Result<(), SimError> {
+        for (key, record) in sequences {
+            if key_robot(&key) == Some(self.robot) {
+                self.sequences.push(sequence_case(key, record)?);
+            }
+        }
+        for (key, record) in replays {
+            if key_robot(&key) == Some(self.robot) {
+                self.replays.push(replay_case(key, record));
+            }
+        }
+        Ok(())
+    }
+
     /// Reads the three files from `dir` and keeps `robot`'s cases.
     pub fn load(dir: &Path, robot: Robot) -> Result<Reference, SimError> {
         let constant: ConstantFile = parse(&read(dir, CONSTANT_FILE)?, CONSTANT_FILE)?;
@@ -243,16 +263,7 @@ impl Reference {
                 reference.constant.push(sequence_case(name, record)?);
             }
         }
-        for (name, record) in sequences.sequences {
-            if key_robot(&name) == Some(robot) {
-                reference.sequences.push(sequence_case(name, record)?);
-            }
-        }
-        for (name, record) in replays.replays {
-            if key_robot(&name) == Some(robot) {
-                reference.replays.push(replay_case(name, record));
-            }
-        }
+        reference.add_cases(sequences.sequences, replays.replays)?;
         if reference.constant.is_empty()
             || reference.sequences.is_empty()
             || reference.replays.is_empty()
@@ -293,16 +304,7 @@ impl Reference {
             sequences: Vec::new(),
             replays: Vec::new(),
         };
-        for (key, record) in shapes.sequences {
-            if key_robot(&key) == Some(robot) {
-                reference.sequences.push(sequence_case(key, record)?);
-            }
-        }
-        for (key, record) in shapes.replays {
-            if key_robot(&key) == Some(robot) {
-                reference.replays.push(replay_case(key, record));
-            }
-        }
+        reference.add_cases(shapes.sequences, shapes.replays)?;
         if reference.sequences.is_empty() && reference.replays.is_empty() {
             return Err(SimError::Config(format!("{name}: no {robot} cases")));
         }
